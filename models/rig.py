@@ -1,0 +1,367 @@
+"""Rig configuration: YAML -> validated, unit-converted, frozen :class:`Rig`.
+
+Every parameter carries a value (or, for the uncertain valve parameters, a range), a unit and a
+source.  All problems in a file are collected and raised together as one :class:`InputError`
+whose issues name the file, the line, the field, the value and what was expected.
+"""
+from __future__ import annotations
+
+import importlib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import InputError, Issue
+from .load_actuator import LoadActuator
+from .loop import FrequencyResponse, Loops, build_loops, frequency_response
+from .tf import RationalTF, first_order, second_order
+from .uncertainty import UncertaintyBox
+from .units import DIMENSIONS, convert
+from .yamlsrc import LineMap, load_yaml
+
+__all__ = ["Parameter", "Rig", "load_rig", "rig_path", "available_rigs", "parse_override", "RIGS_DIR"]
+
+RIGS_DIR = Path(__file__).resolve().parent / "rigs"
+
+#: servo-valve parameter -> dimension (all uncertain: ``range``)
+VALVE_PARAMS = {"flow_gain": "flow_gain", "natural_frequency": "frequency", "damping": "dimensionless"}
+#: load-actuator parameter -> dimension (all fixed: ``value``)
+ACTUATOR_PARAMS = {
+    "piston_area": "area",
+    "total_volume": "volume",
+    "bulk_modulus": "bulk_modulus",
+    "internal_leakage": "leakage",
+    "external_leakage": "leakage",
+    "flow_pressure_coefficient": "leakage",
+    "surface_mass": "mass",
+    "surface_damping": "damping",
+    "backup_stiffness": "stiffness",
+    "chamber_stiffness_1": "stiffness",
+    "chamber_stiffness_2": "stiffness",
+    "ddv_rod_stiffness": "stiffness",
+    "rod_stiffness": "stiffness",
+    "amplifier_gain": "amplifier_gain",
+    "supply_pressure": "pressure",
+    "rated_current": "current",
+}
+TF_KEYS = {"name", "source", "unit", "frequency_unit", "gain", "zeros", "poles"}
+TOP_KEYS = {"rig", "title", "description", "nominal", "servo_valve", "load_actuator",
+            "controller", "prefilter", "tracking_bounds"}
+#: Optional sections parsed by other model modules: name -> "module:function".
+#: The function takes (raw, ctx: _Ctx, prefix: str) and returns a frozen object or None.
+OPTIONAL_SECTIONS = {"aircraft": "models.integrated:parse_aircraft_section"}
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One rig parameter with its provenance.  ``value``/``low``/``high`` are internal units."""
+
+    name: str
+    dimension: str
+    unit: str
+    source: str
+    given: Any
+    value: float | None = None
+    low: float | None = None
+    high: float | None = None
+
+    @property
+    def uncertain(self) -> bool:
+        return self.low is not None
+
+
+@dataclass(frozen=True)
+class Rig:
+    name: str
+    title: str
+    description: str
+    file: str
+    nominal_kind: str                 # "min" (QFT, Sec. 3.2) or "mid" (lead design, Eq. 12)
+    box: UncertaintyBox
+    actuator: LoadActuator
+    controller: RationalTF
+    prefilter: RationalTF | None
+    lower_bound: RationalTF           # T_L, Eq. 9
+    upper_bound: RationalTF           # T_U, Eq. 9
+    parameters: tuple = ()            # tuple[Parameter, ...], for provenance tables
+    overrides: tuple = ()             # ("path", "value") pairs that were applied
+    aircraft: Any = None              # parsed by models.integrated when present
+    sha256: str = ""
+
+    def nominal(self):
+        return self.box.nominal_qft() if self.nominal_kind == "min" else self.box.nominal_mid()
+
+    def loops(self, samples) -> Loops:
+        return build_loops(self.actuator, self.controller, self.prefilter, samples)
+
+    def frequency_response(self, samples, omega_rad_s) -> FrequencyResponse:
+        return frequency_response(self.actuator, self.controller, self.prefilter, samples, omega_rad_s)
+
+    def with_actuator(self, **changes) -> "Rig":
+        import dataclasses
+
+        return dataclasses.replace(self, actuator=dataclasses.replace(self.actuator, **changes))
+
+
+class _Ctx:
+    def __init__(self, lines: LineMap):
+        self.lines = lines
+        self.issues: list[Issue] = []
+
+    def err(self, path: str, message: str, value=None, expected=None) -> None:
+        self.issues.append(Issue(self.lines.file, self.lines.line(path), path, message, value, expected))
+
+    def number(self, raw, path: str, positive=False, nonnegative=False):
+        if isinstance(raw, bool) or not isinstance(raw, (int, float)):
+            self.err(path, "must be a number", raw, "a finite number")
+            return None
+        v = float(raw)
+        if not math.isfinite(v):
+            self.err(path, "must be finite", raw, "a finite number (not NaN or infinity)")
+            return None
+        if positive and v <= 0:
+            self.err(path, "must be positive", raw, "a number > 0")
+            return None
+        if nonnegative and v < 0:
+            self.err(path, "must not be negative", raw, "a number >= 0")
+            return None
+        return v
+
+    def keys(self, raw, path: str, allowed: set, required: set = frozenset()) -> bool:
+        if not isinstance(raw, dict):
+            self.err(path, "must be a mapping", raw, f"a mapping with keys {sorted(allowed)}")
+            return False
+        for k in raw:
+            if k not in allowed:
+                self.err(f"{path}.{k}" if path else str(k), "unknown key", k, f"one of {sorted(allowed)}")
+        for k in sorted(required - set(raw)):
+            self.err(path or "<root>", f"missing field '{k}'", None, f"'{k}' to be given")
+        return True
+
+
+def _parameter(ctx: _Ctx, raw, path: str, dimension: str, uncertain: bool) -> Parameter | None:
+    vkey = "range" if uncertain else "value"
+    if not ctx.keys(raw, path, {vkey, "unit", "source"}, {vkey, "unit", "source"}):
+        return None
+    ok = True
+    unit = raw.get("unit")
+    if unit is not None and not isinstance(unit, str):
+        unit = str(unit)
+    if unit is not None and unit not in DIMENSIONS[dimension]:
+        ctx.err(f"{path}.unit", "unknown unit", unit, f"a {dimension} unit: {', '.join(sorted(DIMENSIONS[dimension]))}")
+        ok = False
+    source = raw.get("source")
+    if source is not None and (not isinstance(source, str) or not source.strip()):
+        ctx.err(f"{path}.source", "must be a non-empty string", source, "a paper equation, catalogue or 'assumption: why'")
+        ok = False
+    if vkey not in raw or unit is None or source is None:
+        return None
+    if uncertain:
+        rng = raw["range"]
+        if not isinstance(rng, list) or len(rng) != 2:
+            ctx.err(f"{path}.range", "must be a list [low, high]", rng, "two numbers")
+            return None
+        lo = ctx.number(rng[0], f"{path}.range.0")
+        hi = ctx.number(rng[1], f"{path}.range.1")
+        if lo is None or hi is None or not ok:
+            return None
+        if lo > hi:
+            ctx.err(f"{path}.range", "inverted range (low > high)", rng, "[low, high] with low <= high")
+            return None
+        if dimension != "dimensionless" and lo <= 0:
+            ctx.err(f"{path}.range", "must be positive", rng, "0 < low <= high")
+            return None
+        if dimension == "dimensionless" and lo <= 0:
+            ctx.err(f"{path}.range", "damping must be positive", rng, "0 < low <= high")
+            return None
+        return Parameter(path, dimension, unit, source, rng, low=convert(lo, unit, dimension),
+                         high=convert(hi, unit, dimension))
+    v = ctx.number(raw["value"], f"{path}.value", nonnegative=True)
+    if v is None or not ok:
+        return None
+    return Parameter(path, dimension, unit, source, raw["value"], value=convert(v, unit, dimension))
+
+
+def _factor(ctx: _Ctx, raw, path: str, scale: float):
+    if isinstance(raw, dict) and set(raw) == {"corner"}:
+        a = ctx.number(raw["corner"], f"{path}.corner", positive=True)
+        return None if a is None else first_order(a * scale)
+    if isinstance(raw, dict) and set(raw) == {"wn", "zeta"}:
+        wn = ctx.number(raw["wn"], f"{path}.wn", positive=True)
+        z = ctx.number(raw["zeta"], f"{path}.zeta", positive=True)
+        return None if wn is None or z is None else second_order(wn * scale, z)
+    ctx.err(path, "unknown factor", raw, "{corner: a} for (s/a + 1) or {wn: w, zeta: z} for (s^2/w^2 + 2 z s/w + 1)")
+    return None
+
+
+def _tf(ctx: _Ctx, raw, path: str) -> RationalTF | None:
+    if not ctx.keys(raw, path, TF_KEYS, {"name", "source", "gain", "frequency_unit", "zeros", "poles"}):
+        return None
+    fu = raw.get("frequency_unit")
+    if fu is not None and fu not in DIMENSIONS["frequency"]:
+        ctx.err(f"{path}.frequency_unit", "unknown unit", fu, "rad/s or Hz")
+        return None
+    gain = ctx.number(raw.get("gain"), f"{path}.gain", positive=True) if "gain" in raw else None
+    if fu is None or gain is None:
+        return None
+    scale = DIMENSIONS["frequency"][fu]
+    facs = {}
+    for key in ("zeros", "poles"):
+        items = raw.get(key)
+        if not isinstance(items, list):
+            ctx.err(f"{path}.{key}", "must be a list of factors", items, "a list (may be empty)")
+            return None
+        facs[key] = [_factor(ctx, it, f"{path}.{key}.{i}", scale) for i, it in enumerate(items)]
+        if any(f is None for f in facs[key]):
+            return None
+    return RationalTF.from_factors(gain, facs["zeros"], facs["poles"], name=str(raw["name"]), source=str(raw["source"]))
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``'load_actuator.rod_stiffness=200000'`` -> (['load_actuator', 'rod_stiffness'], 200000)."""
+    if "=" not in text:
+        raise InputError.single("--set", None, text, "override must look like path.to.field=value", text,
+                                "e.g. load_actuator.rod_stiffness=200000")
+    key, _, val = text.partition("=")
+    parts = [p for p in key.strip().split(".") if p]
+    try:
+        value = yaml.safe_load(val)
+    except yaml.YAMLError:
+        value = val
+    return parts, value
+
+
+def _apply_override(data: dict, parts: list[str], value, file: str) -> None:
+    node = data
+    text = ".".join(parts)
+    for i, p in enumerate(parts[:-1]):
+        key: Any = int(p) if isinstance(node, list) and p.isdigit() else p
+        try:
+            node = node[key]
+        except (KeyError, IndexError, TypeError):
+            raise InputError.single("--set", None, text, f"unknown override path (no '{'.'.join(parts[:i+1])}' in {file})",
+                                    text, "a dotted path to an existing field") from None
+    last: Any = parts[-1] if parts else ""
+    if isinstance(node, list) and str(last).isdigit():
+        last = int(last)
+        if last >= len(node):
+            raise InputError.single("--set", None, text, "unknown override path", text, "an existing list index")
+    elif not isinstance(node, dict) or last not in node:
+        raise InputError.single("--set", None, text, f"unknown override path (no such field in {file})", text,
+                                "a dotted path to an existing field")
+    target = node[last]
+    if isinstance(target, dict) and "value" in target:
+        target["value"] = value       # section.param=number sets the parameter's value
+    elif isinstance(target, dict) and "range" in target:
+        target["range"] = value
+    else:
+        node[last] = value
+
+
+def available_rigs() -> list[str]:
+    return sorted(p.stem for p in RIGS_DIR.glob("*.yaml"))
+
+
+def rig_path(name_or_path) -> Path:
+    """A rig name (``nam-hong-2002``) from ``models/rigs`` or a path to a YAML file."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") or p.exists():
+        if not p.exists():
+            raise InputError.single(p, None, "--rig", "rig file not found", str(p), "an existing YAML file")
+        return p
+    cand = RIGS_DIR / f"{name_or_path}.yaml"
+    if not cand.exists():
+        raise InputError.single("--rig", None, "--rig", "unknown rig", str(name_or_path),
+                                f"one of {available_rigs()} or a path to a rig YAML file")
+    return cand
+
+
+def load_rig(name_or_path="nam-hong-2002", overrides=()) -> Rig:
+    """Load, validate and convert a rig.  ``overrides`` are ``'path=value'`` strings (CLI ``--set``)."""
+    import hashlib
+
+    path = rig_path(name_or_path)
+    data, lines = load_yaml(path)
+    sha = hashlib.sha256(path.read_bytes()).hexdigest()
+    applied = []
+    if isinstance(data, dict):
+        for ov in overrides:
+            parts, value = parse_override(ov) if isinstance(ov, str) else ov
+            _apply_override(data, parts, value, str(path))
+            applied.append((".".join(parts), value))
+    ctx = _Ctx(lines)
+    if not ctx.keys(data, "", TOP_KEYS | set(OPTIONAL_SECTIONS),
+                    {"rig", "servo_valve", "load_actuator", "controller", "tracking_bounds"}):
+        raise InputError(ctx.issues)
+    params: list[Parameter] = []
+    name = data.get("rig")
+    if name is not None and not isinstance(name, str):
+        ctx.err("rig", "must be a string", name, "the rig's name")
+    nominal = data.get("nominal", "min")
+    if nominal not in ("min", "mid"):
+        ctx.err("nominal", "unknown nominal plant", nominal, "'min' (QFT, Sec. 3.2) or 'mid' (lead design, Eq. 12)")
+
+    valve = {}
+    if ctx.keys(data.get("servo_valve"), "servo_valve", set(VALVE_PARAMS), set(VALVE_PARAMS)):
+        for k, dim in VALVE_PARAMS.items():
+            if k in data["servo_valve"]:
+                p = _parameter(ctx, data["servo_valve"][k], f"servo_valve.{k}", dim, uncertain=True)
+                if p is not None:
+                    valve[k] = p
+                    params.append(p)
+    act = {}
+    if ctx.keys(data.get("load_actuator"), "load_actuator", set(ACTUATOR_PARAMS), set(ACTUATOR_PARAMS)):
+        for k, dim in ACTUATOR_PARAMS.items():
+            if k in data["load_actuator"]:
+                p = _parameter(ctx, data["load_actuator"][k], f"load_actuator.{k}", dim, uncertain=False)
+                if p is not None:
+                    act[k] = p
+                    params.append(p)
+    for k in ("piston_area", "total_volume", "bulk_modulus", "surface_mass", "backup_stiffness",
+              "ddv_rod_stiffness", "rod_stiffness", "amplifier_gain", "supply_pressure", "rated_current"):
+        if k in act and act[k].value <= 0:
+            ctx.err(f"load_actuator.{k}.value", "must be positive", act[k].given, "a number > 0")
+    if "chamber_stiffness_1" in act and "chamber_stiffness_2" in act and \
+            act["chamber_stiffness_1"].value + act["chamber_stiffness_2"].value <= 0:
+        ctx.err("load_actuator.chamber_stiffness_1.value", "K_ACT1 + K_ACT2 must be positive",
+                act["chamber_stiffness_1"].given, "a positive sum")
+
+    controller = _tf(ctx, data.get("controller"), "controller")
+    prefilter = None
+    if data.get("prefilter") is not None:
+        prefilter = _tf(ctx, data["prefilter"], "prefilter")
+    lower = upper = None
+    if ctx.keys(data.get("tracking_bounds"), "tracking_bounds", {"lower", "upper"}, {"lower", "upper"}):
+        if "lower" in data["tracking_bounds"]:
+            lower = _tf(ctx, data["tracking_bounds"]["lower"], "tracking_bounds.lower")
+        if "upper" in data["tracking_bounds"]:
+            upper = _tf(ctx, data["tracking_bounds"]["upper"], "tracking_bounds.upper")
+
+    extras = {}
+    for sec, target in OPTIONAL_SECTIONS.items():
+        if sec in data:
+            mod_name, fn_name = target.split(":")
+            try:
+                fn = getattr(importlib.import_module(mod_name), fn_name)
+            except (ImportError, AttributeError):
+                ctx.err(sec, "section not supported by this version", None, "no such section")
+                continue
+            extras[sec] = fn(data[sec], ctx, sec)
+
+    if ctx.issues:
+        raise InputError(ctx.issues)
+    box = UncertaintyBox(
+        low=tuple(valve[k].low for k in VALVE_PARAMS),
+        high=tuple(valve[k].high for k in VALVE_PARAMS),
+        sources=tuple(valve[k].source for k in VALVE_PARAMS),
+    )
+    actuator = LoadActuator(**{k: p.value for k, p in act.items()})
+    return Rig(
+        name=name, title=str(data.get("title", name)), description=str(data.get("description", "")),
+        file=str(path), nominal_kind=nominal, box=box, actuator=actuator, controller=controller,
+        prefilter=prefilter, lower_bound=lower, upper_bound=upper, parameters=tuple(params),
+        overrides=tuple(applied), aircraft=extras.get("aircraft"), sha256=sha,
+    )

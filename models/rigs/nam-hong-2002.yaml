@@ -1,0 +1,68 @@
+# Default rig: Nam & Hong (2002) load simulator with the QFT force controller and pre-filter.
+# Every parameter: a value (or, for the servo valve, a range), a unit and a source.
+# Values marked "calibrated" are fitted by scripts/calibrate.py; see docs/calibration.md.
+rig: nam-hong-2002
+title: "Nam & Hong (2002) DLS force loop, QFT controller G(s) with pre-filter F(s)"
+description: >-
+  Load actuator of the dynamic load simulator, MOOG D761-type servo valve with the uncertainty
+  of Eq. 7, QFT controller of Eq. 10 and pre-filter of Eq. 11, tracking bounds of Eq. 9.
+nominal: min          # Sec. 3.2: the QFT nominal plant is minimum K_qi, omega_n, zeta
+
+servo_valve:
+  flow_gain: {range: [1.8308, 2.2376], unit: in^3/s/mA, source: "Nam & Hong 2002, Eq. 7 (MOOG D761 catalogue spread)"}
+  natural_frequency: {range: [40, 75], unit: Hz, source: "Nam & Hong 2002, Eq. 7"}
+  damping: {range: [0.5, 1.0], unit: "1", source: "Nam & Hong 2002, Eq. 7"}
+
+load_actuator:
+  piston_area: {value: 3.5, unit: in^2, source: "assumption: 3.5 in^2 x 3000 psi = 10,500 lbf stall force covers the 10,000 lbf peak hinge load (Sec. 2.1)"}
+  total_volume: {value: 20.0, unit: in^3, source: "assumption: both chambers of a 3.5 in^2, +/-2 in stroke actuator plus manifold volume"}
+  bulk_modulus: {value: 100000, unit: psi, source: "assumption: effective bulk modulus of MIL-PRF-5606 oil with hoses and entrained air (half the fluid's 200,000 psi)"}
+  internal_leakage: {value: 1.0e-5, unit: in^3/s/psi, source: "assumption: piston-seal cross-port leakage of a servo actuator"}
+  external_leakage: {value: 0.0, unit: in^3/s/psi, source: "assumption: no external leakage (sealed rod)"}
+  flow_pressure_coefficient: {value: 2.0e-4, unit: in^3/s/psi, source: "assumption: null flow-pressure coefficient K_c of a D761-size valve"}
+  surface_mass: {value: 0.5, unit: lbf*s^2/in, source: "assumption: flywheel inertia of the control surface referred to the horn radius (M_L = J / R_H^2)"}
+  surface_damping: {value: 200.0, unit: lbf*s/in, source: "assumption: bearing and flywheel damping B_L"}
+  backup_stiffness: {value: 500000, unit: lbf/in, source: "assumption: backup structure emulating airframe attachment stiffness K_B"}
+  chamber_stiffness_1: {value: 300000, unit: lbf/in, source: "assumption: DDV trapped-oil stiffness, hydraulic system 1 (K_ACT1)"}
+  chamber_stiffness_2: {value: 300000, unit: lbf/in, source: "assumption: DDV trapped-oil stiffness, hydraulic system 2 (K_ACT2)"}
+  ddv_rod_stiffness: {value: 1000000, unit: lbf/in, source: "assumption: DDV piston-rod stiffness K_RD"}
+  rod_stiffness: {value: 100000, unit: lbf/in, source: "Nam & Hong 2002, Sec. 4.2: K_RL = 100,000 lbf/in"}
+  amplifier_gain: {value: 3.0, unit: mA/V, source: "calibrated: servo amplifier K_sv (scripts/calibrate.py, objective a)"}
+  supply_pressure: {value: 3000, unit: psi, source: "Nam & Hong 2002, Sec. 2.2: 3000 psi"}
+  rated_current: {value: 40.0, unit: mA, source: "assumption: D761 rated current, the spool-travel limit"}
+
+controller:
+  name: "QFT force controller G(s)"
+  source: "Nam & Hong 2002, Eq. 10"
+  unit: V/lbf
+  frequency_unit: rad/s
+  gain: 0.001795
+  zeros: [{corner: 154}, {corner: 330}]
+  poles: [{corner: 1700}, {wn: 2200, zeta: 0.55}]
+
+prefilter:
+  name: "Pre-filter F(s)"
+  source: "Nam & Hong 2002, Eq. 11"
+  unit: "1"
+  frequency_unit: rad/s
+  gain: 1.0
+  zeros: [{corner: 150}]
+  poles: [{wn: 180, zeta: 0.7}]
+
+tracking_bounds:
+  lower:
+    name: "Lower tracking bound T_L(s)"
+    source: "Nam & Hong 2002, Eq. 9"
+    unit: "1"
+    frequency_unit: rad/s
+    gain: 0.99
+    zeros: []
+    poles: [{corner: 220}, {corner: 280}, {corner: 2200}]
+  upper:
+    name: "Upper tracking bound T_U(s)"
+    source: "Nam & Hong 2002, Eq. 9"
+    unit: "1"
+    frequency_unit: rad/s
+    gain: 1.01
+    zeros: [{corner: 242}, {corner: 528}]
+    poles: [{wn: 220, zeta: 0.8}, {corner: 990}, {corner: 2200}]

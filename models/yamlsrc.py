@@ -1,0 +1,95 @@
+"""YAML loading that keeps line numbers, so every schema error can say ``file:line field``.
+
+``load_yaml(path)`` returns plain Python data (dict/list/scalars) plus a :class:`LineMap`
+from a dotted field path (``servo_valve.flow_gain.range``) to its 1-based line number.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from .errors import InputError
+
+__all__ = ["LineMap", "load_yaml", "loads_yaml"]
+
+
+@dataclass(frozen=True)
+class LineMap:
+    file: str
+    lines: dict
+
+    def line(self, path) -> int | None:
+        """Line of the deepest existing prefix of ``path`` (a dotted string or a tuple)."""
+        parts = _split(path)
+        while parts:
+            key = ".".join(str(p) for p in parts)
+            if key in self.lines:
+                return self.lines[key]
+            parts = parts[:-1]
+        return self.lines.get("", 1)
+
+
+def _split(path) -> list:
+    if isinstance(path, str):
+        return [p for p in path.split(".") if p != ""]
+    return list(path)
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    pass
+
+
+def _construct(node, lines: dict, prefix: str, file: str):
+    lines.setdefault(prefix, node.start_mark.line + 1)
+    if isinstance(node, yaml.MappingNode):
+        out = {}
+        for knode, vnode in node.value:
+            key = knode.value
+            if not isinstance(knode, yaml.ScalarNode):
+                raise InputError.single(file, knode.start_mark.line + 1, prefix or "<root>",
+                                        "mapping keys must be plain strings")
+            if key in out:
+                raise InputError.single(file, knode.start_mark.line + 1,
+                                        f"{prefix}.{key}" if prefix else key,
+                                        "duplicate key", key, "each key once")
+            sub = f"{prefix}.{key}" if prefix else str(key)
+            lines[sub] = knode.start_mark.line + 1
+            out[key] = _construct(vnode, lines, sub, file)
+        return out
+    if isinstance(node, yaml.SequenceNode):
+        out = []
+        for i, item in enumerate(node.value):
+            sub = f"{prefix}.{i}" if prefix else str(i)
+            lines[sub] = item.start_mark.line + 1
+            out.append(_construct(item, lines, sub, file))
+        return out
+    loader = _UniqueKeyLoader("")
+    return loader.construct_object(node, deep=True)
+
+
+def loads_yaml(text: str, file: str = "<string>"):
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = mark.line + 1 if mark is not None else None
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise InputError.single(file, line, "<yaml>", f"malformed YAML: {problem}") from None
+    lines: dict = {}
+    if node is None:
+        return None, LineMap(file, {"": 1})
+    data = _construct(node, lines, "", file)
+    return data, LineMap(file, lines)
+
+
+def load_yaml(path) -> tuple[object, LineMap]:
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError.single(path, None, "<file>", "file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError.single(path, None, "<file>", f"cannot read file: {exc}") from None
+    return loads_yaml(text, str(path))

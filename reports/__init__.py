@@ -1,0 +1,1 @@
+"""Renders a Qualification record (HTML, and helpers for JSON/JUnit). Decides nothing."""

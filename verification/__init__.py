@@ -1,0 +1,1 @@
+"""Requirements, checks, engine, CLI and pytest plugin of the DLS qualification suite. Knows nothing of HTML."""

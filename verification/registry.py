@@ -1,0 +1,117 @@
+"""The check registry: one registered, documented function per metric.
+
+A check computes its metric for **all samples at once**::
+
+    @register("bandwidth", unit="Hz", targets=("closed_loop",), kind="frequency",
+              options={"drop_db": Option(float, 3.0, "drop below |T(0)| that defines the bandwidth")})
+    def bandwidth(rig, samples, *, target, options) -> Metric:
+        '''Definition shown in the report (the docstring is the definition).'''
+
+``rig`` is a :class:`models.Rig`; ``samples`` an array (n, 3) with columns
+``models.SAMPLE_COLUMNS`` in internal units; ``target`` one of the check's ``targets``;
+``options`` a dict with every declared option filled in (defaults applied by the loader).
+
+The engine compares ``Metric.values`` with the requirement's criterion.  A sample whose
+``valid`` is False fails whatever its value (e.g. a frequency-domain metric of an unstable loop).
+"""
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+__all__ = ["Option", "Metric", "CheckSpec", "register", "get_check", "all_checks", "TARGETS", "KINDS"]
+
+#: What a check may be applied to (a requirement's ``verification.of``).
+TARGETS = ("closed_loop", "open_loop", "complementary", "sensitivity", "plant", "nominal_loop",
+           "integrated_simulation")
+KINDS = ("poles", "frequency", "time", "design", "simulation")
+
+
+@dataclass(frozen=True)
+class Option:
+    type: type
+    default: Any
+    description: str
+    choices: tuple | None = None
+
+
+@dataclass(frozen=True)
+class Metric:
+    """Per-sample result of a check.  All arrays have length n (the number of samples)."""
+
+    values: np.ndarray                       # metric in the check's unit
+    valid: np.ndarray                        # False: metric undefined for that sample -> the sample fails
+    reasons: tuple | None = None             # per-sample text for invalid samples (None where valid)
+    at_rad_s: np.ndarray | None = None       # frequency where the metric is attained, if meaningful
+    extra: dict = field(default_factory=dict)  # further per-sample arrays for evidence
+
+    def __post_init__(self):
+        v = np.asarray(self.values, dtype=float)
+        ok = np.asarray(self.valid, dtype=bool)
+        if v.ndim != 1 or ok.shape != v.shape:
+            raise ValueError(f"Metric.values and .valid must be 1-D of equal length. Found: {v.shape}, {ok.shape}")
+        object.__setattr__(self, "values", v)
+        object.__setattr__(self, "valid", ok)
+
+
+@dataclass(frozen=True)
+class CheckSpec:
+    name: str
+    func: Callable[..., Metric]
+    unit: str
+    targets: tuple
+    kind: str
+    options: dict
+    definition: str
+
+    @property
+    def summary(self) -> str:
+        return self.definition.strip().splitlines()[0] if self.definition.strip() else ""
+
+    def __call__(self, rig, samples, *, target: str, options: dict | None = None) -> Metric:
+        opts = {k: o.default for k, o in self.options.items()}
+        opts.update(options or {})
+        return self.func(rig, np.asarray(samples, dtype=float), target=target, options=opts)
+
+
+_REGISTRY: dict[str, CheckSpec] = {}
+
+
+def register(name: str, *, unit: str, targets: tuple, kind: str, options: dict | None = None):
+    """Class-free decorator that adds a check to the registry (see module docstring)."""
+    bad = [t for t in targets if t not in TARGETS]
+    if bad:
+        raise ValueError(f"register({name!r}): unknown targets {bad}; expected some of {TARGETS}")
+    if kind not in KINDS:
+        raise ValueError(f"register({name!r}): unknown kind {kind!r}; expected one of {KINDS}")
+
+    def deco(func):
+        if name in _REGISTRY and _REGISTRY[name].func is not func:
+            raise ValueError(f"check {name!r} registered twice")
+        _REGISTRY[name] = CheckSpec(name, func, unit, tuple(targets), kind, dict(options or {}),
+                                    inspect.getdoc(func) or "")
+        return func
+
+    return deco
+
+
+def _load_builtin() -> None:
+    import importlib
+
+    importlib.import_module("verification.checks")
+
+
+def get_check(name: str) -> CheckSpec:
+    _load_builtin()
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise KeyError(f"unknown check {name!r}; registered: {', '.join(sorted(_REGISTRY))}") from None
+
+
+def all_checks() -> dict[str, CheckSpec]:
+    _load_builtin()
+    return dict(sorted(_REGISTRY.items()))
