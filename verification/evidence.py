@@ -1,0 +1,308 @@
+"""Plot data behind the qualification report: computes evidence, decides nothing.
+
+``collect(rig, requirements, outcomes)`` returns a JSON-serialisable dict (no NaN, no inf:
+non-finite numbers become ``None``) with
+
+- ``frequency``: the grid (rad/s and Hz) shared by every frequency-domain series;
+- ``closed_loop``: |T(jw)| in dB of the 8 vertices, the min/max envelope over a seeded random set
+  of samples (``n`` and ``seed`` recorded), and |T_L|, |T_U| of Eq. 9 (paper Fig. 7);
+- ``nichols``: phase (deg) and magnitude (dB) of L = G P for the vertices and the nominal plant, and
+  the contour |L/(1+L)| = 2 dB (the M-circle of Sec. 3.1; paper Fig. 6);
+- ``step``: unit-step responses of T for the vertices, the sample envelope, and of T_L, T_U
+  (paper Fig. 8; force normalised by the commanded force);
+- ``requirements``: per requirement the metric against each uncertain parameter (from
+  ``Outcome.per_sample``), with the limit;
+- ``integrated_simulation`` / ``qft``: whatever ``models.integrated.simulation_evidence(rig)`` and
+  ``models.qft.qft_evidence(rig)`` return, when those producers exist.
+
+Step responses of the plant family are computed as one batch: each T is realised in controllable
+canonical form on the time scale tau = a t (a = ``_TIME_SCALE_RAD_S``, which keeps the companion
+matrix well conditioned for the degree-10 loops), discretised exactly for a step input (zero-order
+hold is exact for a constant input: x[k+1] = e^{A dt} x[k] + int_0^dt e^{A s} ds B) with one batched
+matrix exponential, and stepped forward with batched matrix products.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from scipy.linalg import expm
+
+__all__ = [
+    "collect", "frequency_grid", "random_samples", "batch_step", "m_circle", "nichols_phase",
+    "DEFAULT_RANDOM_SAMPLES", "DEFAULT_SEED", "M_CIRCLE_DB", "STEP_DURATION_S",
+]
+
+DEFAULT_RANDOM_SAMPLES = 500
+DEFAULT_SEED = 0
+#: Sec. 3.1: the margins are taken as met when every loop lies outside the 2 dB M-circle.
+M_CIRCLE_DB = 2.0
+#: Fig. 8 shows the force steps over 0 - 0.1 s.
+STEP_DURATION_S = 0.1
+STEP_POINTS = 1001
+#: Grid: 1 rad/s (0.16 Hz) to 10^4 rad/s (1.6 kHz), beyond the 200 Hz of Fig. 7 and the 4894.7 rad/s
+#: highest template frequency of Sec. 3.2.
+FREQ_MIN_RAD_S = 1.0
+FREQ_MAX_RAD_S = 1.0e4
+FREQ_POINTS = 400
+_TIME_SCALE_RAD_S = 1000.0
+_TWO_PI = 2.0 * math.pi
+
+
+def frequency_grid(n: int = FREQ_POINTS) -> np.ndarray:
+    return np.logspace(math.log10(FREQ_MIN_RAD_S), math.log10(FREQ_MAX_RAD_S), n)
+
+
+def random_samples(box, n: int, seed: int) -> np.ndarray:
+    """n points uniformly in the box: ``box.to_unit(numpy.random.default_rng(seed).random((n, 3)))``."""
+    rng = np.random.default_rng(int(seed))
+    return box.to_unit(rng.random((int(n), 3)))
+
+
+def _db(x) -> np.ndarray:
+    with np.errstate(divide="ignore"):
+        return 20.0 * np.log10(np.abs(x))
+
+
+def nichols_phase(values) -> np.ndarray:
+    """Unwrapped phase in degrees along the last axis, shifted by whole turns so that the
+    lowest-frequency point lies in (-360, 0] (the Nichols chart's window around -180 deg)."""
+    ph = np.degrees(np.unwrap(np.angle(values), axis=-1))
+    turns = np.ceil(ph[..., :1] / 360.0)    # ph0 - 360 k in (-360, 0]
+    return ph - 360.0 * turns
+
+
+def m_circle(m_db: float = M_CIRCLE_DB, n: int = 721) -> dict:
+    """Nichols contour where |L/(1+L)| = M: with T = M e^{j theta}, L = T / (1 - T).
+
+    For M > 1 this is a closed curve around the critical point (-180 deg, 0 dB); its phase stays
+    in (-270, -90) deg, so it needs no unwrapping.
+    """
+    m = 10.0 ** (m_db / 20.0)
+    theta = np.linspace(0.0, _TWO_PI, n)
+    t = m * np.exp(1j * theta)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ell = t / (1.0 - t)
+    ph = np.degrees(np.angle(ell))
+    ph = np.where(ph > 0.0, ph - 360.0, ph)
+    ok = np.isfinite(ell)
+    return {"m_db": m_db, "phase_deg": ph[ok], "magnitude_db": _db(ell[ok])}
+
+
+def batch_step(num, den, t_s) -> np.ndarray:
+    """Unit-step responses of num_i(s)/den_i(s) (rows, descending powers of s in rad/s) at times
+    ``t_s`` (uniform, starting at 0).  Returns (n, len(t_s)).  See the module docstring."""
+    num = np.atleast_2d(np.asarray(num, dtype=float))
+    den = np.atleast_2d(np.asarray(den, dtype=float))
+    t_s = np.asarray(t_s, dtype=float)
+    n = max(num.shape[0], den.shape[0])
+    num = np.broadcast_to(num, (n, num.shape[1]))
+    den = np.broadcast_to(den, (n, den.shape[1]))
+    d = den.shape[1] - 1
+    if num.shape[1] > den.shape[1]:
+        raise ValueError(f"improper transfer function: numerator degree {num.shape[1]-1} > denominator degree {d}")
+    a = _TIME_SCALE_RAD_S
+    # s = a sigma: the coefficient of s^p gets a factor a^p
+    dpow = a ** np.arange(d, -1, -1, dtype=float)
+    npad = np.zeros((n, d + 1))
+    npad[:, d + 1 - num.shape[1]:] = num
+    den_s = den * dpow
+    num_s = npad * dpow
+    lead = den_s[:, :1]
+    den_s = den_s / lead
+    num_s = num_s / lead
+    dfeed = num_s[:, 0]                                  # direct feed-through b0 (monic den)
+    c = num_s[:, 1:] - dfeed[:, None] * den_s[:, 1:]     # C of the controllable canonical form
+    if d == 0:
+        return np.broadcast_to(dfeed[:, None], (n, t_s.size)).copy()
+    dt = (t_s[1] - t_s[0]) * a if t_s.size > 1 else 0.0
+    aug = np.zeros((n, d + 1, d + 1))
+    aug[:, 0, :d] = -den_s[:, 1:]
+    aug[:, 1:d, 0:d - 1] += np.eye(d - 1)[None, :, :]
+    aug[:, 0, d] = 1.0                                   # B = e_1
+    phi = expm(aug * dt)
+    ad, bd = phi[:, :d, :d], phi[:, :d, d]
+    x = np.zeros((n, d))
+    y = np.empty((n, t_s.size))
+    for k in range(t_s.size):                            # loop over time, batched over samples
+        y[:, k] = np.einsum("ij,ij->i", c, x) + dfeed
+        x = np.einsum("nij,nj->ni", ad, x) + bd
+    return y
+
+
+def _scope_random(scope) -> tuple[int | None, int | None]:
+    """(n, seed) of a random scope given as an Outcome.scope dict or a requirement scope object."""
+    if scope is None:
+        return None, None
+    get = scope.get if isinstance(scope, dict) else (lambda k, d=None: getattr(scope, k, d))
+    r = get("random", None)
+    seed = get("seed", None)
+    if isinstance(r, dict):
+        seed = r.get("seed", seed)
+        r = r.get("n", r.get("count", r.get("samples")))
+    if isinstance(r, bool) or not isinstance(r, (int, float)) or r <= 0:
+        return None, None
+    return int(r), (int(seed) if isinstance(seed, (int, float)) and not isinstance(seed, bool) else None)
+
+
+def _random_plan(requirements, outcomes) -> dict:
+    best = (0, None, "")
+    for o in outcomes or ():
+        n, seed = _scope_random(getattr(o, "scope", None))
+        if n and n > best[0]:
+            best = (n, seed, getattr(o, "requirement_id", ""))
+    for r in requirements or ():
+        ver = getattr(r, "verification", None)
+        n, seed = _scope_random(getattr(ver, "scope", None))
+        if n and n > best[0]:
+            best = (n, seed, getattr(r, "id", ""))
+    if best[0] == 0:
+        return {"n": DEFAULT_RANDOM_SAMPLES, "seed": DEFAULT_SEED, "from": "default",
+                "method": "numpy.random.default_rng(seed).random((n, 3)) mapped onto the box"}
+    return {"n": best[0], "seed": DEFAULT_SEED if best[1] is None else best[1],
+            "from": f"largest random scope ({best[2]})",
+            "method": "numpy.random.default_rng(seed).random((n, 3)) mapped onto the box"}
+
+
+def _human_sample(x) -> dict:
+    return {"flow_gain": float(x[0]), "natural_frequency_hz": float(x[1]) / _TWO_PI, "damping": float(x[2])}
+
+
+def _closed_loop(rig, w, vertices, rand) -> dict:
+    tv = rig.frequency_response(vertices, w).closed_loop
+    tr = rig.frequency_response(rand, w).closed_loop
+    db_r = _db(tr)
+    return {
+        "vertices_db": _db(tv),
+        "envelope_min_db": np.min(db_r, axis=0),
+        "envelope_max_db": np.max(db_r, axis=0),
+        "lower_bound_db": _db(rig.lower_bound.freqresp(w)),
+        "upper_bound_db": _db(rig.upper_bound.freqresp(w)),
+    }
+
+
+def _nichols(rig, w, vertices) -> dict:
+    lv = rig.frequency_response(vertices, w).open_loop
+    ln = rig.frequency_response(np.asarray(rig.nominal())[None, :], w).open_loop
+    return {
+        "vertices_phase_deg": nichols_phase(lv), "vertices_magnitude_db": _db(lv),
+        "nominal_phase_deg": nichols_phase(ln)[0], "nominal_magnitude_db": _db(ln)[0],
+        "nominal_sample": _human_sample(np.asarray(rig.nominal())),
+        "m_circle": m_circle(M_CIRCLE_DB),
+    }
+
+
+def _steps(rig, vertices, rand) -> dict:
+    t = np.linspace(0.0, STEP_DURATION_S, STEP_POINTS)
+    lv = rig.loops(vertices)
+    lr = rig.loops(rand)
+    yv = batch_step(lv.closed_num, lv.closed_den, t)
+    yr = batch_step(lr.closed_num, lr.closed_den, t)
+    # the two fixed bounds have different degrees: one call each (never pad a denominator's lead)
+    tl = batch_step(rig.lower_bound.num_array, rig.lower_bound.den_array, t)[0]
+    tu = batch_step(rig.upper_bound.num_array, rig.upper_bound.den_array, t)[0]
+    return {"time_s": t, "vertices": yv, "envelope_min": np.min(yr, axis=0), "envelope_max": np.max(yr, axis=0),
+            "lower_bound": tl, "upper_bound": tu,
+            "method": "batched exact ZOH discretisation of the controllable canonical form (step input)"}
+
+
+def _per_requirement(requirements, outcomes) -> dict:
+    out = {}
+    by_id = {getattr(r, "id", None): r for r in requirements or ()}
+    for o in outcomes or ():
+        ps = getattr(o, "per_sample", None) or {}
+        samples = ps.get("samples")
+        values = ps.get("values")
+        if samples is None or values is None or len(values) == 0:
+            continue
+        x = np.asarray(samples, dtype=float).reshape(-1, 3)
+        v = np.asarray([np.nan if val is None else val for val in values], dtype=float)
+        valid = np.asarray(ps.get("valid", [True] * v.size), dtype=bool)
+        if x.shape[0] != v.size or valid.size != v.size:
+            continue
+        crit = getattr(o, "criterion", None) or {}
+        req = by_id.get(o.requirement_id)
+        out[o.requirement_id] = {
+            "parameters": [
+                {"name": "flow_gain", "label": "flow gain K_qi", "unit": "in^3/s/mA", "values": x[:, 0]},
+                {"name": "natural_frequency_hz", "label": "natural frequency omega_n", "unit": "Hz",
+                 "values": x[:, 1] / _TWO_PI},
+                {"name": "damping", "label": "damping zeta", "unit": "1", "values": x[:, 2]},
+            ],
+            "metric": v, "valid": valid,
+            "op": crit.get("op"), "limit": crit.get("value"), "unit": crit.get("unit", ""),
+            "check": o.check, "title": getattr(req, "title", o.title),
+        }
+    return out
+
+
+def _optional(module: str, func: str, rig) -> tuple[Any, str | None]:
+    import importlib
+
+    try:
+        mod = importlib.import_module(module)
+    except ImportError:
+        return None, None
+    fn = getattr(mod, func, None)
+    if fn is None:
+        return None, None
+    try:
+        return fn(rig), None
+    except Exception as exc:  # evidence is not a verdict: record the failure, never hide it
+        return None, f"{module}.{func} failed: {type(exc).__name__}: {exc}"
+
+
+def jsonable(obj):
+    """numpy -> lists, non-finite floats -> None, tuples -> lists, recursively."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        if obj.dtype.kind == "c":
+            return {"real": jsonable(obj.real), "imag": jsonable(obj.imag)}
+        return jsonable(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer, int)):
+        return int(obj)
+    if isinstance(obj, (np.floating, float)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    if isinstance(obj, complex):
+        return {"real": jsonable(obj.real), "imag": jsonable(obj.imag)}
+    if obj is None or isinstance(obj, str):
+        return obj
+    if hasattr(obj, "__dataclass_fields__"):
+        import dataclasses
+
+        return jsonable(dataclasses.asdict(obj))
+    return str(obj)
+
+
+def collect(rig, requirements, outcomes) -> dict:
+    """All plot data of the report (see the module docstring).  JSON-serialisable, no NaN."""
+    w = frequency_grid()
+    vertices = rig.box.vertices()
+    plan = _random_plan(requirements, outcomes)
+    rand = random_samples(rig.box, plan["n"], plan["seed"])
+    ev: dict[str, Any] = {
+        "frequency": {"omega_rad_s": w, "hz": w / _TWO_PI},
+        "vertices": {"labels": list(rig.box.vertex_labels()),
+                     "samples": [_human_sample(x) for x in vertices]},
+        "random_samples": plan,
+        "closed_loop": _closed_loop(rig, w, vertices, rand),
+        "nichols": _nichols(rig, w, vertices),
+        "step": _steps(rig, vertices, rand),
+        "requirements": _per_requirement(requirements, outcomes),
+        "notes": [],
+    }
+    for key, (mod, fn) in {"integrated_simulation": ("models.integrated", "simulation_evidence"),
+                           "qft": ("models.qft", "qft_evidence")}.items():
+        data, err = _optional(mod, fn, rig)
+        if data is not None:
+            ev[key] = data
+        if err:
+            ev["notes"].append(err)
+    return jsonable(ev)
