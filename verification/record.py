@@ -8,10 +8,41 @@ samples_evaluated}``), ``vertices`` (the 8 extreme cases with L and T coefficien
 """
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["VERDICTS", "WorstCase", "Outcome", "Qualification"]
+__all__ = ["VERDICTS", "WorstCase", "Outcome", "Qualification", "json_safe", "RESULTS_SCHEMA_VERSION"]
+
+#: Bumped when a field of results.json changes meaning (additions keep the version).
+RESULTS_SCHEMA_VERSION = 1
+
+
+def json_safe(obj):
+    """Plain JSON data: dataclasses/pydantic models to dicts, tuples to lists, numpy scalars and
+    arrays to Python numbers and lists, and NaN or infinity to ``None`` (JSON has no NaN)."""
+    if obj is None or isinstance(obj, (bool, str)):
+        return obj
+    if isinstance(obj, int):
+        return obj
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, set, frozenset)):
+        return [json_safe(v) for v in obj]
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: json_safe(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if hasattr(obj, "model_dump"):
+        return json_safe(obj.model_dump())
+    if hasattr(obj, "tolist"):          # numpy arrays and scalars
+        return json_safe(obj.tolist())
+    if hasattr(obj, "item"):
+        return json_safe(obj.item())
+    if hasattr(obj, "isoformat"):
+        return obj.isoformat()
+    return str(obj)
 
 VERDICTS = ("pass", "fail", "waived", "error")
 
@@ -44,6 +75,32 @@ class Outcome:
     error: str | None = None        # for verdict "error": what went wrong
     duration_s: float = 0.0
 
+    def to_json(self, *, per_sample: bool = False) -> dict:
+        """The ``requirements`` entry of results.json (per-sample arrays only on request)."""
+        wc = self.worst_case
+        out = {
+            "id": self.requirement_id,
+            "title": self.title,
+            "verdict": self.verdict,
+            "check": self.check,
+            "of": self.target,
+            "criterion": dict(self.criterion),
+            "worst_case": None if wc is None else {
+                "value": wc.value, "margin": wc.margin, "sample": dict(wc.sample),
+                "frequency_rad_s": wc.frequency_rad_s, "source": wc.source, "note": wc.note,
+            },
+            "samples_evaluated": self.samples_evaluated,
+            "samples_failed": self.samples_failed,
+            "scope": dict(self.scope),
+            "message": self.message,
+            "waiver": self.waiver,
+            "error": self.error,
+            "duration_s": self.duration_s,
+        }
+        if per_sample:
+            out["per_sample"] = self.per_sample
+        return json_safe(out)
+
 
 @dataclass(frozen=True)
 class Qualification:
@@ -70,3 +127,59 @@ class Qualification:
     @property
     def exit_code(self) -> int:
         return 1 if self.overall == "not qualified" else 0
+
+    def counts(self) -> dict:
+        return {v: sum(o.verdict == v for o in self.outcomes) for v in VERDICTS}
+
+    def _rig_json(self) -> dict:
+        rig = self.rig
+        if rig is None:
+            return {}
+        params = []
+        for p in getattr(rig, "parameters", ()):
+            params.append({"name": p.name, "unit": p.unit, "given": p.given, "source": p.source,
+                           "value": p.value, "low": p.low, "high": p.high})
+        out = {"name": getattr(rig, "name", None), "title": getattr(rig, "title", None),
+               "file": getattr(rig, "file", None), "sha256": getattr(rig, "sha256", None),
+               "nominal": getattr(rig, "nominal_kind", None),
+               "overrides": [list(o) for o in getattr(rig, "overrides", ())],
+               "parameters": params}
+        for key in ("controller", "prefilter", "lower_bound", "upper_bound"):
+            tf = getattr(rig, key, None)
+            out[key] = None if tf is None else {"name": tf.name, "source": tf.source,
+                                                "num": list(tf.num), "den": list(tf.den)}
+        return out
+
+    def _requirement_json(self, req) -> dict:
+        v = req.verification
+        return {"text": req.text, "source": req.source, "rationale": req.rationale,
+                "derived_from": list(req.derived_from), "method": v.method, "options": dict(v.options)}
+
+    def to_json(self, *, outputs: dict | None = None, per_sample: bool = False) -> dict:
+        """The results.json contract (DESIGN.md); JSON-safe (no NaN: ``null``).
+
+        ``outputs``: name -> SHA-256 of the files written beside results.json (e.g. report.html).
+        """
+        reqs = {r.id: r for r in self.requirements}
+        entries = []
+        for o in self.outcomes:
+            entry = o.to_json(per_sample=per_sample)
+            if o.requirement_id in reqs:
+                entry.update(json_safe(self._requirement_json(reqs[o.requirement_id])))
+            entries.append(entry)
+        out = {
+            "schema_version": RESULTS_SCHEMA_VERSION,
+            "overall": self.overall,
+            "exit_code": self.exit_code,
+            "counts": self.counts(),
+            "rig": self._rig_json(),
+            "inputs": dict(self.inputs),
+            "software": dict(self.software),
+            "configuration": dict(self.configuration),
+            "requirements": entries,
+            "vertices": list(self.vertices),
+            "consistency": list(self.consistency),
+            "evidence": dict(self.evidence),
+            "outputs": dict(outputs or {}),
+        }
+        return json_safe(out)

@@ -1,0 +1,367 @@
+"""The qualification engine: requirements x rig -> :class:`verification.record.Qualification`.
+
+For each requirement (in the set's parent-before-child order):
+
+1. ``verification.sampling.scope_samples(rig, scope)`` gives the points of the uncertainty box the
+   requirement's scope asks for (nominal, vertices, grid, seeded random); ``samples``/``seed``
+   passed to :func:`qualify` override the scope's random count and seed;
+2. the registered check computes its metric for all of them at once;
+3. each sample is compared with the criterion; an invalid sample (``Metric.valid`` False) fails
+   whatever its value.  The worst sample is an invalid one if there is one, else the smallest value
+   (for ``>=``, ``>``) or the largest (for ``<=``, ``<``);
+4. with ``worst_case_search`` a bounded local search (``verification.worst_case.search``) starts
+   from the k worst samples and the worse of the two worst cases is kept;
+5. a check that raises gives verdict ``error`` with its message; the run goes on.
+
+``decomposition`` requirements have no check: their verdict is the worst of their children's
+(error > fail > waived > pass), computed after the waivers are applied.  Nothing here reads or
+writes files except the version/git probes recorded in ``configuration``.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import importlib.metadata
+import platform
+import subprocess
+import time
+from pathlib import Path
+from typing import Callable, Iterable
+
+import numpy as np
+
+from models.servo_valve import SAMPLE_COLUMNS
+
+from .record import Outcome, Qualification, WorstCase
+from .registry import get_check
+
+__all__ = ["qualify", "evaluate_requirement", "vertex_records", "software_versions", "git_state",
+           "SEARCH_STARTS", "VERDICT_RANK"]
+
+#: How many of the worst samples seed the worst-case search.
+SEARCH_STARTS = 3
+#: Severity of verdicts, for "worst of children".
+VERDICT_RANK = {"pass": 0, "waived": 1, "fail": 2, "error": 3}
+_REPO = Path(__file__).resolve().parent.parent
+
+
+# ---------------------------------------------------------------------------------------------
+# adaptors to the sampling / search modules
+
+
+def _scope_dict(scope, samples: int | None, seed: int | None) -> dict:
+    d = scope.model_dump() if hasattr(scope, "model_dump") else dict(scope)
+    if samples is not None:
+        d["random"] = int(samples)
+    if seed is not None:
+        d["seed"] = int(seed)
+    return d
+
+
+def _draw(rig, scope: dict):
+    """(samples (n, 3), source label per sample) for a scope."""
+    from . import sampling
+
+    res = sampling.scope_samples(rig, scope)
+    if isinstance(res, np.ndarray):
+        x = res
+        sources = ["scope"] * len(x)
+    else:
+        x = np.asarray(getattr(res, "samples"), dtype=float)
+        sources = list(getattr(res, "sources", None) or getattr(res, "labels", None) or ["scope"] * len(x))
+    return np.atleast_2d(np.asarray(x, dtype=float)), sources
+
+
+def _display(rig, sample) -> dict:
+    from . import sampling
+
+    fn = sampling.display_sample
+    try:
+        return dict(fn(rig, sample))
+    except TypeError:
+        return dict(fn(sample))
+
+
+def _search(spec, rig, *, target, options, sense, starts):
+    """Run the worst-case search; return the sample it found (3,) and its evaluation count."""
+    from . import worst_case
+
+    res = worst_case.search(spec, rig, target=target, options=options, sense=sense, starts=starts)
+    for name in ("sample", "x", "worst_sample", "point"):
+        if hasattr(res, name):
+            x = np.asarray(getattr(res, name), dtype=float).reshape(-1)
+            break
+    else:
+        x = np.asarray(res, dtype=float).reshape(-1)
+    n = getattr(res, "evaluations", None) or getattr(res, "n_evaluations", None) or 0
+    return x, int(n)
+
+
+# ---------------------------------------------------------------------------------------------
+# one requirement
+
+
+def _worst_index(values: np.ndarray, valid: np.ndarray, sense: str) -> int:
+    bad = np.flatnonzero(~valid)
+    if bad.size:
+        return int(bad[0])
+    return int(np.argmin(values)) if sense == "min" else int(np.argmax(values))
+
+
+def _is_worse(v1, ok1, v2, ok2, sense: str) -> bool:
+    """Is (v1, ok1) strictly worse than (v2, ok2)?"""
+    if ok1 != ok2:
+        return not ok1
+    if not ok1:
+        return False
+    return v1 < v2 if sense == "min" else v1 > v2
+
+
+def _finite(x) -> float | None:
+    return float(x) if x is not None and np.isfinite(x) else None
+
+
+def _fmt_sample(d: dict) -> str:
+    parts = []
+    for k, v in d.items():
+        parts.append(f"{k}={v:.4g}" if isinstance(v, (int, float)) and not isinstance(v, bool) else f"{k}={v}")
+    return ", ".join(parts)
+
+
+def _criterion_dict(req, unit: str | None) -> dict:
+    c = req.verification.criterion
+    if c is None:
+        return {"op": None, "value": None, "unit": unit}
+    return {"op": c.op, "value": float(c.value), "unit": c.unit}
+
+
+def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | None = None) -> Outcome:
+    """Evaluate one (non-decomposition) requirement on ``rig``; never raises for a failing check."""
+    t0 = time.perf_counter()
+    v = req.verification
+    scope = _scope_dict(v.scope, samples, seed)
+    crit = v.criterion
+    unit = crit.unit if crit is not None else None
+    base = dict(requirement_id=req.id, title=req.title, check=v.check, target=v.of, scope=scope)
+    try:
+        spec = get_check(v.check)
+        unit = unit or spec.unit
+        x, sources = _draw(rig, scope)
+        metric = spec(rig, x, target=v.of, options=dict(v.options))
+        values, valid = metric.values, metric.valid
+        if len(values) != len(x):
+            raise ValueError(f"check {v.check!r} returned {len(values)} values for {len(x)} samples")
+        at = metric.at_rad_s
+        reasons = metric.reasons
+        sense = crit.sense if crit is not None else "max"
+        ok = valid & (crit.holds(values) if crit is not None else True)
+        i = _worst_index(values, valid, sense)
+        w_x, w_val, w_ok = x[i], values[i], bool(valid[i])
+        w_at = at[i] if at is not None else None
+        w_reason = reasons[i] if reasons is not None else None
+        w_source = sources[i]
+        n_eval, n_fail = len(x), int(np.count_nonzero(~ok))
+        if v.scope.worst_case_search and w_ok:
+            order = np.argsort(values if sense == "min" else -values, kind="stable")
+            starts = x[order[:SEARCH_STARTS]]
+            sx, n_search = _search(spec, rig, target=v.of, options=dict(v.options), sense=sense, starts=starts)
+            # re-evaluate the point found, so the verdict rests on the check itself
+            m2 = spec(rig, sx[None, :], target=v.of, options=dict(v.options))
+            s_val, s_ok = float(m2.values[0]), bool(m2.valid[0])
+            n_eval += max(n_search, 1)
+            s_pass = s_ok and (bool(crit.holds([s_val])[0]) if crit is not None else True)
+            if not s_pass:
+                n_fail += 1
+            if _is_worse(s_val, s_ok, w_val, w_ok, sense):
+                w_x, w_val, w_ok, w_source = sx, s_val, s_ok, "search"
+                w_at = m2.at_rad_s[0] if m2.at_rad_s is not None else None
+                w_reason = m2.reasons[0] if m2.reasons is not None else None
+        passed = n_fail == 0
+        value = _finite(w_val)
+        margin = crit.margin(value) if (crit is not None and value is not None and w_ok) else None
+        shown = _display(rig, w_x)
+        worst = WorstCase(value=value, margin=_finite(margin), sample=shown, frequency_rad_s=_finite(w_at),
+                          source=str(w_source), note=str(w_reason) if (w_reason and not w_ok) else "")
+        verdict = "pass" if passed else "fail"
+        val_txt = f"{value:.4g} {unit}" if value is not None else "undefined"
+        if not w_ok:
+            val_txt += f" ({w_reason or 'invalid sample'})"
+        limit = f"limit {crit.text()}" if crit is not None else "informative, no limit"
+        where = f" at {w_at:.4g} rad/s" if _finite(w_at) is not None else ""
+        message = (f"{req.id} {verdict.upper()}: {v.check} worst {val_txt}{where}, {limit}; "
+                   f"{n_fail}/{n_eval} samples fail; worst sample {_fmt_sample(shown)} ({w_source})")
+        per_sample = {
+            "columns": list(SAMPLE_COLUMNS),
+            "samples": x.tolist(),
+            "values": [_finite(a) for a in values],
+            "valid": [bool(a) for a in valid],
+            "passed": [bool(a) for a in ok] if not np.isscalar(ok) else [bool(ok)] * len(x),
+        }
+        return Outcome(**base, verdict=verdict, criterion=_criterion_dict(req, unit), worst_case=worst,
+                       samples_evaluated=n_eval, samples_failed=n_fail, message=message,
+                       per_sample=per_sample, duration_s=time.perf_counter() - t0)
+    except Exception as exc:  # a broken check must not stop the qualification of the others
+        text = f"{type(exc).__name__}: {exc}"
+        return Outcome(**base, verdict="error", criterion=_criterion_dict(req, unit), worst_case=None,
+                       samples_evaluated=0, samples_failed=0,
+                       message=f"{req.id} ERROR: check {v.check!r} raised {text}", error=text,
+                       duration_s=time.perf_counter() - t0)
+
+
+def _decomposition(req, children: list[Outcome]) -> Outcome:
+    if not children:
+        verdict = "error"
+    else:
+        verdict = max((o.verdict for o in children), key=VERDICT_RANK.__getitem__)
+    bad = [o.requirement_id for o in children if o.verdict == verdict and verdict != "pass"]
+    detail = f" ({', '.join(bad)})" if bad else ""
+    counts = {k: sum(o.verdict == k for o in children) for k in VERDICT_RANK}
+    tally = ", ".join(f"{n} {k}" for k, n in counts.items() if n)
+    return Outcome(
+        requirement_id=req.id, title=req.title, verdict=verdict, check="decomposition", target="",
+        criterion={"op": None, "value": None, "unit": None}, worst_case=None,
+        samples_evaluated=sum(o.samples_evaluated for o in children),
+        samples_failed=sum(o.samples_failed for o in children),
+        scope={"children": [o.requirement_id for o in children]},
+        message=f"{req.id} {verdict.upper()}: worst of {len(children)} children{detail}; {tally}",
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# the record
+
+
+def vertex_records(rig) -> list[dict]:
+    """The 8 extreme cases with L and T as coefficients (descending powers of s, s in rad/s)."""
+    vx = rig.box.vertices()
+    labels = rig.box.vertex_labels()
+    loops = rig.loops(vx)
+    out = []
+    for i, label in enumerate(labels):
+        params = _display(rig, vx[i])
+        params_internal = {name: float(vx[i, j]) for j, name in enumerate(SAMPLE_COLUMNS)}
+        out.append({
+            "label": label,
+            "parameters": params,
+            "parameters_internal": params_internal,   # in^3/s/mA, rad/s, 1
+            "open_loop": {"num": loops.open_num[i].tolist(), "den": loops.open_den[i].tolist()},
+            "closed_loop": {"num": loops.closed_num[i].tolist(), "den": loops.closed_den[i].tolist()},
+        })
+    return out
+
+
+def software_versions() -> dict:
+    dists = {"numpy": "numpy", "scipy": "scipy", "control": "control", "pydantic": "pydantic",
+             "yaml": "PyYAML", "jinja2": "Jinja2", "matplotlib": "matplotlib", "dlsq": "dlsq"}
+    out = {"python": platform.python_version()}
+    for key, dist in dists.items():
+        try:
+            out[key] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            out[key] = None
+    return out
+
+
+def git_state(repo: Path = _REPO) -> dict:
+    """{'commit': sha or None, 'dirty': bool or None} of the repository holding the suite."""
+    def run(*args):
+        return subprocess.run(["git", "-C", str(repo), *args], capture_output=True, text=True, timeout=10)
+
+    try:
+        head = run("rev-parse", "HEAD")
+        if head.returncode != 0:
+            return {"commit": None, "dirty": None}
+        status = run("status", "--porcelain", "--untracked-files=no")
+        return {"commit": head.stdout.strip(), "dirty": bool(status.stdout.strip()) if status.returncode == 0 else None}
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "dirty": None}
+
+
+def _relpath(p) -> str:
+    p = Path(p).resolve()
+    try:
+        return str(p.relative_to(_REPO))
+    except ValueError:
+        return str(p)
+
+
+def qualify(rig, requirements, *, samples: int | None = None, seed: int | None = None, waivers=(),
+            today=None, progress: Callable[[int, int, str], None] | None = None,
+            command_line: Iterable[str] | None = None, extra_inputs: dict | None = None) -> Qualification:
+    """Qualify ``rig`` against ``requirements`` (a :class:`RequirementSet` or requirements in order).
+
+    ``samples``/``seed`` override every scope's random count and seed; ``waivers`` are passed to
+    ``verification.waivers.apply_waivers`` with ``today`` (default: today, UTC);
+    ``progress(i, n, requirement_id)`` is called before each requirement (i from 1);
+    ``extra_inputs`` adds path -> SHA-256 entries (e.g. waiver files) to ``inputs``.
+    """
+    started = _dt.datetime.now(_dt.timezone.utc)
+    reqs = tuple(requirements)
+    by_id = {r.id: r for r in reqs}
+    n = len(reqs)
+    outcomes: dict[str, Outcome] = {}
+    for k, req in enumerate(reqs):
+        if progress is not None:
+            progress(k + 1, n, req.id)
+        if req.verification.method != "decomposition":
+            outcomes[req.id] = evaluate_requirement(rig, req, samples=samples, seed=seed)
+
+    def children(rid):
+        return [r for r in reqs if rid in r.derived_from]
+
+    def decompose(current: dict) -> dict:
+        out = dict(current)
+        for req in reversed(reqs):     # children come after parents: resolve bottom-up
+            if req.verification.method == "decomposition":
+                own = out.get(req.id)
+                if own is not None and own.waiver is not None:
+                    continue           # waived directly: keep the waiver
+                out[req.id] = _decomposition(req, [out[c.id] for c in children(req.id) if c.id in out])
+        return out
+
+    outcomes = decompose(outcomes)
+    ordered = [outcomes[r.id] for r in reqs]
+    if waivers:
+        from .waivers import apply_waivers
+
+        today = today or started.date()
+        ordered = list(apply_waivers(tuple(ordered), waivers, today))
+        outcomes = decompose({o.requirement_id: o for o in ordered})
+        ordered = [outcomes[r.id] for r in reqs]
+    ordered = tuple(ordered)
+
+    inputs = {}
+    if getattr(rig, "file", None):
+        inputs[_relpath(rig.file)] = rig.sha256
+    for path, sha in dict(getattr(requirements, "files", {}) or {}).items():
+        inputs[_relpath(path)] = sha
+    for path, sha in dict(extra_inputs or {}).items():
+        inputs[_relpath(path)] = sha
+
+    configuration = {
+        "command_line": list(command_line) if command_line is not None else None,
+        "samples": samples,
+        "seed": seed,
+        "rig_overrides": [[k, v] for k, v in getattr(rig, "overrides", ())],
+        "waivers": len(tuple(waivers)),
+        "today": str(today) if today else None,
+        "started_at": started.isoformat(timespec="seconds").replace("+00:00", "Z"),
+        **{f"git_{k}": v for k, v in git_state().items()},
+    }
+    evidence: dict = {}
+    consistency: list = []
+    try:
+        from .evidence import collect
+    except ImportError:  # TODO(integration): verification.evidence is written by the report helper
+        collect = None
+    if collect is not None:
+        evidence = collect(rig, reqs, ordered)
+    try:
+        from .consistency import analyse
+    except ImportError:  # TODO(integration): verification.consistency is written by the QFT helper
+        analyse = None
+    if analyse is not None:
+        consistency = list(analyse(rig, reqs))
+    configuration["finished_at"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds").replace("+00:00", "Z")
+    return Qualification(rig=rig, requirements=reqs, outcomes=ordered, inputs=inputs,
+                         software=software_versions(), configuration=configuration,
+                         vertices=vertex_records(rig), evidence=evidence, consistency=consistency)
