@@ -1,0 +1,51 @@
+"""Pole-based checks: closed-loop stability of the feedback loop (roots of ``Loops.char_poly``)."""
+from __future__ import annotations
+
+import numpy as np
+
+from models.servo_valve import as_samples
+from verification.lti import pole_text, rightmost, scaled_roots
+from verification.registry import Metric, register
+
+__all__ = ["closed_loop_poles", "rightmost_closed_loop_pole", "instability_reasons", "stability"]
+
+
+def closed_loop_poles(rig, samples) -> np.ndarray:
+    """Poles of T = F L/(1+L) for every sample, (n, d) complex, rad/s.
+
+    The roots of the characteristic polynomial den(L) + num(L) (computed from the unreduced
+    products, so an unstable pole-zero cancellation between G and P would still show), plus the
+    fixed poles of the pre-filter F.
+    """
+    x = as_samples(samples)
+    roots = scaled_roots(rig.loops(x).char_poly)
+    if rig.prefilter is not None and len(rig.prefilter.den) > 1:
+        fp = np.roots(rig.prefilter.den_array)
+        roots = np.concatenate([roots, np.broadcast_to(fp, (x.shape[0], fp.size))], axis=1)
+    return roots
+
+
+def rightmost_closed_loop_pole(rig, samples) -> np.ndarray:
+    """The closed-loop pole with the largest real part per sample, (n,) complex, rad/s."""
+    return rightmost(closed_loop_poles(rig, samples))
+
+
+def instability_reasons(pole: np.ndarray) -> tuple:
+    """Per-sample reason text where Re(pole) >= 0, else None (the ``Metric.reasons`` convention)."""
+    return tuple(f"closed loop unstable: rightmost pole {pole_text(p)}" if p.real >= 0 else None
+                 for p in pole)
+
+
+@register("stability", unit="rad/s", targets=("closed_loop",), kind="poles")
+def stability(rig, samples, *, target, options) -> Metric:
+    """Real part of the rightmost closed-loop pole (rad/s); the loop is stable if it is negative.
+
+    Definition: the poles of T = F L/(1+L) are the roots of the characteristic polynomial
+    den(L)(s) + num(L)(s) (L = G P, Fig. 3, Eqs. 7-10, from unreduced coefficient products) and the
+    fixed poles of F (Eq. 11).  Roots are the eigenvalues of the companion matrix of the
+    polynomial rescaled by s = w0 x, w0 = |a_d / a_0|^(1/d) (geometric mean of the root
+    magnitudes), for all samples in one batched ``numpy.linalg.eigvals`` call.  Metric:
+    max Re(p).  Always valid.  Extra: ``rightmost_pole`` (complex, rad/s).
+    """
+    p = rightmost_closed_loop_pole(rig, samples)
+    return Metric(p.real, np.ones(p.shape, dtype=bool), None, None, {"rightmost_pole": p})

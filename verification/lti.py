@@ -1,0 +1,363 @@
+"""Batched LTI helpers shared by the checks: scaled roots, loop responses, exact step responses.
+
+Everything works on a batch of samples at once (arrays, no per-sample python-control objects).
+
+Conditioning.  The loop polynomials have degree 8-10 with coefficients spanning ~20 decades
+(e.g. ``char_poly`` runs from 1e-9 to 5e13).  Before forming a companion matrix every row is
+rescaled by its own reference frequency ``w0 = |a_d / a_0|^(1/d)`` (the geometric mean of the
+root magnitudes): with ``s = w0 x`` the scaled polynomial has leading and constant coefficients
+of modulus 1, and LAPACK's balanced ``geev`` (``np.linalg.eigvals``) sees entries of order one.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from models.servo_valve import as_samples
+
+__all__ = [
+    "reference_frequency", "scaled_roots", "rightmost", "loop_response", "bisect_bracket",
+    "golden_max", "ModalStep", "modal_step", "step_response_batch", "pole_text",
+]
+
+
+def _as2d(c) -> np.ndarray:
+    c = np.asarray(c, dtype=float)
+    return c[None, :] if c.ndim == 1 else c
+
+
+def _trim_leading(poly: np.ndarray) -> np.ndarray:
+    """Drop leading columns that are zero in every row (a batch shares one degree)."""
+    k = 0
+    while k < poly.shape[1] - 1 and np.all(poly[:, k] == 0.0):
+        k += 1
+    return poly[:, k:]
+
+
+def reference_frequency(poly) -> np.ndarray:
+    """Per-row ``w0 = |a_d / a_0|^(1/d)`` (rad/s): the geometric mean of the root magnitudes.
+
+    Falls back to 1 rad/s where the constant term is zero (a root at the origin).
+    """
+    p = _trim_leading(_as2d(poly))
+    d = p.shape[1] - 1
+    if d == 0:
+        return np.ones(p.shape[0])
+    ratio = np.abs(p[:, -1]) / np.abs(p[:, 0])
+    return np.where(ratio > 0, ratio ** (1.0 / d), 1.0)
+
+
+def _scaled(poly: np.ndarray, w0: np.ndarray) -> np.ndarray:
+    """Monic coefficients of q(x) = p(w0 x) / (a_0 w0^d), rows (n, d+1)."""
+    d = poly.shape[1] - 1
+    powers = w0[:, None] ** np.arange(d, -1, -1)[None, :]
+    q = poly * powers
+    return q / q[:, :1]
+
+
+def scaled_roots(poly) -> np.ndarray:
+    """Roots of every row of ``poly`` (n, d+1), descending powers of s: array (n, d) complex.
+
+    Companion matrix of the monic polynomial in x = s / w0 (see module docstring), eigenvalues of
+    the whole stack with one ``np.linalg.eigvals`` call, then s = w0 x.
+    """
+    p = _trim_leading(_as2d(poly))
+    n, k = p.shape
+    d = k - 1
+    if d == 0:
+        return np.zeros((n, 0), dtype=complex)
+    w0 = reference_frequency(p)
+    q = _scaled(p, w0)
+    comp = np.zeros((n, d, d))
+    comp[:, 0, :] = -q[:, 1:]
+    if d > 1:
+        idx = np.arange(d - 1)
+        comp[:, idx + 1, idx] = 1.0
+    return np.linalg.eigvals(comp) * w0[:, None]
+
+
+def rightmost(roots) -> np.ndarray:
+    """The root with the largest real part in every row, (n,) complex (ties: larger imaginary part)."""
+    r = np.asarray(roots)
+    key = r.real + 1e-12 * np.abs(r) * np.sign(r.imag)
+    return r[np.arange(r.shape[0]), np.argmax(key, axis=1)]
+
+
+def pole_text(p: complex) -> str:
+    """``+70.3`` or ``+70.3 ± 512j`` (rad/s) for report messages."""
+    if abs(p.imag) < 1e-9 * max(abs(p), 1.0):
+        return f"{p.real:+.4g} rad/s"
+    return f"{p.real:+.4g} ± {abs(p.imag):.4g}j rad/s"
+
+
+def loop_response(rig, samples, omega_rad_s, target: str) -> np.ndarray:
+    """A loop quantity at j*omega, factor-wise (well conditioned), complex (n, m).
+
+    ``omega_rad_s`` is either a shared grid (m,) or per-sample frequencies (n, m).
+    ``target``: ``plant`` P, ``open_loop`` L = G P, ``complementary`` L/(1+L),
+    ``closed_loop`` T = F L/(1+L), ``sensitivity`` 1/(1+L).  Same algebra as
+    ``models.loop.frequency_response`` but computes only what is asked and accepts per-sample
+    frequencies (needed by the vectorised root refinement).
+    """
+    x = as_samples(samples)
+    w = np.asarray(omega_rad_s, dtype=float)
+    wgrid = w[None, :] if w.ndim == 1 else w
+    kq, wn, z = x[:, 0:1], x[:, 1:2], x[:, 2:3]
+    r = 1j * wgrid / wn
+    valve = kq / (r * r + 2.0 * z * r + 1.0)                         # Eq. 7
+    act = rig.actuator
+    plant = act.amplifier_gain * valve * act.force_per_flow_freqresp(wgrid)
+    if target == "plant":
+        return plant
+    loop = rig.controller.freqresp(wgrid) * plant
+    if target == "open_loop":
+        return loop
+    if target == "sensitivity":
+        return 1.0 / (1.0 + loop)
+    comp = loop / (1.0 + loop)
+    if target == "complementary":
+        return comp
+    if target == "closed_loop":
+        return comp if rig.prefilter is None else rig.prefilter.freqresp(wgrid) * comp
+    raise ValueError(f"loop_response: unknown target {target!r}")
+
+
+def bisect_bracket(func, lo, hi, *, steps: int = 40, log: bool = True) -> np.ndarray:
+    """Vectorised bisection: for every k, a root of ``func`` in [lo_k, hi_k].
+
+    ``func(x (k,)) -> (k,)`` real; the caller guarantees a sign change over each bracket.  On a
+    log-spaced bracket (``log=True``) the midpoint is geometric.  40 steps shrink a grid
+    interval by 2^-40 (~1e-12 relative).
+    """
+    lo = np.asarray(lo, dtype=float).copy()
+    hi = np.asarray(hi, dtype=float).copy()
+    flo = func(lo)
+    for _ in range(steps):
+        mid = np.sqrt(lo * hi) if log else 0.5 * (lo + hi)
+        fm = func(mid)
+        keep_hi = np.sign(fm) == np.sign(flo)
+        lo = np.where(keep_hi, mid, lo)
+        flo = np.where(keep_hi, fm, flo)
+        hi = np.where(keep_hi, hi, mid)
+    return np.sqrt(lo * hi) if log else 0.5 * (lo + hi)
+
+
+_GOLD = (np.sqrt(5.0) - 1.0) / 2.0
+
+
+def golden_max(func, lo, hi, *, steps: int = 50, log: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Vectorised golden-section search for a maximum of ``func`` on every [lo_k, hi_k].
+
+    Returns (argmax, max).  On a bracket around a grid maximum the function is unimodal to within
+    the grid resolution; 50 steps shrink the bracket by 0.618^50 ~ 4e-11.
+    """
+    tr = np.exp if log else (lambda v: v)
+    a = np.log(lo) if log else np.asarray(lo, dtype=float)
+    b = np.log(hi) if log else np.asarray(hi, dtype=float)
+    c = b - _GOLD * (b - a)
+    d = a + _GOLD * (b - a)
+    fc, fd = func(tr(c)), func(tr(d))
+    for _ in range(steps):
+        left = fc >= fd                      # the maximum lies in [a, d]
+        a, b = np.where(left, a, c), np.where(left, d, b)
+        c_new = np.where(left, b - _GOLD * (b - a), d)
+        d_new = np.where(left, c, a + _GOLD * (b - a))
+        f_new = func(tr(np.where(left, c_new, d_new)))   # one new point per bracket
+        fc, fd = np.where(left, f_new, fd), np.where(left, fc, f_new)
+        c, d = c_new, d_new
+    best = fc >= fd
+    return tr(np.where(best, c, d)), np.where(best, fc, fd)
+
+
+def _polyval_rows(coefs: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Row-wise Horner: coefs (n, k), points x (n, d) -> (n, d)."""
+    out = np.zeros(x.shape, dtype=complex)
+    for j in range(coefs.shape[1]):
+        out = out * x + coefs[:, j : j + 1]
+    return out
+
+
+#: A modal step response is used only if the sum of |mode amplitudes| exceeds |y_inf| by less than
+#: this factor: larger means cancellation between nearly repeated poles (digits lost).
+MODAL_AMPLIFICATION_LIMIT = 1e4
+#: ... and if it reproduces y(0) = 0 (strictly proper T) to this fraction of |y_inf|.
+MODAL_Y0_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class ModalStep:
+    """Exact unit-step response of a batch of strictly proper T(s) = num(s)/den(s).
+
+    Modal (partial-fraction) form, exact for distinct poles p_k with residues r_k = num(p_k)/den'(p_k):
+
+        y(t) = T(0) + sum_k (r_k / p_k) exp(p_k t),     dy/dt = sum_k r_k exp(p_k t).
+
+    Rows whose partial fractions are ill conditioned (nearly repeated poles: large cancelling
+    amplitudes, or y(0) != 0 beyond ``MODAL_Y0_TOLERANCE``) are evaluated instead from a scaled
+    controllable-canonical realisation with the matrix exponential of the augmented matrix
+    [[A, B], [0, 0]] (``scipy.linalg.expm``), also exact; ``fallback`` marks them.
+    """
+
+    poles: np.ndarray          # (n, d) complex, rad/s
+    amplitudes: np.ndarray     # (n, d) complex, c_k = r_k / p_k
+    final_value: np.ndarray    # (n,) T(0)
+    fallback: np.ndarray       # (n,) bool
+    realisations: dict         # row -> (A, B, C, w0) of the scaled realisation, fallback rows only
+
+    def __len__(self) -> int:
+        return self.final_value.shape[0]
+
+    def _times(self, t) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        return np.broadcast_to(t[None, :] if t.ndim == 1 else t, (len(self), t.shape[-1]))
+
+    def _half(self, derivative: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Modes with Im p >= 0 only, complex-pair amplitudes doubled (the pair's real parts add)."""
+        p, c = self.poles, self.amplitudes * self.poles if derivative else self.amplitudes
+        weight = np.where(p.imag > 0, 2.0, np.where(p.imag == 0, 1.0, 0.0))
+        order = np.argsort(weight == 0.0, axis=1, kind="stable")      # dropped modes last
+        rows = np.arange(p.shape[0])[:, None]
+        p, c, weight = p[rows, order], c[rows, order], weight[rows, order]
+        h = int(max(1, (weight > 0).sum(axis=1).max())) if p.size else 0
+        return np.where(weight[:, :h] > 0, p[:, :h], -1.0), c[:, :h] * weight[:, :h]
+
+    def _modal(self, t: np.ndarray, derivative: bool) -> np.ndarray:
+        out = np.zeros(t.shape)
+        poles, amp = self._half(derivative)
+        step = np.diff(t[0]) if t.shape[1] > 1 else np.zeros(0)
+        uniform = (t.shape[1] > 2 and np.all(t == t[0]) and step[0] > 0
+                   and np.allclose(step, step[0], rtol=1e-9, atol=0.0))
+        for k in range(poles.shape[1]):
+            p, c = poles[:, k : k + 1], amp[:, k : k + 1]
+            if uniform:
+                # exp(p t_j) = exp(p t_0) * lambda^j with lambda = exp(p dt): a running product is
+                # ~3x cheaper than exp and loses only ~j*eps (4e-13 after 2000 steps).
+                z = np.empty(t.shape, dtype=complex)
+                z[:, :1] = c * np.exp(p * t[:, :1])
+                z[:, 1:] = np.exp(p * step[0])
+                out += np.cumprod(z, axis=1).real
+            else:
+                out += (c * np.exp(p * t)).real
+        return out if derivative else out + self.final_value[:, None]
+
+    def _expm_rows(self, t: np.ndarray, out: np.ndarray, derivative: bool) -> None:
+        for i, (a, b, c, w0) in self.realisations.items():
+            d = a.shape[0]
+            m = np.zeros((d + 1, d + 1))
+            m[:d, :d], m[:d, d] = a, b
+            e = scipy.linalg.expm(m[None, :, :] * (w0 * t[i])[:, None, None])
+            out[i] = (w0 * e[:, :d, :d] @ b) @ c if derivative else e[:, :d, d] @ c
+
+    def response(self, t) -> np.ndarray:
+        """y(t), (n, m); ``t`` shared (m,) or per sample (n, m), seconds."""
+        tt = self._times(t)
+        out = self._modal(tt, derivative=False)
+        self._expm_rows(tt, out, derivative=False)
+        return out
+
+    def derivative(self, t) -> np.ndarray:
+        """dy/dt (the impulse response), (n, m), 1/s."""
+        tt = self._times(t)
+        out = self._modal(tt, derivative=True)
+        self._expm_rows(tt, out, derivative=True)
+        return out
+
+    def envelope(self, t) -> np.ndarray:
+        """Upper bound on |y(tau) - T(0)| for all tau >= t: sum_k |c_k| exp(Re p_k t), (n, m).
+
+        For fallback rows (no reliable modes) an estimate: the largest |y - T(0)| sampled on
+        [t, 4 t] (64 points), doubled.
+        """
+        tt = self._times(t)
+        out = np.zeros(tt.shape)
+        for k in range(self.poles.shape[1]):
+            out += np.abs(self.amplitudes[:, k : k + 1]) * np.exp(self.poles[:, k : k + 1].real * tt)
+        if self.realisations:
+            rows = np.array(sorted(self.realisations))
+            for j in range(tt.shape[1]):
+                probe = tt[:, j : j + 1] * np.linspace(1.0, 4.0, 64)[None, :]
+                sub = ModalStep(self.poles[rows], self.amplitudes[rows], self.final_value[rows],
+                                self.fallback[rows], {r: self.realisations[i] for r, i in enumerate(rows)})
+                dev = np.abs(sub.response(probe[rows]) - self.final_value[rows, None]).max(axis=1)
+                out[rows, j] = 2.0 * dev
+        return out
+
+
+def _realisation(num_row: np.ndarray, den_row: np.ndarray, w0: float):
+    """Scaled controllable canonical form of num/den in x = s / w0 (time tau = w0 t)."""
+    d = den_row.size - 1
+    q = den_row * w0 ** np.arange(d, -1, -1)
+    lead = q[0]
+    q = q / lead
+    b = np.zeros(d + 1)
+    b[d + 1 - num_row.size:] = num_row * w0 ** np.arange(num_row.size - 1, -1, -1) / lead
+    a = np.zeros((d, d))
+    a[0, :] = -q[1:]
+    a[np.arange(1, d), np.arange(d - 1)] = 1.0
+    bvec = np.zeros(d)
+    bvec[0] = 1.0
+    return a, bvec, b[1:], float(w0)
+
+
+def modal_step(num, den) -> ModalStep:
+    """Build the exact step response of every row of T = num/den (strictly proper, see ModalStep)."""
+    num, den = _trim_leading(_as2d(num)), _trim_leading(_as2d(den))
+    n = max(num.shape[0], den.shape[0])
+    num = np.broadcast_to(num, (n, num.shape[1]))
+    den = np.broadcast_to(den, (n, den.shape[1]))
+    d = den.shape[1] - 1
+    if num.shape[1] - 1 >= d:
+        raise ValueError(f"modal_step needs a strictly proper T: numerator degree {num.shape[1] - 1} "
+                         f">= denominator degree {d}")
+    w0 = reference_frequency(den)
+    poles = scaled_roots(den)
+    x = poles / w0[:, None]
+    lead = den[:, 0] * w0**d
+    nq = num * (w0[:, None] ** np.arange(num.shape[1] - 1, -1, -1)[None, :]) / lead[:, None]
+    dq = _scaled(den, w0)
+    ddq = dq[:, :-1] * np.arange(d, 0, -1)[None, :]              # derivative of the monic q(x)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        residues = w0[:, None] * _polyval_rows(nq, x) / _polyval_rows(ddq, x)
+        amplitudes = residues / poles
+    final = num[:, -1] / den[:, -1]
+    with np.errstate(invalid="ignore", over="ignore"):
+        total = np.abs(amplitudes).sum(axis=1)
+        y0 = final + amplitudes.sum(axis=1).real
+        ok = (np.isfinite(total) & np.isfinite(final)
+              & (total <= MODAL_AMPLIFICATION_LIMIT * np.maximum(np.abs(final), 1e-300))
+              & (np.abs(y0) <= MODAL_Y0_TOLERANCE * np.maximum(np.abs(final), 1e-300)))
+    fallback = ~ok
+    amplitudes = np.where(fallback[:, None], 0.0, amplitudes)
+    real = {int(i): _realisation(num[i], den[i], w0[i]) for i in np.flatnonzero(fallback)}
+    return ModalStep(poles, amplitudes, final, fallback, real)
+
+
+def step_response_batch(num, den, t) -> np.ndarray:
+    """Exact unit-step response y (n, m) of every row of num/den at times ``t`` (s)."""
+    return modal_step(num, den).response(t)
+
+
+#: Samples per chunk in the frequency and time checks: a (1000 x 2000) complex array is 32 MB,
+#: so a 10,000-sample run stays far below the 2 GB budget.
+CHUNK_SAMPLES = 1000
+
+
+def evaluate_in_chunks(func, samples, chunk: int = CHUNK_SAMPLES):
+    """Apply ``func(samples_chunk) -> Metric`` chunk by chunk and concatenate the Metrics."""
+    from verification.registry import Metric
+
+    x = as_samples(samples)
+    if x.shape[0] <= chunk:
+        return func(x)
+    parts = [func(x[i : i + chunk]) for i in range(0, x.shape[0], chunk)]
+    reasons = None
+    if any(p.reasons is not None for p in parts):
+        reasons = tuple(r for p in parts for r in (p.reasons or (None,) * p.values.size))
+    at = None
+    if all(p.at_rad_s is not None for p in parts):
+        at = np.concatenate([p.at_rad_s for p in parts])
+    extra = {k: np.concatenate([np.asarray(p.extra[k]) for p in parts]) for k in parts[0].extra}
+    return Metric(np.concatenate([p.values for p in parts]), np.concatenate([p.valid for p in parts]),
+                  reasons, at, extra)
