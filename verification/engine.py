@@ -20,6 +20,7 @@ writes files except the version/git probes recorded in ``configuration``.
 from __future__ import annotations
 
 import datetime as _dt
+import importlib
 import importlib.metadata
 import platform
 import subprocess
@@ -57,10 +58,14 @@ def _scope_dict(scope, samples: int | None, seed: int | None) -> dict:
     return d
 
 
+def _module(name: str):
+    # through sys.modules (not the package attribute), so tests can substitute a module
+    return importlib.import_module(f"verification.{name}")
+
+
 def _draw(rig, scope: dict):
     """(samples (n, 3), source label per sample) for a scope."""
-    from . import sampling
-
+    sampling = _module("sampling")
     res = sampling.scope_samples(rig, scope)
     if isinstance(res, np.ndarray):
         x = res
@@ -72,9 +77,7 @@ def _draw(rig, scope: dict):
 
 
 def _display(rig, sample) -> dict:
-    from . import sampling
-
-    fn = sampling.display_sample
+    fn = _module("sampling").display_sample
     try:
         return dict(fn(rig, sample))
     except TypeError:
@@ -83,9 +86,7 @@ def _display(rig, sample) -> dict:
 
 def _search(spec, rig, *, target, options, sense, starts):
     """Run the worst-case search; return the sample it found (3,) and its evaluation count."""
-    from . import worst_case
-
-    res = worst_case.search(spec, rig, target=target, options=options, sense=sense, starts=starts)
+    res = _module("worst_case").search(spec, rig, target=target, options=options, sense=sense, starts=starts)
     for name in ("sample", "x", "worst_sample", "point"):
         if hasattr(res, name):
             x = np.asarray(getattr(res, name), dtype=float).reshape(-1)
@@ -153,7 +154,7 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
         at = metric.at_rad_s
         reasons = metric.reasons
         sense = crit.sense if crit is not None else "max"
-        ok = valid & (crit.holds(values) if crit is not None else True)
+        ok = valid & crit.holds(values) if crit is not None else valid.copy()
         i = _worst_index(values, valid, sense)
         w_x, w_val, w_ok = x[i], values[i], bool(valid[i])
         w_at = at[i] if at is not None else None
@@ -194,7 +195,8 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
             "samples": x.tolist(),
             "values": [_finite(a) for a in values],
             "valid": [bool(a) for a in valid],
-            "passed": [bool(a) for a in ok] if not np.isscalar(ok) else [bool(ok)] * len(x),
+            "passed": [bool(a) for a in ok],
+            "at_rad_s": [_finite(a) for a in at] if at is not None else None,
         }
         return Outcome(**base, verdict=verdict, criterion=_criterion_dict(req, unit), worst_case=worst,
                        samples_evaluated=n_eval, samples_failed=n_fail, message=message,
@@ -228,6 +230,15 @@ def _decomposition(req, children: list[Outcome]) -> Outcome:
 
 # ---------------------------------------------------------------------------------------------
 # the record
+
+
+def _effective(req, samples: int | None, seed: int | None):
+    """``req`` with the run's random-count/seed overrides applied to its scope."""
+    v = req.verification
+    upd = {k: x for k, x in (("random", samples), ("seed", seed)) if x is not None}
+    if not upd or v.method == "decomposition":
+        return req
+    return req.model_copy(update={"verification": v.model_copy(update={"scope": v.scope.model_copy(update=upd)})})
 
 
 def vertex_records(rig) -> list[dict]:
@@ -296,7 +307,6 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     """
     started = _dt.datetime.now(_dt.timezone.utc)
     reqs = tuple(requirements)
-    by_id = {r.id: r for r in reqs}
     n = len(reqs)
     outcomes: dict[str, Outcome] = {}
     for k, req in enumerate(reqs):
@@ -349,18 +359,29 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     }
     evidence: dict = {}
     consistency: list = []
+    warnings: list[str] = []
     try:
         from .evidence import collect
     except ImportError:  # TODO(integration): verification.evidence is written by the report helper
         collect = None
     if collect is not None:
-        evidence = collect(rig, reqs, ordered)
+        try:
+            # the documents as evaluated: --samples/--seed overrides applied to their scopes
+            evidence = collect(rig, tuple(_effective(r, samples, seed) for r in reqs), ordered)
+        except Exception as exc:  # plot data decides no verdict: record the failure, keep the verdicts
+            warnings.append(f"evidence not collected: {type(exc).__name__}: {exc}")
+            evidence = {"error": warnings[-1]}
     try:
         from .consistency import analyse
     except ImportError:  # TODO(integration): verification.consistency is written by the QFT helper
         analyse = None
     if analyse is not None:
-        consistency = list(analyse(rig, reqs))
+        try:
+            consistency = list(analyse(rig, reqs))
+        except Exception as exc:  # findings inform the reader, they decide no verdict
+            warnings.append(f"consistency not analysed: {type(exc).__name__}: {exc}")
+            consistency = [{"error": warnings[-1]}]
+    configuration["warnings"] = warnings
     configuration["finished_at"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds").replace("+00:00", "Z")
     return Qualification(rig=rig, requirements=reqs, outcomes=ordered, inputs=inputs,
                          software=software_versions(), configuration=configuration,

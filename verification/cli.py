@@ -1,0 +1,266 @@
+"""``dlsq``: the command line of the qualification suite.
+
+    dlsq qualify [--rig NAME|PATH] [--requirements DIR] [--out DIR] [--samples N] [--seed S]
+                 [--set key=value ...] [--waivers FILE ...]
+    dlsq list    [--requirements DIR]
+    dlsq check   PATH...
+
+Exit codes (DESIGN.md contract): 0 every requirement passes or is waived; 1 at least one fails
+(or its check raised); 2 bad input or usage, with a message on stderr naming file, line and field
+and no traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+from pathlib import Path
+
+from models.errors import InputError, Issue
+
+__all__ = ["main", "build_parser", "DEFAULT_OUT", "DEFAULT_RIG"]
+
+DEFAULT_RIG = "nam-hong-2002"
+DEFAULT_OUT = "build/qualification"
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return v
+
+
+def _nonnegative_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .requirements import REQUIREMENTS_DIR
+
+    p = argparse.ArgumentParser(prog="dlsq", description="Qualification suite for force-control loops of "
+                                "aerodynamic load simulators (Nam & Hong 2002).")
+    sub = p.add_subparsers(dest="command", required=True, metavar="{qualify,list,check}")
+
+    q = sub.add_parser("qualify", help="evaluate every requirement and write results.json, junit.xml, report.html")
+    q.add_argument("--rig", default=DEFAULT_RIG, help=f"rig name or YAML path (default {DEFAULT_RIG})")
+    q.add_argument("--requirements", default=str(REQUIREMENTS_DIR), metavar="DIR",
+                   help="folder of requirement documents (default: the repository's requirements/)")
+    q.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output folder (default {DEFAULT_OUT})")
+    q.add_argument("--samples", type=_positive_int, default=None, metavar="N",
+                   help="random samples per requirement (overrides every scope's 'random')")
+    q.add_argument("--seed", type=_nonnegative_int, default=None, metavar="S",
+                   help="seed of the random samples (overrides every scope's 'seed')")
+    q.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a rig field, e.g. load_actuator.rod_stiffness=200000 (repeatable)")
+    q.add_argument("--waivers", nargs="+", action="extend", default=[], metavar="FILE",
+                   help="waiver files (YAML)")
+    q.set_defaults(func=_cmd_qualify)
+
+    ls = sub.add_parser("list", help="print the requirements with IDs, titles, sources and links")
+    ls.add_argument("--requirements", default=str(REQUIREMENTS_DIR), metavar="DIR")
+    ls.set_defaults(func=_cmd_list)
+
+    ck = sub.add_parser("check", help="validate requirement and rig files only (exit 0 or 2)")
+    ck.add_argument("paths", nargs="+", metavar="PATH")
+    ck.set_defaults(func=_cmd_check)
+    return p
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def _sha256(path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _progress_printer():
+    if not sys.stderr.isatty():
+        return None
+
+    def show(i, n, rid):
+        sys.stderr.write(f"\r[{i}/{n}] {rid:<20}")
+        if i == n:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    return show
+
+
+def _render_html(qualification) -> str | None:
+    try:
+        from reports import render_html
+    except ImportError:  # TODO(integration): reports.render_html is written by the report helper
+        return None
+    return render_html(qualification)
+
+
+def _summary_line(o) -> str:
+    wc = o.worst_case
+    crit = o.criterion
+    if o.check == "decomposition" or o.verdict == "error":
+        detail = o.message.split(": ", 1)[-1]
+    elif wc is None:
+        detail = "no worst case"
+    else:
+        val = "undefined" if wc.value is None else f"{wc.value:.4g} {crit.get('unit') or ''}".rstrip()
+        lim = f"{crit['op']} {crit['value']:g} {crit.get('unit') or ''}".rstrip() if crit.get("op") else "informative"
+        sample = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in wc.sample.items())
+        note = f" [{wc.note}]" if wc.note else ""
+        detail = f"worst {val} (limit {lim}) at {sample}{note}"
+    return f"{o.verdict.upper():<7} {o.requirement_id:<12} {o.title}: {detail}"
+
+
+def _cmd_qualify(args, argv) -> int:
+    from models import load_rig
+
+    from .engine import qualify
+    from .junit import junit_xml
+    from .output import sha256_bytes, write_output
+    from .requirements import load_requirements
+
+    issues: list[Issue] = []
+    rig = reqs = None
+    try:
+        rig = load_rig(args.rig, overrides=tuple(args.set))
+    except InputError as exc:
+        issues += exc.issues
+    try:
+        reqs = load_requirements(args.requirements)
+    except InputError as exc:
+        issues += exc.issues
+    waivers: tuple = ()
+    if args.waivers:
+        from .waivers import load_waivers
+
+        try:
+            waivers = load_waivers(args.waivers, requirement_ids=reqs.ids if reqs is not None else None)
+        except InputError as exc:
+            issues += exc.issues
+    if issues:
+        raise InputError(issues)
+    extra = {w: _sha256(w) for w in args.waivers}
+    q = qualify(rig, reqs, samples=args.samples, seed=args.seed, waivers=waivers,
+                progress=_progress_printer(), command_line=["dlsq", *argv], extra_inputs=extra)
+    files: dict[str, bytes] = {}
+    junit = junit_xml(q).encode("utf-8")
+    files["junit.xml"] = junit
+    outputs = {"junit.xml": sha256_bytes(junit)}
+    html = _render_html(q)
+    if html is not None:
+        files["report.html"] = html.encode("utf-8")
+        outputs["report.html"] = sha256_bytes(files["report.html"])
+    results = json.dumps(q.to_json(outputs=outputs), indent=2, allow_nan=False) + "\n"
+    files["results.json"] = results.encode("utf-8")
+    out = write_output(args.out, files)
+
+    for w in q.configuration.get("warnings", ()):
+        print(f"dlsq qualify: warning: {w}", file=sys.stderr)
+    for o in q.outcomes:
+        print(_summary_line(o))
+    c = q.counts()
+    tally = ", ".join(f"{n} {k}" for k, n in c.items() if n)
+    written = ", ".join(sorted(files))
+    print(f"Overall: {q.overall.upper()} ({tally}); exit {q.exit_code}; wrote {written} to {out}")
+    return q.exit_code
+
+
+def _cmd_list(args, argv) -> int:
+    from .requirements import load_requirements
+
+    reqs = load_requirements(args.requirements)
+    for r in reqs:
+        v = r.verification
+        print(f"{r.id}  {r.title}")
+        print(f"    source:       {r.source}")
+        if v.method == "decomposition":
+            how = "decomposition (worst verdict of its children)"
+        elif v.criterion is None:
+            how = f"{v.method}: {v.check} of {v.of} (informative)"
+        else:
+            how = f"{v.method}: {v.check} of {v.of} {v.criterion.text()}"
+        print(f"    verification: {how}")
+        print(f"    derived from: {', '.join(r.derived_from) or '-'}")
+        kids = [c.id for c in reqs.children(r.id)]
+        print(f"    children:     {', '.join(kids) or '-'}")
+        print(f"    file:         {reqs.locations.get(r.id, '')}")
+    return 0
+
+
+def _cmd_check(args, argv) -> int:
+    from models import load_rig
+    from models.yamlsrc import load_yaml
+
+    from .requirements import load_requirements
+
+    issues: list[Issue] = []
+    req_paths: list[Path] = []
+    n_rigs = 0
+    for raw in args.paths:
+        p = Path(raw)
+        if p.is_dir():
+            req_paths.append(p)
+            continue
+        if not p.exists():
+            issues.append(Issue(str(p), None, "<file>", "file or folder not found", str(p),
+                                "a requirement or rig YAML file, or a requirement folder"))
+            continue
+        try:
+            data, _ = load_yaml(p)
+        except InputError as exc:
+            issues += exc.issues
+            continue
+        if isinstance(data, dict) and "rig" in data:
+            try:
+                load_rig(p)
+                n_rigs += 1
+            except InputError as exc:
+                issues += exc.issues
+        else:
+            req_paths.append(p)
+    n_reqs = 0
+    if req_paths:
+        given = {q.resolve() for q in req_paths}
+        # single files may link to siblings that were not given: the ID is the file name
+        siblings = {s.stem for q in req_paths if q.is_file() for s in q.parent.glob("*.y*ml")
+                    if s.resolve() not in given}
+        try:
+            n_reqs = len(load_requirements(req_paths, external_ids=siblings))
+        except InputError as exc:
+            issues += exc.issues
+    if issues:
+        raise InputError(issues)
+    print(f"ok: {n_reqs} requirement(s), {n_rigs} rig file(s) valid")
+    return 0
+
+
+def main(argv=None) -> int:
+    """Entry point (``dlsq``); returns the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:          # argparse: usage errors are exit code 2, --help is 0
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    try:
+        return args.func(args, argv)
+    except InputError as exc:
+        n = len(exc.issues)
+        print(f"dlsq {args.command}: bad input ({n} issue{'s' if n != 1 else ''}):", file=sys.stderr)
+        for issue in exc.issues:
+            print(f"  {issue.format()}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

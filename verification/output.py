@@ -1,0 +1,74 @@
+"""Atomic writing of the output folder (``--out``): all files appear together or not at all.
+
+The files are written into a fresh temporary folder beside the target, then swapped in with
+renames, so a failed run leaves no partial output and never half-overwrites a previous report.
+Linux has no portable atomic exchange of two directories; the two renames below are each atomic
+and a failure between them restores the previous folder.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+from models.errors import InputError
+
+__all__ = ["write_output", "sha256_bytes", "OUTPUT_FILES"]
+
+#: The files a qualification writes; a target folder holding anything else is not replaced.
+OUTPUT_FILES = frozenset({"results.json", "junit.xml", "report.html"})
+
+
+def sha256_bytes(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _as_bytes(content) -> bytes:
+    return content.encode("utf-8") if isinstance(content, str) else bytes(content)
+
+
+def write_output(out_dir, files: dict) -> Path:
+    """Write ``files`` (name -> str or bytes) as the whole content of ``out_dir``, atomically.
+
+    Refuses (``InputError``) to replace an existing folder that holds files other than
+    :data:`OUTPUT_FILES`, so ``--out .`` cannot wipe a source tree.
+    """
+    out = Path(out_dir)
+    if out.exists():
+        if not out.is_dir():
+            raise InputError.single("--out", None, "--out", "output path exists and is not a folder", str(out),
+                                    "a folder (created if missing)")
+        foreign = sorted(p.name for p in out.iterdir() if p.name not in OUTPUT_FILES)
+        if foreign:
+            raise InputError.single("--out", None, "--out", "output folder holds other files; not replacing it",
+                                    f"{out} ({', '.join(foreign[:5])})",
+                                    f"an empty folder or one holding only {', '.join(sorted(OUTPUT_FILES))}")
+    parent = out.resolve().parent
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=parent))
+    try:
+        for name, content in files.items():
+            with open(tmp / name, "wb") as fh:
+                fh.write(_as_bytes(content))
+                fh.flush()
+                os.fsync(fh.fileno())
+        os.chmod(tmp, 0o755)
+        old = None
+        if out.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=parent))
+            old.rmdir()
+            os.rename(out, old)
+        try:
+            os.rename(tmp, out)
+        except OSError:
+            if old is not None:
+                os.rename(old, out)
+            raise
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    return out
