@@ -15,3 +15,4 @@ verification:
   check: settling_time
   of: closed_loop
   scope: {nominal: true, vertices: true, random: 300, seed: 1, worst_case_search: false}
+  options: {band_percent: 2.0}

@@ -64,24 +64,14 @@ def _module(name: str):
 
 
 def _draw(rig, scope: dict):
-    """(samples (n, 3), source label per sample) for a scope."""
-    sampling = _module("sampling")
-    res = sampling.scope_samples(rig, scope)
-    if isinstance(res, np.ndarray):
-        x = res
-        sources = ["scope"] * len(x)
-    else:
-        x = np.asarray(getattr(res, "samples"), dtype=float)
-        sources = list(getattr(res, "sources", None) or getattr(res, "labels", None) or ["scope"] * len(x))
-    return np.atleast_2d(np.asarray(x, dtype=float)), sources
+    """(samples (n, 3), kind per sample, label per sample) for a scope (``sampling.SampleSet``)."""
+    res = _module("sampling").scope_samples(rig, scope)
+    x = np.atleast_2d(np.asarray(res.samples, dtype=float))
+    return x, list(res.kinds), list(res.sources)
 
 
 def _display(rig, sample) -> dict:
-    fn = _module("sampling").display_sample
-    try:
-        return dict(fn(rig, sample))
-    except TypeError:
-        return dict(fn(sample))
+    return dict(_module("sampling").display_sample(sample))
 
 
 def _search(spec, rig, *, target, options, sense, starts):
@@ -146,7 +136,7 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
     try:
         spec = get_check(v.check)
         unit = unit or spec.unit
-        x, sources = _draw(rig, scope)
+        x, kinds, labels = _draw(rig, scope)
         metric = spec(rig, x, target=v.of, options=dict(v.options))
         values, valid = metric.values, metric.valid
         if len(values) != len(x):
@@ -159,7 +149,7 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
         w_x, w_val, w_ok = x[i], values[i], bool(valid[i])
         w_at = at[i] if at is not None else None
         w_reason = reasons[i] if reasons is not None else None
-        w_source = sources[i]
+        w_source, w_label = kinds[i], labels[i]
         n_eval, n_fail = len(x), int(np.count_nonzero(~ok))
         if v.scope.worst_case_search and w_ok:
             order = np.argsort(values if sense == "min" else -values, kind="stable")
@@ -173,7 +163,7 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
             if not s_pass:
                 n_fail += 1
             if _is_worse(s_val, s_ok, w_val, w_ok, sense):
-                w_x, w_val, w_ok, w_source = sx, s_val, s_ok, "search"
+                w_x, w_val, w_ok, w_source, w_label = sx, s_val, s_ok, "search", "worst-case search"
                 w_at = m2.at_rad_s[0] if m2.at_rad_s is not None else None
                 w_reason = m2.reasons[0] if m2.reasons is not None else None
         passed = n_fail == 0
@@ -189,7 +179,7 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
         limit = f"limit {crit.text()}" if crit is not None else "informative, no limit"
         where = f" at {w_at:.4g} rad/s" if _finite(w_at) is not None else ""
         message = (f"{req.id} {verdict.upper()}: {v.check} worst {val_txt}{where}, {limit}; "
-                   f"{n_fail}/{n_eval} samples fail; worst sample {_fmt_sample(shown)} ({w_source})")
+                   f"{n_fail}/{n_eval} samples fail; worst sample {_fmt_sample(shown)} ({w_label})")
         per_sample = {
             "columns": list(SAMPLE_COLUMNS),
             "samples": x.tolist(),

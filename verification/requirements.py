@@ -84,7 +84,7 @@ class Scope(BaseModel):
     """Which points of the uncertainty box are evaluated."""
 
     model_config = _STRICT
-    nominal: bool = Field(False, description="the rig's nominal plant")
+    nominal: bool = Field(True, description="the rig's nominal plant")
     vertices: bool = Field(True, description="the 8 extreme cases of Eq. 7")
     grid: int = Field(0, ge=0, le=50, description="points per axis of a full grid (0: none)")
     random: int = Field(0, ge=0, le=1_000_000, description="number of seeded uniform random samples")
