@@ -66,3 +66,36 @@ tracking_bounds:
     gain: 1.01
     zeros: [{corner: 242}, {corner: 528}]
     poles: [{wn: 220, zeta: 0.8}, {corner: 990}, {corner: 2200}]
+
+# Aircraft-integrated simulation of Sec. 4.2 (models/integrated.py, docs/integrated-simulation.md).
+aircraft:
+  description: >-
+    Statically unstable fighter, short-period model of Eq. 13 at Mach 0.9 / sea level, n_z command
+    law of Fig. 1 with our gains, DDV taileron actuator of Eqs. 2-6 with our loop gains.
+  flight_condition:
+    mach: {value: 0.9, unit: "1", source: "Nam & Hong 2002, Sec. 4.2: Mach 0.9"}
+    altitude: {value: 0, unit: m, source: "Nam & Hong 2002, Sec. 4.2: sea level (ISA; speed and dynamic pressure computed, not typed)"}
+  short_period:
+    z_w: {value: -2.9367, unit: "1", source: "Nam & Hong 2002, Eq. 13, 1/s; sign read negative (paper-facts.md)"}
+    m_alpha: {value: 27.7276, unit: "1", source: "Nam & Hong 2002, Eq. 13, 1/s^2; positive: statically unstable as the paper states"}
+    m_q: {value: -0.5582, unit: "1", source: "Nam & Hong 2002, Eq. 13, 1/s; sign read negative (paper-facts.md)"}
+    z_delta_over_v: {value: -0.0087, unit: "1", source: "Nam & Hong 2002, Eq. 13, (rad/s)/deg; sign read negative (paper-facts.md)"}
+    m_delta: {value: -1.5682, unit: "1", source: "Nam & Hong 2002, Eq. 13, (rad/s^2)/deg; sign read negative: trailing-edge-down deflection pitches nose down (paper-facts.md)"}
+  hinge_moment:
+    wing_area: {value: 43200, unit: in^2, source: "assumption: F-16-class main wing, 300 ft^2 (Eq. 1 normalises by the main wing's S)"}
+    mean_chord: {value: 135.84, unit: in, source: "assumption: F-16-class mean aerodynamic chord, 11.32 ft"}
+    ch_alpha: {value: 0.0093, unit: "1", source: "assumption: per rad, referred to the wing's S c_bar; 0.6 x ch_delta (tail downwash factor 1 - d epsilon/d alpha = 0.6); positive opposes positive travel (Eq. 6 sign)"}
+    ch_delta: {value: 0.0155, unit: "1", source: "assumption: per rad, referred to the wing's S c_bar: taileron C_h_delta = 0.15/rad on its own 54 ft^2 x 6.5 ft, scaled by (54 x 6.5)/(300 x 11.32); puts the 1 g hinge moment near 7,000 lbf in, inside the paper's 100-10,000 range (Sec. 2.1)"}
+    horn_radius: {value: 5.0, unit: in, source: "assumption: taileron actuator horn radius R_H (Eq. 6), both actuators act at R_H"}
+  pitch_law:
+    g_nz: {value: 0.83, unit: "1", source: "design: deg per g, LQR-informed and rounded (docs/integrated-simulation.md)"}
+    g_q: {value: 9.8, unit: "1", source: "design: deg per rad/s, LQR-informed and rounded (docs/integrated-simulation.md)"}
+    g_i: {value: 3.2, unit: "1", source: "design: deg per (g s), LQR-informed and rounded (docs/integrated-simulation.md)"}
+    paf_zero: {value: 20, unit: rad/s, source: "design: phase-advance filter zero (docs/integrated-simulation.md)"}
+    paf_pole: {value: 40, unit: rad/s, source: "design: phase-advance filter pole (docs/integrated-simulation.md)"}
+  ddv:
+    piston_area: {value: 2.0, unit: in^2, source: "assumption: tandem DDV, 2 in^2 per hydraulic system (2 x 2 x 3000 psi = 12,000 lbf stall); with K_ACT1 = 300,000 lbf/in it implies V_t/(4 beta) = A^2/K_ACT1 = 1.3e-5 in^3/psi"}
+    flow_gain: {value: 1.0, unit: in^3/s/mA, source: "assumption: DDV flow gain per system, spool opening expressed in equivalent mA"}
+    spool_frequency: {value: 80, unit: Hz, source: "assumption: closed spool-position (inner) loop of a DDV, Eq. 2 with K_fv feedback"}
+    spool_damping: {value: 0.7, unit: "1", source: "assumption: inner-loop damping"}
+    outer_loop_gain: {value: 126, unit: "1", source: "assumption: mA per in of ram error (G_OUT); velocity constant K_out K_qD / A = 63 1/s, i.e. a ~10 Hz taileron actuator (our assumption for a fighter)"}
