@@ -1,0 +1,427 @@
+"""Aircraft-integrated model of Nam & Hong (2002) Sec. 4.2: airframe (Eq. 13) + pitch law (Fig. 1)
++ DDV taileron actuator (Eqs. 2-6) + load actuator with its QFT force loop (Fig. 3, Eqs. 7, 10, 11).
+
+This module parses the rig file's optional ``aircraft:`` section (``parse_aircraft_section``, called
+by ``models.rig``) and assembles the coupled linear state-space model, batched over valve samples.
+Time simulation lives in ``models.simulate``.
+
+Geometry and signs.  ``y_s`` is the horn (surface) travel in the DDV's sign (positive = positive
+taileron deflection, delta_deg = (180/pi) y_s / R_H).  The load actuator works in the opposite sign
+(Fig. 4B): its horn coordinate is x_A = -y_s and its positive force F pushes towards +x_A, i.e. it
+opposes positive DDV travel, as the hinge moment does in Eq. 6.  Hence F_cmd = M_h / R_H.
+
+Surface (Eq. 6):      M_L y_s'' = F_D - B_L y_s' - F,       F_D = K_EFF (z - y_s)       (see models.ddv)
+Load actuator (massless piston, Fig. 4c; C_t = V_t/(4 beta), C_l = K_c + C_ip + C_ep/2):
+                      F = A P_L = K_RL (Y_L - x_A),  Q_L = A Y_L' + C_t P_L' + C_l P_L
+                  =>  F' = (Q_L + A y_s' - (C_l/A) F) / (A/K_RL + C_t/A)
+Valve (Eq. 7 as spool dynamics): x_v'' + 2 zeta w_n x_v' + w_n^2 x_v = w_n^2 K_sv u,  Q_L = K_qi x_v
+                      (nonlinear variant: Q_L from models.nonlinear, applied in models.simulate)
+Force loop:           u = G(s) (F_ref - F),  F_ref = F(s) F_cmd     (Eq. 10 and 11)
+
+With z frozen the load path u -> F is exactly ``models.load_actuator.plant_num_den``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+from .aircraft import DEG_PER_RAD, HingeMoment, ShortPeriod
+from .atmosphere import FlightCondition, flight_condition
+from .ddv import DDVActuator
+from .pitch_law import PitchLaw
+from .servo_valve import as_samples
+
+__all__ = [
+    "AircraftConfig", "IntegratedModel", "parse_aircraft_section", "integrated_model", "load_path",
+    "LoadPath", "STATE_NAMES", "PitchLoopMargins", "pitch_loop", "pitch_loop_margins",
+    "simulate", "simulation_evidence", "SimulationResult",
+]
+
+# --- the aircraft section of a rig file --------------------------------------------------------
+
+#: section -> {parameter: (dimension, rule)}; rule: "signed", "positive", "nonnegative"
+SECTION_PARAMS = {
+    "flight_condition": {"mach": ("dimensionless", "positive"), "altitude": ("length", "nonnegative")},
+    "short_period": {"z_w": ("dimensionless", "signed"), "m_alpha": ("dimensionless", "signed"),
+                     "m_q": ("dimensionless", "signed"), "z_delta_over_v": ("dimensionless", "signed"),
+                     "m_delta": ("dimensionless", "signed")},
+    "hinge_moment": {"wing_area": ("area", "positive"), "mean_chord": ("length", "positive"),
+                     "ch_alpha": ("dimensionless", "signed"), "ch_delta": ("dimensionless", "signed"),
+                     "horn_radius": ("length", "positive")},
+    "pitch_law": {"g_nz": ("dimensionless", "nonnegative"), "g_q": ("dimensionless", "nonnegative"),
+                  "g_i": ("dimensionless", "positive"), "paf_zero": ("frequency", "positive"),
+                  "paf_pole": ("frequency", "positive")},
+    "ddv": {"piston_area": ("area", "positive"), "flow_gain": ("flow_gain", "positive"),
+            "spool_frequency": ("frequency", "positive"), "spool_damping": ("dimensionless", "positive"),
+            "outer_loop_gain": ("dimensionless", "positive")},
+}
+SECTION_KEYS = set(SECTION_PARAMS) | {"description"}
+
+
+@dataclass(frozen=True)
+class AircraftConfig:
+    """The parsed ``aircraft:`` section: flight condition, airframe, hinge moment, law, DDV."""
+
+    flight: FlightCondition
+    airframe: ShortPeriod
+    hinge: HingeMoment
+    law: PitchLaw
+    ddv: DDVActuator
+    description: str = ""
+    parameters: tuple = ()       # tuple[models.rig.Parameter, ...] with provenance
+
+
+def _signed_parameter(ctx, raw, path: str, dimension: str):
+    """Like ``models.rig._parameter`` but the value may be negative (stability derivatives)."""
+    from .rig import Parameter
+    from .units import DIMENSIONS, convert
+
+    if not ctx.keys(raw, path, {"value", "unit", "source"}, {"value", "unit", "source"}):
+        return None
+    unit = raw.get("unit")
+    unit = None if unit is None else str(unit)
+    ok = True
+    if unit is not None and unit not in DIMENSIONS[dimension]:
+        ctx.err(f"{path}.unit", "unknown unit", unit, f"a {dimension} unit: {', '.join(sorted(DIMENSIONS[dimension]))}")
+        ok = False
+    source = raw.get("source")
+    if source is not None and (not isinstance(source, str) or not source.strip()):
+        ctx.err(f"{path}.source", "must be a non-empty string", source, "a paper equation, catalogue or 'assumption: why'")
+        ok = False
+    if "value" not in raw or unit is None or source is None:
+        return None
+    v = ctx.number(raw["value"], f"{path}.value")
+    if v is None or not ok:
+        return None
+    return Parameter(path, dimension, unit, source, raw["value"], value=convert(v, unit, dimension))
+
+
+def parse_aircraft_section(raw, ctx, prefix: str = "aircraft") -> AircraftConfig | None:
+    """Validate the ``aircraft:`` section (problems go to ``ctx`` as file:line:field issues)."""
+    from .rig import _parameter
+
+    if not ctx.keys(raw, prefix, SECTION_KEYS, set(SECTION_PARAMS)):
+        return None
+    values: dict[str, dict[str, float]] = {}
+    params = []
+    complete = True
+    for sec, spec in SECTION_PARAMS.items():
+        if sec not in raw:
+            complete = False
+            continue
+        spath = f"{prefix}.{sec}"
+        if not ctx.keys(raw[sec], spath, set(spec), set(spec)):
+            complete = False
+            continue
+        values[sec] = {}
+        for name, (dim, rule) in spec.items():
+            if name not in raw[sec]:
+                complete = False
+                continue
+            path = f"{spath}.{name}"
+            if rule == "signed":
+                p = _signed_parameter(ctx, raw[sec][name], path, dim)
+            else:
+                p = _parameter(ctx, raw[sec][name], path, dim, uncertain=False)
+                if p is not None and rule == "positive" and p.value <= 0:
+                    ctx.err(f"{path}.value", "must be positive", p.given, "a number > 0")
+                    p = None
+            if p is None:
+                complete = False
+                continue
+            values[sec][name] = p.value
+            params.append(p)
+    desc = raw.get("description", "")
+    if not isinstance(desc, str):
+        ctx.err(f"{prefix}.description", "must be a string", desc, "text")
+        complete = False
+    if not complete:
+        return None
+    fc_v, sp, hm, pl, dv = (values[k] for k in SECTION_PARAMS)
+    altitude_m = fc_v["altitude"] * 0.0254          # internal unit is in; ISA works in m
+    try:
+        fc = flight_condition(fc_v["mach"], altitude_m)
+    except ValueError as exc:
+        ctx.err(f"{prefix}.flight_condition.altitude", str(exc), raw["flight_condition"]["altitude"].get("value"),
+                "an altitude in the ISA troposphere, 0 to 11,000 m")
+        return None
+    if pl["paf_pole"] <= pl["paf_zero"]:
+        ctx.err(f"{prefix}.pitch_law.paf_pole", "a phase-advance filter needs its pole above its zero",
+                raw["pitch_law"]["paf_pole"].get("value"), f"paf_pole > paf_zero")
+        return None
+    return AircraftConfig(
+        flight=fc,
+        airframe=ShortPeriod(sp["z_w"], sp["m_alpha"], sp["m_q"], sp["z_delta_over_v"], sp["m_delta"],
+                             fc.speed_over_g_s),
+        hinge=HingeMoment(fc.dynamic_pressure_psi, hm["wing_area"], hm["mean_chord"], hm["ch_alpha"],
+                          hm["ch_delta"], hm["horn_radius"]),
+        law=PitchLaw(pl["g_nz"], pl["g_q"], pl["g_i"], pl["paf_zero"], pl["paf_pole"]),
+        ddv=DDVActuator(dv["piston_area"], dv["flow_gain"], dv["spool_frequency"], dv["spool_damping"],
+                        dv["outer_loop_gain"]),
+        description=desc,
+        parameters=tuple(params),
+    )
+
+
+# --- the coupled linear model ------------------------------------------------------------------
+
+_FIXED = ("alpha", "q", "xi", "paf", "spool", "spool_rate", "ddv_z", "y_s", "y_s_rate", "force",
+          "valve_spool", "valve_spool_rate")
+AL, Q, XI, W, SV, SVD, Z, YS, YSD, F, XV, XVD = range(len(_FIXED))
+#: names of the fixed states; the controller's and pre-filter's states follow (``ctrl0``, ``pre0`` ...)
+STATE_NAMES = _FIXED
+
+
+def _ss(tf) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Controllable-canonical realisation of a RationalTF; (A, B, C, D)."""
+    a, b, c, d = signal.tf2ss(tf.num_array, tf.den_array)
+    return a, b[:, 0], c[0], float(d[0, 0])
+
+
+@dataclass(frozen=True)
+class LoadPath:
+    """Load actuator + surface + DDV springs, the frozen-DDV sub-model (states y_s, y_s', F, x_v, x_v').
+
+    ``a`` (n, 5, 5); inputs ``b_u`` (n, 5) for the controller output u [V] and ``b_z`` (n, 5) for the
+    DDV piston position z [in]; ``c_force`` (5,) reads F.
+    """
+
+    a: np.ndarray
+    b_u: np.ndarray
+    b_z: np.ndarray
+    c_force: np.ndarray
+
+
+_LP = (YS, YSD, F, XV, XVD)
+
+
+def load_path(rig, samples) -> LoadPath:
+    """Eq. 6-8 mechanics and the load actuator (module docstring), batched over valve samples."""
+    x = as_samples(samples)
+    act = rig.actuator
+    n = x.shape[0]
+    kq, wn, zt = x[:, 0], x[:, 1], x[:, 2]
+    a_ = np.zeros((n, 5, 5))
+    bu = np.zeros((n, 5))
+    bz = np.zeros((n, 5))
+    ysi, ydi, fi, xvi, xdi = range(5)
+    A, krl, ml = act.piston_area, act.rod_stiffness, act.surface_mass
+    h = 1.0 / (A / krl + act.oil_compliance / A)
+    keff = act.effective_stiffness
+    a_[:, ysi, ydi] = 1.0
+    a_[:, ydi, ysi] = -keff / ml
+    a_[:, ydi, ydi] = -act.surface_damping / ml
+    a_[:, ydi, fi] = -1.0 / ml
+    bz[:, ydi] = keff / ml
+    a_[:, fi, xvi] = h * kq
+    a_[:, fi, ydi] = h * A
+    a_[:, fi, fi] = -h * act.leakage / A
+    a_[:, xvi, xdi] = 1.0
+    a_[:, xdi, xvi] = -wn**2
+    a_[:, xdi, xdi] = -2.0 * zt * wn
+    bu[:, xdi] = wn**2 * act.amplifier_gain
+    c = np.zeros(5)
+    c[fi] = 1.0
+    return LoadPath(a_, bu, bz, c)
+
+
+@dataclass(frozen=True)
+class IntegratedModel:
+    """Coupled linear model, batched: x' = a x + b_cmd n_cmd (n_cmd in g).
+
+    ``a = a_open + b_v c_dcmd`` (outer product per sample): the loop broken at the DDV command
+    (``b_v`` injects delta_cmd in deg, ``c_dcmd`` reads the law's output) gives the pitch loop seen at
+    the actuator input.  ``outputs[name]`` (n, N) rows read named signals as ``outputs[name] @ x``.
+    ``flow`` describes where the valve flow enters (for the nonlinear variant).
+    """
+
+    a: np.ndarray
+    a_open: np.ndarray
+    b_cmd: np.ndarray
+    b_v: np.ndarray
+    c_dcmd: np.ndarray
+    outputs: dict
+    state_names: tuple
+    flow_coefficient: np.ndarray   # (n,) h: dF/dt per unit flow Q_L (lbf/s per in^3/s)
+    flow_gain: np.ndarray          # (n,) K_qi, in^3/s/mA
+
+    @property
+    def n_states(self) -> int:
+        return self.a.shape[-1]
+
+    def poles(self) -> np.ndarray:
+        """Closed-loop eigenvalues (n, N), rad/s."""
+        return np.linalg.eigvals(self.a)
+
+
+def _require_aircraft(rig) -> AircraftConfig:
+    if rig.aircraft is None:
+        from .errors import InputError
+
+        raise InputError.single(rig.file, None, "aircraft", "the rig has no 'aircraft:' section",
+                                None, "an aircraft section (see docs/integrated-simulation.md)")
+    return rig.aircraft
+
+
+def integrated_model(rig, samples, *, load_model: str = "hydraulic", force_lag_s: float | None = None) -> IntegratedModel:
+    """Assemble the coupled model for every valve sample.
+
+    ``load_model="force_source"`` (tests only) replaces the load actuator by an idealised force
+    source F' = (F_cmd - F)/force_lag_s acting on the same surface: the limit of a perfect, rigid,
+    infinitely fast load actuator as ``force_lag_s -> 0``.
+    """
+    ac = _require_aircraft(rig)
+    if load_model not in ("hydraulic", "force_source"):
+        raise ValueError(f"load_model must be 'hydraulic' or 'force_source'. Found: {load_model!r}")
+    x = as_samples(samples)
+    n = x.shape[0]
+    act, air, hm, law, ddv = rig.actuator, ac.airframe, ac.hinge, ac.law, ac.ddv
+    ga, gb, gc, gd = _ss(rig.controller)
+    if abs(gd) > 0:
+        raise ValueError("the force controller G(s) must be strictly proper for this model")
+    ng = ga.shape[0]
+    if rig.prefilter is not None:
+        pa, pb, pc, pd = _ss(rig.prefilter)
+    else:
+        pa, pb, pc, pd = np.zeros((0, 0)), np.zeros(0), np.zeros(0), 1.0
+    npf = pa.shape[0]
+    G0 = len(_FIXED)
+    P0 = G0 + ng
+    N = P0 + npf
+    names = _FIXED + tuple(f"ctrl{i}" for i in range(ng)) + tuple(f"pre{i}" for i in range(npf))
+
+    def row():
+        return np.zeros(N)
+
+    kdeg = DEG_PER_RAD / hm.horn_radius_in          # deg of surface per in of horn travel
+    e = np.eye(N)
+    nz = air.nz_row[0] * e[AL] + air.nz_delta * kdeg * e[YS]
+    delta = kdeg * e[YS]
+    m_dem = hm.per_alpha * e[AL] + hm.per_delta_deg * delta
+    f_cmd = m_dem / hm.horn_radius_in
+    keff = act.effective_stiffness
+    kact = act.chamber_stiffness_1 + act.chamber_stiffness_2
+    f_ddv = keff * (e[Z] - e[YS])
+    lvdt = e[Z] - f_ddv / kact
+    u_c = law.g_nz * nz + law.g_q * e[Q] - law.g_i * e[XI]
+    c_dcmd = law.paf_high_frequency_gain * (u_c + (law.paf_zero - law.paf_pole) * e[W])
+
+    a = np.zeros((N, N))
+    b_cmd = row()
+    b_v = row()
+    # airframe, Eq. 13, driven by the actual surface deflection
+    a[AL, AL], a[AL, Q], a[AL, YS] = air.z_w, 1.0, air.z_delta_over_v * kdeg
+    a[Q, AL], a[Q, Q], a[Q, YS] = air.m_alpha, air.m_q, air.m_delta * kdeg
+    # pitch law, Fig. 1
+    a[XI] = -nz
+    b_cmd[XI] = 1.0
+    a[W] = u_c
+    a[W, W] -= law.paf_pole
+    # DDV inner (spool) and outer (ram LVDT) loops; b_v carries delta_cmd [deg] -> y_cmd [in]
+    ws, zs = ddv.spool_frequency_rad_s, ddv.spool_damping
+    a[SV, SVD] = 1.0
+    a[SVD] = -ws**2 * ddv.outer_loop_gain * lvdt
+    a[SVD, SV] -= ws**2
+    a[SVD, SVD] -= 2.0 * zs * ws
+    b_v[SVD] = ws**2 * ddv.outer_loop_gain * hm.horn_radius_in / DEG_PER_RAD
+    a[Z, SV] = ddv.flow_gain / ddv.piston_area_in2
+    a = np.broadcast_to(a, (n, N, N)).copy()
+    # load path (surface mass, DDV springs, load actuator, valve) from the frozen-DDV sub-model
+    lp = load_path(rig, x)
+    idx = np.array(_LP)
+    a[:, idx[:, None], idx[None, :]] = lp.a
+    a[:, idx, Z] = lp.b_z
+    # force controller G(s) on the error F_ref - F, output u into the valve amplifier
+    gi = np.arange(G0, P0)
+    pi = np.arange(P0, N)
+    f_ref = (pc @ e[pi] if npf else 0.0) + pd * f_cmd
+    if npf:
+        a[:, pi[:, None], np.arange(N)[None, :]] += np.outer(pb, f_cmd)[None]
+        a[:, pi[:, None], pi[None, :]] += pa[None]
+    a[:, gi[:, None], np.arange(N)[None, :]] += np.outer(gb, f_ref - e[F])[None]
+    a[:, gi[:, None], gi[None, :]] += ga[None]
+    u = gc @ e[gi]
+    a[:, XVD, :] += lp.b_u[:, 4][:, None] * u[None, :]
+    h = lp.a[:, 2, 3] / x[:, 0]                  # dF/dt per unit flow
+    if load_model == "force_source":
+        if force_lag_s is None or not (force_lag_s > 0 and math.isfinite(force_lag_s)):
+            raise ValueError(f"force_lag_s must be a positive finite number. Found: {force_lag_s!r}")
+        a[:, F, :] = (f_cmd - e[F])[None, :] / force_lag_s
+    a_open = a.copy()
+    a = a_open + b_v[None, :, None] * c_dcmd[None, None, :]
+
+    outputs = {
+        "nz_g": nz, "alpha_rad": e[AL], "q_rad_s": e[Q], "delta_deg": delta, "delta_cmd_deg": c_dcmd,
+        "ddv_travel_in": e[YS] + f_ddv / act.ddv_rod_stiffness,        # absolute ram Y_P
+        "ddv_lvdt_in": lvdt,                                            # Y_P/B
+        "load_travel_in": -e[YS],                                        # x_A, load actuator's sign
+        "load_piston_in": -e[YS] + e[F] / act.rod_stiffness,             # Y_L
+        "force_lbf": e[F], "force_command_lbf": f_cmd,
+        "moment_demand_lbf_in": m_dem, "moment_replicated_lbf_in": hm.horn_radius_in * e[F],
+        "load_pressure_psi": e[F] / act.piston_area, "valve_spool_mA": e[XV],
+    }
+    return IntegratedModel(a, a_open, np.broadcast_to(b_cmd, (n, N)).copy(), b_v, c_dcmd,
+                           {k: v.copy() for k, v in outputs.items()}, names, h, x[:, 0].copy())
+
+
+# --- the pitch loop broken at the actuator input -----------------------------------------------
+
+@dataclass(frozen=True)
+class PitchLoopMargins:
+    """Stability margins of L(s) = -c_dcmd (sI - A_open)^-1 b_v (loop broken at the DDV command).
+
+    The airframe is unstable, so the loop is conditionally stable: it has an upper gain margin
+    (gain increase to instability, dB > 0) and a lower one (gain reduction, dB < 0).
+    """
+
+    upper_gain_margin_db: float | None     # None when no -180 deg crossing with |L| < 1
+    lower_gain_margin_db: float | None     # None when no -180 deg crossing with |L| > 1
+    phase_margin_deg: float | None         # the smallest over the gain crossovers
+    gain_crossover_rad_s: float | None
+    closed_loop_poles: np.ndarray
+
+    @property
+    def stable(self) -> bool:
+        return bool(np.all(self.closed_loop_poles.real < 0))
+
+
+def pitch_loop(rig, sample):
+    """The pitch loop at the actuator input for one valve sample, as a python-control StateSpace."""
+    import control
+
+    m = integrated_model(rig, as_samples(sample)[:1])
+    return control.ss(m.a_open[0], m.b_v[:, None], -m.c_dcmd[None, :], 0.0)
+
+
+def pitch_loop_margins(rig, sample) -> PitchLoopMargins:
+    """Gain and phase margins at the actuator input (python-control ``stability_margins``)."""
+    import control
+
+    loop = pitch_loop(rig, sample)
+    gm, pm, _, _, wgc, _ = control.stability_margins(loop, returnall=True)
+    gm = np.atleast_1d(np.asarray(gm, dtype=float))
+    pm = np.atleast_1d(np.asarray(pm, dtype=float))
+    wgc = np.atleast_1d(np.asarray(wgc, dtype=float))
+    up = gm[np.isfinite(gm) & (gm > 1.0)]
+    lo = gm[np.isfinite(gm) & (gm > 0.0) & (gm < 1.0)]
+    ok = np.isfinite(pm)
+    k = int(np.argmin(np.abs(pm[ok]))) if ok.any() else None
+    m = integrated_model(rig, as_samples(sample)[:1])
+    return PitchLoopMargins(
+        float(20.0 * np.log10(up.min())) if up.size else None,
+        float(20.0 * np.log10(lo.max())) if lo.size else None,
+        float(pm[ok][k]) if k is not None else None,
+        float(wgc[ok][k]) if k is not None and wgc.size == pm.size else None,
+        m.poles()[0],
+    )
+
+
+def __getattr__(name):          # simulate lives in models.simulate; re-exported lazily (no import cycle)
+    if name in ("simulate", "simulation_evidence", "SimulationResult"):
+        from . import simulate as _sim
+
+        return getattr(_sim, name)
+    raise AttributeError(name)

@@ -1,0 +1,356 @@
+"""Time simulation of the aircraft-integrated load simulator (Nam & Hong 2002, Sec. 4.2, Fig. 9).
+
+``simulate(rig, samples, variant=...)`` runs a step n_z command (``command_g``, from a trimmed
+1 g flight: all states are increments and start at zero) for every valve sample at once:
+
+* ``linear``: the coupled model of ``models.integrated`` discretised exactly (zero-order hold via
+  the matrix exponential of [[A, B], [0, 0]] dt, batched over samples).  The input is a step, so
+  the samples on the output grid are exact whatever ``dt_s``.
+* ``nonlinear``: the load valve's flow is the square-root law at the supply pressure with the
+  spool-travel limit at the rated current (``models.nonlinear``, Eq. 3 / Fig. 4c); the rest is
+  linear.  Integrated by ``scipy.integrate.solve_ivp`` (Radau, analytic sparse Jacobian) on all
+  samples stacked, with ``rtol`` and an absolute tolerance per state of ``atol`` times that state's
+  peak magnitude in the linear run (states span 1e-3 rad to 1e4 lbf).  Zero trim load pressure is
+  assumed (the increment starts from an unloaded valve).
+
+Results are cached per (physics of the rig, samples, variant, settings) within a process.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+from collections import OrderedDict
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse
+from scipy.integrate import solve_ivp
+
+from .aircraft import DEG_PER_RAD
+from .integrated import F, XV, integrated_model
+from .nonlinear import servo_valve_flow, spool_limit
+from .servo_valve import as_samples
+
+__all__ = [
+    "VARIANTS", "DEFAULTS", "SimulationResult", "SimulationError", "simulate", "clear_cache",
+    "ReplicationError", "replication_error", "replication_spread", "SettlingTime", "nz_settling_time",
+    "travel_mismatch", "simulation_evidence",
+]
+
+VARIANTS = ("linear", "nonlinear")
+#: default settings: 3 s covers the short-period transient and the integrator's settling
+DEFAULTS = {"duration_s": 3.0, "dt_s": 1e-3, "command_g": 1.0, "rtol": 1e-6, "atol": 1e-6}
+
+TRACES = ("nz_g", "alpha_rad", "q_rad_s", "delta_deg", "delta_cmd_deg", "ddv_travel_in", "ddv_lvdt_in",
+          "load_travel_in", "load_piston_in", "force_lbf", "force_command_lbf", "moment_demand_lbf_in",
+          "moment_replicated_lbf_in", "load_pressure_psi", "valve_spool_mA")
+
+
+class SimulationError(RuntimeError):
+    """The stiff solver did not reach the end of the simulation."""
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Per-sample time histories, arrays (n, m) on ``time_s`` (m,).  Signs: see models.integrated."""
+
+    variant: str
+    samples: np.ndarray
+    time_s: np.ndarray
+    command_g: float
+    duration_s: float
+    dt_s: float
+    rtol: float
+    atol: float
+    closed_loop_poles: np.ndarray      # linearised coupled model (n, N), rad/s
+    nz_g: np.ndarray
+    alpha_rad: np.ndarray
+    q_rad_s: np.ndarray
+    delta_deg: np.ndarray              # surface (flywheel) deflection
+    delta_cmd_deg: np.ndarray          # pitch-law output, the DDV command
+    ddv_travel_in: np.ndarray          # DDV ram Y_P (absolute), DDV sign
+    ddv_lvdt_in: np.ndarray            # Y_P/B, what the DDV loop measures
+    load_travel_in: np.ndarray         # x_A, the load actuator's horn travel, load-actuator sign
+    load_piston_in: np.ndarray         # Y_L, load-actuator piston, load-actuator sign
+    force_lbf: np.ndarray              # load-cell force F
+    force_command_lbf: np.ndarray      # F_cmd = M_h / R_H
+    moment_demand_lbf_in: np.ndarray   # M_h of Eq. 1
+    moment_replicated_lbf_in: np.ndarray  # F * R_H
+    load_pressure_psi: np.ndarray
+    valve_spool_mA: np.ndarray
+    horn_radius_in: float
+    solver: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, np.ndarray):
+                v.setflags(write=False)
+
+    @property
+    def max_pole_real(self) -> np.ndarray:
+        """Rightmost closed-loop pole real part per sample (rad/s); < 0 means stable."""
+        return self.closed_loop_poles.real.max(axis=1)
+
+    @property
+    def stable(self) -> np.ndarray:
+        return self.max_pole_real < 0.0
+
+    def __len__(self) -> int:
+        return self.samples.shape[0]
+
+
+def _check_settings(variant, duration_s, dt_s, command_g, rtol, atol):
+    if variant not in VARIANTS:
+        raise ValueError(f"variant must be one of {VARIANTS}. Found: {variant!r}")
+    for name, v in (("duration_s", duration_s), ("dt_s", dt_s), ("rtol", rtol), ("atol", atol)):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v) or v <= 0:
+            raise ValueError(f"{name} must be a positive finite number. Found: {name}={v!r}")
+    if dt_s > duration_s:
+        raise ValueError(f"dt_s must not exceed duration_s. Found: dt_s={dt_s!r}, duration_s={duration_s!r}")
+    if duration_s / dt_s > 2e6:
+        raise ValueError(f"duration_s/dt_s gives more than 2e6 output points. Found: duration_s={duration_s!r}, dt_s={dt_s!r}")
+    if isinstance(command_g, bool) or not isinstance(command_g, (int, float, np.floating, np.integer)) or not math.isfinite(command_g):
+        raise ValueError(f"command_g must be a finite number (g). Found: command_g={command_g!r}")
+    if rtol >= 1.0:
+        raise ValueError(f"rtol must be below 1. Found: rtol={rtol!r}")
+
+
+def _physics_key(rig) -> str:
+    pre = None if rig.prefilter is None else (rig.prefilter.num, rig.prefilter.den)
+    text = repr((rig.actuator, rig.controller.num, rig.controller.den, pre, rig.aircraft))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+_CACHE: "OrderedDict[tuple, SimulationResult]" = OrderedDict()
+_CACHE_SIZE = 32
+_STATES: "OrderedDict[tuple, np.ndarray]" = OrderedDict()   # full linear state histories (large): few
+_STATES_SIZE = 4
+
+
+def clear_cache() -> None:
+    _CACHE.clear()
+    _STATES.clear()
+
+
+def simulate(rig, samples, *, variant: str = "linear", duration_s: float = DEFAULTS["duration_s"],
+             dt_s: float = DEFAULTS["dt_s"], command_g: float = DEFAULTS["command_g"],
+             rtol: float = DEFAULTS["rtol"], atol: float = DEFAULTS["atol"]) -> SimulationResult:
+    """Step n_z command of ``command_g`` for every valve sample (n, 3); see the module docstring.
+
+    Output grid: t_k = k dt_s, k = 0 .. ceil(duration_s/dt_s).  ``rtol``/``atol`` act on the
+    nonlinear variant only (the linear one is exact on the grid).
+    """
+    _check_settings(variant, duration_s, dt_s, command_g, rtol, atol)
+    x = as_samples(samples)
+    if not np.all(np.isfinite(x)) or np.any(x <= 0):
+        raise ValueError(f"samples must be finite and positive (flow gain, natural frequency in rad/s, damping). Found: {x.tolist()}")
+    key = (_physics_key(rig), x.shape, x.tobytes(), variant, float(duration_s), float(dt_s), float(command_g),
+           float(rtol), float(atol))
+    hit = _CACHE.get(key)
+    if hit is not None:
+        _CACHE.move_to_end(key)
+        return hit
+    if variant == "linear":
+        res = _simulate_linear(rig, x, float(duration_s), float(dt_s), float(command_g), float(rtol), float(atol))
+    else:
+        res = _simulate_nonlinear(rig, x, float(duration_s), float(dt_s), float(command_g), float(rtol), float(atol))
+    _CACHE[key] = res
+    while len(_CACHE) > _CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return res
+
+
+def _grid(duration_s, dt_s):
+    steps = int(math.ceil(duration_s / dt_s - 1e-9))
+    return np.arange(steps + 1) * dt_s
+
+
+def _result(rig, model, x, states, t, variant, duration_s, dt_s, command_g, rtol, atol, solver) -> SimulationResult:
+    traces = {name: states @ model.outputs[name] for name in TRACES}
+    return SimulationResult(variant=variant, samples=x.copy(), time_s=t, command_g=command_g, duration_s=duration_s,
+                            dt_s=dt_s, rtol=rtol, atol=atol, closed_loop_poles=model.poles(),
+                            horn_radius_in=rig.aircraft.hinge.horn_radius_in, solver=solver, **traces)
+
+
+def _simulate_linear(rig, x, duration_s, dt_s, command_g, rtol, atol) -> SimulationResult:
+    model = integrated_model(rig, x)
+    states = _linear_states(rig, x, duration_s, dt_s, command_g, model)
+    return _result(rig, model, x, states, _grid(duration_s, dt_s), "linear", duration_s, dt_s, command_g, rtol,
+                   atol, {"method": "zero-order-hold matrix exponential (exact for a step)"})
+
+
+def _valve_flow(model, act, xs):
+    """Nonlinear valve flow and its partial derivatives w.r.t. the spool state and the force state."""
+    kq = model.flow_gain
+    xv = xs[:, XV]
+    xl = spool_limit(xv, act.rated_current)
+    pl = xs[:, F] / act.piston_area
+    q = servo_valve_flow(xl, pl, kq, act.supply_pressure)
+    r = np.clip((act.supply_pressure - np.sign(xl) * pl) / act.supply_pressure, 0.0, None)
+    sr = np.sqrt(r)
+    inside = np.abs(xv) < act.rated_current
+    dq_dxv = np.where(inside, kq * sr, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dq_dpl = np.where(r > 1e-12, kq * xl * (-np.sign(xl) / act.supply_pressure) / (2.0 * sr), 0.0)
+    return q, dq_dxv, dq_dpl / act.piston_area
+
+
+def _simulate_nonlinear(rig, x, duration_s, dt_s, command_g, rtol, atol) -> SimulationResult:
+    model = integrated_model(rig, x)
+    act = rig.actuator
+    n, N = model.a.shape[0], model.n_states
+    t = _grid(duration_s, dt_s)
+    a = model.a
+    h = model.flow_coefficient
+    kq = model.flow_gain
+    bc = model.b_cmd * command_g
+
+    def rhs(_t, y):
+        xs = y.reshape(n, N)
+        dx = np.einsum("nij,nj->ni", a, xs) + bc
+        q, _, _ = _valve_flow(model, act, xs)
+        dx[:, F] += h * (q - kq * xs[:, XV])          # replace the linear flow K_qi x_v by the nonlinear one
+        return dx.ravel()
+
+    def jac(_t, y):
+        xs = y.reshape(n, N)
+        _, dxv, df = _valve_flow(model, act, xs)
+        blocks = a.copy()
+        blocks[:, F, XV] += h * (dxv - kq)
+        blocks[:, F, F] += h * df
+        return scipy.sparse.block_diag(list(blocks), format="csc")
+
+    # absolute tolerance per state, scaled by the state's peak in the exact linear run
+    lin_states = _linear_states(rig, x, duration_s, dt_s, command_g, model)
+    scale = np.abs(lin_states).max(axis=1)                      # (n, N)
+    atol_vec = atol * np.maximum(scale, 1e-12 * max(scale.max(), 1.0))
+    sol = solve_ivp(rhs, (0.0, float(t[-1])), np.zeros(n * N), method="Radau", t_eval=t, rtol=rtol,
+                    atol=atol_vec.ravel(), jac=jac)
+    if sol.status != 0 or sol.y.shape[1] != t.size:
+        raise SimulationError(f"nonlinear simulation failed at t = {sol.t[-1] if sol.t.size else 0.0:.4g} s: {sol.message}")
+    states = sol.y.reshape(n, N, t.size).transpose(0, 2, 1)
+    return _result(rig, model, x, states, t, "nonlinear", duration_s, dt_s, command_g, rtol, atol,
+                   {"method": "Radau", "nfev": int(sol.nfev), "njev": int(sol.njev), "nlu": int(sol.nlu),
+                    "message": str(sol.message)})
+
+
+def _linear_states(rig, x, duration_s, dt_s, command_g, model):
+    """Exact ZOH propagation x_{k+1} = Phi x_k + Gamma n_cmd (states (n, m, N)), cached."""
+    key = ("states", _physics_key(rig), x.shape, x.tobytes(), duration_s, dt_s, command_g)
+    hit = _STATES.get(key)
+    if hit is None:
+        n, N = model.a.shape[0], model.n_states
+        tt = _grid(duration_s, dt_s)
+        aug = np.zeros((n, N + 1, N + 1))
+        aug[:, :N, :N] = model.a * dt_s
+        aug[:, :N, N] = model.b_cmd * dt_s
+        e = scipy.linalg.expm(aug)
+        phi, gam = e[:, :N, :N], e[:, :N, N] * command_g
+        hit = np.zeros((n, tt.size, N))
+        xk = np.zeros((n, N))
+        for k in range(1, tt.size):
+            xk = np.einsum("nij,nj->ni", phi, xk) + gam
+            hit[:, k] = xk
+        _STATES[key] = hit
+        while len(_STATES) > _STATES_SIZE:
+            _STATES.popitem(last=False)
+    return hit
+
+
+# --- metrics of a simulation (used by verification/checks/simulation.py) ------------------------
+
+@dataclass(frozen=True)
+class ReplicationError:
+    """Hinge-moment replication error per sample, relative to the peak |demanded moment|."""
+
+    peak_pct: np.ndarray          # 100 max_t |M_rep - M_dem| / max_t |M_dem|
+    rms_pct: np.ndarray           # 100 rms_t (M_rep - M_dem) / max_t |M_dem|
+    peak_demand_lbf_in: np.ndarray
+    at_time_s: np.ndarray         # time of the peak error
+
+
+def replication_error(res: SimulationResult) -> ReplicationError:
+    err = res.moment_replicated_lbf_in - res.moment_demand_lbf_in
+    peak = np.abs(res.moment_demand_lbf_in).max(axis=1)
+    k = np.abs(err).argmax(axis=1)
+    return ReplicationError(100.0 * np.abs(err).max(axis=1) / peak, 100.0 * np.sqrt(np.mean(err**2, axis=1)) / peak,
+                            peak, res.time_s[k])
+
+
+def replication_spread(res: SimulationResult, reference: SimulationResult) -> np.ndarray:
+    """100 max_t |M_rep,i - M_rep,ref| / max_t |M_dem,ref| per sample (reference: one sample, same grid)."""
+    if reference.time_s.shape != res.time_s.shape or not np.allclose(reference.time_s, res.time_s):
+        raise ValueError("reference and result must share the time grid")
+    ref = reference.moment_replicated_lbf_in[0]
+    peak = np.abs(reference.moment_demand_lbf_in[0]).max()
+    return 100.0 * np.abs(res.moment_replicated_lbf_in - ref[None, :]).max(axis=1) / peak
+
+
+@dataclass(frozen=True)
+class SettlingTime:
+    time_s: np.ndarray            # last time n_z is outside the band (0 if never); meaningful where settled
+    settled: np.ndarray           # inside the band at the end of the simulation
+    final_error_pct: np.ndarray   # 100 (n_z(end) - command)/command
+
+
+def nz_settling_time(res: SimulationResult, band: float = 0.05) -> SettlingTime:
+    """Settling time of n_z into command_g (1 +/- band); ``band`` relative (0.05 = 5 %)."""
+    if not (0 < band < 1):
+        raise ValueError(f"band must lie in (0, 1). Found: band={band!r}")
+    c = res.command_g
+    if c == 0:
+        raise ValueError("settling time needs a non-zero command_g")
+    out = np.abs(res.nz_g - c) > band * abs(c)
+    settled = ~out[:, -1]
+    last = np.where(out.any(axis=1), out.shape[1] - 1 - np.argmax(out[:, ::-1], axis=1), -1)
+    t = np.where(last >= 0, res.time_s[np.minimum(last + 1, res.time_s.size - 1)], 0.0)
+    return SettlingTime(t, settled, 100.0 * (res.nz_g[:, -1] - c) / c)
+
+
+def travel_mismatch(res: SimulationResult) -> np.ndarray:
+    """100 max_t |Y_P + x_A| / max_t |Y_P|: the load actuator's horn travel x_A (its sign, Fig. 4B)
+    against the DDV ram travel Y_P, relative to the peak DDV travel (the second plot of Fig. 9)."""
+    diff = res.ddv_travel_in + res.load_travel_in
+    return 100.0 * np.abs(diff).max(axis=1) / np.abs(res.ddv_travel_in).max(axis=1)
+
+
+# --- Fig. 9 evidence for the report -----------------------------------------------------------
+
+def simulation_evidence(rig, *, variant: str = "nonlinear", max_points: int = 400, **settings) -> dict:
+    """Fig. 9 time histories for the 8 extreme valve cases, JSON-serialisable, <= max_points per trace."""
+    res = simulate(rig, rig.box.vertices(), variant=variant, **settings)
+    stride = max(1, int(math.ceil(res.time_s.size / max_points)))
+    sel = slice(None, None, stride)
+    rep = replication_error(res)
+    deg = DEG_PER_RAD / res.horn_radius_in
+
+    def tr(a):
+        return [float(v) for v in a[sel]]
+
+    cases = []
+    for i, label in enumerate(rig.box.vertex_labels()):
+        s = res.samples[i]
+        cases.append({
+            "label": label,
+            "sample": {"flow_gain": float(s[0]), "natural_frequency_hz": float(s[1] / (2 * math.pi)), "damping": float(s[2])},
+            "nz_g": tr(res.nz_g[i]),
+            "ddv_deflection_deg": tr(res.ddv_travel_in[i] * deg),
+            "load_actuator_deflection_deg": tr(-res.load_travel_in[i] * deg),
+            "moment_demand_lbf_in": tr(res.moment_demand_lbf_in[i]),
+            "moment_replicated_lbf_in": tr(res.moment_replicated_lbf_in[i]),
+            "replication_peak_error_pct": float(rep.peak_pct[i]),
+            "replication_rms_error_pct": float(rep.rms_pct[i]),
+        })
+    return {
+        "figure": "Nam & Hong 2002, Fig. 9: 1 g normal-load-factor command",
+        "variant": variant,
+        "command_g": res.command_g,
+        "time_s": tr(res.time_s),
+        "units": {"nz_g": "g", "ddv_deflection_deg": "deg", "load_actuator_deflection_deg": "deg (DDV sign)",
+                  "moment_demand_lbf_in": "lbf*in", "moment_replicated_lbf_in": "lbf*in"},
+        "notes": ("DDV deflection = ram travel Y_P / R_H; load-actuator deflection = -x_A / R_H (its horn travel in "
+                  "the DDV's sign); replicated moment = load-cell force x R_H."),
+        "cases": cases,
+    }
