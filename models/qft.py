@@ -108,6 +108,7 @@ class Template:
     converged: bool
     level: int                     # grid points per face side at the final refinement
     levels: tuple = ()             # grid sizes tried
+    bound_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # RDP subset used by bounds
     changes: tuple = ()            # scaled change at each refinement step
 
     @property
@@ -118,9 +119,18 @@ class Template:
     def achieved_deg(self) -> float:
         return self.change * self.tol_deg
 
-    def relative_boundary(self) -> np.ndarray:
-        """Boundary points minus the nominal point: (d_phase_deg, d_mag_db), (M, 2)."""
-        return self.boundary - self.nominal[None, :]
+    def relative_boundary(self, spacing: float | None = None) -> np.ndarray:
+        """Boundary points minus the nominal point: (d_phase_deg, d_mag_db), (M, 2).
+
+        ``spacing=None``: every point of the refined polyline.  Otherwise the polyline simplified
+        (Ramer-Douglas-Peucker, within 0.2 of the tolerance) and re-sampled so consecutive points
+        are at most ``spacing`` tolerance units apart (fewer points for the tracking search).
+        """
+        if spacing is None:
+            return self.boundary - self.nominal[None, :]
+        scale = np.array([self.tol_deg, self.tol_db])
+        pts = _densify(self.boundary[self.bound_index] / scale, spacing) * scale
+        return pts - self.nominal[None, :]
 
     def contains(self, phase_deg, mag_db) -> np.ndarray:
         """Whether points lie in the (vertically convex) template, boundary included."""
@@ -189,24 +199,53 @@ def _envelopes(ph_faces, mg_faces, c):
     return upper, lower
 
 
-def _point_polyline_dist(p, poly):
-    """Distance of each point p (N, 2) to the polyline poly (M, 2) (scaled coordinates)."""
-    if poly.shape[0] == 1:
-        return np.hypot(*(p - poly[0]).T)
-    a = poly[:-1][None, :, :]
-    d = (poly[1:] - poly[:-1])[None, :, :]
-    dd = np.sum(d * d, axis=2)
-    w = p[:, None, :] - a
-    t = np.where(dd > 0, np.sum(w * d, axis=2) / np.where(dd > 0, dd, 1.0), 0.0)
-    t = np.clip(t, 0.0, 1.0)
-    q = a + t[..., None] * d
-    return np.min(np.hypot(*(p[:, None, :] - q).transpose(2, 0, 1)), axis=1)
+def _densify(poly, spacing):
+    """Points along the polyline (M, 2) no further apart than ``spacing``."""
+    seg = np.diff(poly, axis=0)
+    n = np.maximum(np.ceil(np.hypot(seg[:, 0], seg[:, 1]) / spacing).astype(int), 1)
+    i = np.repeat(np.arange(seg.shape[0]), n)
+    t = (np.arange(i.size) - np.repeat(np.cumsum(n) - n, n)) / n[i]
+    return np.vstack([poly[i] + t[:, None] * seg[i], poly[-1:]])
 
 
-def _hausdorff(a, b, sx, sy):
+def _simplify(poly, sx, sy, eps: float = 0.5):
+    """Ramer-Douglas-Peucker: indices of a sub-polyline within ``eps`` (scaled units) of ``poly``."""
+    p = poly / np.array([sx, sy])
+    keep = np.zeros(p.shape[0], dtype=bool)
+    keep[0] = keep[-1] = True
+    stack = [(0, p.shape[0] - 1)]
+    while stack:
+        a, b = stack.pop()
+        if b <= a + 1:
+            continue
+        seg = p[b] - p[a]
+        w = p[a + 1:b] - p[a]
+        L2 = float(seg @ seg)
+        if L2 > 0:
+            t = np.clip(w @ seg / L2, 0.0, 1.0)
+            d = np.hypot(*(w - t[:, None] * seg).T)
+        else:
+            d = np.hypot(*w.T)
+        k = int(np.argmax(d))
+        if d[k] > eps:
+            keep[a + 1 + k] = True
+            stack += [(a, a + 1 + k), (a + 1 + k, b)]
+    return np.flatnonzero(keep)
+
+
+def _hausdorff(a, b, sx, sy, spacing: float = 0.1):
+    """Symmetric point-to-polyline (Hausdorff-type) distance, coordinates scaled by (sx, sy).
+
+    Each polyline is densified to ``spacing`` (scaled units) and distances come from a k-d tree,
+    so the value overestimates the exact point-to-segment distance by at most spacing / 2.
+    """
+    from scipy.spatial import cKDTree
+
     sa = a / np.array([sx, sy])
     sb = b / np.array([sx, sy])
-    return float(max(_point_polyline_dist(sa, sb).max(), _point_polyline_dist(sb, sa).max()))
+    da = cKDTree(_densify(sb, spacing)).query(sa)[0].max()
+    db = cKDTree(_densify(sa, spacing)).query(sb)[0].max()
+    return float(max(da, db))
 
 
 def template(rig, omega_rad_s, *, tol_db: float = 0.01, tol_deg: float = 0.05) -> Template:
@@ -262,6 +301,7 @@ def template(rig, omega_rad_s, *, tol_db: float = 0.01, tol_deg: float = 0.05) -
         phase_deg=c, upper_db=upper, lower_db=lower, nominal_response=p0, tol_db=float(tol_db),
         tol_deg=float(tol_deg), change=float(change), converged=bool(change <= 1.0), level=levels[-1],
         levels=tuple(levels), changes=tuple(changes),
+        bound_index=_simplify(boundary, tol_deg, tol_db, 0.2),
     )
 
 
@@ -294,8 +334,12 @@ class TrackingBound:
     resolution_db: float
 
 
-def _rel_points(tpl: Template):
-    rel = tpl.relative_boundary()
+#: spacing (tolerance units) of the boundary points the tracking search uses
+TRACKING_POINT_SPACING = 10.0
+
+
+def _rel_points(tpl: Template, spacing=TRACKING_POINT_SPACING):
+    rel = tpl.relative_boundary(spacing)
     return np.radians(rel[:, 0]), rel[:, 1]
 
 
@@ -338,8 +382,11 @@ def tracking_bound_result(rig, omega_rad_s, phases_deg, *, template=None,
     g = np.arange(gain_range_db[0], gain_range_db[1] + 0.5 * step_db, step_db)
     K = phases.size
     ok = np.empty((K, g.size), dtype=bool)
-    for j, gj in enumerate(g):
-        ok[:, j] = _tracking_ok(tpl, dph, dmg, phases, np.full(K, gj), delta)
+    per = max(1, int(4_000_000 // max(1, g.size * dph.size)))   # phases per chunk: bounded memory
+    for a in range(0, K, per):
+        pk = np.repeat(phases[a:a + per], g.size)
+        gk = np.tile(g, pk.size // g.size)
+        ok[a:a + per] = _tracking_ok(tpl, dph, dmg, pk, gk, delta).reshape(-1, g.size)
     if not np.all(ok[:, -1]):
         bad = phases[~ok[:, -1]]
         raise ValueError(f"tracking bound at {w} rad/s lies above {gain_range_db[1]} dB at phases {bad[:5]} deg; "
