@@ -124,7 +124,7 @@ def _physics_key(rig) -> str:
 
 
 _CACHE: "OrderedDict[tuple, SimulationResult]" = OrderedDict()
-_CACHE_SIZE = 32
+_CACHE_SIZE = 8
 _STATES: "OrderedDict[tuple, np.ndarray]" = OrderedDict()   # full linear state histories (large): few
 _STATES_SIZE = 4
 

@@ -1,0 +1,167 @@
+"""Checks on the aircraft-integrated simulation of Nam & Hong (2002) Sec. 4.2 (Fig. 9).
+
+Every check runs ``models.simulate.simulate`` (a step n_z command from trimmed flight through the
+airframe of Eq. 13, the pitch law, the DDV actuator and the load actuator with its force loop) for
+all samples, in chunks of ``CHUNK_SAMPLES`` so that memory stays bounded and several checks on the
+same samples share one cached simulation.  A sample whose linearised coupled loop is unstable is
+invalid (it fails whatever its value).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from models.servo_valve import as_samples
+from models.simulate import (DEFAULTS, VARIANTS, nz_settling_time, replication_error, replication_spread,
+                             simulate, travel_mismatch)
+from verification.registry import Metric, Option, register
+
+__all__ = ["nz_command_settling", "hinge_moment_peak_error", "hinge_moment_rms_error", "hinge_moment_spread",
+           "travel_following_error", "CHUNK_SAMPLES"]
+
+#: samples per simulation batch (and per cache entry)
+CHUNK_SAMPLES = 24
+TARGETS = ("integrated_simulation",)
+
+
+def _sim_options(variant: str = "nonlinear") -> dict:
+    return {
+        "variant": Option(str, variant, "load-valve model: Eq. 7 linear flow, or square-root flow at the supply "
+                          "pressure with the spool-travel limit (models.nonlinear)", choices=VARIANTS),
+        "duration_s": Option(float, DEFAULTS["duration_s"], "simulated time after the step command, s"),
+        "dt_s": Option(float, DEFAULTS["dt_s"], "output time step, s (the linear variant is exact on it)"),
+        "command_g": Option(float, DEFAULTS["command_g"], "normal-load-factor step command, g (Sec. 4.2: 1 g)"),
+        "rtol": Option(float, DEFAULTS["rtol"], "relative tolerance of the stiff solver (nonlinear variant)"),
+        "atol": Option(float, DEFAULTS["atol"], "absolute tolerance per state, relative to the state's peak "
+                       "in the linear run (nonlinear variant)"),
+    }
+
+
+def _settings(options) -> dict:
+    return {k: options[k] for k in ("variant", "duration_s", "dt_s", "command_g", "rtol", "atol")}
+
+
+def _per_chunk(rig, samples, options, fn):
+    """Concatenate ``fn(result)`` -> dict of (k,) arrays over chunks of the samples."""
+    x = as_samples(samples)
+    parts: dict[str, list] = {}
+    for start in range(0, x.shape[0], CHUNK_SAMPLES):
+        res = simulate(rig, x[start:start + CHUNK_SAMPLES], **_settings(options))
+        out = fn(res)
+        out["max_pole_real_rad_s"] = res.max_pole_real
+        for k, v in out.items():
+            parts.setdefault(k, []).append(np.asarray(v))
+    return {k: np.concatenate(v) for k, v in parts.items()}
+
+
+def _metric(values, pole, extra, more_invalid=None, more_reason=""):
+    stable = pole < 0.0
+    valid = stable.copy()
+    reasons = [None if s else f"coupled closed loop unstable: rightmost pole {p:+.4g} rad/s" for s, p in zip(stable, pole)]
+    if more_invalid is not None:
+        for i in np.flatnonzero(more_invalid & stable):
+            valid[i] = False
+            reasons[i] = more_reason
+    return Metric(values=values, valid=valid, reasons=tuple(reasons), extra=extra)
+
+
+@register("nz_command_settling", unit="s", targets=TARGETS, kind="simulation", options={
+    **_sim_options("linear"),
+    "band_pct": Option(float, 5.0, "settling band around the command, % of the command")})
+def nz_command_settling(rig, samples, *, target, options) -> Metric:
+    """Settling time of the normal load factor n_z into command_g +/- band_pct % (Sec. 4.2, Fig. 9).
+
+    Definition: the coupled simulation (``models.simulate``) of a step n_z command ``command_g``
+    from trimmed flight; n_z = V_T (q - alpha_dot)/g0 (models.aircraft).  Value: the first grid
+    time after the last sample with |n_z - command| > band_pct/100 |command| (0 when never outside).
+    Invalid: the linearised coupled closed loop (airframe, pitch law, DDV, load actuator and force
+    loop) has a pole with Re >= 0; n_z outside the band at the end of the simulation (not settled
+    within duration_s).  Extra: ``final_error_pct`` (n_z at the end vs the command), ``nz_min_g``
+    (the non-minimum-phase dip), ``max_pole_real_rad_s``.
+    """
+    band = float(options["band_pct"]) / 100.0
+    if not (0.0 < band < 1.0):
+        raise ValueError(f"band_pct must lie in (0, 100). Found: {options['band_pct']!r}")
+
+    def fn(res):
+        st = nz_settling_time(res, band)
+        return {"t": st.time_s, "settled": st.settled, "final_error_pct": st.final_error_pct,
+                "nz_min_g": res.nz_g.min(axis=1)}
+
+    d = _per_chunk(rig, samples, options, fn)
+    return _metric(d["t"], d["max_pole_real_rad_s"],
+                   {"final_error_pct": d["final_error_pct"], "nz_min_g": d["nz_min_g"],
+                    "max_pole_real_rad_s": d["max_pole_real_rad_s"]},
+                   more_invalid=~d["settled"].astype(bool), more_reason="n_z not inside the band at the end of the simulation")
+
+
+def _replication(rig, samples, options):
+    def fn(res):
+        rep = replication_error(res)
+        return {"peak": rep.peak_pct, "rms": rep.rms_pct, "demand": rep.peak_demand_lbf_in, "at": rep.at_time_s}
+
+    return _per_chunk(rig, samples, options, fn)
+
+
+@register("hinge_moment_peak_error", unit="%", targets=TARGETS, kind="simulation", options=_sim_options())
+def hinge_moment_peak_error(rig, samples, *, target, options) -> Metric:
+    """Peak hinge-moment replication error, % of the peak demanded moment (Sec. 4.2, Fig. 9).
+
+    Definition: in the coupled simulation of the n_z step command the demanded hinge moment is
+    M_h = q_bar S c_bar (C_h_alpha alpha + C_h_delta delta) of Eq. 1 (from the simulated alpha and
+    surface deflection) and the replicated one is the load-cell force times the horn radius, F R_H.
+    Value: 100 max_t |F R_H - M_h| / max_t |M_h| over the simulated interval.  Invalid: the
+    linearised coupled closed loop has a pole with Re >= 0.  Extra: ``peak_demand_lbf_in``,
+    ``peak_error_time_s``, ``rms_error_pct``.
+    """
+    d = _replication(rig, samples, options)
+    return _metric(d["peak"], d["max_pole_real_rad_s"],
+                   {"peak_demand_lbf_in": d["demand"], "peak_error_time_s": d["at"], "rms_error_pct": d["rms"]})
+
+
+@register("hinge_moment_rms_error", unit="%", targets=TARGETS, kind="simulation", options=_sim_options())
+def hinge_moment_rms_error(rig, samples, *, target, options) -> Metric:
+    """RMS hinge-moment replication error, % of the peak demanded moment (Sec. 4.2, Fig. 9).
+
+    Definition: as ``hinge_moment_peak_error``; value: 100 sqrt(mean_t (F R_H - M_h)^2) /
+    max_t |M_h|, the mean over the uniform output grid of [0, duration_s].  Invalid: the
+    linearised coupled closed loop has a pole with Re >= 0.  Extra: ``peak_demand_lbf_in``,
+    ``peak_error_pct``.
+    """
+    d = _replication(rig, samples, options)
+    return _metric(d["rms"], d["max_pole_real_rad_s"], {"peak_demand_lbf_in": d["demand"], "peak_error_pct": d["peak"]})
+
+
+@register("hinge_moment_spread", unit="%", targets=TARGETS, kind="simulation", options=_sim_options())
+def hinge_moment_spread(rig, samples, *, target, options) -> Metric:
+    """Deviation of the replicated hinge moment from the nominal valve's, % of the peak demand.
+
+    Definition: the coupled simulation is run for every sample and for the rig's nominal valve
+    (``rig.nominal()``) with the same settings.  Value: 100 max_t |F R_H (sample) - F R_H (nominal)|
+    / max_t |M_h (nominal)|: how far the replicated moment of one valve condition strays from the
+    nominal one (Sec. 4.2: the spread over the extreme valve cases is small thanks to QFT).  The
+    spread between any two samples is at most twice the largest value.  Invalid: the linearised
+    coupled closed loop of the sample, or of the nominal valve, has a pole with Re >= 0.
+    """
+    ref = simulate(rig, rig.nominal(), **_settings(options))
+
+    def fn(res):
+        return {"spread": replication_spread(res, ref)}
+
+    d = _per_chunk(rig, samples, options, fn)
+    pole = d["max_pole_real_rad_s"]
+    if ref.max_pole_real[0] >= 0:
+        pole = np.maximum(pole, ref.max_pole_real[0])
+    return _metric(d["spread"], pole, {"nominal_max_pole_real_rad_s": np.full(pole.shape, ref.max_pole_real[0])})
+
+
+@register("travel_following_error", unit="%", targets=TARGETS, kind="simulation", options=_sim_options("linear"))
+def travel_following_error(rig, samples, *, target, options) -> Metric:
+    """How closely the load actuator's travel follows the DDV's, % of the peak DDV travel (Fig. 9).
+
+    Definition: in the coupled simulation, Y_P is the DDV ram travel and x_A the load actuator's
+    horn travel in its own sign (Fig. 4B, opposite to the DDV's); value:
+    100 max_t |Y_P + x_A| / max_t |Y_P| (0: both move the same distance, as Sec. 4.2 says they
+    almost do).  Invalid: the linearised coupled closed loop has a pole with Re >= 0.
+    """
+    d = _per_chunk(rig, samples, options, lambda res: {"mismatch": travel_mismatch(res)})
+    return _metric(d["mismatch"], d["max_pole_real_rad_s"], {})
