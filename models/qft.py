@@ -132,14 +132,14 @@ class Template:
         pts = _densify(self.boundary[self.bound_index] / scale, spacing) * scale
         return pts - self.nominal[None, :]
 
-    def contains(self, phase_deg, mag_db) -> np.ndarray:
-        """Whether points lie in the (vertically convex) template, boundary included."""
+    def contains(self, phase_deg, mag_db, *, slack_db: float = 0.0, slack_deg: float = 0.0) -> np.ndarray:
+        """Whether points lie in the (vertically convex) template, boundary included (plus slack)."""
         ph = np.asarray(phase_deg, dtype=float)
         mg = np.asarray(mag_db, dtype=float)
-        lo_ph, hi_ph = self.phase_deg[0], self.phase_deg[-1]
-        eps = 1e-9
-        inside_ph = (ph >= lo_ph - eps) & (ph <= hi_ph + eps)
-        phc = np.clip(ph, lo_ph, hi_ph)
+        lo_ph, hi_ph = self.phase_deg[0] - slack_deg, self.phase_deg[-1] + slack_deg
+        eps = 1e-9 + slack_db
+        inside_ph = (ph >= lo_ph - 1e-9) & (ph <= hi_ph + 1e-9)
+        phc = np.clip(ph, self.phase_deg[0], self.phase_deg[-1])
         if self.phase_deg.size == 1:
             up = np.full_like(phc, self.upper_db[0])
             lo = np.full_like(phc, self.lower_db[0])
@@ -593,7 +593,7 @@ def _runs(mask):
     return list(zip(np.nonzero(d == 1)[0], np.nonzero(d == -1)[0]))
 
 
-def qft_evidence(rig, *, phase_step_deg: float = 2.5, m_db: float = M_CIRCLE_DB) -> dict:
+def qft_evidence(rig, *, phase_step_deg: float = 2.5, m_db: float = M_CIRCLE_DB, template_list=None) -> dict:
     """Nichols-chart evidence (paper Fig. 6), JSON-serialisable and NaN-free.
 
     Keys: ``templates`` (per omega_T: boundary polyline, nominal point, tolerance achieved),
@@ -603,7 +603,7 @@ def qft_evidence(rig, *, phase_step_deg: float = 2.5, m_db: float = M_CIRCLE_DB)
     ``margins`` (the design check's per-frequency distances).
     """
     phases = default_phase_grid(phase_step_deg)
-    tpls = templates(rig)
+    tpls = template_list if template_list is not None else templates(rig)
     out_t, out_tr, out_st = [], [], []
     for tpl in tpls:
         out_t.append({
