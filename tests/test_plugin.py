@@ -1,0 +1,89 @@
+"""pytest plugin: requirement documents as test items (run in-process with ``pytester``).
+
+The inner pytest runs in this process, so the fake checks and stubs of ``test_requirements_fakes``
+are visible to it; the expected verdicts follow from t_metric = 10 x flow gain (Eq. 7 box).
+"""
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+import pytest
+
+from test_requirements_fakes import fake_checks, good_doc, stub_slow, write_req  # noqa: F401
+
+pytest_plugins = ["pytester"]
+
+SYS = "id: DLS-SYS-001\ntitle: System\ntext: T\nsource: s\nverification: {method: decomposition}\n"
+
+
+_WARM = []
+
+
+@pytest.fixture(autouse=True)
+def _warm_imports(tmp_path_factory, fake_checks, stub_slow):
+    """Run the engine once in this process before any inner pytest: pytester drops the modules an
+    inner run imported, and C extensions (pydantic_core, numpy.fft) cannot be imported twice."""
+    if not _WARM:
+        from models import load_rig
+        from verification.engine import qualify
+        from verification.requirements import load_requirements
+
+        folder = tmp_path_factory.mktemp("warm")
+        write_req(folder, "DLS-TST-001.yaml", good_doc())
+        qualify(load_rig(), load_requirements(folder))
+        _WARM.append(True)
+
+
+@pytest.fixture
+def req_folder(pytester):
+    folder = pytester.path / "requirements"
+    write_req(folder, "DLS-SYS-001.yaml", SYS)
+    write_req(folder, "DLS-TST-001.yaml", good_doc("DLS-TST-001", derived="[DLS-SYS-001]", op="<", value=25))
+    write_req(folder, "DLS-TST-002.yaml", good_doc("DLS-TST-002", derived="[DLS-SYS-001]", op=">=", value=20))
+    return folder
+
+
+def test_qualify_collects_one_item_per_requirement(pytester, req_folder, fake_checks, stub_slow):
+    res = pytester.runpytest("--qualify", f"--qualify-requirements={req_folder}", "--qualify-samples=3",
+                             "--junitxml=junit.xml", "-p", "no:cacheprovider")
+    res.assert_outcomes(passed=1, failed=2)           # DLS-TST-002 fails, so does its parent DLS-SYS-001
+    text = res.stdout.str()
+    # the failing item's report is the domain message: ID, worst value, limit, worst sample
+    assert "DLS-TST-002 FAIL: t_metric worst 18.31 Hz" in text and "limit >= 20 Hz" in text
+    assert "flow_gain" in text and "requirement: The thing shall do it." in text
+    assert "verification/engine.py" not in text and "Traceback" not in text
+    cases = {c.get("name"): c for c in ET.parse(pytester.path / "junit.xml").getroot().iter("testcase")}
+    assert set(cases) == {"DLS-SYS-001", "DLS-TST-001", "DLS-TST-002"}
+    props = {p.get("name"): p.get("value") for p in cases["DLS-TST-002"].iter("property")}
+    assert props["id"] == "DLS-TST-002" and props["verdict"] == "fail"
+    assert float(props["value"]) == pytest.approx(18.308) and float(props["limit"]) == 20 and props["unit"] == "Hz"
+    assert cases["DLS-TST-002"].find("failure") is not None and cases["DLS-TST-001"].find("failure") is None
+
+
+def test_plain_pytest_does_not_collect_requirements(pytester, req_folder, fake_checks, stub_slow):
+    res = pytester.runpytest("-p", "no:cacheprovider")
+    assert res.ret == pytest.ExitCode.NO_TESTS_COLLECTED
+
+
+def test_explicit_requirements_path_collects(pytester, req_folder, fake_checks, stub_slow):
+    res = pytester.runpytest(str(req_folder / "DLS-TST-001.yaml"), "-p", "no:cacheprovider", "-v")
+    res.assert_outcomes(passed=1)
+    assert "DLS-TST-001" in res.stdout.str()
+
+
+def test_bad_requirement_is_a_collection_error_with_file_line(pytester, req_folder, fake_checks, stub_slow):
+    p = write_req(req_folder, "DLS-TST-002.yaml", good_doc("DLS-TST-002", op="=>"))
+    res = pytester.runpytest("--qualify", f"--qualify-requirements={req_folder}", "-p", "no:cacheprovider")
+    assert res.ret == pytest.ExitCode.INTERRUPTED or res.ret == pytest.ExitCode.TESTS_FAILED
+    text = res.stdout.str()
+    assert f"{p}:10: verification.criterion.op" in text and "Traceback" not in text
+
+
+def test_engine_runs_once_per_session(pytester, req_folder, fake_checks, stub_slow, monkeypatch):
+    import verification.engine as engine
+
+    calls = []
+    real = engine.qualify
+    monkeypatch.setattr(engine, "qualify", lambda *a, **k: calls.append(1) or real(*a, **k))
+    pytester.runpytest("--qualify", f"--qualify-requirements={req_folder}", "-p", "no:cacheprovider")
+    assert len(calls) == 1
