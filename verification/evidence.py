@@ -40,7 +40,7 @@ DEFAULT_SEED = 0
 M_CIRCLE_DB = 2.0
 #: Fig. 8 shows the force steps over 0 - 0.1 s.
 STEP_DURATION_S = 0.1
-STEP_POINTS = 1001
+STEP_POINTS = 501
 #: Grid: 1 rad/s (0.16 Hz) to 10^4 rad/s (1.6 kHz), beyond the 200 Hz of Fig. 7 and the 4894.7 rad/s
 #: highest template frequency of Sec. 3.2.
 FREQ_MIN_RAD_S = 1.0
@@ -226,9 +226,9 @@ def _per_requirement(requirements, outcomes) -> dict:
         out[o.requirement_id] = {
             "parameters": [
                 {"name": "flow_gain", "label": "flow gain K_qi", "unit": "in^3/s/mA", "values": x[:, 0]},
-                {"name": "natural_frequency_hz", "label": "natural frequency omega_n", "unit": "Hz",
+                {"name": "natural_frequency_hz", "label": "natural frequency ω_n", "unit": "Hz",
                  "values": x[:, 1] / _TWO_PI},
-                {"name": "damping", "label": "damping zeta", "unit": "1", "values": x[:, 2]},
+                {"name": "damping", "label": "damping ζ", "unit": "1", "values": x[:, 2]},
             ],
             "metric": v, "valid": valid,
             "op": crit.get("op"), "limit": crit.get("value"), "unit": crit.get("unit", ""),
@@ -244,7 +244,10 @@ def _optional(module: str, func: str, rig) -> tuple[Any, str | None]:
         mod = importlib.import_module(module)
     except ImportError:
         return None, None
-    fn = getattr(mod, func, None)
+    try:
+        fn = getattr(mod, func, None)
+    except (ImportError, AttributeError):   # a lazily imported producer that is not there yet
+        fn = None
     if fn is None:
         return None, None
     try:

@@ -218,11 +218,17 @@ def _failing_frequencies(outcome) -> list:
     at, values, valid = ps.get("at_rad_s"), ps.get("values"), ps.get("valid")
     crit = outcome.criterion or {}
     op = _OPS.get(crit.get("op"))
-    if at is None or values is None or valid is None or op is None or not (len(at) == len(values) == len(valid)):
+    if at is None or values is None or valid is None or not (len(at) == len(values) == len(valid)):
         return []
+    passed = ps.get("passed")
+    if passed is None or len(passed) != len(at):
+        if op is None:
+            return []
+        passed = [ok and v is not None and math.isfinite(v) and op(v, crit.get("value"))
+                  for v, ok in zip(values, valid)]
     freqs = []
-    for f, v, ok in zip(at, values, valid):
-        failed = (not ok) or v is None or not math.isfinite(v) or not op(v, crit.get("value"))
+    for f, ok in zip(at, passed):
+        failed = not ok
         if failed and f is not None and math.isfinite(f):
             freqs.append(float(f))
     return freqs
@@ -243,8 +249,8 @@ def _covers(w: Waiver, outcome) -> tuple[bool, str]:
         if key in s:
             lo, hi = s[key]
             freqs = _failing_frequencies(outcome)
-            if not freqs and wc is not None and wc.frequency_rad_s is not None:
-                freqs = [wc.frequency_rad_s]
+            if wc is not None and wc.frequency_rad_s is not None:
+                freqs.append(wc.frequency_rad_s)     # the worst case may come from the search
             if not freqs:
                 return False, f"failure has no frequency to compare with {key}"
             bad = [f for f in freqs if not (lo * factor <= f <= hi * factor)]

@@ -1,0 +1,412 @@
+"""The qualification report: one self-contained HTML file (inline CSS and SVG, no network).
+
+``render_html(q)`` turns a :class:`verification.record.Qualification` into HTML.  It decides
+nothing: verdicts, worst cases and margins come from the record, plot data from
+``q.evidence`` (``verification.evidence.collect``).  Jinja2 autoescaping is on, so any text from
+an input file (a requirement title, a waiver justification) is shown as text, never run.
+
+Deterministic: the same record gives the same bytes, except the one line holding the run's
+timestamps (``configuration.started_at`` / ``finished_at``).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import re
+from pathlib import Path
+
+from jinja2 import Environment, FileSystemLoader, StrictUndefined
+from markupsafe import Markup
+
+__all__ = ["render_html", "configuration_id", "figure_keys_for", "pytest_node_id", "FIGURES"]
+
+_TEMPLATES = Path(__file__).resolve().parent / "templates"
+_TWO_PI = 2.0 * math.pi
+
+#: Shared evidence figures: key -> (number, title, caption).
+FIGURES = {
+    "bode": ("Closed-loop Bode magnitude (paper Fig. 7)",
+             "|T(jω)| in dB of the 8 extreme valve cases (vertices of the Eq. 7 box; colour and line style "
+             "per vertex), the grey hatched envelope (min/max) over the seeded random samples, and the "
+             "tracking bounds T_L (dashed) and T_U (solid) of Eq. 9. Bottom axis Hz, top axis rad/s; "
+             "dotted line: 200 Hz."),
+    "nichols": ("Nichols chart of the loop L = G P (paper Fig. 6)",
+                "Phase (deg) and magnitude (dB) of L(jω) for the 8 vertices and the nominal plant (thick), "
+                "with the 2 dB M-circle (hatched): points inside have |L/(1+L)| > 2 dB. "
+                "+ marks the critical point (-180 deg, 0 dB)."),
+    "step": ("Force step responses (paper Fig. 8)",
+             "Unit-step responses of T = F L/(1+L) (force normalised by the commanded force) of the 8 vertices, "
+             "the envelope over the seeded random samples (grey hatched), and the step responses of T_L "
+             "(dashed) and T_U (solid)."),
+    "integrated_simulation": ("Aircraft-integrated simulation (paper Fig. 9)",
+                              "Time histories of the integrated pitch-axis simulation (as provided by "
+                              "models.integrated.simulation_evidence), one row per signal."),
+    "qft": ("QFT templates and bounds (paper Sec. 3.2)",
+            "Plant templates and bounds on the Nichols plane (as provided by models.qft.qft_evidence)."),
+}
+
+# which shared figures show the evidence for a check (by name, then by kind/target)
+_BY_CHECK = {
+    "bandwidth": ("bode",), "steady_state_error": ("bode", "step"), "tracking_envelope": ("bode",),
+    "gain_margin": ("nichols",), "phase_margin": ("nichols",), "m_circle_peak": ("nichols",),
+    "stability": ("nichols",), "overshoot": ("step",), "settling_time": ("step",),
+}
+_BY_KIND = {"time": ("step",), "simulation": ("integrated_simulation",), "design": ("qft",)}
+_BY_TARGET = {"closed_loop": ("bode",), "open_loop": ("nichols",), "complementary": ("nichols",),
+              "sensitivity": ("bode",), "integrated_simulation": ("integrated_simulation",),
+              "nominal_loop": ("nichols", "qft")}
+
+_VERDICT_TEXT = {"pass": "PASS", "fail": "FAIL", "waived": "WAIVED", "error": "ERROR"}
+_TIMESTAMP_KEYS = ("started_at", "finished_at")
+
+
+# ---------------------------------------------------------------------------------------------
+# small helpers
+
+
+def _g(obj, name, default=None):
+    if obj is None:
+        return default
+    if isinstance(obj, dict):
+        return obj.get(name, default)
+    return getattr(obj, name, default)
+
+
+def _num(x, digits: int = 4) -> str:
+    if x is None:
+        return "—"
+    if isinstance(x, bool):
+        return str(x).lower()
+    if isinstance(x, (int, float)):
+        if not math.isfinite(float(x)):
+            return "—"
+        return f"{float(x):.{digits}g}"
+    return str(x)
+
+
+def _plain(x):
+    """Scopes, options and criteria as plain JSON-able data (pydantic models included)."""
+    if hasattr(x, "model_dump"):
+        return x.model_dump()
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    return x
+
+
+def _kv_text(d) -> str:
+    d = _plain(d)
+    if not isinstance(d, dict):
+        return "" if d is None else str(d)
+    return ", ".join(f"{k}: {json.dumps(v, sort_keys=True, default=str)}" for k, v in d.items())
+
+
+def configuration_id(q) -> str:
+    """12 hex digits of SHA-256 over the inputs' SHA-256 and the software versions."""
+    payload = json.dumps({"inputs": dict(sorted((q.inputs or {}).items())),
+                          "software": dict(sorted((q.software or {}).items()))},
+                         sort_keys=True, default=str)
+    return hashlib.sha256(payload.encode()).hexdigest()[:12]
+
+
+def pytest_node_id(rid: str, inputs: dict) -> str:
+    """``requirements/<ID>.yaml::<ID>`` with the path recorded in ``inputs`` when there is one."""
+    for path in sorted(inputs or {}):
+        if Path(path).name in (f"{rid}.yaml", f"{rid}.yml"):
+            return f"{path}::{rid}"
+    return f"requirements/{rid}.yaml::{rid}"
+
+
+def _check_spec(name):
+    if not name or name == "decomposition":
+        return None
+    try:
+        from verification.registry import get_check
+
+        return get_check(name)
+    except Exception:          # unknown or broken check: the report still renders, saying so
+        return None
+
+
+def _all_checks() -> dict:
+    try:
+        from verification.registry import all_checks
+
+        return all_checks()
+    except Exception:
+        return {}
+
+
+def figure_keys_for(check: str | None, target: str | None, kind: str | None) -> tuple:
+    keys = list(_BY_CHECK.get(check or "", ()))
+    if not keys:
+        keys = list(_BY_KIND.get(kind or "", ())) or list(_BY_TARGET.get(target or "", ()))
+    return tuple(dict.fromkeys(keys))
+
+
+def _anchor(rid: str) -> str:
+    return "req-" + re.sub(r"[^A-Za-z0-9_-]", "-", str(rid))
+
+
+# ---------------------------------------------------------------------------------------------
+# view model
+
+
+def _worst_rows(wc) -> list:
+    if wc is None:
+        return []
+    rows = []
+    for k, v in (_g(wc, "sample") or {}).items():
+        label, unit = {"flow_gain": ("flow gain K_qi", "in^3/s/mA"),
+                       "flow_gain_in3_s_mA": ("flow gain K_qi", "in^3/s/mA"),
+                       "natural_frequency_hz": ("natural frequency ω_n", "Hz"),
+                       "natural_frequency": ("natural frequency ω_n", "rad/s"),
+                       "damping": ("damping ζ", "")}.get(k, (k, ""))
+        text = f"{_num(v, 6)} {unit}".strip()
+        if k == "natural_frequency_hz" and isinstance(v, (int, float)):
+            text += f" ({_num(v * _TWO_PI, 6)} rad/s)"
+        elif k == "natural_frequency" and isinstance(v, (int, float)):
+            text += f" ({_num(v / _TWO_PI, 6)} Hz)"
+        rows.append((label, text))
+    f = _g(wc, "frequency_rad_s")
+    if f is not None:
+        rows.append(("at frequency", f"{_num(f / _TWO_PI, 5)} Hz ({_num(f, 5)} rad/s)"))
+    if _g(wc, "source"):
+        rows.append(("found by", str(_g(wc, "source"))))
+    if _g(wc, "note"):
+        rows.append(("note", str(_g(wc, "note"))))
+    return rows
+
+
+def _waiver_view(w) -> dict | None:
+    if not w:
+        return None
+    status = w.get("status", "applied")
+    return {
+        "status": status, "note": w.get("note", ""), "requirement": w.get("requirement", ""),
+        "scope": w.get("scope_text") or (w.get("scope") if isinstance(w.get("scope"), str) else _kv_text(w.get("scope"))),
+        "justification": w.get("justification", ""), "approved_by": w.get("approved_by", ""),
+        "date": w.get("date", ""), "expires": w.get("expires", ""), "source": w.get("source", ""),
+        "file": w.get("file", ""), "line": w.get("line"),
+        "others": [_waiver_view(o) for o in w.get("others", []) or []],
+    }
+
+
+def _requirement_views(q, figures_present: set) -> list:
+    reqs = list(q.requirements or ())
+    outcomes = {o.requirement_id: o for o in (q.outcomes or ())}
+    ids = [str(_g(r, "id")) for r in reqs]
+    known = set(ids)
+    children = {rid: [c for c, r in zip(ids, reqs) if rid in tuple(_g(r, "derived_from", ()) or ())] for rid in ids}
+    per_req_ev = (q.evidence or {}).get("requirements", {}) or {}
+    out = []
+    for rid, r in zip(ids, reqs):
+        ver = _g(r, "verification")
+        method = _g(ver, "method", "")
+        check = _g(ver, "check")
+        target = _g(ver, "of")
+        crit = _plain(_g(ver, "criterion"))
+        o = outcomes.get(rid)
+        spec = _check_spec(check)
+        kind = _g(spec, "kind")
+        wc = _g(o, "worst_case")
+        ocrit = _g(o, "criterion") or crit or {}
+        unit = _g(ocrit, "unit") or (_g(spec, "unit") if spec else "") or ""
+        limit = (f"{_g(ocrit, 'op')} {_num(_g(ocrit, 'value'))} {unit}".strip()
+                 if _g(ocrit, "op") is not None else ("—" if method == "decomposition" else "informative"))
+        value = _g(wc, "value")
+        fig_keys = [k for k in figure_keys_for(check, target, kind) if k in figures_present]
+        parents = list(_g(r, "derived_from", ()) or ())
+        verdict = _g(o, "verdict", "unverified") if o is not None else "unverified"
+        out.append({
+            "id": rid, "anchor": _anchor(rid), "title": str(_g(r, "title", "")),
+            "text": str(_g(r, "text", "")), "source": str(_g(r, "source", "")),
+            "rationale": str(_g(r, "rationale", "") or ""),
+            "parents": [(p, _anchor(p), p in known) for p in parents],
+            "children": [(c, _anchor(c)) for c in children[rid]],
+            "method": method, "check": check, "target": target, "kind": kind,
+            "definition": (spec.definition if spec is not None else ""),
+            "check_known": spec is not None,
+            "scope": _kv_text(_g(o, "scope") or _g(ver, "scope")),
+            "options": _kv_text(_g(ver, "options") or {}),
+            "verdict": verdict, "verdict_text": _VERDICT_TEXT.get(verdict, verdict.upper()),
+            "value": (f"{_num(value)} {unit}".strip() if value is not None else "—"),
+            "limit": limit, "margin": (f"{_num(_g(wc, 'margin'))} {unit}".strip() if _g(wc, "margin") is not None else "—"),
+            "samples_evaluated": _g(o, "samples_evaluated", 0) if o is not None else 0,
+            "samples_failed": _g(o, "samples_failed", 0) if o is not None else 0,
+            "message": str(_g(o, "message", "") or ""), "error": _g(o, "error"),
+            "duration": _num(_g(o, "duration_s"), 3),
+            "worst_rows": _worst_rows(wc),
+            "waiver": _waiver_view(_g(o, "waiver")),
+            "figures": fig_keys,
+            "has_scatter": rid in per_req_ev,
+            "pytest_id": pytest_node_id(rid, q.inputs),
+            "pytest_path": pytest_node_id(rid, q.inputs).rsplit("::", 1)[0],
+            "is_root": not parents,
+        })
+    return out
+
+
+def _scatter_svgs(q, plots) -> dict:
+    per = (q.evidence or {}).get("requirements", {}) or {}
+    outcomes = {o.requirement_id: o for o in (q.outcomes or ())}
+    out = {}
+    for rid, data in per.items():
+        wc = _g(outcomes.get(rid), "worst_case")
+        worst = None
+        if wc is not None and _g(wc, "value") is not None:
+            worst = dict(_g(wc, "sample") or {})
+            if "flow_gain_in3_s_mA" in worst and "flow_gain" not in worst:
+                worst["flow_gain"] = worst["flow_gain_in3_s_mA"]
+            if "natural_frequency" in worst and "natural_frequency_hz" not in worst:
+                worst["natural_frequency_hz"] = worst["natural_frequency"] / _TWO_PI
+            worst["value"] = _g(wc, "value")
+        try:
+            out[rid] = Markup(plots.scatter_figure(rid, data, worst))
+        except Exception as exc:  # a plot problem must not lose the report; say so where it belongs
+            out[rid] = None
+            out[f"{rid}:error"] = f"{type(exc).__name__}: {exc}"
+    return out
+
+
+def _shared_figures(q, plots) -> tuple[dict, list]:
+    ev = q.evidence or {}
+    figs, problems = {}, []
+    makers = {"bode": (("closed_loop", "frequency"), plots.bode_figure),
+              "nichols": (("nichols",), plots.nichols_figure),
+              "step": (("step",), plots.step_figure)}
+    for key, (needs, fn) in makers.items():
+        if all(n in ev for n in needs):
+            try:
+                figs[key] = Markup(fn(ev))
+            except Exception as exc:
+                problems.append(f"figure {key}: {type(exc).__name__}: {exc}")
+    if isinstance(ev.get("integrated_simulation"), dict):
+        s = plots.series_figure(ev["integrated_simulation"], "Integrated simulation", "integrated")
+        if s:
+            figs["integrated_simulation"] = Markup(s)
+    if isinstance(ev.get("qft"), dict):
+        s = plots.qft_figure(ev["qft"])
+        if s:
+            figs["qft"] = Markup(s)
+    return figs, problems
+
+
+def _traceability(q, views: list) -> dict:
+    """One row per requirement in set order (parents first), indented by its depth in the
+    derivation graph (longest path from a system requirement; a DAG, so no row is repeated)."""
+    by_id = {v["id"]: v for v in views}
+    depth: dict = {}
+
+    def d(rid, stack=()):
+        if rid in depth:
+            return depth[rid]
+        if rid in stack:                  # a cycle (the loader rejects them): stop, do not recurse
+            return 0
+        parents = [p for p, _, known in by_id[rid]["parents"] if known and p in by_id]
+        depth[rid] = 0 if not parents else 1 + max(d(p, stack + (rid,)) for p in parents)
+        return depth[rid]
+
+    order = [{"depth": min(d(v["id"]), 4), **v} for v in views]
+    used = {v["check"] for v in views if v["check"]}
+    registered = _all_checks()
+    orphans = [(name, spec.summary) for name, spec in registered.items() if name not in used]
+    unverified = []
+    decomposed = []
+    for v in views:
+        if v["method"] == "decomposition":
+            if v["children"]:
+                decomposed.append(v)
+            else:
+                unverified.append((v, "decomposition requirement without children"))
+        elif not v["check"]:
+            unverified.append((v, "no executable check"))
+        elif not v["check_known"]:
+            unverified.append((v, f"check '{v['check']}' is not registered"))
+        elif v["verdict"] == "unverified":
+            unverified.append((v, "no outcome in the record"))
+    return {"rows": order, "orphans": orphans, "unverified": unverified, "decomposed": decomposed}
+
+
+def _consistency(q) -> list:
+    rows = []
+    for f in q.consistency or ():
+        ev = _g(f, "evidence") or {}
+        implied = _g(f, "implied")
+        rows.append({
+            "derived": str(_g(f, "derived", "")), "parent": str(_g(f, "parent", "")),
+            "implied": implied, "status": ("implies" if implied is True else
+                                           "does not imply" if implied is False else "undetermined"),
+            "system": str(_g(ev, "system", "") or ""), "metric": str(_g(ev, "metric", "") or ""),
+            "value": _num(_g(ev, "value")), "unit": str(_g(ev, "unit", "") or ""),
+            "note": str(_g(f, "note", "") or _g(f, "message", "") or ""),
+        })
+    return rows
+
+
+def _counts(q) -> list:
+    counts = {k: 0 for k in ("pass", "fail", "waived", "error")}
+    for o in q.outcomes or ():
+        counts[o.verdict] = counts.get(o.verdict, 0) + 1
+    return [(k, _VERDICT_TEXT.get(k, k.upper()), n) for k, n in counts.items()]
+
+
+def _configuration(q) -> dict:
+    conf = dict(q.configuration or {})
+    stamps = {k: conf.pop(k) for k in _TIMESTAMP_KEYS if k in conf}
+    cmd = conf.pop("command_line", None)
+    git = {k: conf.pop(k) for k in list(conf) if k.startswith("git_")}
+    other = [(k, json.dumps(_plain(v), sort_keys=True, default=str)) for k, v in sorted(conf.items())]
+    cmd_text = " ".join(str(c) for c in cmd) if isinstance(cmd, (list, tuple)) else (cmd or "—")
+    return {"stamps": stamps, "command_line": cmd_text, "git": git, "other": other}
+
+
+def _rig_view(rig) -> dict:
+    params = []
+    for p in _g(rig, "parameters", ()) or ():
+        given = p.given if not isinstance(p.given, list) else "[" + ", ".join(_num(v, 6) for v in p.given) + "]"
+        params.append((p.name, str(given), p.unit, p.source))
+    return {"name": str(_g(rig, "name", "")), "title": str(_g(rig, "title", "")),
+            "description": str(_g(rig, "description", "")), "file": str(_g(rig, "file", "")),
+            "sha256": str(_g(rig, "sha256", "")), "parameters": params,
+            "overrides": [f"{k}={v}" for k, v in (_g(rig, "overrides", ()) or ())]}
+
+
+def _context(q) -> dict:
+    from . import plots
+
+    figs, problems = _shared_figures(q, plots)
+    views = _requirement_views(q, set(figs))
+    number = {k: i + 1 for i, k in enumerate(k for k in FIGURES if k in figs)}
+    used_by = {k: [v["id"] for v in views if k in v["figures"]] for k in figs}
+    scatters = _scatter_svgs(q, plots)
+    deviations = [v for v in views if v["waiver"]]
+    ev = q.evidence or {}
+    return {
+        "q": q, "overall": q.overall, "overall_class": q.overall.replace(" ", "-"),
+        "rig": _rig_view(q.rig), "counts": _counts(q), "config_id": configuration_id(q),
+        "requirements": views, "figures": [(k, number[k], FIGURES[k][0], FIGURES[k][1], figs[k], used_by[k])
+                                           for k in FIGURES if k in figs],
+        "figure_number": number, "figure_title": {k: FIGURES[k][0] for k in FIGURES},
+        "scatters": scatters, "trace": _traceability(q, views), "consistency": _consistency(q),
+        "configuration": _configuration(q), "inputs": sorted((q.inputs or {}).items()),
+        "software": sorted((q.software or {}).items()), "deviations": deviations,
+        "random_plan": ev.get("random_samples") or {}, "evidence_notes": list(ev.get("notes") or []) + problems,
+        "num": _num,
+    }
+
+
+def _environment() -> Environment:
+    env = Environment(loader=FileSystemLoader(str(_TEMPLATES)), autoescape=True, undefined=StrictUndefined,
+                      trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True)
+    env.filters["anchor"] = _anchor
+    return env
+
+
+def render_html(q) -> str:
+    """The report of ``q`` as one self-contained HTML document (see the module docstring)."""
+    env = _environment()
+    css = Markup((_TEMPLATES / "report.css").read_text(encoding="utf-8"))
+    return env.get_template("report.html.j2").render(css=css, **_context(q))

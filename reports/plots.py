@@ -1,0 +1,263 @@
+"""Evidence plots as inline SVG strings (matplotlib, deterministic output).
+
+Every figure is drawn from the evidence dict of :func:`verification.evidence.collect` (or an
+outcome's per-sample data): the plots compute nothing that decides a verdict.
+
+Determinism: ``svg.hashsalt`` is fixed per figure (ids stay unique across the figures of one HTML
+page), ``svg.fonttype: 'none'`` keeps text as text (no glyph paths, no font files), the ``Date``
+metadata is dropped and the ``<metadata>`` block (which names matplotlib's web site) is removed, as
+are the ``xmlns`` declarations: inline SVG in HTML needs none, and the page must not contain a URL.
+"""
+from __future__ import annotations
+
+import io
+import math
+import re
+
+import numpy as np
+
+__all__ = ["svg", "bode_figure", "nichols_figure", "step_figure", "scatter_figure", "series_figure",
+           "qft_figure", "VERTEX_STYLES"]
+
+# 8 vertices: colour AND line style differ, so the plots read in black and white too.
+_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf")
+_DASHES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (3, 1, 1, 1, 1, 1)), (0, (8, 2)), (0, (1, 2)))
+VERTEX_STYLES = tuple(zip(_COLOURS, _DASHES))
+
+_RC = {
+    "svg.fonttype": "none",
+    "font.size": 9.0,
+    "font.family": "sans-serif",
+    "axes.grid": True,
+    "grid.alpha": 0.35,
+    "legend.fontsize": 7.5,
+    "lines.linewidth": 1.2,
+    "figure.dpi": 100,
+    "savefig.dpi": 100,
+}
+
+
+def _figure(w_in: float, h_in: float, ncols: int = 1):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(w_in, h_in), layout="constrained")
+    axes = fig.subplots(1, ncols, squeeze=False)[0]
+    return fig, axes
+
+
+def svg(fig, salt: str) -> str:
+    """Serialise ``fig`` to an SVG fragment for inlining (see the module docstring)."""
+    import matplotlib
+
+    buf = io.StringIO()
+    with matplotlib.rc_context({**_RC, "svg.hashsalt": f"dlsq-{salt}"}):
+        fig.savefig(buf, format="svg", metadata={"Date": None})
+    text = buf.getvalue()
+    text = re.sub(r"<\?xml[^>]*\?>\s*", "", text)
+    text = re.sub(r"<!DOCTYPE[^>]*>\s*", "", text)
+    text = re.sub(r"<metadata>.*?</metadata>\s*", "", text, flags=re.S)
+    text = re.sub(r'\s+xmlns(:\w+)?="[^"]*"', "", text)
+    text = re.sub(r"<svg ", f'<svg role="img" aria-label="{salt}" class="plot" ', text, count=1)
+    return text.strip()
+
+
+def _f(values) -> np.ndarray:
+    """Evidence lists (None for non-finite) -> float arrays with NaN gaps for matplotlib."""
+    return np.array([np.nan if v is None else v for v in np.ravel(np.asarray(values, dtype=object))],
+                    dtype=float).reshape(np.shape(values))
+
+
+def _with_rc(draw):
+    import matplotlib
+
+    def wrapped(*args, **kwargs):
+        with matplotlib.rc_context(_RC):
+            return draw(*args, **kwargs)
+
+    wrapped.__doc__ = draw.__doc__
+    wrapped.__name__ = draw.__name__
+    return wrapped
+
+
+@_with_rc
+def bode_figure(ev: dict) -> str:
+    """Closed-loop |T| (dB) vs frequency: vertices, sample envelope, T_L and T_U (paper Fig. 7)."""
+    hz = _f(ev["frequency"]["hz"])
+    cl = ev["closed_loop"]
+    fig, (ax,) = _figure(7.2, 4.2)
+    ax.fill_between(hz, _f(cl["envelope_min_db"]), _f(cl["envelope_max_db"]), color="0.82", hatch="...",
+                    edgecolor="0.6", linewidth=0.0, label=f"envelope of {ev['random_samples']['n']} random samples")
+    for (c, d), lab, row in zip(VERTEX_STYLES, ev["vertices"]["labels"], cl["vertices_db"]):
+        ax.semilogx(hz, _f(row), color=c, linestyle=d, linewidth=1.0, label=lab)
+    ax.semilogx(hz, _f(cl["lower_bound_db"]), color="black", linewidth=2.0, linestyle="--", label="T_L (Eq. 9)")
+    ax.semilogx(hz, _f(cl["upper_bound_db"]), color="black", linewidth=2.0, linestyle="-", label="T_U (Eq. 9)")
+    ax.axvline(200.0, color="0.3", linewidth=0.8, linestyle=":")
+    ax.text(200.0, 4.0, " 200 Hz", fontsize=7.5, color="0.3")
+    ax.set_xlim(hz[0], hz[-1])
+    ax.set_ylim(-40.0, 8.0)
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("|T(jω)| (dB)")
+    ax.set_title("Closed-loop magnitude |T| = |F L/(1+L)|")
+    top = ax.secondary_xaxis("top", functions=(lambda f: f * 2 * math.pi, lambda w: w / (2 * math.pi)))
+    top.set_xlabel("frequency (rad/s)")
+    ax.legend(loc="lower left", ncol=2)
+    return svg(fig, "bode")
+
+
+@_with_rc
+def nichols_figure(ev: dict) -> str:
+    """Nichols chart of L: vertices, nominal, and the 2 dB M-circle (paper Fig. 6)."""
+    ni = ev["nichols"]
+    fig, (ax,) = _figure(7.2, 5.0)
+    mc = ni["m_circle"]
+    ax.fill(_f(mc["phase_deg"]), _f(mc["magnitude_db"]), facecolor="0.9", edgecolor="black", hatch="///",
+            linewidth=1.5, label=f"{mc['m_db']:g} dB M-circle |L/(1+L)| = {mc['m_db']:g} dB")
+    for (c, d), lab, ph, mag in zip(VERTEX_STYLES, ev["vertices"]["labels"], ni["vertices_phase_deg"],
+                                    ni["vertices_magnitude_db"]):
+        ax.plot(_f(ph), _f(mag), color=c, linestyle=d, linewidth=1.0, label=lab)
+    ax.plot(_f(ni["nominal_phase_deg"]), _f(ni["nominal_magnitude_db"]), color="black", linewidth=2.2,
+            label="nominal plant")
+    ax.plot([-180.0], [0.0], marker="+", color="black", markersize=10, linestyle="none")
+    ax.set_xlim(-360.0, 0.0)
+    ax.set_ylim(-30.0, 40.0)
+    ax.set_xticks(np.arange(-360, 1, 45))
+    ax.set_xlabel("phase of L(jω) (deg)")
+    ax.set_ylabel("|L(jω)| (dB)")
+    ax.set_title("Nichols chart of the loop L = G P")
+    ax.legend(loc="upper left", ncol=2)
+    return svg(fig, "nichols")
+
+
+@_with_rc
+def step_figure(ev: dict) -> str:
+    """Unit-step responses of T for the vertices, the sample envelope, and of T_L, T_U (paper Fig. 8)."""
+    st = ev["step"]
+    t_ms = _f(st["time_s"]) * 1e3
+    fig, (ax,) = _figure(7.2, 4.0)
+    ax.fill_between(t_ms, _f(st["envelope_min"]), _f(st["envelope_max"]), color="0.82", hatch="...",
+                    edgecolor="0.6", linewidth=0.0, label=f"envelope of {ev['random_samples']['n']} random samples")
+    for (c, d), lab, row in zip(VERTEX_STYLES, ev["vertices"]["labels"], st["vertices"]):
+        ax.plot(t_ms, _f(row), color=c, linestyle=d, linewidth=1.0, label=lab)
+    ax.plot(t_ms, _f(st["lower_bound"]), color="black", linestyle="--", linewidth=2.0, label="step of T_L")
+    ax.plot(t_ms, _f(st["upper_bound"]), color="black", linestyle="-", linewidth=2.0, label="step of T_U")
+    ax.set_xlim(t_ms[0], t_ms[-1])
+    ax.set_xlabel("time (ms)")
+    ax.set_ylabel("force / commanded force (1)")
+    ax.set_title("Force step responses of T")
+    ax.legend(loc="lower right", ncol=2)
+    return svg(fig, "step")
+
+
+@_with_rc
+def scatter_figure(rid: str, data: dict, worst: dict | None = None) -> str:
+    """The metric against each uncertain parameter, one panel per parameter, with the limit."""
+    params = data["parameters"]
+    v = _f(data["metric"])
+    valid = np.asarray(data["valid"], dtype=bool) & np.isfinite(v)
+    fig, axes = _figure(7.2, 2.6, ncols=len(params))
+    raster = v.size > 150          # many points: raster markers inside vector axes (size)
+    for ax, p in zip(axes, params):
+        x = _f(p["values"])
+        ax.scatter(x[valid], v[valid], s=6, marker="o", color="#1f77b4", alpha=0.6, linewidths=0,
+                   rasterized=raster, label="sample")
+        if data.get("limit") is not None:
+            ax.axhline(float(data["limit"]), color="black", linestyle="--", linewidth=1.2,
+                       label=f"limit {data.get('op') or ''} {float(data['limit']):g}")
+        if worst and p["name"] in worst and worst.get("value") is not None:
+            ax.plot([worst[p["name"]]], [worst["value"]], marker="*", markersize=11, color="#d62728",
+                    markeredgecolor="black", linestyle="none", label="worst case")
+        ax.set_xlabel(f"{p['label']} ({p['unit']})")
+    axes[0].set_ylabel(f"{data.get('check') or 'metric'} ({data.get('unit') or ''})")
+    axes[0].legend(loc="best")
+    fig.suptitle(f"{rid}: metric against each uncertain parameter", fontsize=9)
+    return svg(fig, f"scatter-{rid}")
+
+
+def _series_items(data: dict):
+    """(time, [(name, 2-D array rows)]) from a loosely structured time-history dict."""
+    tkey = next((k for k in ("time_s", "t_s", "time", "t") if k in data), None)
+    if tkey is None:
+        return None, []
+    t = _f(data[tkey])
+    out = []
+
+    def visit(prefix, node):
+        if isinstance(node, dict):
+            for k, v in node.items():
+                if k != tkey:
+                    visit(f"{prefix}{k}" if not prefix else f"{prefix}.{k}", v)
+        elif isinstance(node, list) and node:
+            try:
+                arr = _f(node)
+            except (TypeError, ValueError):
+                return
+            if arr.ndim == 1 and arr.size == t.size:
+                out.append((prefix, arr[None, :]))
+            elif arr.ndim == 2 and arr.shape[1] == t.size:
+                out.append((prefix, arr))
+
+    visit("", data)
+    return t, out
+
+
+@_with_rc
+def series_figure(data: dict, title: str, salt: str) -> str | None:
+    """Time histories of a loosely structured dict (``time_s`` + arrays of that length, or rows of
+    them, e.g. one per vertex); used for the integrated simulation (paper Fig. 9)."""
+    t, items = _series_items(data)
+    if t is None or not items:
+        return None
+    items = items[:6]
+    units = data.get("units", {}) if isinstance(data.get("units"), dict) else {}
+    labels = data.get("labels") if isinstance(data.get("labels"), list) else None
+    fig = None
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7.2, 1.9 * len(items) + 0.6), layout="constrained")
+    axes = fig.subplots(len(items), 1, squeeze=False, sharex=True)[:, 0]
+    for ax, (name, rows) in zip(axes, items):
+        for i, row in enumerate(rows):
+            c, d = VERTEX_STYLES[i % len(VERTEX_STYLES)]
+            lab = labels[i] if labels and rows.shape[0] == len(labels) else (None if rows.shape[0] == 1 else f"#{i}")
+            ax.plot(t, row, color=c if rows.shape[0] > 1 else "black", linestyle=d, linewidth=1.0, label=lab)
+        unit = units.get(name.split(".")[-1], units.get(name, ""))
+        ax.set_ylabel(f"{name}" + (f" ({unit})" if unit else ""), fontsize=8)
+    if any(rows.shape[0] > 1 for _, rows in items) and labels:
+        axes[0].legend(loc="best", ncol=4, fontsize=6.5)
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(title, fontsize=9)
+    return svg(fig, salt)
+
+
+@_with_rc
+def qft_figure(data: dict) -> str | None:
+    """QFT templates (and bounds, when given) on the Nichols plane: each item with phase/magnitude."""
+    groups = []
+    for key in ("templates", "bounds"):
+        items = data.get(key)
+        if isinstance(items, dict):
+            items = [dict(v, omega_rad_s=float(k)) if isinstance(v, dict) else v for k, v in items.items()]
+        if isinstance(items, list):
+            good = [it for it in items if isinstance(it, dict) and "phase_deg" in it
+                    and any(m in it for m in ("magnitude_db", "mag_db"))]
+            if good:
+                groups.append((key, good))
+    if not groups:
+        return None
+    fig, (ax,) = _figure(7.2, 5.0)
+    for gi, (key, items) in enumerate(groups):
+        for i, it in enumerate(items):
+            c, _ = VERTEX_STYLES[i % len(VERTEX_STYLES)]
+            mag = it.get("magnitude_db", it.get("mag_db"))
+            w = it.get("omega_rad_s")
+            lab = f"{key[:-1]} {w:g} rad/s" if isinstance(w, (int, float)) else None
+            if key == "templates":
+                ax.plot(_f(it["phase_deg"]), _f(mag), marker=".", markersize=2.5, linestyle="none", color=c,
+                        label=lab)
+            else:
+                ax.plot(_f(it["phase_deg"]), _f(mag), linestyle="--", linewidth=1.0, color=c, label=lab)
+    ax.set_xlabel("phase (deg)")
+    ax.set_ylabel("magnitude (dB)")
+    ax.set_title("QFT templates and bounds")
+    ax.legend(loc="best", fontsize=6, ncol=3)
+    return svg(fig, "qft")
