@@ -10,7 +10,7 @@ of modulus 1, and LAPACK's balanced ``geev`` (``np.linalg.eigvals``) sees entrie
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
@@ -18,7 +18,7 @@ import scipy.linalg
 from models.servo_valve import as_samples
 
 __all__ = [
-    "reference_frequency", "scaled_roots", "rightmost", "loop_response", "bisect_bracket",
+    "reference_frequency", "scaled_roots", "rightmost", "loop_response", "loop_gain_db", "bisect_bracket",
     "golden_max", "ModalStep", "modal_step", "step_response_batch", "pole_text",
 ]
 
@@ -92,36 +92,79 @@ def pole_text(p: complex) -> str:
     return f"{p.real:+.4g} ± {abs(p.imag):.4g}j rad/s"
 
 
+def _loop_parts(rig, samples, omega_rad_s):
+    """The loop split into its sample-dependent valve denominator and a fixed factor.
+
+    With D = 1 - (w/w_n)^2 + 2 j zeta w/w_n (Eq. 7) and the fixed factor
+    K(jw) = K_sv G(jw) (F/Q_L)(jw) (Eqs. 3-8, 10): P = K_sv K_qi (F/Q_L) / D and L = K_qi K / D.
+    Returns kq (n, 1), dr, di (real and imaginary part of D) and K, broadcastable to (n, m).
+    """
+    x = as_samples(samples)
+    w = np.asarray(omega_rad_s, dtype=float)
+    wgrid = w[None, :] if w.ndim == 1 else w
+    kq, wn, z = x[:, 0:1], x[:, 1:2], x[:, 2:3]
+    q = wgrid / wn
+    dr = 1.0 - q * q
+    di = 2.0 * z * q
+    act = rig.actuator
+    k = act.amplifier_gain * rig.controller.freqresp(wgrid) * act.force_per_flow_freqresp(wgrid)
+    return kq, dr, di, k
+
+
 def loop_response(rig, samples, omega_rad_s, target: str) -> np.ndarray:
     """A loop quantity at j*omega, factor-wise (well conditioned), complex (n, m).
 
     ``omega_rad_s`` is either a shared grid (m,) or per-sample frequencies (n, m).
     ``target``: ``plant`` P, ``open_loop`` L = G P, ``complementary`` L/(1+L),
     ``closed_loop`` T = F L/(1+L), ``sensitivity`` 1/(1+L).  Same algebra as
-    ``models.loop.frequency_response`` but computes only what is asked and accepts per-sample
-    frequencies (needed by the vectorised root refinement).
+    ``models.loop.frequency_response`` (factor-wise, never the degree-10 polynomials) but
+    computes only what is asked and accepts per-sample frequencies (needed by the vectorised root
+    refinement).
     """
-    x = as_samples(samples)
-    w = np.asarray(omega_rad_s, dtype=float)
-    wgrid = w[None, :] if w.ndim == 1 else w
-    kq, wn, z = x[:, 0:1], x[:, 1:2], x[:, 2:3]
-    r = 1j * wgrid / wn
-    valve = kq / (r * r + 2.0 * z * r + 1.0)                         # Eq. 7
-    act = rig.actuator
-    plant = act.amplifier_gain * valve * act.force_per_flow_freqresp(wgrid)
+    kq, dr, di, k = _loop_parts(rig, samples, omega_rad_s)
+    d = dr + 1j * di
     if target == "plant":
-        return plant
-    loop = rig.controller.freqresp(wgrid) * plant
+        act = rig.actuator
+        w = np.asarray(omega_rad_s, dtype=float)
+        wgrid = w[None, :] if w.ndim == 1 else w
+        return act.amplifier_gain * kq * act.force_per_flow_freqresp(wgrid) / d
     if target == "open_loop":
-        return loop
+        return kq * k / d
     if target == "sensitivity":
-        return 1.0 / (1.0 + loop)
-    comp = loop / (1.0 + loop)
-    if target == "complementary":
-        return comp
-    if target == "closed_loop":
-        return comp if rig.prefilter is None else rig.prefilter.freqresp(wgrid) * comp
+        return d / (d + kq * k)
+    if target in ("complementary", "closed_loop"):
+        comp = kq * k / (d + kq * k)
+        if target == "complementary" or rig.prefilter is None:
+            return comp
+        w = np.asarray(omega_rad_s, dtype=float)
+        return rig.prefilter.freqresp(w[None, :] if w.ndim == 1 else w) * comp
     raise ValueError(f"loop_response: unknown target {target!r}")
+
+
+def loop_gain_db(rig, samples, omega_rad_s, target: str) -> np.ndarray:
+    """20 log10 |loop quantity| (n, m), as :func:`loop_response` but in real arithmetic only.
+
+    |L| = K_qi |K| / |D| and |L/(1+L)| = K_qi |K| / |D + K_qi K| (see ``_loop_parts``): the
+    magnitude-only checks evaluate these without complex division (about 3x faster).
+    """
+    if target == "plant":
+        return 20.0 * np.log10(np.abs(loop_response(rig, samples, omega_rad_s, target)))
+    kq, dr, di, k = _loop_parts(rig, samples, omega_rad_s)
+    num_db = 20.0 * np.log10(np.abs(k)) + 20.0 * np.log10(kq)
+    if target == "open_loop":
+        return num_db - 10.0 * np.log10(dr * dr + di * di)
+    er = dr + kq * k.real
+    ei = di + kq * k.imag
+    den_db = 10.0 * np.log10(er * er + ei * ei)
+    if target == "sensitivity":
+        return 10.0 * np.log10(dr * dr + di * di) - den_db
+    if target == "complementary" or (target == "closed_loop" and rig.prefilter is None):
+        return num_db - den_db
+    if target == "closed_loop":
+        w = np.asarray(omega_rad_s, dtype=float)
+        f_db = 20.0 * np.log10(np.abs(rig.prefilter.freqresp(w[None, :] if w.ndim == 1 else w)))
+        return f_db + num_db - den_db
+    raise ValueError(f"loop_gain_db: unknown target {target!r}")
 
 
 def bisect_bracket(func, lo, hi, *, steps: int = 40, log: bool = True) -> np.ndarray:
@@ -205,6 +248,7 @@ class ModalStep:
     final_value: np.ndarray    # (n,) T(0)
     fallback: np.ndarray       # (n,) bool
     realisations: dict         # row -> (A, B, C, w0) of the scaled realisation, fallback rows only
+    _cache: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __len__(self) -> int:
         return self.final_value.shape[0]
@@ -215,13 +259,17 @@ class ModalStep:
 
     def _half(self, derivative: bool) -> tuple[np.ndarray, np.ndarray]:
         """Modes with Im p >= 0 only, complex-pair amplitudes doubled (the pair's real parts add)."""
+        if derivative in self._cache:
+            return self._cache[derivative]
         p, c = self.poles, self.amplitudes * self.poles if derivative else self.amplitudes
         weight = np.where(p.imag > 0, 2.0, np.where(p.imag == 0, 1.0, 0.0))
         order = np.argsort(weight == 0.0, axis=1, kind="stable")      # dropped modes last
         rows = np.arange(p.shape[0])[:, None]
         p, c, weight = p[rows, order], c[rows, order], weight[rows, order]
         h = int(max(1, (weight > 0).sum(axis=1).max())) if p.size else 0
-        return np.where(weight[:, :h] > 0, p[:, :h], -1.0), c[:, :h] * weight[:, :h]
+        half = (np.where(weight[:, :h] > 0, p[:, :h], -1.0), c[:, :h] * weight[:, :h])
+        self._cache[derivative] = half
+        return half
 
     def _modal(self, t: np.ndarray, derivative: bool) -> np.ndarray:
         out = np.zeros(t.shape)
@@ -339,9 +387,10 @@ def step_response_batch(num, den, t) -> np.ndarray:
     return modal_step(num, den).response(t)
 
 
-#: Samples per chunk in the frequency and time checks: a (1000 x 2000) complex array is 32 MB,
+#: Samples per chunk in the frequency and time checks: a (250 x 2000) complex array is 8 MB (cache
+#: friendly: measured faster than 1000 or 100 per chunk),
 #: so a 10,000-sample run stays far below the 2 GB budget.
-CHUNK_SAMPLES = 1000
+CHUNK_SAMPLES = 250
 
 
 def evaluate_in_chunks(func, samples, chunk: int = CHUNK_SAMPLES):

@@ -15,7 +15,7 @@ import numpy as np
 
 from models.servo_valve import as_samples
 from verification.checks.poles import instability_reasons, rightmost_closed_loop_pole
-from verification.lti import bisect_bracket, evaluate_in_chunks, golden_max, loop_response
+from verification.lti import bisect_bracket, evaluate_in_chunks, golden_max, loop_gain_db, loop_response
 from verification.registry import Metric, Option, register
 
 __all__ = ["log_grid", "bandwidth", "steady_state_error", "gain_margin", "phase_margin",
@@ -49,6 +49,11 @@ def _db(h) -> np.ndarray:
 def _at(rig, x, w, target) -> np.ndarray:
     """Response of each sample k at its own frequency w[k]: (k,) complex."""
     return loop_response(rig, x, np.asarray(w, dtype=float)[:, None], target)[:, 0]
+
+
+def _at_db(rig, x, w, target) -> np.ndarray:
+    """20 log10|response| of each sample k at its own frequency w[k]: (k,)."""
+    return loop_gain_db(rig, x, np.asarray(w, dtype=float)[:, None], target)[:, 0]
 
 
 def _stability(rig, x):
@@ -94,7 +99,7 @@ def bandwidth(rig, samples, *, target, options) -> Metric:
         lp = rig.loops(x)
         dc = lp.closed_num[:, -1] / lp.closed_den[:, -1]
         level = _db(dc) - drop
-        mag = _db(loop_response(rig, x, w, target))
+        mag = loop_gain_db(rig, x, w, target)
         below = mag < level[:, None]
         has = below.any(axis=1)
         j = np.argmax(below, axis=1)
@@ -103,7 +108,7 @@ def bandwidth(rig, samples, *, target, options) -> Metric:
         idx = np.flatnonzero(ok)
         if idx.size:
             xs, lev = x[idx], level[idx]
-            value_rad[idx] = bisect_bracket(lambda ww: _db(_at(rig, xs, ww, target)) - lev,
+            value_rad[idx] = bisect_bracket(lambda ww: _at_db(rig, xs, ww, target) - lev,
                                             w[j[idx] - 1], w[j[idx]])
         for i in range(n):
             if reasons[i] is None and not has[i]:
@@ -215,14 +220,13 @@ def phase_margin(rig, samples, *, target, options) -> Metric:
     def chunk(x):
         n = x.shape[0]
         _, stable, reasons = _stability(rig, x)
-        loop = loop_response(rig, x, w, target)
-        mag = _db(loop)
+        mag = loop_gain_db(rig, x, w, target)
         si, ji = np.nonzero(np.signbit(mag[:, :-1]) != np.signbit(mag[:, 1:]))
         pm_all = np.zeros(0)
         wc = np.zeros(0)
         if si.size:
             xs = x[si]
-            wc = bisect_bracket(lambda ww: _db(_at(rig, xs, ww, target)), w[ji], w[ji + 1])
+            wc = bisect_bracket(lambda ww: _at_db(rig, xs, ww, target), w[ji], w[ji + 1])
             pm_all = _wrap_deg(180.0 + np.degrees(np.angle(_at(rig, xs, wc, target))))
         pick, has = _first_per_sample(si, pm_all, n)
         value = np.full(n, 180.0)
@@ -243,12 +247,12 @@ def phase_margin(rig, samples, *, target, options) -> Metric:
 
 # ---------------------------------------------------------------------------------------------
 def _refined_peak(rig, x, w, target, value_fn):
-    """Grid maximum of value_fn(response) per sample, refined by golden section: (w_peak, peak)."""
-    vals = value_fn(loop_response(rig, x, w, target), w[None, :])
+    """Grid maximum of value_fn(gain_db, w) per sample, refined by golden section: (w_peak, peak)."""
+    vals = value_fn(loop_gain_db(rig, x, w, target), w[None, :])
     j = np.argmax(vals, axis=1)
     grid_peak = vals[np.arange(x.shape[0]), j]
     lo, hi = w[np.maximum(j - 1, 0)], w[np.minimum(j + 1, w.size - 1)]
-    wp, peak = golden_max(lambda ww: value_fn(_at(rig, x, ww, target), ww), lo, hi)
+    wp, peak = golden_max(lambda ww: value_fn(_at_db(rig, x, ww, target), ww), lo, hi)
     better = peak >= grid_peak
     return np.where(better, wp, w[j]), np.where(better, peak, grid_peak)
 
@@ -266,7 +270,7 @@ def m_circle_peak(rig, samples, *, target, options) -> Metric:
 
     def chunk(x):
         _, stable, reasons = _stability(rig, x)
-        wp, peak = _refined_peak(rig, x, w, target, lambda h, ww: _db(h))
+        wp, peak = _refined_peak(rig, x, w, target, lambda g, ww: g)
         return Metric(peak, stable, tuple(reasons), wp, {})
 
     return evaluate_in_chunks(chunk, as_samples(samples))
@@ -294,8 +298,7 @@ def tracking_envelope(rig, samples, *, target, options) -> Metric:
     w = log_grid(opts)
     lower, upper = rig.lower_bound, rig.upper_bound
 
-    def sides(h, ww):
-        t_db = _db(h)
+    def sides(t_db, ww):
         return _db(lower.freqresp(ww)) - t_db, t_db - _db(upper.freqresp(ww))
 
     def excursion(h, ww):
@@ -305,7 +308,7 @@ def tracking_envelope(rig, samples, *, target, options) -> Metric:
     def chunk(x):
         _, stable, reasons = _stability(rig, x)
         wp, peak = _refined_peak(rig, x, w, target, excursion)
-        below, above = sides(_at(rig, x, wp, target), wp)
+        below, above = sides(_at_db(rig, x, wp, target), wp)
         side = np.where(below >= above, "below T_L", "above T_U").astype(object)
         return Metric(peak, stable, tuple(reasons), wp, {"side": side})
 
