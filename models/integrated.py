@@ -35,7 +35,7 @@ from .pitch_law import PitchLaw
 from .servo_valve import as_samples
 
 __all__ = [
-    "AircraftConfig", "IntegratedModel", "parse_aircraft_section", "integrated_model", "load_path",
+    "AircraftConfig", "IntegratedModel", "ForceLoop", "force_loop", "parse_aircraft_section", "integrated_model", "load_path",
     "LoadPath", "STATE_NAMES", "PitchLoopMargins", "pitch_loop", "pitch_loop_margins",
     "simulate", "simulation_evidence", "SimulationResult",
 ]
@@ -229,6 +229,57 @@ def load_path(rig, samples) -> LoadPath:
 
 
 @dataclass(frozen=True)
+class ForceLoop:
+    """The load simulator's force loop with the DDV piston as an input (Fig. 3, lower part).
+
+    States: the five of :class:`LoadPath`, then G(s)'s, then F(s)'s (controllable canonical forms).
+    Inputs ``b_fcmd`` (n, k) for the force command F_cmd [lbf] and ``b_z`` (n, k) for the DDV
+    piston z [in]; ``c_force`` (k,) reads the load-cell force F.  With z = 0, F/F_cmd is the
+    closed loop T = F(s) L/(1 + L) of ``models.loop``.
+    """
+
+    a: np.ndarray
+    b_fcmd: np.ndarray
+    b_z: np.ndarray
+    c_force: np.ndarray
+
+
+def force_loop(rig, samples) -> ForceLoop:
+    """Load path + force controller G (Eq. 10) on F_ref - F + pre-filter F(s) (Eq. 11), batched."""
+    x = as_samples(samples)
+    n = x.shape[0]
+    lp = load_path(rig, x)
+    ga, gb, gc, gd = _ss(rig.controller)
+    if abs(gd) > 0:
+        raise ValueError("the force controller G(s) must be strictly proper for this model")
+    if rig.prefilter is not None:
+        pa, pb, pc, pd = _ss(rig.prefilter)
+    else:
+        pa, pb, pc, pd = np.zeros((0, 0)), np.zeros(0), np.zeros(0), 1.0
+    ng, npf = ga.shape[0], pa.shape[0]
+    k = 5 + ng + npf
+    gi, pi = np.arange(5, 5 + ng), np.arange(5 + ng, k)
+    a = np.zeros((n, k, k))
+    a[:, :5, :5] = lp.a
+    bf = np.zeros((n, k))
+    bz = np.zeros((n, k))
+    bz[:, :5] = lp.b_z
+    # pre-filter: x_p' = A_p x_p + B_p F_cmd, F_ref = C_p x_p + D_p F_cmd
+    a[:, pi[:, None], pi[None, :]] = pa
+    bf[:, pi] = pb
+    # controller: x_g' = A_g x_g + B_g (F_ref - F), u = C_g x_g
+    a[:, gi[:, None], pi[None, :]] = np.outer(gb, pc)
+    a[:, gi, 2] -= gb
+    a[:, gi[:, None], gi[None, :]] += ga
+    bf[:, gi] += gb * pd
+    # valve amplifier: u -> x_v''
+    a[:, 4, gi] += lp.b_u[:, 4][:, None] * gc[None, :]
+    c = np.zeros(k)
+    c[2] = 1.0
+    return ForceLoop(a, bf, bz, c)
+
+
+@dataclass(frozen=True)
 class IntegratedModel:
     """Coupled linear model, batched: x' = a x + b_cmd n_cmd (n_cmd in g).
 
@@ -279,15 +330,9 @@ def integrated_model(rig, samples, *, load_model: str = "hydraulic", force_lag_s
     x = as_samples(samples)
     n = x.shape[0]
     act, air, hm, law, ddv = rig.actuator, ac.airframe, ac.hinge, ac.law, ac.ddv
-    ga, gb, gc, gd = _ss(rig.controller)
-    if abs(gd) > 0:
-        raise ValueError("the force controller G(s) must be strictly proper for this model")
-    ng = ga.shape[0]
-    if rig.prefilter is not None:
-        pa, pb, pc, pd = _ss(rig.prefilter)
-    else:
-        pa, pb, pc, pd = np.zeros((0, 0)), np.zeros(0), np.zeros(0), 1.0
-    npf = pa.shape[0]
+    fl = force_loop(rig, x)
+    ng = rig.controller.den_array.size - 1
+    npf = fl.a.shape[-1] - 5 - ng
     G0 = len(_FIXED)
     P0 = G0 + ng
     N = P0 + npf
@@ -329,22 +374,12 @@ def integrated_model(rig, samples, *, load_model: str = "hydraulic", force_lag_s
     b_v[SVD] = ws**2 * ddv.outer_loop_gain * hm.horn_radius_in / DEG_PER_RAD
     a[Z, SV] = ddv.flow_gain / ddv.piston_area_in2
     a = np.broadcast_to(a, (n, N, N)).copy()
-    # load path (surface mass, DDV springs, load actuator, valve) from the frozen-DDV sub-model
+    # force loop (surface mass, DDV springs, load actuator, valve, G(s), F(s)): inputs F_cmd and z
+    S = np.array(_LP + tuple(range(G0, N)))
+    a[:, S[:, None], S[None, :]] = fl.a
+    a[:, S, Z] += fl.b_z
+    a[:, S, :] += fl.b_fcmd[:, :, None] * f_cmd[None, None, :]
     lp = load_path(rig, x)
-    idx = np.array(_LP)
-    a[:, idx[:, None], idx[None, :]] = lp.a
-    a[:, idx, Z] = lp.b_z
-    # force controller G(s) on the error F_ref - F, output u into the valve amplifier
-    gi = np.arange(G0, P0)
-    pi = np.arange(P0, N)
-    f_ref = (pc @ e[pi] if npf else 0.0) + pd * f_cmd
-    if npf:
-        a[:, pi[:, None], np.arange(N)[None, :]] += np.outer(pb, f_cmd)[None]
-        a[:, pi[:, None], pi[None, :]] += pa[None]
-    a[:, gi[:, None], np.arange(N)[None, :]] += np.outer(gb, f_ref - e[F])[None]
-    a[:, gi[:, None], gi[None, :]] += ga[None]
-    u = gc @ e[gi]
-    a[:, XVD, :] += lp.b_u[:, 4][:, None] * u[None, :]
     h = lp.a[:, 2, 3] / x[:, 0]                  # dF/dt per unit flow
     if load_model == "force_source":
         if force_lag_s is None or not (force_lag_s > 0 and math.isfinite(force_lag_s)):
@@ -401,7 +436,8 @@ def pitch_loop_margins(rig, sample) -> PitchLoopMargins:
     import control
 
     loop = pitch_loop(rig, sample)
-    gm, pm, _, _, wgc, _ = control.stability_margins(loop, returnall=True)
+    with np.errstate(over="ignore", invalid="ignore"):   # python-control's polynomial search overflows harmlessly
+        gm, pm, _, _, wgc, _ = control.stability_margins(loop, returnall=True)
     gm = np.atleast_1d(np.asarray(gm, dtype=float))
     pm = np.atleast_1d(np.asarray(pm, dtype=float))
     wgc = np.atleast_1d(np.asarray(wgc, dtype=float))

@@ -33,7 +33,7 @@ from .nonlinear import servo_valve_flow, spool_limit
 from .servo_valve import as_samples
 
 __all__ = [
-    "VARIANTS", "DEFAULTS", "SimulationResult", "SimulationError", "simulate", "clear_cache",
+    "VARIANTS", "DEFAULTS", "SimulationResult", "SimulationError", "simulate", "simulate_force_source", "clear_cache",
     "ReplicationError", "replication_error", "replication_spread", "SettlingTime", "nz_settling_time",
     "travel_mismatch", "simulation_evidence",
 ]
@@ -181,6 +181,37 @@ def _simulate_linear(rig, x, duration_s, dt_s, command_g, rtol, atol) -> Simulat
                    atol, {"method": "zero-order-hold matrix exponential (exact for a step)"})
 
 
+def simulate_force_source(rig, samples, lag_s: float, *, duration_s: float = DEFAULTS["duration_s"],
+                          dt_s: float = DEFAULTS["dt_s"], command_g: float = DEFAULTS["command_g"]) -> SimulationResult:
+    """Linear simulation with the load actuator idealised as a force source F' = (F_cmd - F)/lag_s
+    on the same surface (``models.integrated``, ``load_model="force_source"``).  Not a rig
+    configuration: the limit of a rigid, infinitely fast load actuator as ``lag_s -> 0``, for tests."""
+    _check_settings("linear", duration_s, dt_s, command_g, 1e-6, 1e-6)
+    x = as_samples(samples)
+    model = integrated_model(rig, x, load_model="force_source", force_lag_s=lag_s)
+    n, N = model.a.shape[0], model.n_states
+    t = _grid(duration_s, dt_s)
+    states = _propagate(model, t.size, dt_s, command_g)
+    return _result(rig, model, x, states, t, "force_source", duration_s, dt_s, command_g, 0.0, 0.0,
+                   {"method": "zero-order-hold matrix exponential", "lag_s": float(lag_s)})
+
+
+def _propagate(model, steps: int, dt_s: float, command_g: float) -> np.ndarray:
+    """Exact ZOH propagation of x' = A x + b n_cmd from x(0) = 0: states (n, steps, N)."""
+    n, N = model.a.shape[0], model.n_states
+    aug = np.zeros((n, N + 1, N + 1))
+    aug[:, :N, :N] = model.a * dt_s
+    aug[:, :N, N] = model.b_cmd * dt_s
+    e = scipy.linalg.expm(aug)
+    phi, gam = e[:, :N, :N], e[:, :N, N] * command_g
+    out = np.zeros((n, steps, N))
+    xk = np.zeros((n, N))
+    for k in range(1, steps):
+        xk = np.einsum("nij,nj->ni", phi, xk) + gam
+        out[:, k] = xk
+    return out
+
+
 def _valve_flow(model, act, xs):
     """Nonlinear valve flow and its partial derivatives w.r.t. the spool state and the force state."""
     kq = model.flow_gain
@@ -241,18 +272,7 @@ def _linear_states(rig, x, duration_s, dt_s, command_g, model):
     key = ("states", _physics_key(rig), x.shape, x.tobytes(), duration_s, dt_s, command_g)
     hit = _STATES.get(key)
     if hit is None:
-        n, N = model.a.shape[0], model.n_states
-        tt = _grid(duration_s, dt_s)
-        aug = np.zeros((n, N + 1, N + 1))
-        aug[:, :N, :N] = model.a * dt_s
-        aug[:, :N, N] = model.b_cmd * dt_s
-        e = scipy.linalg.expm(aug)
-        phi, gam = e[:, :N, :N], e[:, :N, N] * command_g
-        hit = np.zeros((n, tt.size, N))
-        xk = np.zeros((n, N))
-        for k in range(1, tt.size):
-            xk = np.einsum("nij,nj->ni", phi, xk) + gam
-            hit[:, k] = xk
+        hit = _propagate(model, _grid(duration_s, dt_s).size, dt_s, command_g)
         _STATES[key] = hit
         while len(_STATES) > _STATES_SIZE:
             _STATES.popitem(last=False)
