@@ -1,0 +1,354 @@
+"""Requirement consistency (issue 6): does a derived requirement imply the one it stands for?
+
+A derived requirement is a sufficient condition the design is checked against in place of its
+parent (the paper: "the 2 dB M-circle gives the 5 dB / 45 deg margins"; "T_L <= |T| <= T_U encodes
+the bandwidth, overshoot and steady-state specifications").  For each such pair this module
+evaluates the *parent's* metric on systems the *derived* requirement admits and reports whether
+the derivation holds.  A finding that it does not is a warning for the report, never a failure.
+
+Analyses (derived check -> parent check):
+
+* ``m_circle_peak`` -> ``gain_margin`` / ``phase_margin`` (analytic).  If |L/(1+L)| <= M for all w
+  (M > 1 linear), then at a phase crossing L = -x with x < 1: x/(1-x) <= M, so x <= M/(1+M) and
+  GM >= 20 log10(1 + 1/M); at a gain crossing L = e^{j(-180 + PM)}: |1+L| = 2 sin(PM/2), so
+  1/(2 sin(PM/2)) <= M and PM >= 2 asin(1/(2M)).  (A crossing with x > 1 gives a gain-reduction
+  margin >= 20 log10(M/(M-1)).)
+* ``tracking_envelope`` -> ``bandwidth`` / ``overshoot`` / ``steady_state_error`` (the sibling
+  specifications the envelope is meant to encode, Sec. 3.1).  The parent's metric is evaluated on
+  fixed admissible closed loops: T_L and T_U themselves, -T_L (the envelope bounds |T| only, not
+  its sign), a DC lag that starts at T_U(0) and hugs T_L (the lowest bandwidth the envelope
+  admits), and T_U or T_L times first- and second-order all-pass factors (same magnitude, other
+  phase).  Each system's admissibility is verified with the envelope check's own definition
+  (excursion <= 1e-9 dB over the band of the derived requirement).
+
+Metrics on a fixed transfer function.  The registered checks evaluate T = F L/(1+L) of a rig's
+plant family; an envelope system is a fixed T with no loop behind it, and a rig whose loop
+reproduced it exactly would need the non-physical controller G = T/(P(1-T)) whose cancellations
+the checks' stability test (roots of den L + num L) would then judge instead of T.  So the parent
+metrics are computed here on the fixed T with the checks' documented definitions and options and
+the checks' shared primitives (``verification.lti.bisect_bracket`` / ``modal_step``), and the
+tests compare them with python-control (``control.bandwidth``, ``control.step_info``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from models.tf import RationalTF
+from verification.lti import bisect_bracket, modal_step
+
+__all__ = [
+    "analyse", "FixedSystem", "m_circle_margin_bounds", "MarginBounds",
+    "fixed_bandwidth_hz", "fixed_steady_state_error_percent", "fixed_overshoot_percent",
+    "fixed_envelope_excursion_db", "envelope_systems", "lowest_envelope_bandwidth_hz",
+    "ADMISSIBLE_TOLERANCE_DB",
+]
+
+#: an envelope system counts as admissible if it leaves T_L..T_U by at most this (rounding)
+ADMISSIBLE_TOLERANCE_DB = 1e-9
+
+TWO_PI = 2.0 * math.pi
+
+
+# ----------------------------------------------------------------------------- M-circle margins
+@dataclass(frozen=True)
+class MarginBounds:
+    """Margins guaranteed by sup_w |L/(1+L)| <= m_db (see module docstring)."""
+
+    m_db: float
+    gain_margin_db: float            # 20 log10(1 + 1/M)
+    gain_reduction_margin_db: float  # 20 log10(M/(M-1)), for a crossing with |L| > 1
+    phase_margin_deg: float          # 2 asin(1/(2M))
+
+
+def m_circle_margin_bounds(m_db: float) -> MarginBounds:
+    if not m_db > 0:
+        raise ValueError(f"the M-circle level must be > 0 dB for margin bounds. Found: {m_db!r}")
+    M = 10.0 ** (m_db / 20.0)
+    return MarginBounds(float(m_db), 20.0 * math.log10(1.0 + 1.0 / M), 20.0 * math.log10(M / (M - 1.0)),
+                        math.degrees(2.0 * math.asin(1.0 / (2.0 * M))))
+
+
+# ----------------------------------------------------------------------------- fixed-T metrics
+@dataclass(frozen=True)
+class FixedSystem:
+    """A fixed closed loop T(s) the derived requirement admits."""
+
+    name: str
+    description: str
+    tf: RationalTF
+    excursion_db: float = 0.0        # envelope excursion (<= tolerance: admissible)
+
+
+def _db(x):
+    return 20.0 * np.log10(np.abs(x))
+
+
+def _opts(check_name: str, given) -> dict:
+    """The check's declared option defaults, overridden by the requirement's options."""
+    from verification.registry import get_check
+
+    out = {k: o.default for k, o in get_check(check_name).options.items()}
+    out.update(dict(given or {}))
+    return out
+
+
+def _stable(tf: RationalTF) -> bool:
+    den = np.trim_zeros(tf.den_array, "f")
+    return bool(den.size <= 1 or np.all(np.roots(den).real < 0))
+
+
+def fixed_bandwidth_hz(tf: RationalTF, options=None) -> float:
+    """``bandwidth`` check's definition on a fixed T: first grid frequency where 20log|T| drops below
+    20log|T(0)| - drop_db, refined by bisection (Hz)."""
+    o = _opts("bandwidth", options)
+    w = np.logspace(np.log10(o["grid_min_rad_s"]), np.log10(o["grid_max_rad_s"]), int(o["grid_points"]))
+    level = float(_db(tf.dc_gain())) - float(o["drop_db"])
+    below = _db(tf.freqresp(w)) < level
+    if not below.any():
+        return float(w[-1] / TWO_PI)
+    j = int(np.argmax(below))
+    if j == 0:
+        return float(w[0] / TWO_PI)
+    wc = bisect_bracket(lambda ww: _db(tf.freqresp(ww)) - level, np.array([w[j - 1]]), np.array([w[j]]))
+    return float(wc[0] / TWO_PI)
+
+
+def fixed_steady_state_error_percent(tf: RationalTF, options=None) -> float:
+    """``steady_state_error`` check's definition: 100 |1 - T(0)| (%)."""
+    return float(100.0 * abs(1.0 - tf.dc_gain()))
+
+
+def fixed_overshoot_percent(tf: RationalTF, options=None) -> float:
+    """``overshoot`` check's definition on a fixed T: exact modal step response, sup_t y vs T(0) or 1 (%).
+
+    The horizon is the check's ``duration_s`` or 25 time constants of the slowest pole, whichever is
+    longer (constructed systems can be slower than the rig's loop), sampled at 20 points per time
+    radian of the fastest pole (at least the check's ``time_points``, at most 400,000); the peak is refined on the
+    root of dy/dt like the check.
+    """
+    o = _opts("overshoot", options)
+    ms = modal_step(tf.num_array[None, :], tf.den_array[None, :])
+    re = np.abs(ms.poles.real[0])
+    mag = np.abs(ms.poles[0])
+    horizon = max(float(o["duration_s"]), 25.0 / float(re.min()))
+    m = int(min(max(int(o["time_points"]), horizon * float(mag.max()) * 20.0), 400_000))
+    t = np.linspace(0.0, horizon, m)
+    y = ms.response(t)[0]
+    j = int(np.argmax(y))
+    peak = float(y[j])
+    if 0 < j < t.size - 1:
+        def dy(tt):
+            return ms.derivative(np.asarray(tt)[:, None])[:, 0]
+
+        lo, hi = np.array([t[j - 1]]), np.array([t[j + 1]])
+        if dy(lo)[0] > 0 > dy(hi)[0]:
+            tr = bisect_bracket(dy, lo, hi, log=False)
+            peak = max(peak, float(ms.response(tr[:, None])[0, 0]))
+    final = float(ms.final_value[0])
+    ref = 1.0 if o.get("reference") == "command" else final
+    return float(100.0 * (max(peak, final) - ref) / ref)
+
+
+def fixed_envelope_excursion_db(tf: RationalTF, lower: RationalTF, upper: RationalTF, options=None) -> float:
+    """``tracking_envelope`` check's definition on a fixed T: max over 0 < w <= 2 pi band_hz of
+    max(20log|T_L| - 20log|T|, 20log|T| - 20log|T_U|) (dB), grid maximum refined by golden section."""
+    from verification.lti import golden_max
+
+    o = _opts("tracking_envelope", options)
+    w = np.logspace(np.log10(o["grid_min_rad_s"]), np.log10(TWO_PI * float(o["band_hz"])), int(o["grid_points"]))
+
+    def exc(ww):
+        t = _db(tf.freqresp(ww))
+        return np.maximum(_db(lower.freqresp(ww)) - t, t - _db(upper.freqresp(ww)))
+
+    e = exc(w)
+    j = int(np.argmax(e))
+    lo, hi = w[max(j - 1, 0)], w[min(j + 1, w.size - 1)]
+    _, fmax = golden_max(exc, np.array([lo]), np.array([hi]))
+    return float(max(e[j], float(np.asarray(fmax).ravel()[0])))
+
+
+# ----------------------------------------------------------------------------- envelope systems
+def _mul(name, desc, a: RationalTF, num, den) -> tuple:
+    return name, desc, RationalTF(tuple(np.polymul(a.num_array, num)), tuple(np.polymul(a.den_array, den)), name)
+
+
+def lowest_envelope_bandwidth_hz(lower: RationalTF, upper: RationalTF, drop_db: float = 3.0) -> float:
+    """Infimum of the -drop_db bandwidth over the envelope: |T(0)| <= T_U(0), and |T| >= T_L, so the
+    drop below |T(0)| cannot come before T_L(w) = T_U(0) 10^(-drop/20) (first such w, Hz)."""
+    level = float(_db(upper.dc_gain())) - drop_db
+    w = np.logspace(-1, 5, 6001)
+    below = _db(lower.freqresp(w)) <= level
+    j = int(np.argmax(below))
+    wc = bisect_bracket(lambda ww: _db(lower.freqresp(ww)) - level, np.array([w[j - 1]]), np.array([w[j]]))
+    return float(wc[0] / TWO_PI)
+
+
+def envelope_systems(rig, options=None) -> list:
+    """Fixed closed loops inside T_L..T_U (see module docstring), each with its envelope excursion."""
+    lo, up = rig.lower_bound, rig.upper_bound
+    cand = [("T_L", "the lower bound itself (Eq. 9)", lo), ("T_U", "the upper bound itself (Eq. 9)", up),
+            ("-T_L", "T_L with inverted sign: same |T|, T(0) = -0.99", RationalTF(tuple(-c for c in lo.num), lo.den, "-T_L"))]
+    # lag from T_U(0) at DC down onto T_L: (k)(s/z + 1)/(s/p + 1), k = T_U(0)/T_L(0), z = k p
+    k = up.dc_gain() / lo.dc_gain()
+    p = 1.0
+    cand.append(_mul("T_L lag-hug", f"T_L * {k:.6g} (s/{k * p:.6g} + 1)/(s/{p:g} + 1): |T(0)| = T_U(0), "
+                     "then onto T_L (lowest bandwidth the envelope admits)", lo,
+                     k * np.array([1.0 / (k * p), 1.0]), np.array([1.0 / p, 1.0])))
+    for base_name, base in (("T_U", up), ("T_L", lo)):
+        for a in (200.0, 800.0):
+            cand.append(_mul(f"{base_name} * (1 - s/{a:g})/(1 + s/{a:g})", "first-order all-pass: same |T|, "
+                             "non-minimum phase", base, np.array([-1.0 / a, 1.0]), np.array([1.0 / a, 1.0])))
+        for wa in (100.0, 200.0, 400.0):
+            for z in (0.3, 0.7):
+                cand.append(_mul(f"{base_name} * AP2(wn={wa:g}, zeta={z:g})",
+                                 "second-order all-pass (s^2 - 2 zeta wn s + wn^2)/(s^2 + 2 zeta wn s + wn^2): "
+                                 "same |T|, non-minimum phase", base,
+                                 np.array([1.0, -2 * z * wa, wa * wa]), np.array([1.0, 2 * z * wa, wa * wa])))
+    out = []
+    for name, desc, tf in cand:
+        e = fixed_envelope_excursion_db(tf, lo, up, options)
+        if e <= ADMISSIBLE_TOLERANCE_DB and _stable(tf):
+            out.append(FixedSystem(name, desc, tf, e))
+    return out
+
+
+# ----------------------------------------------------------------------------- analysis
+_FIXED_METRICS = {
+    "bandwidth": fixed_bandwidth_hz,
+    "overshoot": fixed_overshoot_percent,
+    "steady_state_error": fixed_steady_state_error_percent,
+}
+
+
+def _get(obj, *names, default=None):
+    for n in names:
+        if obj is None:
+            return default
+        obj = obj.get(n) if isinstance(obj, dict) else getattr(obj, n, None)
+    return default if obj is None else obj
+
+
+def _holds(op: str, value: float, limit: float) -> bool:
+    return {"<": value < limit, "<=": value <= limit, ">": value > limit, ">=": value >= limit}[op]
+
+
+def _margin(op: str, value: float, limit: float) -> float:
+    return value - limit if op in (">", ">=") else limit - value
+
+
+def _criterion(req) -> dict | None:
+    c = _get(req, "verification", "criterion")
+    if c is None:
+        return None
+    return {"op": str(_get(c, "op")), "value": float(_get(c, "value")), "unit": str(_get(c, "unit"))}
+
+
+def _reqs(requirements) -> list:
+    try:
+        return list(iter(requirements))
+    except TypeError:
+        by_id = getattr(requirements, "by_id", None)
+        return list(by_id.values()) if by_id is not None else []
+
+
+def _envelope_finding(rig, derived, parent, systems) -> dict:
+    check = _get(parent, "verification", "check")
+    crit = _criterion(parent)
+    opts = dict(_get(parent, "verification", "options", default={}) or {})
+    rows = []
+    for s in systems:
+        if s.tf.dc_gain() < 0 and check != "steady_state_error":
+            continue        # a negative-DC response has no meaningful overshoot or bandwidth ratio
+        v = _FIXED_METRICS[check](s.tf, opts)
+        rows.append({"system": s.name, "description": s.description, "value": v,
+                     "holds": _holds(crit["op"], v, crit["value"]),
+                     "margin": _margin(crit["op"], v, crit["value"]), "envelope_excursion_db": s.excursion_db})
+    rows.sort(key=lambda r: r["margin"])
+    worst = rows[0]
+    implied = all(r["holds"] for r in rows)
+    note = (f"{sum(not r['holds'] for r in rows)} of {len(rows)} admissible systems break "
+            f"{_get(parent, 'id')} ({check} {crit['op']} {crit['value']:g} {crit['unit']})"
+            if not implied else f"all {len(rows)} admissible systems evaluated meet {_get(parent, 'id')}; "
+            "this is evidence, not a proof")
+    extra = {}
+    if check == "bandwidth":
+        drop = float(_opts("bandwidth", opts)["drop_db"])
+        inf = lowest_envelope_bandwidth_hz(rig.lower_bound, rig.upper_bound, drop)
+        extra["envelope_infimum"] = {"metric": "bandwidth", "value": inf, "unit": "Hz",
+                                     "basis": "T_L(w) = T_U(0) - drop_db: no admissible |T| drops earlier"}
+        if not _holds(crit["op"], inf, crit["value"]):
+            implied = False
+    if check == "steady_state_error":
+        lo, up = rig.lower_bound.dc_gain(), rig.upper_bound.dc_gain()
+        bound = 100.0 * max(abs(1.0 - lo), abs(1.0 - up))
+        extra["positive_dc_bound"] = {
+            "metric": "steady_state_error", "value": bound, "unit": "%",
+            "basis": f"T(0) real in [{lo:g}, {up:g}] if T(0) > 0: error <= {bound:.6g} % (attained by the bounds)"}
+    return {
+        "derived": _get(derived, "id"), "parent": _get(parent, "id"), "relation": "encodes",
+        "implied": bool(implied), "basis": "admissible systems",
+        "criterion": crit,
+        "evidence": {"system": worst["system"], "metric": check, "value": worst["value"], "unit": crit["unit"]},
+        "systems": rows, "note": note, **extra,
+    }
+
+
+def _margin_finding(derived, parent) -> dict | None:
+    dcrit, pcrit = _criterion(derived), _criterion(parent)
+    if dcrit is None or pcrit is None or dcrit["op"] not in ("<", "<="):
+        return None
+    mb = m_circle_margin_bounds(dcrit["value"])
+    check = _get(parent, "verification", "check")
+    value = mb.gain_margin_db if check == "gain_margin" else mb.phase_margin_deg
+    implied = _holds(pcrit["op"], value, pcrit["value"])
+    formula = "20 log10(1 + 1/M)" if check == "gain_margin" else "2 asin(1/(2 M))"
+    return {
+        "derived": _get(derived, "id"), "parent": _get(parent, "id"), "relation": "derived_from",
+        "implied": bool(implied), "basis": "analytic",
+        "criterion": pcrit,
+        "evidence": {"system": f"any loop with sup_w |L/(1+L)| <= {dcrit['value']:g} dB",
+                     "metric": f"{check} (guaranteed lower bound {formula})", "value": value, "unit": pcrit["unit"]},
+        "margin": _margin(pcrit["op"], value, pcrit["value"]),
+        "bounds": {"gain_margin_db": mb.gain_margin_db, "gain_reduction_margin_db": mb.gain_reduction_margin_db,
+                   "phase_margin_deg": mb.phase_margin_deg, "m_db": mb.m_db},
+        "note": (f"M = {dcrit['value']:g} dB guarantees {check} >= {value:.4g} {pcrit['unit']} "
+                 f"({'meets' if implied else 'does not meet'} {pcrit['op']} {pcrit['value']:g})"),
+    }
+
+
+def analyse(rig, requirements) -> list:
+    """Consistency findings, one dict per analysed (derived, parent) pair (see module docstring).
+
+    ``{derived, parent, implied, evidence: {system, metric, value, unit}}`` plus ``relation``
+    ("derived_from" or "encodes"), ``basis``, ``criterion`` (the parent's), ``note`` and details.
+    """
+    reqs = _reqs(requirements)
+    by_check: dict = {}
+    for r in reqs:
+        by_check.setdefault(_get(r, "verification", "check"), []).append(r)
+    out = []
+    # the 2 dB M-circle and the margins it is the sufficient condition for
+    for d in by_check.get("m_circle_peak", []):
+        for p in by_check.get("gain_margin", []) + by_check.get("phase_margin", []):
+            f = _margin_finding(d, p)
+            if f is not None:
+                if _get(p, "id") not in tuple(_get(d, "derived_from", default=()) or ()):
+                    f["relation"] = "encodes"
+                out.append(f)
+    # the tracking envelope and the specifications it encodes (Sec. 3.1)
+    for d in by_check.get("tracking_envelope", []):
+        parents = [p for c in ("bandwidth", "overshoot", "steady_state_error") for p in by_check.get(c, [])
+                   if _criterion(p) is not None]
+        if not parents:
+            continue
+        systems = envelope_systems(rig, _get(d, "verification", "options", default={}))
+        for p in parents:
+            f = _envelope_finding(rig, d, p, systems)
+            if _get(p, "id") in tuple(_get(d, "derived_from", default=()) or ()):
+                f["relation"] = "derived_from"
+            out.append(f)
+    return out
