@@ -1,0 +1,156 @@
+"""Time simulation of the Sec. 4.2 pull-up (models.simulate): physics, limits, accuracy, settings."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+import models
+from models.simulate import (SimulationResult, clear_cache, nz_settling_time, replication_error,
+                             replication_spread, simulate, simulate_force_source, simulation_evidence,
+                             travel_mismatch)
+
+RIG = models.load_rig()
+V = RIG.box.vertices()
+TWO = V[[0, 7]]                    # the two opposite extreme valve cases
+
+
+def test_nz_shows_the_non_minimum_phase_dip_then_reaches_1g():
+    r = simulate(RIG, TWO)
+    t = r.time_s
+    early = t < 0.3
+    # the taileron's direct lift first pushes n_z the wrong way (Fig. 9, first plot)
+    assert np.all(r.nz_g[:, early].min(axis=1) < -0.01)
+    assert np.all(t[r.nz_g.argmin(axis=1)] < 0.15)
+    # integral action: no steady-state error; the trim of Eq. 13 at 1 g is reached
+    alpha, q, delta = RIG.aircraft.airframe.trim(1.0)
+    np.testing.assert_allclose(r.nz_g[:, -1], 1.0, rtol=1e-4)
+    np.testing.assert_allclose(r.alpha_rad[:, -1], alpha, rtol=1e-3)
+    np.testing.assert_allclose(r.delta_deg[:, -1], delta, rtol=2e-3)   # surface = DDV command less structural give
+
+
+def test_trim_deflection_reverses_sign_for_the_unstable_airframe():
+    r = simulate(RIG, TWO)
+    # nose-up demand: trailing edge up first (delta < 0), then down to hold the unstable airframe
+    assert np.all(r.delta_deg.min(axis=1) < 0) and np.all(r.delta_deg[:, -1] > 0)
+
+
+def test_linear_variant_is_exact_on_any_grid():
+    a = simulate(RIG, TWO, dt_s=1e-3)
+    b = simulate(RIG, TWO, dt_s=5e-4)
+    # ZOH of a step input is exact: the coarse grid equals every second point of the fine one
+    np.testing.assert_allclose(a.moment_replicated_lbf_in, b.moment_replicated_lbf_in[:, ::2], rtol=0,
+                               atol=1e-9 * np.abs(a.moment_replicated_lbf_in).max())
+
+
+def test_ideal_force_source_limit_drives_the_error_to_zero():
+    lags = [1e-2, 1e-3, 1e-4, 1e-5]
+    peak = [replication_error(simulate_force_source(RIG, TWO, lag)).peak_pct.max() for lag in lags]
+    assert all(b < a for a, b in zip(peak, peak[1:]))          # monotone decrease
+    assert peak[-1] < 0.01                                     # < 0.01 % of the peak demand
+    # first-order lag: error ~ lag * dM/dt, so a tenfold smaller lag gives ~ a tenfold smaller error
+    for a, b in zip(peak[1:], peak[2:]):
+        assert 8.0 < a / b < 12.0
+
+
+def test_linear_and_nonlinear_agree_for_a_small_command():
+    a = simulate(RIG, TWO, command_g=0.01)
+    b = simulate(RIG, TWO, command_g=0.01, variant="nonlinear")
+    peak = np.abs(a.moment_demand_lbf_in).max(axis=1, keepdims=True)
+    # square-root flow deviates by ~P_L/(2 P_S) ~ 1e-5 at 0.01 g; stated tolerance 1e-4 of the peak
+    assert np.all(np.abs(a.moment_replicated_lbf_in - b.moment_replicated_lbf_in) / peak < 1e-4)
+    np.testing.assert_allclose(a.nz_g, b.nz_g, rtol=0, atol=1e-4 * 0.01)
+
+
+def test_nonlinear_effect_grows_with_the_command():
+    diffs = []
+    for c in (0.01, 1.0):
+        a = simulate(RIG, TWO, command_g=c)
+        b = simulate(RIG, TWO, command_g=c, variant="nonlinear")
+        peak = np.abs(a.moment_demand_lbf_in).max()
+        diffs.append(np.abs(a.moment_replicated_lbf_in - b.moment_replicated_lbf_in).max() / peak)
+    # the flow nonlinearity scales with the load pressure, i.e. with the command: ~100x here
+    assert 30.0 < diffs[1] / diffs[0] < 300.0
+
+
+def test_halving_the_solver_tolerance_changes_the_metrics_little():
+    a = simulate(RIG, V, variant="nonlinear")
+    b = simulate(RIG, V, variant="nonlinear", rtol=0.5e-6, atol=0.5e-6)
+    ra, rb = replication_error(a), replication_error(b)
+    # stated accuracy of the default tolerances: < 0.001 percentage points on peak and RMS error
+    assert np.abs(ra.peak_pct - rb.peak_pct).max() < 1e-3
+    assert np.abs(ra.rms_pct - rb.rms_pct).max() < 1e-3
+    assert a.solver["method"] == "Radau" and "successfully" in a.solver["message"]
+
+
+def test_metrics_against_direct_formulas():
+    r = simulate(RIG, TWO)
+    err = r.moment_replicated_lbf_in - r.moment_demand_lbf_in
+    peak = np.abs(r.moment_demand_lbf_in).max(axis=1)
+    rep = replication_error(r)
+    np.testing.assert_allclose(rep.peak_pct, 100 * np.abs(err).max(axis=1) / peak)
+    np.testing.assert_allclose(rep.rms_pct, 100 * np.sqrt((err**2).mean(axis=1)) / peak)
+    np.testing.assert_allclose(r.moment_replicated_lbf_in, r.force_lbf * 5.0)    # F R_H, R_H = 5 in
+    # replicated spread of a sample against itself is zero
+    ref = simulate(RIG, TWO[:1])
+    assert replication_spread(ref, ref)[0] == 0.0
+    # the travel difference is the DDV rod's compression F_D / K_RD (Fig. 4B)
+    d = r.ddv_travel_in + r.load_travel_in
+    assert travel_mismatch(r)[0] == pytest.approx(100 * np.abs(d[0]).max() / np.abs(r.ddv_travel_in[0]).max())
+    st = nz_settling_time(r, 0.05)
+    k = np.flatnonzero(np.abs(r.nz_g[0] - 1.0) > 0.05)[-1]
+    assert st.time_s[0] == r.time_s[k + 1] and st.settled[0]
+
+
+def test_result_is_frozen_and_cached():
+    a = simulate(RIG, TWO)
+    assert simulate(RIG, TWO) is a
+    assert simulate(RIG, TWO, variant="nonlinear") is not a
+    with pytest.raises(ValueError):
+        a.nz_g[0, 0] = 1.0
+    with pytest.raises(Exception):
+        a.variant = "x"
+    other = RIG.with_actuator(rod_stiffness=200000.0)
+    assert simulate(other, TWO) is not a                       # the physics is part of the key
+    clear_cache()
+    assert simulate(RIG, TWO) is not a
+
+
+def test_stiffer_rod_gives_a_larger_mismatch():
+    # Sec. 4.2: a stiffer connection than K_RL = 100,000 lbf/in is expected to give a larger mismatch
+    soft = replication_error(simulate(RIG, TWO)).peak_pct
+    stiff = replication_error(simulate(RIG.with_actuator(rod_stiffness=400000.0), TWO)).peak_pct
+    assert np.all(stiff > soft)
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    ({"duration_s": -1.0}, "duration_s"), ({"duration_s": 0.0}, "duration_s"), ({"duration_s": math.nan}, "duration_s"),
+    ({"dt_s": 0.0}, "dt_s"), ({"dt_s": 10.0}, "dt_s"), ({"variant": "quadratic"}, "variant"),
+    ({"command_g": math.inf}, "command_g"), ({"command_g": math.nan}, "command_g"), ({"rtol": 0.0}, "rtol"),
+    ({"atol": -1e-6}, "atol"), ({"command_g": "1"}, "command_g"),
+])
+def test_bad_settings_raise_value_error_naming_the_argument(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        simulate(RIG, TWO, **kwargs)
+
+
+def test_bad_samples_raise():
+    with pytest.raises(ValueError, match="shape"):
+        simulate(RIG, np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="positive"):
+        simulate(RIG, -TWO)
+
+
+def test_evidence_is_json_with_fig9_traces():
+    ev = simulation_evidence(RIG)
+    text = json.dumps(ev)
+    assert len(text) > 1000
+    assert len(ev["cases"]) == 8 and len(ev["time_s"]) <= 400
+    r = simulate(RIG, V, variant="nonlinear")
+    stride = int(math.ceil(r.time_s.size / 400))
+    for i, case in enumerate(ev["cases"]):
+        for key in ("nz_g", "ddv_deflection_deg", "load_actuator_deflection_deg", "moment_demand_lbf_in",
+                    "moment_replicated_lbf_in"):
+            assert len(case[key]) == len(ev["time_s"])
+        np.testing.assert_allclose(case["moment_replicated_lbf_in"], r.moment_replicated_lbf_in[i, ::stride])
+        assert case["label"] == RIG.box.vertex_labels()[i]
