@@ -93,6 +93,8 @@ def _plain(x):
         return {str(k): _plain(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
         return [_plain(v) for v in x]
+    if hasattr(x, "__dict__") and not isinstance(x, type):   # e.g. a requirement object's scope
+        return {k: _plain(v) for k, v in vars(x).items() if not k.startswith("_")}
     return x
 
 

@@ -229,35 +229,64 @@ def series_figure(data: dict, title: str, salt: str) -> str | None:
     return svg(fig, salt)
 
 
+def _qft_colours(n: int):
+    from matplotlib import colormaps
+
+    cmap = colormaps["viridis"]
+    return [cmap(i / max(n - 1, 1)) for i in range(n)]
+
+
 @_with_rc
 def qft_figure(data: dict) -> str | None:
-    """QFT templates (and bounds, when given) on the Nichols plane: each item with phase/magnitude."""
-    groups = []
-    for key in ("templates", "bounds"):
-        items = data.get(key)
-        if isinstance(items, dict):
-            items = [dict(v, omega_rad_s=float(k)) if isinstance(v, dict) else v for k, v in items.items()]
-        if isinstance(items, list):
-            good = [it for it in items if isinstance(it, dict) and "phase_deg" in it
-                    and any(m in it for m in ("magnitude_db", "mag_db"))]
-            if good:
-                groups.append((key, good))
-    if not groups:
+    """QFT evidence of ``models.qft.qft_evidence`` (paper Fig. 6): top, the plant templates at the
+    template frequencies; bottom, the tracking bounds (solid), the 2 dB stability bounds (dashed,
+    forbidden band between), the nominal loop L0 with its points at the template frequencies, and the
+    M-circle.  Returns None when the data has none of these."""
+    tpls = [t for t in data.get("templates") or [] if isinstance(t, dict) and isinstance(t.get("boundary"), dict)]
+    if not tpls:
         return None
-    fig, (ax,) = _figure(7.2, 5.0)
-    for gi, (key, items) in enumerate(groups):
-        for i, it in enumerate(items):
-            c, _ = VERTEX_STYLES[i % len(VERTEX_STYLES)]
-            mag = it.get("magnitude_db", it.get("mag_db"))
-            w = it.get("omega_rad_s")
-            lab = f"{key[:-1]} {w:g} rad/s" if isinstance(w, (int, float)) else None
-            if key == "templates":
-                ax.plot(_f(it["phase_deg"]), _f(mag), marker=".", markersize=2.5, linestyle="none", color=c,
-                        label=lab)
-            else:
-                ax.plot(_f(it["phase_deg"]), _f(mag), linestyle="--", linewidth=1.0, color=c, label=lab)
-    ax.set_xlabel("phase (deg)")
-    ax.set_ylabel("magnitude (dB)")
-    ax.set_title("QFT templates and bounds")
-    ax.legend(loc="best", fontsize=6, ncol=3)
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7.2, 8.4), layout="constrained")
+    ax1, ax2 = fig.subplots(2, 1)
+    omegas = [float(t.get("omega_rad_s", 0.0)) for t in tpls]
+    colours = dict(zip(omegas, _qft_colours(len(omegas))))
+    for t, w in zip(tpls, omegas):
+        b = t["boundary"]
+        ax1.plot(_f(b.get("phase_deg", [])), _f(b.get("mag_db", [])), color=colours[w], linewidth=1.0,
+                 label=f"{w:g} rad/s")
+        nom = t.get("nominal") or {}
+        if "phase_deg" in nom:
+            ax1.plot([nom["phase_deg"]], [nom["mag_db"]], marker="o", markersize=3, color=colours[w])
+    ax1.set_xlabel("phase of P(jω) (deg)")
+    ax1.set_ylabel("|P(jω)| (dB)")
+    ax1.set_title("Plant templates at the template frequencies (dot: nominal plant)")
+    ax1.legend(loc="best", fontsize=6, ncol=4, title="ω_T", title_fontsize=6.5)
+    for tb in data.get("tracking_bounds") or []:
+        w = float(tb.get("omega_rad_s", 0.0))
+        ax2.plot(_f(tb["phase_deg"]), _f(tb["bound_db"]), color=colours.get(w, "black"), linewidth=1.2)
+    for sb in data.get("stability_bounds") or []:
+        w = float(sb.get("omega_rad_s", 0.0))
+        for seg in sb.get("segments") or []:
+            ph = _f(seg["phase_deg"])
+            ax2.plot(ph, _f(seg["upper_db"]), color=colours.get(w, "black"), linestyle="--", linewidth=0.9)
+            ax2.plot(ph, _f(seg["lower_db"]), color=colours.get(w, "black"), linestyle="--", linewidth=0.9)
+    mc = data.get("m_circle") or {}
+    if "phase_deg" in mc:
+        ax2.plot(_f(mc["phase_deg"]), _f(mc.get("mag_db", mc.get("magnitude_db", []))), color="black",
+                 linestyle=":", linewidth=1.2, label=f"{mc.get('m_db', 2):g} dB M-circle")
+    nl = data.get("nominal_loop") or {}
+    if "phase_deg" in nl:
+        ax2.plot(_f(nl["phase_deg"]), _f(nl["mag_db"]), color="black", linewidth=2.0, label="nominal loop L0")
+        at = nl.get("at_template_frequencies") or {}
+        for w, ph, mg in zip(at.get("omega_rad_s", []), at.get("phase_deg", []), at.get("mag_db", [])):
+            ax2.plot([ph], [mg], marker="s", markersize=4.5, color=colours.get(float(w), "black"),
+                     markeredgecolor="black", linestyle="none")
+    ax2.set_xlim(-360.0, 0.0)
+    ax2.set_ylim(-40.0, 50.0)
+    ax2.set_xticks(np.arange(-360, 1, 45))
+    ax2.set_xlabel("phase of L0(jω) (deg)")
+    ax2.set_ylabel("|L0(jω)| (dB)")
+    ax2.set_title("Bounds: tracking (solid), 2 dB stability (dashed); squares: L0 at ω_T (colour as above)")
+    ax2.legend(loc="upper left", fontsize=7)
     return svg(fig, "qft")

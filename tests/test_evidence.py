@@ -1,0 +1,186 @@
+"""Evidence numbers against independent references (python-control, scipy, analytic formulas)."""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import types
+from types import SimpleNamespace
+
+import control
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy import signal
+
+import models
+from verification import evidence as E
+from verification.record import Outcome, WorstCase
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return models.load_rig()
+
+
+def _outcome(rid, samples, values, scope=None):
+    return Outcome(requirement_id=rid, title=rid, verdict="pass", check="bandwidth", target="closed_loop",
+                   criterion={"op": ">=", "value": 35.0, "unit": "Hz"},
+                   worst_case=WorstCase(1.0, 1.0, {}), samples_evaluated=len(values), samples_failed=0,
+                   scope=scope or {"vertices": True}, message="",
+                   per_sample={"samples": np.asarray(samples).tolist(), "values": list(values),
+                               "valid": [v is not None for v in values]})
+
+
+def _no_producers(mp):
+    """Hide the (slow) QFT and simulation producers: these tests are about the loop evidence."""
+    for name in ("models.qft", "models.integrated"):
+        mp.setitem(sys.modules, name, types.ModuleType(name))
+
+
+@pytest.fixture(scope="module")
+def ev(rig):
+    with pytest.MonkeyPatch.context() as mp:
+        _no_producers(mp)
+        return _collect(rig)
+
+
+def _collect(rig):
+    vx = rig.box.vertices()
+    outs = [_outcome("R-1", vx, [40.0 + i for i in range(7)] + [None], scope={"random": 64, "seed": 7}),
+            _outcome("R-2", vx[:3], [1.0, 2.0, 3.0], scope={"random": 16, "seed": 1})]
+    reqs = [SimpleNamespace(id="R-1", title="one", verification=SimpleNamespace(scope=SimpleNamespace(random=32, seed=3)))]
+    return E.collect(rig, reqs, outs)
+
+
+def test_json_serialisable_without_nan(ev):
+    text = json.dumps(ev, allow_nan=False)         # raises on NaN/inf
+    assert len(text) < 2_000_000
+
+
+def test_random_plan_uses_the_largest_random_scope(ev):
+    assert (ev["random_samples"]["n"], ev["random_samples"]["seed"]) == (64, 7)
+    assert "R-1" in ev["random_samples"]["from"]
+    empty = E._random_plan([], [])
+    assert (empty["n"], empty["seed"]) == (E.DEFAULT_RANDOM_SAMPLES, E.DEFAULT_SEED)
+
+
+def test_vertex_closed_loop_magnitude_matches_python_control(rig, ev):
+    # reference: python-control's own evaluation of the T coefficients (independent of the
+    # factor-wise models.loop.frequency_response used by the evidence); tolerance 1e-9 relative
+    w = np.asarray(ev["frequency"]["omega_rad_s"])
+    idx = [0, 57, 150, 233, 300, 399]
+    loops = rig.loops(rig.box.vertices())
+    for i in range(8):
+        tf = control.tf(loops.closed_num[i].tolist(), loops.closed_den[i].tolist())
+        ref = np.abs(control.frequency_response(tf, w[idx]).complex).ravel()
+        got = 10.0 ** (np.asarray(ev["closed_loop"]["vertices_db"][i])[idx] / 20.0)
+        np.testing.assert_allclose(got, ref, rtol=1e-9)
+
+
+def test_bounds_and_nichols_match_python_control(rig, ev):
+    w = np.asarray(ev["frequency"]["omega_rad_s"])
+    idx = [10, 200, 390]
+    for key, tf in (("lower_bound_db", rig.lower_bound), ("upper_bound_db", rig.upper_bound)):
+        ref = np.abs(control.frequency_response(tf.to_control(), w[idx]).complex).ravel()
+        np.testing.assert_allclose(10.0 ** (np.asarray(ev["closed_loop"][key])[idx] / 20.0), ref, rtol=1e-9)
+    loops = rig.loops(rig.box.vertices())
+    for i in (0, 7):
+        resp = control.frequency_response(control.tf(loops.open_num[i].tolist(), loops.open_den[i].tolist()), w[idx])
+        l_ref = resp.complex.ravel()
+        mag = 10.0 ** (np.asarray(ev["nichols"]["vertices_magnitude_db"][i])[idx] / 20.0)
+        np.testing.assert_allclose(mag, np.abs(l_ref), rtol=1e-9)
+        ph = np.asarray(ev["nichols"]["vertices_phase_deg"][i])[idx]
+        # same angle modulo a full turn (tolerance 1e-7 deg)
+        diff = (ph - np.degrees(np.angle(l_ref)) + 180.0) % 360.0 - 180.0
+        np.testing.assert_allclose(diff, 0.0, atol=1e-7)
+
+
+def test_nichols_phase_is_continuous_and_starts_in_window(ev):
+    ph = np.asarray(ev["nichols"]["vertices_phase_deg"])
+    assert np.all((ph[:, 0] > -360.0) & (ph[:, 0] <= 0.0))
+    assert np.max(np.abs(np.diff(ph, axis=1))) < 90.0        # unwrapped: no 360 deg jumps on this grid
+
+
+def test_m_circle_contour_is_the_2_db_locus(ev):
+    mc = ev["nichols"]["m_circle"]
+    ell = 10.0 ** (np.asarray(mc["magnitude_db"]) / 20.0) * np.exp(1j * np.radians(mc["phase_deg"]))
+    # analytic: |L/(1+L)| = 10^(2/20) on the contour, to rounding (1e-9 relative)
+    np.testing.assert_allclose(np.abs(ell / (1.0 + ell)), 10.0 ** (2.0 / 20.0), rtol=1e-9)
+    # circle in the L plane: centre -M^2/(M^2-1), radius M/(M^2-1) -> phase within +-asin(r/c) of -180
+    m2 = 10.0 ** (2.0 / 10.0)
+    half_width = math.degrees(math.asin(math.sqrt(m2) / m2))
+    assert max(mc["phase_deg"]) == pytest.approx(-180.0 + half_width, abs=0.05)
+    assert min(mc["phase_deg"]) == pytest.approx(-180.0 - half_width, abs=0.05)
+
+
+def test_vertex_steps_match_scipy(rig, ev):
+    t = np.asarray(ev["step"]["time_s"])
+    loops = rig.loops(rig.box.vertices())
+    for i in (0, 3, 7):
+        _, y = signal.step(signal.lti(loops.closed_num[i], loops.closed_den[i]), T=t)
+        np.testing.assert_allclose(ev["step"]["vertices"][i], y, atol=1e-9)   # absolute, unit step
+    _, yl = signal.step(signal.lti(rig.lower_bound.num, rig.lower_bound.den), T=t)
+    np.testing.assert_allclose(ev["step"]["lower_bound"], yl, atol=1e-9)
+    # T_L(0) = 0.99 (Eq. 9): the step of T_L settles there by 0.1 s (poles >= 220 rad/s)
+    assert ev["step"]["lower_bound"][-1] == pytest.approx(0.99, abs=1e-6)
+
+
+def test_envelopes_bound_the_seeded_samples(rig, ev):
+    n, seed = ev["random_samples"]["n"], ev["random_samples"]["seed"]
+    x = E.random_samples(rig.box, n, seed)
+    assert np.all(rig.box.contains(x))
+    w = np.asarray(ev["frequency"]["omega_rad_s"])
+    db = 20 * np.log10(np.abs(rig.frequency_response(x[:5], w).closed_loop))
+    assert np.all(db >= np.asarray(ev["closed_loop"]["envelope_min_db"]) - 1e-12)
+    assert np.all(db <= np.asarray(ev["closed_loop"]["envelope_max_db"]) + 1e-12)
+    lo, hi = np.asarray(ev["step"]["envelope_min"]), np.asarray(ev["step"]["envelope_max"])
+    assert np.all(lo <= hi)
+
+
+def test_metric_against_parameters_in_human_units(rig, ev):
+    r1 = ev["requirements"]["R-1"]
+    names = [p["name"] for p in r1["parameters"]]
+    assert names == ["flow_gain", "natural_frequency_hz", "damping"]
+    hz = np.asarray(r1["parameters"][1]["values"])
+    np.testing.assert_allclose(hz, rig.box.vertices()[:, 1] / (2 * math.pi), rtol=1e-15)
+    assert set(np.round(hz, 9)) == {40.0, 75.0}          # Eq. 7: 40-75 Hz
+    assert r1["metric"][-1] is None and r1["valid"][-1] is False
+    assert (r1["op"], r1["limit"], r1["unit"]) == (">=", 35.0, "Hz")
+
+
+@settings(max_examples=25, deadline=None)
+@given(wn=st.floats(5.0, 3000.0), zeta=st.floats(0.05, 0.95), k=st.floats(0.1, 10.0))
+def test_batch_step_second_order_analytic(wn, zeta, k):
+    # y(t) = k (1 - e^{-z wn t} (cos wd t + z/sqrt(1-z^2) sin wd t)), wd = wn sqrt(1-z^2)
+    t = np.linspace(0.0, 5.0 / (zeta * wn), 301)
+    y = E.batch_step([[k * wn**2]], [[1.0, 2 * zeta * wn, wn**2]], t)[0]
+    wd = wn * math.sqrt(1 - zeta**2)
+    ref = k * (1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / math.sqrt(1 - zeta**2) * np.sin(wd * t)))
+    np.testing.assert_allclose(y, ref, atol=1e-9 * k)
+
+
+def test_batch_step_feedthrough_and_improper():
+    t = np.linspace(0, 1, 11)
+    y = E.batch_step([[2.0, 1.0]], [[1.0, 1.0]], t)[0]       # (2s+1)/(s+1) = 2 - 1/(s+1)
+    np.testing.assert_allclose(y, 2.0 - (1 - np.exp(-t)), atol=1e-12)
+    with pytest.raises(ValueError, match="improper"):
+        E.batch_step([[1.0, 0.0, 0.0]], [[1.0, 1.0]], t)
+
+
+def test_optional_producers_are_included_and_failures_noted(rig, monkeypatch):
+    fake_qft = types.ModuleType("models.qft")
+    fake_qft.qft_evidence = lambda r: {"templates": [{"omega_rad_s": 904.0, "phase_deg": [1.0], "magnitude_db": [np.nan]}]}
+    fake_int = types.ModuleType("models.integrated")
+
+    def broken(r):
+        raise RuntimeError("no aircraft section")
+
+    fake_int.simulation_evidence = broken
+    monkeypatch.setitem(sys.modules, "models.qft", fake_qft)
+    monkeypatch.setitem(sys.modules, "models.integrated", fake_int)
+    ev = E.collect(rig, [], [])
+    assert ev["qft"]["templates"][0]["magnitude_db"] == [None]        # NaN sanitised
+    assert "integrated_simulation" not in ev
+    assert any("no aircraft section" in n for n in ev["notes"])
