@@ -245,13 +245,11 @@ class ForceLoop:
 
 
 def force_loop(rig, samples) -> ForceLoop:
-    """Load path + force controller G (Eq. 10) on F_ref - F + pre-filter F(s) (Eq. 11), batched."""
+    """Load path + force controller G (Eq. 10, or any proper G such as Eq. 12) on F_ref - F + pre-filter F(s) (Eq. 11, optional), batched."""
     x = as_samples(samples)
     n = x.shape[0]
     lp = load_path(rig, x)
     ga, gb, gc, gd = _ss(rig.controller)
-    if abs(gd) > 0:
-        raise ValueError("the force controller G(s) must be strictly proper for this model")
     if rig.prefilter is not None:
         pa, pb, pc, pd = _ss(rig.prefilter)
     else:
@@ -267,13 +265,17 @@ def force_loop(rig, samples) -> ForceLoop:
     # pre-filter: x_p' = A_p x_p + B_p F_cmd, F_ref = C_p x_p + D_p F_cmd
     a[:, pi[:, None], pi[None, :]] = pa
     bf[:, pi] = pb
-    # controller: x_g' = A_g x_g + B_g (F_ref - F), u = C_g x_g
+    # controller: x_g' = A_g x_g + B_g (F_ref - F), u = C_g x_g + D_g (F_ref - F)  (Eq. 12's lead is biproper)
     a[:, gi[:, None], pi[None, :]] = np.outer(gb, pc)
     a[:, gi, 2] -= gb
     a[:, gi[:, None], gi[None, :]] += ga
     bf[:, gi] += gb * pd
     # valve amplifier: u -> x_v''
-    a[:, 4, gi] += lp.b_u[:, 4][:, None] * gc[None, :]
+    bu = lp.b_u[:, 4][:, None]
+    a[:, 4, gi] += bu * gc[None, :]
+    a[:, 4, pi] += bu * (gd * pc)[None, :]
+    a[:, 4, 2] -= bu[:, 0] * gd
+    bf[:, 4] += bu[:, 0] * gd * pd
     c = np.zeros(k)
     c[2] = 1.0
     return ForceLoop(a, bf, bz, c)
