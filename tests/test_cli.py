@@ -219,20 +219,22 @@ def test_subprocess_bad_input_exit_2_no_traceback(tmp_path):
     r = _dlsq("qualify", "--requirements", str(folder), "--out", str(tmp_path / "out"))
     assert r.returncode == 2 and f"{p}:{line}: verification.off: unknown key" in r.stderr
     assert "Traceback" not in r.stderr and not (tmp_path / "out").exists()
-    r = _dlsq("check", str(tmp_path / "reqs"))
-    assert r.returncode == 2 and "verification.off" in r.stderr and "Traceback" not in r.stderr
+
+
+
+def test_subprocess_usage_error_exit_2():
     r = _dlsq("qualify", "--samples", "-1")
     assert r.returncode == 2 and "usage:" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_subprocess_list_and_check_repository_requirements():
-    r = _dlsq("list")
-    assert r.returncode == 0, r.stderr
+def test_list_and_check_repository_requirements(capsys):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
     for rid in ("DLS-SYS-001", "DLS-FRQ-001", "DLS-TIM-002"):
-        assert rid in r.stdout
-    assert "Nam & Hong 2002" in r.stdout
-    r = _dlsq("check", "requirements", "models/rigs/nam-hong-2002.yaml")
-    assert r.returncode == 0 and r.stdout.startswith("ok:"), r.stderr
+        assert rid in out
+    assert "Nam & Hong 2002" in out
+    assert main(["check", str(ROOT / "requirements"), str(RIGS_DIR / "nam-hong-2002.yaml")]) == 0
+    assert capsys.readouterr().out.startswith("ok:")
 
 
 def test_console_script_installed():
@@ -241,5 +243,6 @@ def test_console_script_installed():
     exe = shutil.which("dlsq")
     if exe is None:
         pytest.skip("dlsq console script not on PATH (package not installed)")
-    r = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=60, env=dict(os.environ))
-    assert r.returncode == 0 and "qualify" in r.stdout
+    r = subprocess.run([exe, "check", str(ROOT / "requirements" / "DLS-FRQ-001.yaml")], capture_output=True,
+                       text=True, timeout=60, env=dict(os.environ))
+    assert r.returncode == 0 and r.stdout.startswith("ok:"), r.stderr

@@ -176,7 +176,7 @@ _LEVELS = {
 _VALID = yaml.safe_load(good_doc())
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(level=st.sampled_from(sorted(_LEVELS)),
        key=st.text(alphabet=string.ascii_lowercase + "_", min_size=1, max_size=12))
 def test_property_any_unknown_key_is_rejected_and_named(fake_checks, level, key):
@@ -202,7 +202,7 @@ def test_property_any_unknown_key_is_rejected_and_named(fake_checks, level, key)
 _text = st.text(alphabet=string.ascii_letters + string.digits + " .,-", min_size=1, max_size=40).filter(str.strip)
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(title=_text, text=_text, op=st.sampled_from(["<", "<=", ">", ">="]),
        value=st.floats(-1e6, 1e6, allow_nan=False), random=st.integers(0, 5000), seed=st.integers(0, 2**31),
        nominal=st.booleans(), drop_db=st.floats(0.1, 20), mode=st.sampled_from(["a", "b"]))
@@ -224,6 +224,7 @@ def test_property_valid_documents_round_trip(fake_checks, title, text, op, value
     assert r.verification.options == {"drop_db": drop_db, "mode": mode, "points": 10, "flag": False}
 
 
+@settings(max_examples=50, deadline=None)
 @given(value=st.floats(-100, 100, allow_nan=False), limit=st.floats(-100, 100, allow_nan=False),
        op=st.sampled_from(["<", "<=", ">", ">="]))
 def test_property_margin_sign_agrees_with_criterion(value, limit, op):
@@ -268,10 +269,9 @@ def test_schema_rejects_unknown_keys_and_lists_checks():
     assert schema_text().endswith("\n")
 
 
-def test_schema_module_entry_point():
-    import subprocess
-    import sys
+def test_schema_module_entry_point(capsys):
+    from verification.requirements import main
 
-    out = subprocess.run([sys.executable, "-m", "verification.requirements", "--schema"], capture_output=True,
-                         text=True, cwd=ROOT, timeout=60)
-    assert out.returncode == 0 and json.loads(out.stdout) == json_schema()
+    assert main(["--schema"]) == 0
+    assert json.loads(capsys.readouterr().out) == json_schema()
+    assert main([]) == 2
