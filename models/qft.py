@@ -81,7 +81,7 @@ def _db(x) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- templates
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Template:
     """The plant template at one frequency on the Nichols plane (deg, dB).
 
@@ -305,6 +305,9 @@ def template(rig, omega_rad_s, *, tol_db: float = 0.01, tol_deg: float = 0.05) -
     )
 
 
+_make_template = template   # the bound functions take a ``template=`` argument that shadows the name
+
+
 def templates(rig, omegas_rad_s=TEMPLATE_FREQUENCIES_RAD_S, **kw) -> tuple:
     return tuple(template(rig, w, **kw) for w in omegas_rad_s)
 
@@ -316,7 +319,7 @@ def tracking_tolerance_db(rig, omega_rad_s) -> np.ndarray:
     return _db(rig.upper_bound.freqresp(w)) - _db(rig.lower_bound.freqresp(w))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class TrackingBound:
     """Tracking bound at one frequency: the nominal loop must lie on or above ``bound_db``.
 
@@ -369,10 +372,10 @@ def _tracking_ok(tpl, dph, dmg, phases, gains, delta):
 
 
 def tracking_bound_result(rig, omega_rad_s, phases_deg, *, template=None,
-                          gain_range_db=(-60.0, 100.0), step_db: float = 0.5,
+                          gain_range_db=(-60.0, 100.0), step_db: float = 1.0,
                           resolution_db: float = 1e-4) -> TrackingBound:
     """Tracking bound as a named result (see :func:`tracking_bound`)."""
-    tpl = template if template is not None else globals()["template"](rig, omega_rad_s)
+    tpl = template if template is not None else _make_template(rig, omega_rad_s)
     w = float(omega_rad_s)
     phases = np.atleast_1d(np.asarray(phases_deg, dtype=float))
     delta = float(tracking_tolerance_db(rig, w)[0])
@@ -412,8 +415,8 @@ def tracking_bound(rig, omega_rad_s, phases_deg, *, template=None) -> np.ndarray
     """Lowest nominal-loop magnitude (dB) at each nominal phase (deg) meeting the tracking spec.
 
     For the nominal loop at (phase, |L0| dB) the template points give L_i = L0 P_i/P0; the bound
-    is the lowest |L0| such that at it and at every larger |L0| (searched on a 0.5 dB grid up to
-    100 dB, then bisected to 1e-4 dB)
+    is the lowest |L0| such that at it and at every larger |L0| (searched on a 1 dB grid up to
+    100 dB, then bisected to 1e-4 dB; a violating band thinner than the grid step can be missed)
 
         max_i 20log|L_i/(1+L_i)| - min_i 20log|L_i/(1+L_i)| <= delta(omega)
         delta(omega) = 20log|T_U(j omega)| - 20log|T_L(j omega)|      (Eq. 9)
@@ -425,7 +428,7 @@ def tracking_bound(rig, omega_rad_s, phases_deg, *, template=None) -> np.ndarray
 
 
 # --------------------------------------------------------------------------- stability bounds
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class MCircleCrossing:
     """Magnitudes |L| (dB) where the ray at a loop phase crosses the M-circle |L/(1+L)| = M."""
 
@@ -457,7 +460,7 @@ def m_circle_crossings(phase_deg, m_db: float = M_CIRCLE_DB) -> MCircleCrossing:
     return MCircleCrossing(np.asarray(phase_deg, dtype=float), crosses, _db(x_lo), _db(x_hi))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class StabilityBound:
     """Forbidden nominal-loop magnitudes at one frequency: [lower_db, upper_db] where ``forbidden``.
 
@@ -497,7 +500,7 @@ def stability_bound(rig, omega_rad_s, phases_deg, *, m_db: float = M_CIRCLE_DB, 
     vertically convex and each M-disc phase fibre is an interval), so
     [min_i (x_lo_i - dm_i), max_i (x_hi_i - dm_i)].  Exact up to the template's tolerance.
     """
-    tpl = template if template is not None else globals()["template"](rig, omega_rad_s)
+    tpl = template if template is not None else _make_template(rig, omega_rad_s)
     phases = np.atleast_1d(np.asarray(phases_deg, dtype=float))
     rel = tpl.relative_boundary()
     ph = phases[:, None] + rel[None, :, 0]
@@ -521,11 +524,9 @@ def m_circle_contour(m_db: float = M_CIRCLE_DB, *, points: int = 181, centre_deg
     # rays at phase centre +/- t for t < half cross; parametrise by t and close the curve
     t = half * np.sin(np.linspace(-np.pi / 2, np.pi / 2, points))  # denser near the tips
     ph = 180.0 - t
-    cr = m_circle_crossings(ph, m_db)
-    lo = np.where(cr.crosses, cr.lower_db, cr.lower_db)
-    hi = np.where(cr.crosses, cr.upper_db, cr.upper_db)
+    cr = m_circle_crossings(ph, m_db)        # at the two tips lower == upper (tangent ray)
     phase = np.concatenate([ph, ph[::-1], ph[:1]]) - 180.0 + centre_deg
-    mag = np.concatenate([hi, lo[::-1], hi[:1]])
+    mag = np.concatenate([cr.upper_db, cr.lower_db[::-1], cr.upper_db[:1]])
     return {"m_db": float(m_db), "phase_deg": phase.tolist(), "mag_db": mag.tolist(),
             "phase_half_width_deg": float(half)}
 
@@ -543,7 +544,7 @@ def nominal_loop_nichols(rig, omega_rad_s) -> dict:
             "response": L(w)}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class NicholsMargins:
     """Signed dB distances of the nominal loop to its bounds at each frequency (negative = violated)."""
 

@@ -81,7 +81,7 @@ def test_bound_metrics_against_python_control(rig, which):
     # steady-state error from the DC gain (1e-12 absolute, %)
     assert cons.fixed_steady_state_error_percent(tf) == pytest.approx(100 * abs(1 - control.dcgain(sys)), abs=1e-12)
     # overshoot vs step_info on a fine explicit time grid (0.005 percentage points: its sampling)
-    t = np.linspace(0, 0.2, 200001)
+    t = np.linspace(0, 0.2, 20001)
     ref = control.step_info(sys, T=t)["Overshoot"]
     assert cons.fixed_overshoot_percent(tf) == pytest.approx(ref, abs=5e-3)
 

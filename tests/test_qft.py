@@ -23,7 +23,10 @@ def rig():
 
 @pytest.fixture(scope="module")
 def tpls(rig):
-    return qft.templates(rig)
+    # the design check's cache: the templates are computed once for this module and the check
+    from verification.checks.qft import design_templates
+
+    return design_templates(rig, 0.01, 0.05)
 
 
 def _gain_only_rig(rig):
