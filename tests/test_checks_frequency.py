@@ -1,0 +1,231 @@
+"""Tests of the frequency-domain checks against python-control on single samples, analytic
+values and synthetic rigs (notch pre-filter for the dip-below-3-dB case, doubled gain for an
+unstable loop)."""
+from __future__ import annotations
+
+import dataclasses
+
+import control
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import models
+from models.tf import RationalTF, first_order, second_order
+from verification import lti
+from verification.registry import get_check
+
+RIG = models.load_rig()
+VERTICES = RIG.box.vertices()
+LABELS = RIG.box.vertex_labels()
+UNIT = st.tuples(*[st.floats(0.0, 1.0)] * 3)
+
+
+def _tfs(rig, sample):
+    lp = rig.loops(np.asarray(sample, dtype=float)[None, :])
+    loop = control.tf(lp.open_num[0].tolist(), lp.open_den[0].tolist())
+    closed = control.tf(lp.closed_num[0].tolist(), lp.closed_den[0].tolist())
+    return loop, closed
+
+
+def _pc_margins(loop):
+    """python-control over all crossings: (gain-increase margin dB, phase margin deg)."""
+    gm, pm, _, _, _, _ = control.stability_margins(loop, returnall=True)
+    gm = np.asarray(gm, dtype=float)
+    inc = gm[gm > 1.0]                       # 1/|L| > 1: a gain-increase margin
+    return 20 * np.log10(inc.min()), np.asarray(pm, dtype=float).min()
+
+
+def _unstable_rig():
+    g = RIG.controller
+    return dataclasses.replace(RIG, controller=dataclasses.replace(g, num=tuple(2.0 * c for c in g.num)))
+
+
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.check("bandwidth")
+def test_bandwidth_matches_python_control_at_vertices():
+    m = get_check("bandwidth")(RIG, VERTICES, target="closed_loop")
+    assert m.valid.all()
+    for i, v in enumerate(VERTICES):
+        _, closed = _tfs(RIG, v)
+        ref_hz = control.bandwidth(closed) / (2 * np.pi)
+        assert m.values[i] == pytest.approx(ref_hz, rel=1e-6), LABELS[i]   # both root-refined
+        assert m.at_rad_s[i] == pytest.approx(2 * np.pi * m.values[i])
+    # the paper's 35 Hz spec is missed at some vertices on this rig (K_sv provisional): the check
+    # reports it, it does not hide it
+    assert m.values.min() < 35.0 < m.values.max()
+
+
+@pytest.mark.check("bandwidth")
+@settings(max_examples=12, deadline=None)
+@given(UNIT)
+def test_bandwidth_matches_python_control_inside_the_box(u):
+    x = RIG.box.to_unit(np.array(u))
+    m = get_check("bandwidth")(RIG, x[None, :], target="closed_loop")
+    _, closed = _tfs(RIG, x)
+    assert m.values[0] == pytest.approx(control.bandwidth(closed) / (2 * np.pi), rel=1e-6)
+
+
+@pytest.mark.check("bandwidth")
+def test_bandwidth_first_crossing_of_a_narrow_dip():
+    # Pre-filter with a notch at 100 rad/s (depth zeta_z/zeta_p = 0.1, -20 dB): |T| dips below
+    # -3 dB around 100 rad/s and recovers; the bandwidth is the FIRST crossing (< 100 rad/s),
+    # not the ~30 Hz roll-off.  Reference: python-control's bandwidth (first crossing, refined)
+    # and a brute-force scan on 2e5 points.
+    notch_num, notch_den = second_order(100.0, 0.02), second_order(100.0, 0.2)
+    f = RIG.prefilter
+    pre = RationalTF(tuple(np.polymul(f.num_array, notch_num)), tuple(np.polymul(f.den_array, notch_den)))
+    rig = dataclasses.replace(RIG, prefilter=pre)
+    x = VERTICES[LABELS.index("Kq-/wn-/z-")]
+    m = get_check("bandwidth")(rig, x[None, :], target="closed_loop")
+    assert m.valid[0]
+    _, closed = _tfs(rig, x)
+    w = np.linspace(1.0, 100.0, 200_001)
+    mag = 20 * np.log10(np.abs(closed(1j * w)))
+    first = w[np.argmax(mag < 20 * np.log10(abs(control.dcgain(closed))) - 3.0)]
+    assert m.at_rad_s[0] == pytest.approx(first, abs=2 * (w[1] - w[0]))
+    assert m.values[0] == pytest.approx(control.bandwidth(closed) / (2 * np.pi), rel=1e-6)
+    assert m.at_rad_s[0] < 100.0
+
+
+@pytest.mark.check("bandwidth")
+def test_bandwidth_of_a_first_order_response():
+    # Analytic: |1/(s/a + 1)| is 3.0103 dB down at w = a.  Use the helper the check uses.
+    a = 250.0
+    g = lambda ww: 20 * np.log10(np.abs(1.0 / (1j * ww / a + 1.0)))  # noqa: E731
+    level = -10 * np.log10(2.0)
+    w = lti.bisect_bracket(lambda ww: g(ww) - level, np.array([100.0]), np.array([400.0]))
+    assert w[0] == pytest.approx(a, rel=1e-10)
+
+
+@pytest.mark.check("bandwidth")
+@pytest.mark.check("gain_margin")
+@pytest.mark.check("phase_margin")
+@pytest.mark.check("m_circle_peak")
+@pytest.mark.check("tracking_envelope")
+@pytest.mark.check("steady_state_error")
+def test_unstable_samples_are_invalid_with_the_pole_in_the_reason():
+    rig = _unstable_rig()
+    i = LABELS.index("Kq+/wn+/z-")
+    for name, target in [("bandwidth", "closed_loop"), ("gain_margin", "open_loop"),
+                         ("phase_margin", "open_loop"), ("m_circle_peak", "complementary"),
+                         ("tracking_envelope", "closed_loop"), ("steady_state_error", "closed_loop")]:
+        m = get_check(name)(rig, VERTICES, target=target)
+        assert not m.valid[i], name
+        assert m.reasons[i].startswith("closed loop unstable: rightmost pole +"), name
+        stable = get_check("stability")(rig, VERTICES, target="closed_loop").values < 0
+        assert (m.valid == stable).all() if name != "bandwidth" else not (m.valid & ~stable).any()
+
+
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.check("steady_state_error")
+def test_steady_state_error_is_the_dc_gain_error():
+    m = get_check("steady_state_error")(RIG, VERTICES, target="closed_loop")
+    for i, v in enumerate(VERTICES):
+        _, closed = _tfs(RIG, v)
+        assert m.values[i] == pytest.approx(100 * abs(1 - control.dcgain(closed)), rel=1e-9)
+    # analytic: T(0) = F(0) L(0)/(1 + L(0)) with F(0) = 1
+    lp = RIG.loops(VERTICES)
+    l0 = lp.open_num[:, -1] / lp.open_den[:, -1]
+    np.testing.assert_allclose(m.values, 100 / (1 + l0), rtol=1e-9)
+
+
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.check("gain_margin")
+@pytest.mark.check("phase_margin")
+def test_margins_match_python_control_at_vertices():
+    gm = get_check("gain_margin")(RIG, VERTICES, target="open_loop")
+    pm = get_check("phase_margin")(RIG, VERTICES, target="open_loop")
+    assert gm.valid.all() and pm.valid.all()
+    for i, v in enumerate(VERTICES):
+        loop, _ = _tfs(RIG, v)
+        ref_gm, ref_pm = _pc_margins(loop)
+        assert gm.values[i] == pytest.approx(ref_gm, abs=1e-6), LABELS[i]      # dB
+        assert pm.values[i] == pytest.approx(ref_pm, abs=1e-6), LABELS[i]      # deg
+    # vertex Kq+/wn+/z+ has three gain crossings (python-control agrees); PM is the smallest
+    k = LABELS.index("Kq+/wn+/z+")
+    assert pm.extra["gain_crossings"][k] == 3
+
+
+@pytest.mark.check("gain_margin")
+@pytest.mark.check("phase_margin")
+@settings(max_examples=12, deadline=None)
+@given(UNIT)
+def test_margins_match_python_control_inside_the_box(u):
+    x = RIG.box.to_unit(np.array(u))
+    loop, _ = _tfs(RIG, x)
+    ref_gm, ref_pm = _pc_margins(loop)
+    assert get_check("gain_margin")(RIG, x[None, :], target="open_loop").values[0] == pytest.approx(ref_gm, abs=1e-6)
+    assert get_check("phase_margin")(RIG, x[None, :], target="open_loop").values[0] == pytest.approx(ref_pm, abs=1e-6)
+
+
+@pytest.mark.check("gain_margin")
+def test_gain_reduction_crossing_is_not_a_gain_increase_margin():
+    # A conditionally stable loop: the controller gets a double lag (s/30+1)^2/(s/1+1)^2, so L
+    # crosses -180 deg at low frequency with |L| > 1 (a gain-REDUCTION margin) and again near
+    # 1.3 krad/s with |L| < 1 (the gain-increase margin).  Reference: python-control returnall.
+    g = RIG.controller
+    lag_num = np.polymul(first_order(30.0), first_order(30.0))
+    lag_den = np.polymul(first_order(1.0), first_order(1.0))
+    c = RationalTF(tuple(np.polymul(g.num_array, lag_num) * 1.0), tuple(np.polymul(g.den_array, lag_den)))
+    rig = dataclasses.replace(RIG, controller=c)
+    x = VERTICES[:1]
+    m = get_check("gain_margin")(rig, x, target="open_loop")
+    loop, _ = _tfs(rig, x[0])
+    gms, _, _, wgs, _, _ = control.stability_margins(loop, returnall=True)
+    gms = np.asarray(gms, dtype=float)
+    assert (gms < 1).any() and (gms > 1).any()          # both kinds of crossing exist
+    assert m.values[0] == pytest.approx(20 * np.log10(gms[gms > 1].min()), abs=1e-6)
+    assert m.extra["gain_reduction_margin_db"][0] == pytest.approx(-20 * np.log10(gms[gms < 1].max()), abs=1e-6)
+    assert m.extra["phase_crossings"][0] == gms.size
+
+
+# ---------------------------------------------------------------------------------------------
+def _dense_peak(h, w):
+    mag = 20 * np.log10(np.abs(h))
+    j = np.argmax(mag)
+    return mag[j], w[j]
+
+
+@pytest.mark.check("m_circle_peak")
+def test_m_circle_peak_matches_a_dense_python_control_scan():
+    m = get_check("m_circle_peak")(RIG, VERTICES, target="complementary")
+    assert m.valid.all()
+    for i, v in enumerate(VERTICES):
+        loop, _ = _tfs(RIG, v)
+        comp = control.feedback(loop, 1)
+        w0 = m.at_rad_s[i]
+        w = np.linspace(0.97 * w0, 1.03 * w0, 20001) if w0 > 1.0 else np.linspace(0.1, 1.0, 2001)
+        ref, at = _dense_peak(comp(1j * w), w)
+        # tolerance 1e-6 dB: python-control evaluates the degree-8 polynomials, we the factors
+        assert m.values[i] == pytest.approx(ref, abs=1e-6), LABELS[i]
+    k = LABELS.index("Kq+/wn+/z-")
+    assert m.values[k] > 2.0     # the 2 dB M-circle spec is violated at this vertex on this rig
+
+
+@pytest.mark.check("tracking_envelope")
+def test_tracking_envelope_matches_a_dense_python_control_scan():
+    m = get_check("tracking_envelope")(RIG, VERTICES, target="closed_loop")
+    w = np.logspace(-1, np.log10(2 * np.pi * 200), 200_001)
+    tl = 20 * np.log10(np.abs(RIG.lower_bound.to_control()(1j * w)))
+    tu = 20 * np.log10(np.abs(RIG.upper_bound.to_control()(1j * w)))
+    for i, v in enumerate(VERTICES):
+        _, closed = _tfs(RIG, v)
+        t = 20 * np.log10(np.abs(closed(1j * w)))
+        e = np.maximum(tl - t, t - tu)
+        j = np.argmax(e)
+        # tolerance 1e-3 dB (dense grid spacing 4e-5 in log10 w)
+        assert m.values[i] == pytest.approx(e[j], abs=1e-3), LABELS[i]
+        assert m.extra["side"][i] == ("below T_L" if tl[j] - t[j] >= t[j] - tu[j] else "above T_U")
+    assert m.at_rad_s.max() <= 2 * np.pi * 200 * (1 + 1e-12)
+
+
+def test_loop_response_matches_models_frequency_response():
+    w = np.logspace(-1, 5, 300)
+    fr = RIG.frequency_response(VERTICES, w)
+    for target, ref in [("open_loop", fr.open_loop), ("complementary", fr.complementary),
+                        ("closed_loop", fr.closed_loop), ("sensitivity", fr.sensitivity), ("plant", fr.plant)]:
+        np.testing.assert_allclose(lti.loop_response(RIG, VERTICES, w, target), ref, rtol=1e-12)
+        np.testing.assert_allclose(lti.loop_gain_db(RIG, VERTICES, w, target), 20 * np.log10(np.abs(ref)),
+                                   atol=1e-10)

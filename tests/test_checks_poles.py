@@ -1,0 +1,83 @@
+"""Tests of the stability check and the batched root finder (verification.lti / checks.poles)."""
+from __future__ import annotations
+
+import dataclasses
+
+import control
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import models
+from verification import lti
+from verification.registry import get_check
+
+RIG = models.load_rig()
+VERTICES = RIG.box.vertices()
+UNIT = st.tuples(*[st.floats(0.0, 1.0)] * 3)
+
+
+def _reference_poles(rig, sample) -> np.ndarray:
+    """Independent reference: python-control poles of the feedback loop of L and of F."""
+    lp = rig.loops(np.asarray(sample)[None, :])
+    loop = control.tf(lp.open_num[0].tolist(), lp.open_den[0].tolist())
+    closed = control.feedback(loop, 1)
+    return np.concatenate([control.poles(closed), control.poles(rig.prefilter.to_control())])
+
+
+def unstable_rig():
+    """The default rig with the controller gain doubled: 6 dB more than the 2.96 dB gain margin
+    of vertex Kq+/wn+/z- (python-control, test_checks_frequency), so that vertex is unstable."""
+    g = RIG.controller
+    return dataclasses.replace(RIG, controller=dataclasses.replace(g, num=tuple(2.0 * c for c in g.num)))
+
+
+@pytest.mark.check("stability")
+def test_stability_matches_python_control_at_vertices():
+    m = get_check("stability")(RIG, VERTICES, target="closed_loop")
+    assert m.valid.all()
+    for i, v in enumerate(VERTICES):
+        ref = _reference_poles(RIG, v)
+        # tolerance: 1e-9 relative to the pole magnitude (both are LAPACK eigenvalues)
+        assert m.values[i] == pytest.approx(ref.real.max(), rel=1e-9)
+        assert abs(m.extra["rightmost_pole"][i] - ref[np.argmax(ref.real)]) <= 1e-9 * abs(ref).max() + 1e-9 * 1e3
+    assert (m.values < 0).all()          # the paper's design is stable at every vertex on this rig
+
+
+@pytest.mark.check("stability")
+@settings(max_examples=15, deadline=None)
+@given(UNIT)
+def test_stability_matches_python_control_inside_the_box(u):
+    x = RIG.box.to_unit(np.array(u))
+    m = get_check("stability")(RIG, x[None, :], target="closed_loop")
+    ref = _reference_poles(RIG, x)
+    assert m.values[0] == pytest.approx(ref.real.max(), rel=1e-8)
+
+
+@pytest.mark.check("stability")
+def test_unstable_loop_has_positive_rightmost_pole():
+    rig = unstable_rig()
+    m = get_check("stability")(rig, VERTICES, target="closed_loop")
+    i = RIG.box.vertex_labels().index("Kq+/wn+/z-")
+    ref = _reference_poles(rig, VERTICES[i])
+    assert m.values[i] > 0 and m.values[i] == pytest.approx(ref.real.max(), rel=1e-9)
+    assert m.valid.all()                 # stability itself is always defined
+
+
+def test_scaled_roots_of_wide_coefficient_polynomials():
+    # roots spread over 5 decades: coefficients span ~25 decades (like char_poly).
+    # Reference: the known roots; tolerance 1e-9 relative.
+    roots = np.array([-0.5, -30.0, -200 + 900j, -200 - 900j, -5e3, -1.2e4 + 3e4j, -1.2e4 - 3e4j, -8e4])
+    poly = np.real(np.poly(roots)) * 1e-7
+    got = np.sort_complex(lti.scaled_roots(np.vstack([poly, 3.0 * poly]))[1])
+    ref = np.sort_complex(roots)
+    assert np.max(np.abs(got - ref) / np.abs(ref)) < 1e-9
+
+
+def test_rightmost_and_reference_frequency():
+    r = np.array([[-1 + 2j, -1 - 2j, -3.0], [0.5, -2.0, -1 + 0j]])
+    assert lti.rightmost(r)[0] == -1 + 2j and lti.rightmost(r)[1] == 0.5
+    # w0 = |a_d / a_0|^(1/d) is the geometric mean of the root magnitudes: (s+10)(s+1000) -> 100
+    assert lti.reference_frequency([[1.0, 1010.0, 1e4]])[0] == pytest.approx(100.0)
+    assert lti.pole_text(-3 + 4j) == "-3 ± 4j rad/s" and lti.pole_text(complex(70.3, 0)) == "+70.3 rad/s"
