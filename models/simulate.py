@@ -81,8 +81,13 @@ class SimulationResult:
     valve_spool_mA: np.ndarray
     horn_radius_in: float
     solver: dict = field(default_factory=dict)
+    #: per sample: the variant's model was integrated.  False only for the nonlinear variant's samples
+    #: whose linearised loop is unstable: their rows hold the (diverging) linear solution instead.
+    integrated: np.ndarray | None = None
 
     def __post_init__(self):
+        if self.integrated is None:
+            object.__setattr__(self, "integrated", np.ones(self.samples.shape[0], dtype=bool))
         for f in fields(self):
             v = getattr(self, f.name)
             if isinstance(v, np.ndarray):
@@ -167,11 +172,14 @@ def _grid(duration_s, dt_s):
     return np.arange(steps + 1) * dt_s
 
 
-def _result(rig, model, x, states, t, variant, duration_s, dt_s, command_g, rtol, atol, solver) -> SimulationResult:
-    traces = {name: states @ model.outputs[name] for name in TRACES}
+def _result(rig, model, x, states, t, variant, duration_s, dt_s, command_g, rtol, atol, solver,
+            integrated=None) -> SimulationResult:
+    with np.errstate(over="ignore", invalid="ignore"):        # diverging (unstable) samples may overflow
+        traces = {name: states @ model.outputs[name] for name in TRACES}
     return SimulationResult(variant=variant, samples=x.copy(), time_s=t, command_g=command_g, duration_s=duration_s,
                             dt_s=dt_s, rtol=rtol, atol=atol, closed_loop_poles=model.poles(),
-                            horn_radius_in=rig.aircraft.hinge.horn_radius_in, solver=solver, **traces)
+                            horn_radius_in=rig.aircraft.hinge.horn_radius_in, solver=solver, integrated=integrated,
+                            **traces)
 
 
 def _simulate_linear(rig, x, duration_s, dt_s, command_g, rtol, atol) -> SimulationResult:
@@ -206,9 +214,10 @@ def _propagate(model, steps: int, dt_s: float, command_g: float) -> np.ndarray:
     phi, gam = e[:, :N, :N], e[:, :N, N] * command_g
     out = np.zeros((n, steps, N))
     xk = np.zeros((n, N))
-    for k in range(1, steps):
-        xk = np.einsum("nij,nj->ni", phi, xk) + gam
-        out[:, k] = xk
+    with np.errstate(over="ignore", invalid="ignore"):         # an unstable sample may overflow; flagged by its poles
+        for k in range(1, steps):
+            xk = np.einsum("nij,nj->ni", phi, xk) + gam
+            out[:, k] = xk
     return out
 
 
@@ -230,9 +239,24 @@ def _valve_flow(model, act, xs):
 
 def _simulate_nonlinear(rig, x, duration_s, dt_s, command_g, rtol, atol) -> SimulationResult:
     model = integrated_model(rig, x)
+    t = _grid(duration_s, dt_s)
+    lin_states = _linear_states(rig, x, duration_s, dt_s, command_g, model)
+    stable = model.poles().real.max(axis=1) < 0.0
+    states = lin_states.copy()
+    solver = {"method": "Radau", "nfev": 0, "njev": 0, "nlu": 0, "message": "no stable sample to integrate"}
+    if stable.any():
+        idx = np.flatnonzero(stable)
+        sub = integrated_model(rig, x[idx]) if idx.size < x.shape[0] else model
+        states[idx], solver = _radau(rig, sub, lin_states[idx], t, command_g, rtol, atol)
+    if not stable.all():
+        solver["not_integrated"] = int((~stable).sum())
+    return _result(rig, model, x, states, t, "nonlinear", duration_s, dt_s, command_g, rtol, atol, solver,
+                   integrated=stable)
+
+
+def _radau(rig, model, lin_states, t, command_g, rtol, atol):
     act = rig.actuator
     n, N = model.a.shape[0], model.n_states
-    t = _grid(duration_s, dt_s)
     a = model.a
     h = model.flow_coefficient
     kq = model.flow_gain
@@ -254,17 +278,18 @@ def _simulate_nonlinear(rig, x, duration_s, dt_s, command_g, rtol, atol) -> Simu
         return scipy.sparse.block_diag(list(blocks), format="csc")
 
     # absolute tolerance per state, scaled by the state's peak in the exact linear run
-    lin_states = _linear_states(rig, x, duration_s, dt_s, command_g, model)
     scale = np.abs(lin_states).max(axis=1)                      # (n, N)
     atol_vec = atol * np.maximum(scale, 1e-12 * max(scale.max(), 1.0))
-    sol = solve_ivp(rhs, (0.0, float(t[-1])), np.zeros(n * N), method="Radau", t_eval=t, rtol=rtol,
-                    atol=atol_vec.ravel(), jac=jac)
-    if sol.status != 0 or sol.y.shape[1] != t.size:
+    try:
+        sol = solve_ivp(rhs, (0.0, float(t[-1])), np.zeros(n * N), method="Radau", t_eval=t, rtol=rtol,
+                        atol=atol_vec.ravel(), jac=jac)
+    except (RuntimeError, ValueError, FloatingPointError) as exc:
+        raise SimulationError(f"nonlinear simulation failed: {exc}") from exc
+    if sol.status != 0 or sol.y.shape[1] != t.size or not np.all(np.isfinite(sol.y)):
         raise SimulationError(f"nonlinear simulation failed at t = {sol.t[-1] if sol.t.size else 0.0:.4g} s: {sol.message}")
     states = sol.y.reshape(n, N, t.size).transpose(0, 2, 1)
-    return _result(rig, model, x, states, t, "nonlinear", duration_s, dt_s, command_g, rtol, atol,
-                   {"method": "Radau", "nfev": int(sol.nfev), "njev": int(sol.njev), "nlu": int(sol.nlu),
-                    "message": str(sol.message)})
+    return states, {"method": "Radau", "nfev": int(sol.nfev), "njev": int(sol.njev), "nlu": int(sol.nlu),
+                    "message": str(sol.message)}
 
 
 def _linear_states(rig, x, duration_s, dt_s, command_g, model):

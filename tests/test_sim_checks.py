@@ -104,3 +104,11 @@ def test_travel_following_error():
     assert np.all(stiff.values < 0.2 * m.values)
     bad = _run("travel_following_error", rig=UNSTABLE, x=V[:1])
     assert not bad.valid[0]
+
+
+@pytest.mark.check("hinge_moment_peak_error")
+def test_unstable_vertex_fails_the_nonlinear_check_without_crashing():
+    rig = RIG.with_actuator(rod_stiffness=170000.0)
+    m = _run("hinge_moment_peak_error", rig=rig)
+    assert list(np.flatnonzero(~m.valid)) == [6]
+    assert "unstable" in m.reasons[6] and np.all(np.isfinite(m.values))

@@ -118,9 +118,25 @@ def test_result_is_frozen_and_cached():
 
 def test_stiffer_rod_gives_a_larger_mismatch():
     # Sec. 4.2: a stiffer connection than K_RL = 100,000 lbf/in is expected to give a larger mismatch
-    soft = replication_error(simulate(RIG, TWO)).peak_pct
-    stiff = replication_error(simulate(RIG.with_actuator(rod_stiffness=400000.0), TWO)).peak_pct
-    assert np.all(stiff > soft)
+    # (compared while the force loop stays stable: on our rig it loses stability near 165,000 lbf/in)
+    peaks = []
+    for k in (50000.0, 100000.0, 150000.0):
+        r = simulate(RIG.with_actuator(rod_stiffness=k), V)
+        assert r.stable.all()
+        peaks.append(replication_error(r).peak_pct.max())
+    assert peaks[0] < peaks[1] < peaks[2]
+
+
+def test_nonlinear_skips_unstable_samples_and_flags_them():
+    rig = RIG.with_actuator(rod_stiffness=170000.0)        # vertex Kq+/wn+/z- loses force-loop stability
+    r = simulate(rig, V, variant="nonlinear")
+    np.testing.assert_array_equal(r.integrated, r.stable)
+    assert r.stable.sum() == 7 and not r.stable[6]
+    assert r.solver["not_integrated"] == 1
+    # the stable rows are the nonlinear solution (same as integrating them alone, to solver accuracy)
+    alone = simulate(rig, V[r.stable], variant="nonlinear")
+    peak = np.abs(alone.moment_demand_lbf_in).max()
+    assert np.abs(r.moment_replicated_lbf_in[r.stable] - alone.moment_replicated_lbf_in).max() < 1e-4 * peak
 
 
 @pytest.mark.parametrize("kwargs, name", [

@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from models.servo_valve import as_samples
-from models.simulate import (DEFAULTS, VARIANTS, nz_settling_time, replication_error, replication_spread,
-                             simulate, travel_mismatch)
+from models.simulate import (DEFAULTS, VARIANTS, SimulationError, nz_settling_time, replication_error,
+                             replication_spread, simulate, travel_mismatch)
 from verification.registry import Metric, Option, register
 
 __all__ = ["nz_command_settling", "hinge_moment_peak_error", "hinge_moment_rms_error", "hinge_moment_spread",
@@ -40,28 +40,62 @@ def _settings(options) -> dict:
     return {k: options[k] for k in ("variant", "duration_s", "dt_s", "command_g", "rtol", "atol")}
 
 
-def _per_chunk(rig, samples, options, fn):
-    """Concatenate ``fn(result)`` -> dict of (k,) arrays over chunks of the samples."""
+def _per_chunk(rig, samples, options, fn, keys):
+    """Concatenate ``fn(result)`` -> {key: (k,) array} over chunks of the samples.
+
+    Adds ``max_pole_real_rad_s`` (the linearised coupled loop's rightmost pole) and ``failure``
+    (per sample None, or the solver's message for a chunk the stiff solver could not integrate; such
+    samples get zeros and are invalid).
+    """
     x = as_samples(samples)
-    parts: dict[str, list] = {}
+    parts: dict[str, list] = {k: [] for k in (*keys, "max_pole_real_rad_s")}
+    failures: list = []
     for start in range(0, x.shape[0], CHUNK_SAMPLES):
-        res = simulate(rig, x[start:start + CHUNK_SAMPLES], **_settings(options))
-        out = fn(res)
-        out["max_pole_real_rad_s"] = res.max_pole_real
-        for k, v in out.items():
-            parts.setdefault(k, []).append(np.asarray(v))
-    return {k: np.concatenate(v) for k, v in parts.items()}
+        chunk = x[start:start + CHUNK_SAMPLES]
+        m = chunk.shape[0]
+        try:
+            res = simulate(rig, chunk, **_settings(options))
+        except SimulationError as exc:
+            failures.extend([str(exc)] * m)
+            for k in keys:
+                parts[k].append(np.zeros(m))
+            parts["max_pole_real_rad_s"].append(
+                simulate(rig, chunk, **{**_settings(options), "variant": "linear"}).max_pole_real)
+            continue
+        failures.extend([None] * m)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            out = fn(res)
+        for k in keys:
+            parts[k].append(np.asarray(out[k], dtype=float))
+        parts["max_pole_real_rad_s"].append(res.max_pole_real)
+    d = {k: np.concatenate(v) for k, v in parts.items()}
+    d["failure"] = failures
+    return d
 
 
-def _metric(values, pole, extra, more_invalid=None, more_reason=""):
-    stable = pole < 0.0
-    valid = stable.copy()
-    reasons = [None if s else f"coupled closed loop unstable: rightmost pole {p:+.4g} rad/s" for s, p in zip(stable, pole)]
-    if more_invalid is not None:
-        for i in np.flatnonzero(more_invalid & stable):
-            valid[i] = False
-            reasons[i] = more_reason
-    return Metric(values=values, valid=valid, reasons=tuple(reasons), extra=extra)
+def _metric(d, key, extra=None, more_invalid=None, more_reason=""):
+    """Metric from ``_per_chunk`` output: invalid where unstable, not integrated, or ``more_invalid``;
+    non-finite values (a diverging, hence invalid, sample) are reported as 0 with the reason."""
+    n = len(d["failure"])
+    values = d[key]
+    pole = d["max_pole_real_rad_s"]
+    valid = np.ones(n, dtype=bool)
+    reasons: list = [None] * n
+    for i in range(n):
+        if d["failure"][i] is not None:
+            valid[i], reasons[i] = False, d["failure"][i]
+        elif pole[i] >= 0.0:
+            valid[i], reasons[i] = False, f"coupled closed loop unstable: rightmost pole {pole[i]:+.4g} rad/s"
+        elif more_invalid is not None and more_invalid[i]:
+            valid[i], reasons[i] = False, more_reason
+        elif not np.isfinite(values[i]):
+            valid[i], reasons[i] = False, "metric not finite"
+    values = np.where(np.isfinite(values), values, 0.0)
+    ex = {"max_pole_real_rad_s": pole}
+    for k, v in (extra or {}).items():
+        arr = np.asarray(v, dtype=float)
+        ex[k] = np.where(np.isfinite(arr), arr, 0.0)
+    return Metric(values=values, valid=valid, reasons=tuple(reasons), extra=ex)
 
 
 @register("nz_command_settling", unit="s", targets=TARGETS, kind="simulation", options={
@@ -87,11 +121,9 @@ def nz_command_settling(rig, samples, *, target, options) -> Metric:
         return {"t": st.time_s, "settled": st.settled, "final_error_pct": st.final_error_pct,
                 "nz_min_g": res.nz_g.min(axis=1)}
 
-    d = _per_chunk(rig, samples, options, fn)
-    return _metric(d["t"], d["max_pole_real_rad_s"],
-                   {"final_error_pct": d["final_error_pct"], "nz_min_g": d["nz_min_g"],
-                    "max_pole_real_rad_s": d["max_pole_real_rad_s"]},
-                   more_invalid=~d["settled"].astype(bool), more_reason="n_z not inside the band at the end of the simulation")
+    d = _per_chunk(rig, samples, options, fn, ("t", "settled", "final_error_pct", "nz_min_g"))
+    return _metric(d, "t", {k: d[k] for k in ("final_error_pct", "nz_min_g")},
+                   more_invalid=d["settled"] < 0.5, more_reason="n_z not inside the band at the end of the simulation")
 
 
 def _replication(rig, samples, options):
@@ -99,7 +131,7 @@ def _replication(rig, samples, options):
         rep = replication_error(res)
         return {"peak": rep.peak_pct, "rms": rep.rms_pct, "demand": rep.peak_demand_lbf_in, "at": rep.at_time_s}
 
-    return _per_chunk(rig, samples, options, fn)
+    return _per_chunk(rig, samples, options, fn, ("peak", "rms", "demand", "at"))
 
 
 @register("hinge_moment_peak_error", unit="%", targets=TARGETS, kind="simulation", options=_sim_options())
@@ -114,8 +146,8 @@ def hinge_moment_peak_error(rig, samples, *, target, options) -> Metric:
     ``peak_error_time_s``, ``rms_error_pct``.
     """
     d = _replication(rig, samples, options)
-    return _metric(d["peak"], d["max_pole_real_rad_s"],
-                   {"peak_demand_lbf_in": d["demand"], "peak_error_time_s": d["at"], "rms_error_pct": d["rms"]})
+    return _metric(d, "peak", {"peak_demand_lbf_in": d["demand"], "peak_error_time_s": d["at"],
+                               "rms_error_pct": d["rms"]})
 
 
 @register("hinge_moment_rms_error", unit="%", targets=TARGETS, kind="simulation", options=_sim_options())
@@ -128,7 +160,7 @@ def hinge_moment_rms_error(rig, samples, *, target, options) -> Metric:
     ``peak_error_pct``.
     """
     d = _replication(rig, samples, options)
-    return _metric(d["rms"], d["max_pole_real_rad_s"], {"peak_demand_lbf_in": d["demand"], "peak_error_pct": d["peak"]})
+    return _metric(d, "rms", {"peak_demand_lbf_in": d["demand"], "peak_error_pct": d["peak"]})
 
 
 @register("hinge_moment_spread", unit="%", targets=TARGETS, kind="simulation", options=_sim_options())
@@ -147,11 +179,12 @@ def hinge_moment_spread(rig, samples, *, target, options) -> Metric:
     def fn(res):
         return {"spread": replication_spread(res, ref)}
 
-    d = _per_chunk(rig, samples, options, fn)
-    pole = d["max_pole_real_rad_s"]
-    if ref.max_pole_real[0] >= 0:
-        pole = np.maximum(pole, ref.max_pole_real[0])
-    return _metric(d["spread"], pole, {"nominal_max_pole_real_rad_s": np.full(pole.shape, ref.max_pole_real[0])})
+    d = _per_chunk(rig, samples, options, fn, ("spread",))
+    n = len(d["failure"])
+    nominal_bad = ref.max_pole_real[0] >= 0.0
+    return _metric(d, "spread", {"nominal_max_pole_real_rad_s": np.full(n, ref.max_pole_real[0])},
+                   more_invalid=np.full(n, nominal_bad),
+                   more_reason=f"nominal valve's coupled closed loop unstable: rightmost pole {ref.max_pole_real[0]:+.4g} rad/s")
 
 
 @register("travel_following_error", unit="%", targets=TARGETS, kind="simulation", options=_sim_options("linear"))
@@ -163,5 +196,5 @@ def travel_following_error(rig, samples, *, target, options) -> Metric:
     100 max_t |Y_P + x_A| / max_t |Y_P| (0: both move the same distance, as Sec. 4.2 says they
     almost do).  Invalid: the linearised coupled closed loop has a pole with Re >= 0.
     """
-    d = _per_chunk(rig, samples, options, lambda res: {"mismatch": travel_mismatch(res)})
-    return _metric(d["mismatch"], d["max_pole_real_rad_s"], {})
+    d = _per_chunk(rig, samples, options, lambda res: {"mismatch": travel_mismatch(res)}, ("mismatch",))
+    return _metric(d, "mismatch")
