@@ -37,12 +37,17 @@ _RC = {
 }
 
 
-def _figure(w_in: float, h_in: float, ncols: int = 1):
+def _figure(w_in: float, h_in: float, ncols: int = 1, nrows: int = 1, **margins):
+    """A figure with fixed margins (fractions of the figure): constrained layout costs more than
+    the whole drawing and the report's figures have known shapes."""
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(w_in, h_in), layout="constrained")
-    axes = fig.subplots(1, ncols, squeeze=False)[0]
-    return fig, axes
+    fig = Figure(figsize=(w_in, h_in))
+    adjust = {"left": 0.09, "right": 0.98, "bottom": 0.12, "top": 0.92, "wspace": 0.32, "hspace": 0.3}
+    adjust.update(margins)
+    fig.subplots_adjust(**adjust)
+    axes = fig.subplots(nrows, ncols, squeeze=False)
+    return fig, (axes[0] if nrows == 1 else axes[:, 0])
 
 
 def svg(fig, salt: str) -> str:
@@ -84,7 +89,7 @@ def bode_figure(ev: dict) -> str:
     """Closed-loop |T| (dB) vs frequency: vertices, sample envelope, T_L and T_U (paper Fig. 7)."""
     hz = _f(ev["frequency"]["hz"])
     cl = ev["closed_loop"]
-    fig, (ax,) = _figure(7.2, 4.2)
+    fig, (ax,) = _figure(7.2, 4.4, top=0.83, bottom=0.11)
     ax.fill_between(hz, _f(cl["envelope_min_db"]), _f(cl["envelope_max_db"]), color="0.82", hatch="...",
                     edgecolor="0.6", linewidth=0.0, label=f"envelope of {ev['random_samples']['n']} random samples")
     for (c, d), lab, row in zip(VERTEX_STYLES, ev["vertices"]["labels"], cl["vertices_db"]):
@@ -108,7 +113,7 @@ def bode_figure(ev: dict) -> str:
 def nichols_figure(ev: dict) -> str:
     """Nichols chart of L: vertices, nominal, and the 2 dB M-circle (paper Fig. 6)."""
     ni = ev["nichols"]
-    fig, (ax,) = _figure(7.2, 5.0)
+    fig, (ax,) = _figure(7.2, 5.0, top=0.94, bottom=0.09)
     mc = ni["m_circle"]
     ax.fill(_f(mc["phase_deg"]), _f(mc["magnitude_db"]), facecolor="0.9", edgecolor="black", hatch="///",
             linewidth=1.5, label=f"{mc['m_db']:g} dB M-circle |L/(1+L)| = {mc['m_db']:g} dB")
@@ -133,7 +138,7 @@ def step_figure(ev: dict) -> str:
     """Unit-step responses of T for the vertices, the sample envelope, and of T_L, T_U (paper Fig. 8)."""
     st = ev["step"]
     t_ms = _f(st["time_s"]) * 1e3
-    fig, (ax,) = _figure(7.2, 4.0)
+    fig, (ax,) = _figure(7.2, 4.0, top=0.93, bottom=0.11)
     ax.fill_between(t_ms, _f(st["envelope_min"]), _f(st["envelope_max"]), color="0.82", hatch="...",
                     edgecolor="0.6", linewidth=0.0, label=f"envelope of {ev['random_samples']['n']} random samples")
     for (c, d), lab, row in zip(VERTEX_STYLES, ev["vertices"]["labels"], st["vertices"]):
@@ -154,7 +159,7 @@ def scatter_figure(rid: str, data: dict, worst: dict | None = None) -> str:
     params = data["parameters"]
     v = _f(data["metric"])
     valid = np.asarray(data["valid"], dtype=bool) & np.isfinite(v)
-    fig, axes = _figure(7.2, 2.6, ncols=len(params))
+    fig, axes = _figure(7.2, 2.6, ncols=len(params), top=0.88, bottom=0.18, left=0.08)
     raster = v.size > 150          # many points: raster markers inside vector axes (size)
     for ax, p in zip(axes, params):
         x = _f(p["values"])
@@ -210,11 +215,10 @@ def series_figure(data: dict, title: str, salt: str) -> str | None:
     items = items[:6]
     units = data.get("units", {}) if isinstance(data.get("units"), dict) else {}
     labels = data.get("labels") if isinstance(data.get("labels"), list) else None
-    fig = None
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(7.2, 1.9 * len(items) + 0.6), layout="constrained")
-    axes = fig.subplots(len(items), 1, squeeze=False, sharex=True)[:, 0]
+    h = 1.9 * len(items) + 0.6
+    fig, axes = _figure(7.2, h, nrows=len(items), left=0.12, top=1 - 0.45 / h, bottom=0.5 / h, hspace=0.15)
+    for ax in axes[1:]:
+        ax.sharex(axes[0])
     for ax, (name, rows) in zip(axes, items):
         for i, row in enumerate(rows):
             c, d = VERTEX_STYLES[i % len(VERTEX_STYLES)]
@@ -245,10 +249,7 @@ def qft_figure(data: dict) -> str | None:
     tpls = [t for t in data.get("templates") or [] if isinstance(t, dict) and isinstance(t.get("boundary"), dict)]
     if not tpls:
         return None
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(7.2, 8.4), layout="constrained")
-    ax1, ax2 = fig.subplots(2, 1)
+    fig, (ax1, ax2) = _figure(7.2, 8.4, nrows=2, top=0.96, bottom=0.06, hspace=0.22)
     omegas = [float(t.get("omega_rad_s", 0.0)) for t in tpls]
     colours = dict(zip(omegas, _qft_colours(len(omegas))))
     for t, w in zip(tpls, omegas):
@@ -288,5 +289,6 @@ def qft_figure(data: dict) -> str | None:
     ax2.set_xlabel("phase of L0(jω) (deg)")
     ax2.set_ylabel("|L0(jω)| (dB)")
     ax2.set_title("Bounds: tracking (solid), 2 dB stability (dashed); squares: L0 at ω_T (colour as above)")
-    ax2.legend(loc="upper left", fontsize=7)
+    if ax2.get_legend_handles_labels()[0]:
+        ax2.legend(loc="upper left", fontsize=7)
     return svg(fig, "qft")

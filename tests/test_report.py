@@ -1,0 +1,231 @@
+"""The HTML report on a hand-built Qualification: content, escaping, no network, determinism."""
+from __future__ import annotations
+
+import dataclasses
+import datetime as dt
+import difflib
+import re
+import sys
+import types
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import models
+from reports import configuration_id, render_html
+from verification import evidence as E
+from verification.record import Outcome, Qualification, WorstCase
+from verification.registry import all_checks, get_check
+from verification.waivers import Waiver, apply_waivers
+
+XSS = "<script>alert(1)</script>"
+
+
+def _req(rid, title, check=None, of=None, crit=None, derived=(), method="analysis", random=0):
+    c = SimpleNamespace(op=crit[0], value=crit[1], unit=crit[2]) if crit else None
+    scope = SimpleNamespace(nominal=False, vertices=True, grid=0, random=random, seed=3, worst_case_search=False)
+    return SimpleNamespace(id=rid, title=title, text=f"{rid} shall hold.", source="Nam & Hong 2002, Sec. 3.1",
+                           rationale="because", derived_from=tuple(derived),
+                           verification=SimpleNamespace(method=method, check=check, of=of, criterion=c,
+                                                        scope=scope, options={}))
+
+
+def _outcome(req, verdict, values, samples, freq=None):
+    crit = req.verification.criterion
+    v = np.asarray(values, dtype=float)
+    i = int(np.argmin(v)) if crit.op.startswith(">") else int(np.argmax(v))
+    margin = v[i] - crit.value if crit.op.startswith(">") else crit.value - v[i]
+    x = samples[i]
+    wc = WorstCase(value=float(v[i]), margin=float(margin),
+                   sample={"flow_gain_in3_s_mA": x[0], "natural_frequency_hz": x[1] / (2 * np.pi), "damping": x[2]},
+                   frequency_rad_s=freq, source="vertices")
+    return Outcome(requirement_id=req.id, title=req.title, verdict=verdict, check=req.verification.check,
+                   target=req.verification.of, criterion={"op": crit.op, "value": crit.value, "unit": crit.unit},
+                   worst_case=wc, samples_evaluated=len(v), samples_failed=int(verdict != "pass"),
+                   scope={"vertices": True, "random": len(v) - 8, "seed": 3}, message=f"{req.id} {verdict.upper()}",
+                   per_sample={"samples": np.asarray(samples).tolist(), "values": v.tolist(),
+                               "valid": [True] * len(v), "passed": [verdict == "pass"] * len(v)}, duration_s=0.01)
+
+
+def _build(rig, started="2026-01-02T03:04:05Z", finished="2026-01-02T03:04:09Z"):
+    rng = np.random.default_rng(0)
+    x = np.vstack([rig.box.vertices(), rig.box.to_unit(rng.random((24, 3)))])
+    sys_ = _req("DLS-SYS-001", "Hinge moment", method="decomposition")
+    bw = _req("DLS-FRQ-001", XSS, "bandwidth", "closed_loop", (">=", 35.0, "Hz"), ["DLS-SYS-001"])
+    mc = _req("DLS-FRQ-005", "2 dB M-circle", "m_circle_peak", "complementary", ("<=", 2.0, "dB"),
+              ["DLS-SYS-001"])
+    ov = _req("DLS-TIM-001", "Step overshoot", "overshoot", "closed_loop", ("<", 1.5, "%"), ["DLS-SYS-001"])
+    tr = _req("DLS-FRQ-006", "Tracking bounds", "tracking_envelope", "closed_loop", ("<=", 0.0, "dB"),
+              ["DLS-SYS-001"])
+    ins = _req("DLS-INS-001", "Inspection only", method="inspection", derived=["DLS-SYS-001"])
+    n = len(x)
+    o_bw = _outcome(bw, "pass", 36.0 + x[:, 2], x)
+    o_mc = _outcome(mc, "fail", 1.5 + x[:, 0] / 4.0, x, freq=904.0)       # worst ~2.06 dB
+    o_ov = _outcome(ov, "fail", np.linspace(0.1, 6.8, n), x)
+    o_tr = _outcome(tr, "fail", np.linspace(-3.0, 0.4, n), x, freq=60.0)
+    waivers = [Waiver("DLS-FRQ-005", "the 904 rad/s template", "authors accept it",
+                      "Nam & Hong (2002), authors' design acceptance — not an independent approval",
+                      dt.date(2002, 5, 1), dt.date(2030, 1, 1), "Sec. 3.2", "waivers/w.yaml", 5),
+               Waiver("DLS-FRQ-006", "old", "expired acceptance", "Old Board", dt.date(2020, 1, 1),
+                      dt.date(2021, 1, 1)),
+               Waiver("DLS-FRQ-001", "unneeded", "never needed", "Someone", dt.date(2020, 1, 1), dt.date(2030, 1, 1))]
+    outs = list(apply_waivers([o_bw, o_mc, o_ov, o_tr], waivers, dt.date(2026, 1, 2)))
+    o_sys = Outcome(requirement_id="DLS-SYS-001", title="Hinge moment", verdict="fail", check="decomposition",
+                    target="", criterion={"op": None, "value": None, "unit": None}, worst_case=None,
+                    samples_evaluated=4 * n, samples_failed=3, scope={"children": [o.requirement_id for o in outs]},
+                    message="DLS-SYS-001 FAIL: worst of children")
+    reqs = (sys_, bw, mc, ov, tr, ins)
+    outcomes = (o_sys, *outs)
+    with pytest.MonkeyPatch.context() as mp:          # hide the slow QFT/simulation producers
+        for name in ("models.qft", "models.integrated"):
+            mp.setitem(sys.modules, name, types.ModuleType(name))
+        ev = E.collect(rig, reqs, outcomes)
+    ev["qft"] = {"templates": [{"omega_rad_s": w, "boundary": {"phase_deg": [-100.0, -90.0, -95.0, -100.0],
+                                                               "mag_db": [10.0, 12.0, 8.0, 10.0]},
+                                "nominal": {"phase_deg": -100.0, "mag_db": 10.0}} for w in (10.0, 904.0)]}
+    inputs = {"models/rigs/nam-hong-2002.yaml": rig.sha256,
+              **{f"requirements/{r.id}.yaml": f"{i:064x}" for i, r in enumerate(reqs)}}
+    return Qualification(
+        rig=rig, requirements=reqs, outcomes=outcomes, inputs=inputs,
+        software={"python": "3.11.7", "numpy": "2.0", "dlsq": "0.1.0"},
+        configuration={"command_line": ["dlsq", "qualify", "--seed", "3"], "samples": None, "seed": 3,
+                       "started_at": started, "finished_at": finished, "git_commit": "abc123", "git_dirty": False},
+        vertices=[], evidence=ev,
+        consistency=[{"derived": "DLS-FRQ-005", "parent": "DLS-SYS-001", "implied": False,
+                      "evidence": {"system": "nominal loop", "metric": "gain margin", "value": 4.2, "unit": "dB"}},
+                     {"derived": "DLS-FRQ-001", "parent": "DLS-SYS-001", "implied": True,
+                      "evidence": {"system": "vertices", "metric": "bandwidth", "value": 36.0, "unit": "Hz"}}])
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return models.load_rig()
+
+
+@pytest.fixture(scope="module")
+def q(rig):
+    return _build(rig)
+
+
+@pytest.fixture(scope="module")
+def html(q):
+    return render_html(q)
+
+
+def test_summary_counts_and_configuration_id(q, html):
+    assert q.overall == "not qualified"
+    assert "Overall: <strong>NOT QUALIFIED</strong>" in html
+    cid = configuration_id(q)
+    assert re.fullmatch(r"[0-9a-f]{12}", cid) and cid in html
+    changed = dataclasses.replace(q, inputs={**q.inputs, "models/rigs/nam-hong-2002.yaml": "0" * 64})
+    assert configuration_id(changed) != cid
+    later = dataclasses.replace(q, configuration={**q.configuration, "started_at": "2030-01-01T00:00:00Z"})
+    assert configuration_id(later) == cid                      # timestamps are not configuration
+    # 2 fail (overshoot, tracking: expired waiver) + decomposition fail, 1 waived, 1 pass
+    assert re.search(r'v-fail">FAIL</span> 3', html) and re.search(r'v-waived">WAIVED</span> 1', html)
+    assert re.search(r'v-pass">PASS</span> 1', html)
+
+
+def test_requirement_table_links_every_row_to_its_section(q, html):
+    for r in q.requirements:
+        assert f'href="#req-{r.id}"' in html and f'id="req-{r.id}"' in html
+    row = re.search(r'<tr class="row-fail"><td><a href="#req-DLS-TIM-001">.*?</tr>', html).group(0)
+    assert "6.8 %" in row and "&lt; 1.5 %" in row and "-5.3 %" in row     # worst, limit, margin
+
+
+def test_autoescape_renders_markup_as_text(html):
+    assert XSS not in html
+    assert "&lt;script&gt;alert(1)&lt;/script&gt;" in html
+    assert "<script" not in html.lower()
+
+
+def test_no_external_references(html):
+    assert "http" not in html.lower()                          # no URL of any kind (SVG xmlns stripped)
+    assert "@import" not in html and "<link" not in html.lower() and "<iframe" not in html.lower()
+    for m in re.finditer(r'\b(?:src|href|xlink:href)\s*=\s*["\']?([^"\'\s>]*)', html):
+        assert m.group(1).startswith(("#", "data:image/png;base64,")), m.group(0)[:80]
+    for m in re.finditer(r"url\(([^)]*)\)", html):
+        assert m.group(1).strip("'\" ").startswith("#"), m.group(0)
+
+
+def test_deterministic_apart_from_the_timestamp_line(rig, q, html):
+    other = render_html(_build(rig, started="2031-12-31T23:59:59Z", finished="2032-01-01T00:00:01Z"))
+    diff = [d for d in difflib.unified_diff(html.splitlines(), other.splitlines(), lineterm="", n=0)
+            if d[:1] in "+-" and not d.startswith(("+++", "---"))]
+    assert len(diff) == 2, diff
+    assert "2026-01-02T03:04:05Z" in diff[0] and "2031-12-31T23:59:59Z" in diff[1]
+
+
+def test_requirement_section_has_definition_scope_worst_case_and_links(html):
+    sec = html[html.index('id="req-DLS-TIM-001"'):html.index('id="req-DLS-FRQ-006"')]
+    first_line = get_check("overshoot").definition.strip().splitlines()[0]
+    from markupsafe import escape
+
+    assert str(escape(first_line)) in sec
+    assert "random: 24" in sec and "seed: 3" in sec                         # the scope evaluated
+    assert 'href="#req-DLS-SYS-001"' in sec                                 # parent link
+    assert "natural frequency ω_n" in sec and "rad/s)" in sec              # Hz and rad/s
+    assert "requirements/DLS-TIM-001.yaml" in sec and "::DLS-TIM-001" in sec
+    assert 'href="#fig-step"' in sec and "<svg" in sec                     # shared figure ref + own scatter
+    m_sec = html[html.index('id="req-DLS-FRQ-005"'):html.index('id="req-DLS-TIM-001"')]
+    assert "143.88 Hz (904 rad/s)" in m_sec                                 # worst frequency in both units
+
+
+def test_each_shared_figure_embedded_once(q, html):
+    for key in ("bode", "nichols", "step", "qft"):
+        assert html.count(f'<figure id="fig-{key}"') == 1
+        assert html.count(f'aria-label="{key}"') == 1
+    n_scatter = len(q.evidence["requirements"])
+    assert html.count("<svg") == 4 + n_scatter
+    assert html.count('href="#fig-nichols"') >= 2                           # referenced, not re-embedded
+
+
+def test_deviations_show_waivers_with_flags_and_measured_values(html):
+    dev = html[html.index('id="deviations"'):html.index('id="configuration"')]
+    assert "waiver APPLIED" in dev and "not an independent approval" in dev
+    assert "2.059 dB (limit &lt;= 2 dB; margin -0.0594 dB)" in dev            # measured worst still visible
+    assert "waiver EXPIRED" in dev and "(EXPIRED)" in dev and "Old Board" in dev
+    assert "waiver UNUSED" in dev and "nothing to waive" in dev
+    assert "2030-01-01" in dev and "2002-05-01" in dev
+
+
+def test_traceability_coverage_and_consistency(html):
+    tr = html[html.index('id="traceability"'):html.index('id="consistency"')]
+    assert "decomposition (its children)" in tr and "by DLS-FRQ-001" in tr
+    un = tr[tr.index("Unverified requirements"):tr.index("Orphan checks")]
+    assert "DLS-INS-001" in un and "no executable check" in un
+    orph = tr[tr.index("Orphan checks"):]
+    used = {"bandwidth", "m_circle_peak", "overshoot", "tracking_envelope"}
+    for name in set(all_checks()) - used:
+        assert f"<code>{name}</code>" in orph
+    for name in used:
+        assert f"<code>{name}</code>" not in orph
+    assert "requirements/DLS-FRQ-005.yaml<wbr>::DLS-FRQ-005" in tr
+    con = html[html.index('id="consistency"'):html.index('id="deviations"')]
+    assert "WARNING: does not imply" in con and "4.2 dB" in con and "implies" in con
+
+
+def test_print_stylesheet_and_black_and_white_verdicts(html):
+    css = html[html.index("<style>"):html.index("</style>")]
+    pr = css[css.index("@media print"):]
+    assert "break-before: page" in pr and "article.req" in pr
+    # verdicts differ by text and border pattern, not only colour
+    assert re.search(r"\.v-fail \{[^}]*double", css) and re.search(r"\.v-waived \{[^}]*dashed", css)
+
+
+def test_dense_scatter_is_rasterised_and_small(rig):
+    # 2000 samples x 3 panels as vector circles would be ~1 MB per requirement; raster markers
+    # inside the vector axes keep the default report (10 requirements) well under 3 MB
+    from reports.plots import scatter_figure
+
+    rng = np.random.default_rng(1)
+    x = rig.box.to_unit(rng.random((2000, 3)))
+    data = E._per_requirement([], [_outcome(_req("R-1", "t", "bandwidth", "closed_loop", (">=", 35.0, "Hz")),
+                                            "pass", 36.0 + x[:, 0], x)])["R-1"]
+    svg = scatter_figure("R-1", E.jsonable(data), None)
+    assert "data:image/png;base64," in svg and len(svg) < 200_000
+
+
+def test_report_size(html):
+    assert len(html.encode()) < 3_000_000
