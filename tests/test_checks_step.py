@@ -75,6 +75,12 @@ def _scipy_step(key: tuple) -> np.ndarray:
     return scipy.signal.step((num, den), T=T_FINE)[1]
 
 
+@functools.lru_cache(maxsize=16)
+def _pc_step_info(key: tuple) -> dict:
+    num, den = _closed(np.array(key))
+    return control.step_info(control.tf(num.tolist(), den.tolist()), T=T_PC, SettlingTimeThreshold=0.02)
+
+
 def _reference_overshoot(sample):
     num, den = _closed(sample)
     y = _scipy_step(tuple(float(c) for c in sample))
@@ -91,7 +97,7 @@ def test_overshoot_matches_references_at_vertices():
         # 10 us reference grid: the refined peak is >= the sampled one and exceeds it by less than
         # the curvature bound |y''| dt^2 / 8 (< 1e-4 %-points here)
         assert ref - 1e-9 <= m.values[i] <= ref + 1e-4, LABELS[i]
-        info = control.step_info(control.tf(*map(list, _closed(v))), T=T_PC)
+        info = _pc_step_info(tuple(float(c) for c in v))
         assert m.values[i] == pytest.approx(info["Overshoot"], abs=0.02), LABELS[i]   # pc ~1e-4 error
         if m.values[i] > 0:
             assert m.extra["peak_time_s"][i] == pytest.approx(T_FINE[np.argmax(y)], abs=1e-5)
@@ -130,7 +136,7 @@ def test_settling_time_matches_references_at_vertices():
         out = np.flatnonzero(np.abs(y - yinf) > 0.02 * abs(yinf))
         ref = T_FINE[out[-1]]
         assert ref <= m.values[i] <= ref + (T_FINE[1] - T_FINE[0]), LABELS[i]
-        info = control.step_info(control.tf(num.tolist(), den.tolist()), T=T_PC, SettlingTimeThreshold=0.02)
+        info = _pc_step_info(tuple(float(c) for c in v))
         # python-control: sampled at 50 us, its final value from the last sample
         assert m.values[i] == pytest.approx(info["SettlingTime"], abs=1e-4), LABELS[i]
 
