@@ -97,10 +97,38 @@ def _progress_printer():
     return show
 
 
-def _render_html(qualification) -> str | None:
+def _reports_package():
+    """The ``reports`` package, or None if it is not installed.
+
+    An editable install made before ``reports/__init__.py`` existed maps ``reports`` as a
+    namespace package (no ``__init__`` executed, so no ``render_html``); load the real package then.
+    """
+    import importlib
+    import importlib.util
+
     try:
-        from reports import render_html
-    except ImportError:  # TODO(integration): reports.render_html is written by the report helper
+        pkg = importlib.import_module("reports")
+    except ModuleNotFoundError as exc:  # only a missing package is tolerated, not a broken one
+        if exc.name != "reports":
+            raise
+        return None
+    if getattr(pkg, "__file__", None) is None:
+        init = next((Path(p) / "__init__.py" for p in getattr(pkg, "__path__", ())
+                     if (Path(p) / "__init__.py").is_file()), None)
+        if init is not None:
+            spec = importlib.util.spec_from_file_location("reports", init,
+                                                          submodule_search_locations=[str(init.parent)])
+            pkg = importlib.util.module_from_spec(spec)
+            sys.modules["reports"] = pkg
+            spec.loader.exec_module(pkg)
+    return pkg
+
+
+def _render_html(qualification) -> str | None:
+    render_html = getattr(_reports_package(), "render_html", None)
+    if render_html is None:  # TODO(integration): reports.render_html is written by the report helper
+        print("dlsq qualify: warning: report.html not written (reports.render_html not available)",
+              file=sys.stderr)
         return None
     return render_html(qualification)
 

@@ -63,6 +63,18 @@ def _module(name: str):
     return importlib.import_module(f"verification.{name}")
 
 
+def _optional(module: str, func: str):
+    """``verification.<module>.<func>`` if that module exists; a module that exists but fails to
+    import is a real error and propagates."""
+    try:
+        mod = _module(module)
+    except ModuleNotFoundError as exc:  # TODO(integration): written by another part of the suite
+        if exc.name != f"verification.{module}":
+            raise
+        return None
+    return getattr(mod, func, None)
+
+
 def _draw(rig, scope: dict):
     """(samples (n, 3), kind per sample, label per sample) for a scope (``sampling.SampleSet``)."""
     res = _module("sampling").scope_samples(rig, scope)
@@ -350,10 +362,7 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     evidence: dict = {}
     consistency: list = []
     warnings: list[str] = []
-    try:
-        from .evidence import collect
-    except ImportError:  # TODO(integration): verification.evidence is written by the report helper
-        collect = None
+    collect = _optional("evidence", "collect")       # the report helper's module
     if collect is not None:
         try:
             # the documents as evaluated: --samples/--seed overrides applied to their scopes
@@ -361,10 +370,7 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
         except Exception as exc:  # plot data decides no verdict: record the failure, keep the verdicts
             warnings.append(f"evidence not collected: {type(exc).__name__}: {exc}")
             evidence = {"error": warnings[-1]}
-    try:
-        from .consistency import analyse
-    except ImportError:  # TODO(integration): verification.consistency is written by the QFT helper
-        analyse = None
+    analyse = _optional("consistency", "analyse")    # the QFT helper's module
     if analyse is not None:
         try:
             consistency = list(analyse(rig, reqs))
