@@ -308,8 +308,33 @@ def template(rig, omega_rad_s, *, tol_db: float = 0.01, tol_deg: float = 0.05) -
 _make_template = template   # the bound functions take a ``template=`` argument that shadows the name
 
 
+_TEMPLATE_CACHE: dict = {}
+_TEMPLATE_CACHE_MAX = 8
+
+
 def templates(rig, omegas_rad_s=TEMPLATE_FREQUENCIES_RAD_S, **kw) -> tuple:
-    return tuple(template(rig, w, **kw) for w in omegas_rad_s)
+    """Templates at every frequency (default omega_T), memoised.
+
+    A template depends only on the (frozen, hashable) actuator, box and nominal choice, the
+    frequency and the tolerances, so the design check and the chart evidence share one computation.
+    The returned arrays are read-only.
+    """
+    key = (rig.actuator, rig.box, rig.nominal_kind, tuple(float(w) for w in omegas_rad_s),
+           tuple(sorted((k, float(v)) for k, v in kw.items())))
+    hit = _TEMPLATE_CACHE.get(key)
+    if hit is None:
+        hit = tuple(_frozen_arrays(template(rig, w, **kw)) for w in omegas_rad_s)
+        if len(_TEMPLATE_CACHE) >= _TEMPLATE_CACHE_MAX:
+            _TEMPLATE_CACHE.pop(next(iter(_TEMPLATE_CACHE)))
+        _TEMPLATE_CACHE[key] = hit
+    return hit
+
+
+def _frozen_arrays(tpl: Template) -> Template:
+    for name in ("points", "boundary", "nominal", "nominal_sample", "phase_deg", "upper_db", "lower_db",
+                 "bound_index"):
+        getattr(tpl, name).setflags(write=False)
+    return tpl
 
 
 # --------------------------------------------------------------------------- tracking bounds
@@ -346,13 +371,6 @@ def _rel_points(tpl: Template, spacing=TRACKING_POINT_SPACING):
     return np.radians(rel[:, 0]), rel[:, 1]
 
 
-def _loop_points(phases_deg, gains_db, dph_rad, dmg_db):
-    """L_i for nominal (phase, gain) pairs (K,) and template offsets (M,): complex (K, M)."""
-    ph = np.radians(phases_deg)[:, None] + dph_rad[None, :]
-    mag = 10.0 ** ((np.asarray(gains_db)[:, None] + dmg_db[None, :]) / 20.0)
-    return mag * np.exp(1j * ph)
-
-
 def _minus_one_inside(tpl: Template, phases_deg, gains_db):
     """Whether L = -1 lies inside the template shifted to nominal (phase, gain), (K,) bool."""
     out = np.zeros(np.shape(phases_deg), dtype=bool)
@@ -365,9 +383,14 @@ def _minus_one_inside(tpl: Template, phases_deg, gains_db):
 
 
 def _tracking_ok(tpl, dph, dmg, phases, gains, delta):
-    L = _loop_points(phases, gains, dph, dmg)
-    t = _db(L / (1.0 + L))
-    spread = t.max(axis=1) - t.min(axis=1)
+    # L_i = L0 r_i with r_i = P_i/P0 (one complex product per point; no exp/log on the K x M grid);
+    # |T_i|^2 = |L_i|^2 / |1 + L_i|^2 and only the extreme ratios are taken to dB
+    r = 10.0 ** (dmg / 20.0) * np.exp(1j * dph)
+    L0 = 10.0 ** (np.asarray(gains, dtype=float) / 20.0) * np.exp(1j * np.radians(phases))
+    L = L0[:, None] * r[None, :]
+    a, b = L.real, L.imag
+    q = (a * a + b * b) / ((1.0 + a) ** 2 + b * b)
+    spread = 10.0 * np.log10(q.max(axis=1) / q.min(axis=1))
     return (spread <= delta) & ~_minus_one_inside(tpl, phases, gains)
 
 

@@ -13,18 +13,9 @@ from verification.registry import Metric, Option, register
 
 __all__ = ["qft_nominal_design", "design_templates", "renominal"]
 
-_CACHE: dict = {}
-_CACHE_MAX = 8
-
-
 def design_templates(rig, tol_db: float, tol_deg: float) -> tuple:
-    """Templates at every omega_T for the rig's box, cached on what they depend on (frozen, hashable)."""
-    key = (rig.actuator, rig.box, rig.nominal_kind, float(tol_db), float(tol_deg))
-    if key not in _CACHE:
-        if len(_CACHE) >= _CACHE_MAX:
-            _CACHE.pop(next(iter(_CACHE)))
-        _CACHE[key] = qft.templates(rig, tol_db=tol_db, tol_deg=tol_deg)
-    return _CACHE[key]
+    """Templates at every omega_T for the rig's box (memoised in ``models.qft.templates``)."""
+    return qft.templates(rig, tol_db=float(tol_db), tol_deg=float(tol_deg))
 
 
 def renominal(tpl: qft.Template, rig, sample) -> qft.Template:
