@@ -143,3 +143,16 @@ def test_force_source_model_rejects_bad_lag():
         integrated_model(RIG, RIG.nominal(), load_model="force_source", force_lag_s=0.0)
     with pytest.raises(ValueError, match="load_model"):
         integrated_model(RIG, RIG.nominal(), load_model="magic")
+
+
+def test_force_loop_with_the_biproper_lead_controller_is_T():
+    if "nam-hong-2002-lead" not in models.available_rigs():
+        pytest.skip("lead rig not present")
+    lead = models.load_rig("nam-hong-2002-lead")
+    assert len(lead.controller.num) == len(lead.controller.den)      # Eq. 12 is biproper
+    x = lead.box.vertices()
+    fl = force_loop(lead, x)
+    got = _freqresp(fl.a, fl.b_fcmd, fl.c_force, W)
+    np.testing.assert_allclose(got, lead.frequency_response(x, W).closed_loop, rtol=1e-8)
+    if lead.aircraft is not None:
+        assert lead.aircraft == RIG.aircraft                            # same aircraft, other force loop
