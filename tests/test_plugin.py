@@ -65,10 +65,20 @@ def test_plain_pytest_does_not_collect_requirements(pytester, req_folder, fake_c
     assert res.ret == pytest.ExitCode.NO_TESTS_COLLECTED
 
 
-def test_explicit_requirements_path_collects(pytester, req_folder, fake_checks, stub_slow):
+def test_explicit_requirements_path_collects(pytester, req_folder, fake_checks, stub_slow, monkeypatch):
+    import verification.engine as engine
+
+    seen = []
+    real = engine.qualify
+    monkeypatch.setattr(engine, "qualify", lambda rig, reqs, **k: seen.append(tuple(reqs.ids)) or real(rig, reqs, **k))
     res = pytester.runpytest(str(req_folder / "DLS-TST-001.yaml"), "-p", "no:cacheprovider", "-v")
     res.assert_outcomes(passed=1)
     assert "DLS-TST-001" in res.stdout.str()
+    assert seen == [("DLS-TST-001",)]          # only what was collected is evaluated
+    seen.clear()
+    res = pytester.runpytest(str(req_folder / "DLS-SYS-001.yaml"), "-p", "no:cacheprovider")
+    res.assert_outcomes(failed=1)              # a decomposition pulls in its children
+    assert seen == [("DLS-SYS-001", "DLS-TST-001", "DLS-TST-002")]
 
 
 def test_bad_requirement_is_a_collection_error_with_file_line(pytester, req_folder, fake_checks, stub_slow):

@@ -97,7 +97,25 @@ def _requirement_set(config, folder: Path):
     return cache[key]
 
 
-def _qualification(config, folder: Path):
+def _selected(session, reqs, folder: Path):
+    """The collected requirements of ``folder`` plus every descendant of a collected
+    decomposition (its verdict needs them), as a RequirementSet in the set's order."""
+    from .requirements import RequirementSet
+
+    wanted = {it.requirement.id for it in session.items
+              if isinstance(it, RequirementItem) and it.path.resolve().parent == folder}
+    stack = list(wanted)
+    while stack:
+        for child in reqs.children(stack.pop()):
+            if child.id not in wanted:
+                wanted.add(child.id)
+                stack.append(child.id)
+    keep = tuple(r for r in reqs if r.id in wanted)
+    files = {p: h for p, h in reqs.files.items() if Path(p).stem in wanted}
+    return RequirementSet(keep, files, {i: reqs.locations[i] for i in wanted if i in reqs.locations})
+
+
+def _qualification(config, session, folder: Path):
     """Run the engine once per session and folder; the same result (or input error) for every item."""
     from models import load_rig
 
@@ -107,7 +125,7 @@ def _qualification(config, folder: Path):
     key = ("qualification", folder)
     if key not in cache:
         try:
-            reqs = _requirement_set(config, folder)
+            reqs = _selected(session, _requirement_set(config, folder), folder)
             rig = load_rig(config.getoption("qualify_rig"))
             cache[key] = qualify(rig, reqs, samples=config.getoption("qualify_samples"),
                                  seed=config.getoption("qualify_seed"),
@@ -149,7 +167,7 @@ class RequirementItem(pytest.Item):
         self.outcome = None
 
     def runtest(self):
-        q = _qualification(self.config, self.path.resolve().parent)
+        q = _qualification(self.config, self.session, self.path.resolve().parent)
         outcome = next(o for o in q.outcomes if o.requirement_id == self.requirement.id)
         self.outcome = outcome
         wc = outcome.worst_case
