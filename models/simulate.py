@@ -33,7 +33,7 @@ from .nonlinear import servo_valve_flow, spool_limit
 from .servo_valve import as_samples
 
 __all__ = [
-    "VARIANTS", "DEFAULTS", "SimulationResult", "SimulationError", "simulate", "simulate_force_source", "clear_cache",
+    "VARIANTS", "DEFAULTS", "physics_key", "SimulationResult", "SimulationError", "simulate", "simulate_force_source", "clear_cache",
     "ReplicationError", "replication_error", "replication_spread", "SettlingTime", "nz_settling_time",
     "travel_mismatch", "simulation_evidence",
 ]
@@ -122,7 +122,8 @@ def _check_settings(variant, duration_s, dt_s, command_g, rtol, atol):
         raise ValueError(f"rtol must be below 1. Found: rtol={rtol!r}")
 
 
-def _physics_key(rig) -> str:
+def physics_key(rig) -> str:
+    """SHA-256 of everything in the rig the simulation depends on (the cache key's rig part)."""
     pre = None if rig.prefilter is None else (rig.prefilter.num, rig.prefilter.den)
     text = repr((rig.actuator, rig.controller.num, rig.controller.den, pre, rig.aircraft))
     return hashlib.sha256(text.encode()).hexdigest()
@@ -151,7 +152,7 @@ def simulate(rig, samples, *, variant: str = "linear", duration_s: float = DEFAU
     x = as_samples(samples)
     if not np.all(np.isfinite(x)) or np.any(x <= 0):
         raise ValueError(f"samples must be finite and positive (flow gain, natural frequency in rad/s, damping). Found: {x.tolist()}")
-    key = (_physics_key(rig), x.shape, x.tobytes(), variant, float(duration_s), float(dt_s), float(command_g),
+    key = (physics_key(rig), x.shape, x.tobytes(), variant, float(duration_s), float(dt_s), float(command_g),
            float(rtol), float(atol))
     hit = _CACHE.get(key)
     if hit is not None:
@@ -294,7 +295,7 @@ def _radau(rig, model, lin_states, t, command_g, rtol, atol):
 
 def _linear_states(rig, x, duration_s, dt_s, command_g, model):
     """Exact ZOH propagation x_{k+1} = Phi x_k + Gamma n_cmd (states (n, m, N)), cached."""
-    key = ("states", _physics_key(rig), x.shape, x.tobytes(), duration_s, dt_s, command_g)
+    key = ("states", physics_key(rig), x.shape, x.tobytes(), duration_s, dt_s, command_g)
     hit = _STATES.get(key)
     if hit is None:
         hit = _propagate(model, _grid(duration_s, dt_s).size, dt_s, command_g)

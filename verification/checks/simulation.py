@@ -11,8 +11,10 @@ from __future__ import annotations
 import numpy as np
 
 from models.servo_valve import as_samples
-from models.simulate import (DEFAULTS, VARIANTS, SimulationError, nz_settling_time, replication_error,
-                             replication_spread, simulate, travel_mismatch)
+from collections import OrderedDict
+
+from models.simulate import (DEFAULTS, VARIANTS, SimulationError, nz_settling_time, physics_key,
+                             replication_error, replication_spread, simulate, travel_mismatch)
 from verification.registry import Metric, Option, register
 
 __all__ = ["nz_command_settling", "hinge_moment_peak_error", "hinge_moment_rms_error", "hinge_moment_spread",
@@ -40,37 +42,75 @@ def _settings(options) -> dict:
     return {k: options[k] for k in ("variant", "duration_s", "dt_s", "command_g", "rtol", "atol")}
 
 
-def _per_chunk(rig, samples, options, fn, keys):
-    """Concatenate ``fn(result)`` -> {key: (k,) array} over chunks of the samples.
+#: per-chunk metrics (small arrays), shared by every check on the same samples and settings, so a
+#: large scope is simulated once per variant even though the full time histories are not kept
+_METRICS: "OrderedDict[tuple, dict]" = OrderedDict()
+_METRICS_SIZE = 4096
 
-    Adds ``max_pole_real_rad_s`` (the linearised coupled loop's rightmost pole) and ``failure``
-    (per sample None, or the solver's message for a chunk the stiff solver could not integrate; such
-    samples get zeros and are invalid).
+
+def _chunk_metrics(rig, chunk, options, ref, band=None) -> dict:
+    """Every metric of one chunk from one simulation; ``band`` (relative) adds a settling time."""
+    settings = _settings(options)
+    key = (physics_key(rig), chunk.shape, chunk.tobytes(), tuple(sorted(settings.items())))
+    d = _METRICS.get(key)
+    if d is not None and (band is None or band in d["settling"] or d["failure"] is not None):
+        _METRICS.move_to_end(key)
+        return d
+    m = chunk.shape[0]
+    try:
+        res = simulate(rig, chunk, **settings)
+    except SimulationError as exc:
+        lin = simulate(rig, chunk, **{**settings, "variant": "linear"})
+        zero = np.zeros(m)
+        d = {"failure": str(exc), "pole": lin.max_pole_real, "peak": zero, "rms": zero, "demand": zero, "at": zero,
+             "spread": zero, "mismatch": zero, "nz_min": zero, "settling": {}}
+    else:
+        if d is None:
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                rep = replication_error(res)
+                d = {"failure": None, "pole": res.max_pole_real, "peak": rep.peak_pct, "rms": rep.rms_pct,
+                     "demand": rep.peak_demand_lbf_in, "at": rep.at_time_s,
+                     "spread": replication_spread(res, ref), "mismatch": travel_mismatch(res),
+                     "nz_min": res.nz_g.min(axis=1), "settling": {}}
+        if band is not None:
+            with np.errstate(over="ignore", invalid="ignore"):
+                st = nz_settling_time(res, band)
+            d["settling"][band] = (st.time_s, st.settled, st.final_error_pct)
+    _METRICS[key] = d
+    while len(_METRICS) > _METRICS_SIZE:
+        _METRICS.popitem(last=False)
+    return d
+
+
+def _per_chunk(rig, samples, options, band=None) -> dict:
+    """All metrics for all samples, concatenated over chunks of ``CHUNK_SAMPLES``.
+
+    Keys: ``peak``, ``rms``, ``demand``, ``at``, ``spread`` (against the nominal valve), ``mismatch``,
+    ``nz_min``, ``max_pole_real_rad_s`` (the linearised coupled loop's rightmost pole), ``failure``
+    (per sample None, or the solver's message for a chunk it could not integrate: zeros, invalid),
+    ``nominal_pole``; with ``band``: ``t``, ``settled``, ``final_error_pct``.
     """
     x = as_samples(samples)
-    parts: dict[str, list] = {k: [] for k in (*keys, "max_pole_real_rad_s")}
+    ref = simulate(rig, rig.nominal(), **_settings(options))
+    keys = ("peak", "rms", "demand", "at", "spread", "mismatch", "nz_min")
+    parts: dict[str, list] = {k: [] for k in (*keys, "max_pole_real_rad_s", "t", "settled", "final_error_pct")}
     failures: list = []
     for start in range(0, x.shape[0], CHUNK_SAMPLES):
         chunk = x[start:start + CHUNK_SAMPLES]
-        m = chunk.shape[0]
-        try:
-            res = simulate(rig, chunk, **_settings(options))
-        except SimulationError as exc:
-            failures.extend([str(exc)] * m)
-            for k in keys:
-                parts[k].append(np.zeros(m))
-            parts["max_pole_real_rad_s"].append(
-                simulate(rig, chunk, **{**_settings(options), "variant": "linear"}).max_pole_real)
-            continue
-        failures.extend([None] * m)
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            out = fn(res)
+        d = _chunk_metrics(rig, chunk, options, ref, band)
+        failures.extend([d["failure"]] * chunk.shape[0])
         for k in keys:
-            parts[k].append(np.asarray(out[k], dtype=float))
-        parts["max_pole_real_rad_s"].append(res.max_pole_real)
-    d = {k: np.concatenate(v) for k, v in parts.items()}
-    d["failure"] = failures
-    return d
+            parts[k].append(np.asarray(d[k], dtype=float))
+        parts["max_pole_real_rad_s"].append(d["pole"])
+        if band is not None:
+            t, settled, fe = d["settling"].get(band, (np.zeros(chunk.shape[0]),) * 3)
+            parts["t"].append(t)
+            parts["settled"].append(np.asarray(settled, dtype=float))
+            parts["final_error_pct"].append(fe)
+    out = {k: np.concatenate(v) for k, v in parts.items() if v}
+    out["failure"] = failures
+    out["nominal_pole"] = float(ref.max_pole_real[0])
+    return out
 
 
 def _metric(d, key, extra=None, more_invalid=None, more_reason=""):
@@ -115,23 +155,9 @@ def nz_command_settling(rig, samples, *, target, options) -> Metric:
     band = float(options["band_pct"]) / 100.0
     if not (0.0 < band < 1.0):
         raise ValueError(f"band_pct must lie in (0, 100). Found: {options['band_pct']!r}")
-
-    def fn(res):
-        st = nz_settling_time(res, band)
-        return {"t": st.time_s, "settled": st.settled, "final_error_pct": st.final_error_pct,
-                "nz_min_g": res.nz_g.min(axis=1)}
-
-    d = _per_chunk(rig, samples, options, fn, ("t", "settled", "final_error_pct", "nz_min_g"))
-    return _metric(d, "t", {k: d[k] for k in ("final_error_pct", "nz_min_g")},
+    d = _per_chunk(rig, samples, options, band)
+    return _metric(d, "t", {"final_error_pct": d["final_error_pct"], "nz_min_g": d["nz_min"]},
                    more_invalid=d["settled"] < 0.5, more_reason="n_z not inside the band at the end of the simulation")
-
-
-def _replication(rig, samples, options):
-    def fn(res):
-        rep = replication_error(res)
-        return {"peak": rep.peak_pct, "rms": rep.rms_pct, "demand": rep.peak_demand_lbf_in, "at": rep.at_time_s}
-
-    return _per_chunk(rig, samples, options, fn, ("peak", "rms", "demand", "at"))
 
 
 @register("hinge_moment_peak_error", unit="%", targets=TARGETS, kind="simulation", options=_sim_options())
@@ -145,7 +171,7 @@ def hinge_moment_peak_error(rig, samples, *, target, options) -> Metric:
     linearised coupled closed loop has a pole with Re >= 0.  Extra: ``peak_demand_lbf_in``,
     ``peak_error_time_s``, ``rms_error_pct``.
     """
-    d = _replication(rig, samples, options)
+    d = _per_chunk(rig, samples, options)
     return _metric(d, "peak", {"peak_demand_lbf_in": d["demand"], "peak_error_time_s": d["at"],
                                "rms_error_pct": d["rms"]})
 
@@ -159,7 +185,7 @@ def hinge_moment_rms_error(rig, samples, *, target, options) -> Metric:
     linearised coupled closed loop has a pole with Re >= 0.  Extra: ``peak_demand_lbf_in``,
     ``peak_error_pct``.
     """
-    d = _replication(rig, samples, options)
+    d = _per_chunk(rig, samples, options)
     return _metric(d, "rms", {"peak_demand_lbf_in": d["demand"], "peak_error_pct": d["peak"]})
 
 
@@ -174,17 +200,12 @@ def hinge_moment_spread(rig, samples, *, target, options) -> Metric:
     spread between any two samples is at most twice the largest value.  Invalid: the linearised
     coupled closed loop of the sample, or of the nominal valve, has a pole with Re >= 0.
     """
-    ref = simulate(rig, rig.nominal(), **_settings(options))
-
-    def fn(res):
-        return {"spread": replication_spread(res, ref)}
-
-    d = _per_chunk(rig, samples, options, fn, ("spread",))
+    d = _per_chunk(rig, samples, options)
     n = len(d["failure"])
-    nominal_bad = ref.max_pole_real[0] >= 0.0
-    return _metric(d, "spread", {"nominal_max_pole_real_rad_s": np.full(n, ref.max_pole_real[0])},
+    nominal_bad = d["nominal_pole"] >= 0.0
+    return _metric(d, "spread", {"nominal_max_pole_real_rad_s": np.full(n, d["nominal_pole"])},
                    more_invalid=np.full(n, nominal_bad),
-                   more_reason=f"nominal valve's coupled closed loop unstable: rightmost pole {ref.max_pole_real[0]:+.4g} rad/s")
+                   more_reason=f"nominal valve's coupled closed loop unstable: rightmost pole {d['nominal_pole']:+.4g} rad/s")
 
 
 @register("travel_following_error", unit="%", targets=TARGETS, kind="simulation", options=_sim_options("linear"))
@@ -196,5 +217,5 @@ def travel_following_error(rig, samples, *, target, options) -> Metric:
     100 max_t |Y_P + x_A| / max_t |Y_P| (0: both move the same distance, as Sec. 4.2 says they
     almost do).  Invalid: the linearised coupled closed loop has a pole with Re >= 0.
     """
-    d = _per_chunk(rig, samples, options, lambda res: {"mismatch": travel_mismatch(res)}, ("mismatch",))
+    d = _per_chunk(rig, samples, options)
     return _metric(d, "mismatch")
