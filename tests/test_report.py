@@ -5,6 +5,8 @@ import dataclasses
 import datetime as dt
 import difflib
 import re
+import shutil
+import subprocess
 import sys
 import types
 from types import SimpleNamespace
@@ -229,3 +231,37 @@ def test_dense_scatter_is_rasterised_and_small(rig):
 
 def test_report_size(html):
     assert len(html.encode()) < 3_000_000
+
+
+# ---------------------------------------------------------------------------------------------
+# the report in a real browser: headless Chromium renders it, without console errors
+
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-quic",
+         "--no-first-run", "--disable-component-update", "--disable-sync"]
+
+
+@pytest.mark.browser
+def test_report_renders_in_headless_chromium(tmp_path, html):
+    exe = shutil.which("chromium")
+    if exe is None:
+        pytest.skip("chromium is not installed")
+    page = tmp_path / "report.html"
+    page.write_text(html, encoding="utf-8")
+    url = page.resolve().as_uri()
+    png = tmp_path / "shot.png"
+    base = [exe, *FLAGS, f"--user-data-dir={tmp_path / 'profile'}"]
+    # output to files, not pipes: chromium's helper processes may keep a pipe open after it exits
+    with open(tmp_path / "shot.log", "w") as log:
+        subprocess.run([*base, f"--screenshot={png}", "--window-size=1280,2000", url],
+                       stdout=log, stderr=subprocess.STDOUT, timeout=120)
+    assert png.exists(), (tmp_path / "shot.log").read_text()[-2000:]
+    data = png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 50_000     # a page with plots, not a blank
+    with open(tmp_path / "dom.html", "w") as out, open(tmp_path / "console.log", "w") as err:
+        subprocess.run([*base, "--enable-logging=stderr", "--v=0", "--dump-dom", url],
+                       stdout=out, stderr=err, timeout=120)
+    dom = SimpleNamespace(stdout=(tmp_path / "dom.html").read_text(), stderr=(tmp_path / "console.log").read_text())
+    assert "1. Summary" in dom.stdout and "NOT QUALIFIED" in dom.stdout
+    assert 'id="req-DLS-FRQ-005"' in dom.stdout and "<svg" in dom.stdout
+    bad = [ln for ln in dom.stderr.splitlines() if "Uncaught" in ln or "CONSOLE" in ln.upper() and "error" in ln.lower()]
+    assert not bad, bad
