@@ -170,3 +170,26 @@ def test_evidence_is_json_with_fig9_traces():
             assert len(case[key]) == len(ev["time_s"])
         np.testing.assert_allclose(case["moment_replicated_lbf_in"], r.moment_replicated_lbf_in[i, ::stride])
         assert case["label"] == RIG.box.vertex_labels()[i]
+
+
+def test_linear_run_matches_an_independent_lti_solver():
+    from scipy import signal
+
+    from models.integrated import integrated_model
+
+    r = simulate(RIG, TWO[:1])
+    m = integrated_model(RIG, TWO[:1])
+    c = np.stack([m.outputs["moment_replicated_lbf_in"], m.outputs["nz_g"]])
+    sys = signal.StateSpace(m.a[0], m.b_cmd[0][:, None], c, np.zeros((2, 1)))
+    t_ref, y_ref = signal.step(sys, T=r.time_s)          # scipy's own matrix-exponential step response
+    scale = np.abs(y_ref).max(axis=0)
+    np.testing.assert_allclose(r.moment_replicated_lbf_in[0], y_ref[:, 0], rtol=0, atol=1e-8 * scale[0])
+    np.testing.assert_allclose(r.nz_g[0], y_ref[:, 1], rtol=0, atol=1e-8 * scale[1])
+
+
+def test_steady_replication_error_is_one_minus_T0():
+    # at rest the DDV's motion no longer disturbs the load actuator: F/F_cmd -> T(0) of the force loop
+    r = simulate(RIG, V)
+    loops = RIG.loops(V)
+    t0 = loops.closed_num[:, -1] / loops.closed_den[:, -1]
+    np.testing.assert_allclose(r.force_lbf[:, -1] / r.force_command_lbf[:, -1], t0, rtol=1e-5)
