@@ -299,13 +299,16 @@ def _relpath(p) -> str:
 
 def qualify(rig, requirements, *, samples: int | None = None, seed: int | None = None, waivers=(),
             today=None, progress: Callable[[int, int, str], None] | None = None,
-            command_line: Iterable[str] | None = None, extra_inputs: dict | None = None) -> Qualification:
+            command_line: Iterable[str] | None = None, extra_inputs: dict | None = None,
+            collect_evidence: bool = True) -> Qualification:
     """Qualify ``rig`` against ``requirements`` (a :class:`RequirementSet` or requirements in order).
 
     ``samples``/``seed`` override every scope's random count and seed; ``waivers`` are passed to
     ``verification.waivers.apply_waivers`` with ``today`` (default: today, UTC);
     ``progress(i, n, requirement_id)`` is called before each requirement (i from 1);
-    ``extra_inputs`` adds path -> SHA-256 entries (e.g. waiver files) to ``inputs``.
+    ``extra_inputs`` adds path -> SHA-256 entries (e.g. waiver files) to ``inputs``;
+    ``collect_evidence=False`` skips the report's plot data and the consistency findings (the
+    pytest plugin, which renders no report); they decide no verdict.
     """
     started = _dt.datetime.now(_dt.timezone.utc)
     reqs = tuple(requirements)
@@ -362,7 +365,7 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     evidence: dict = {}
     consistency: list = []
     warnings: list[str] = []
-    collect = _optional("evidence", "collect")       # the report helper's module
+    collect = _optional("evidence", "collect") if collect_evidence else None       # report helper's
     if collect is not None:
         try:
             # the documents as evaluated: --samples/--seed overrides applied to their scopes
@@ -370,7 +373,7 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
         except Exception as exc:  # plot data decides no verdict: record the failure, keep the verdicts
             warnings.append(f"evidence not collected: {type(exc).__name__}: {exc}")
             evidence = {"error": warnings[-1]}
-    analyse = _optional("consistency", "analyse")    # the QFT helper's module
+    analyse = _optional("consistency", "analyse") if collect_evidence else None    # QFT helper's
     if analyse is not None:
         try:
             consistency = list(analyse(rig, reqs))

@@ -129,7 +129,8 @@ def _qualification(config, session, folder: Path):
             rig = load_rig(config.getoption("qualify_rig"))
             cache[key] = qualify(rig, reqs, samples=config.getoption("qualify_samples"),
                                  seed=config.getoption("qualify_seed"),
-                                 command_line=["pytest", *config.invocation_params.args])
+                                 command_line=["pytest", *config.invocation_params.args],
+                                 collect_evidence=False)
         except InputError as exc:
             cache[key] = exc
     if isinstance(cache[key], InputError):
