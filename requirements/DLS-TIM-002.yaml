@@ -8,7 +8,8 @@ source: Nam & Hong 2002, Sec. 4.1 and Fig. 8 (settling time compared between QFT
 rationale: >-
   The paper compares settling times of the QFT and lead designs (Fig. 8) but states no settling-time
   specification, so no limit is invented here: the value is informative for the report, and the
-  requirement fails only where the response does not settle within the check's horizon.
+  requirement fails only where the loop is unstable or the response does not settle within the
+  check's horizon (its duration_s option).
 derived_from: [DLS-SYS-001]
 verification:
   method: inspection

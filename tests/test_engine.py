@@ -212,3 +212,26 @@ def test_vertex_coefficients_reproduce_the_frequency_response(rig):
         for key, ref in (("open_loop", fr.open_loop[i]), ("closed_loop", fr.closed_loop[i])):
             sys_ = control.tf(r[key]["num"], r[key]["den"])
             np.testing.assert_allclose(sys_(1j * w), ref, rtol=1e-6)
+
+
+def test_junit_xml_failures_errors_and_waivers(tmp_path, rig, fake_checks, stub_slow):
+    import xml.etree.ElementTree as ET
+
+    from verification.junit import junit_xml
+    from verification.waivers import Waiver
+
+    docs = {"DLS-TST-001": good_doc(op=">=", value=20), "DLS-TST-002": good_doc("DLS-TST-002", check="t_boom", unit="dB"),
+            "DLS-TST-003": good_doc("DLS-TST-003", op=">=", value=20), "DLS-TST-004": good_doc("DLS-TST-004", op="<", value=25)}
+    w = Waiver("DLS-TST-003", "accepted", "because", "someone", dt.date(2020, 1, 1), dt.date(2030, 1, 1))
+    q, _ = _run(tmp_path, docs, rig, waivers=(w,), today=dt.date(2026, 1, 1))
+    root = ET.fromstring(junit_xml(q).split("\n", 1)[1])
+    suite = root.find("testsuite")
+    assert (suite.get("tests"), suite.get("failures"), suite.get("errors")) == ("4", "1", "1")
+    cases = {c.get("name").split()[0]: c for c in suite.iter("testcase")}
+    props = {p.get("name"): p.get("value") for p in cases["DLS-TST-001"].find("properties")}
+    assert props["id"] == "DLS-TST-001" and props["verdict"] == "fail" and props["unit"] == "Hz"
+    assert float(props["value"]) == pytest.approx(10 * KQ_LO, rel=1e-5) and float(props["limit"]) == 20
+    assert "DLS-TST-001 FAIL" in cases["DLS-TST-001"].find("failure").get("message")
+    assert "fake check exploded" in cases["DLS-TST-002"].find("error").text
+    assert cases["DLS-TST-003"].find("failure") is None and "waived" in cases["DLS-TST-003"].find("system-out").text
+    assert cases["DLS-TST-004"].find("failure") is None and cases["DLS-TST-004"].find("error") is None
