@@ -109,6 +109,6 @@ def test_travel_following_error():
 @pytest.mark.check("hinge_moment_peak_error")
 def test_unstable_vertex_fails_the_nonlinear_check_without_crashing():
     rig = RIG.with_actuator(rod_stiffness=170000.0)
-    m = _run("hinge_moment_peak_error", rig=rig)
+    m = _run("hinge_moment_peak_error", rig=rig, duration_s=1.0)
     assert list(np.flatnonzero(~m.valid)) == [6]
     assert "unstable" in m.reasons[6] and np.all(np.isfinite(m.values))

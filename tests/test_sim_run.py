@@ -129,12 +129,12 @@ def test_stiffer_rod_gives_a_larger_mismatch():
 
 def test_nonlinear_skips_unstable_samples_and_flags_them():
     rig = RIG.with_actuator(rod_stiffness=170000.0)        # vertex Kq+/wn+/z- loses force-loop stability
-    r = simulate(rig, V, variant="nonlinear")
+    r = simulate(rig, V, variant="nonlinear", duration_s=1.0)
     np.testing.assert_array_equal(r.integrated, r.stable)
     assert r.stable.sum() == 7 and not r.stable[6]
     assert r.solver["not_integrated"] == 1
     # the stable rows are the nonlinear solution (same as integrating them alone, to solver accuracy)
-    alone = simulate(rig, V[r.stable], variant="nonlinear")
+    alone = simulate(rig, V[r.stable], variant="nonlinear", duration_s=1.0)
     peak = np.abs(alone.moment_demand_lbf_in).max()
     assert np.abs(r.moment_replicated_lbf_in[r.stable] - alone.moment_replicated_lbf_in).max() < 1e-4 * peak
 
