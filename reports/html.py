@@ -285,15 +285,26 @@ def _shared_figures(q, plots) -> tuple[dict, list]:
                 figs[key] = Markup(fn(ev))
             except Exception as exc:
                 problems.append(f"figure {key}: {type(exc).__name__}: {exc}")
-    if isinstance(ev.get("integrated_simulation"), dict):
-        s = plots.series_figure(ev["integrated_simulation"], "Integrated simulation", "integrated")
-        if s:
-            figs["integrated_simulation"] = Markup(s)
-    if isinstance(ev.get("qft"), dict):
-        s = plots.qft_figure(ev["qft"])
-        if s:
-            figs["qft"] = Markup(s)
+    for key, fn in (("integrated_simulation", plots.integrated_figure), ("qft", plots.qft_figure)):
+        if isinstance(ev.get(key), dict):
+            try:
+                s = fn(ev[key])
+            except Exception as exc:
+                problems.append(f"figure {key}: {type(exc).__name__}: {exc}")
+                continue
+            if s:
+                figs[key] = Markup(s)
     return figs, problems
+
+
+def _integrated_table(ev: dict) -> list:
+    """Per-case replication errors of the integrated simulation, when it reports them."""
+    rows = []
+    for c in (ev.get("integrated_simulation") or {}).get("cases", []) or []:
+        if isinstance(c, dict) and ("replication_peak_error_pct" in c or "replication_rms_error_pct" in c):
+            rows.append((str(c.get("label", "")), _num(c.get("replication_peak_error_pct")),
+                         _num(c.get("replication_rms_error_pct"))))
+    return rows
 
 
 def _traceability(q, views: list) -> dict:
@@ -343,7 +354,8 @@ def _consistency(q) -> list:
                                            "does not imply" if implied is False else "undetermined"),
             "system": str(_g(ev, "system", "") or ""), "metric": str(_g(ev, "metric", "") or ""),
             "value": _num(_g(ev, "value")), "unit": str(_g(ev, "unit", "") or ""),
-            "note": str(_g(f, "note", "") or _g(f, "message", "") or ""),
+            "note": " ".join(str(x) for x in (_g(f, "relation"), _g(f, "basis"), _g(f, "note") or _g(f, "message"))
+                             if x),
         })
     return rows
 
@@ -395,7 +407,9 @@ def _context(q) -> dict:
         "scatters": scatters, "trace": _traceability(q, views), "consistency": _consistency(q),
         "configuration": _configuration(q), "inputs": sorted((q.inputs or {}).items()),
         "software": sorted((q.software or {}).items()), "deviations": deviations,
-        "random_plan": ev.get("random_samples") or {}, "evidence_notes": list(ev.get("notes") or []) + problems,
+        "random_plan": ev.get("random_samples") or {}, "integrated_rows": _integrated_table(ev),
+        "integrated_meta": {k: str(v) for k, v in (ev.get("integrated_simulation") or {}).items()
+                            if k in ("figure", "variant", "command_g", "notes")}, "evidence_notes": list(ev.get("notes") or []) + problems,
         "num": _num,
     }
 

@@ -17,7 +17,7 @@ import re
 import numpy as np
 
 __all__ = ["svg", "bode_figure", "nichols_figure", "step_figure", "scatter_figure", "series_figure",
-           "qft_figure", "VERTEX_STYLES"]
+           "integrated_figure", "qft_figure", "VERTEX_STYLES"]
 
 # 8 vertices: colour AND line style differ, so the plots read in black and white too.
 _COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf")
@@ -231,6 +231,45 @@ def series_figure(data: dict, title: str, salt: str) -> str | None:
     axes[-1].set_xlabel("time (s)")
     fig.suptitle(title, fontsize=9)
     return svg(fig, salt)
+
+
+@_with_rc
+def integrated_figure(data: dict) -> str | None:
+    """Aircraft-integrated simulation of ``models.simulate.simulation_evidence`` (paper Fig. 9), one
+    colour/line style per extreme valve case: (a) normal load factor, (b) DDV deflection and
+    load-actuator rotation, (c) demanded and replicated hinge moment.  None for other shapes."""
+    cases = data.get("cases")
+    if not isinstance(cases, list) or not cases or "time_s" not in data:
+        return series_figure(data, "Integrated simulation", "integrated")
+    t = _f(data["time_s"])
+    units = data.get("units") or {}
+    fig, axes = _figure(7.2, 7.6, nrows=3, top=0.95, bottom=0.07, left=0.12, hspace=0.28)
+    for ax in axes[1:]:
+        ax.sharex(axes[0])
+    for i, c in enumerate(cases):
+        col, dash = VERTEX_STYLES[i % len(VERTEX_STYLES)]
+        lab = c.get("label", f"#{i}")
+        if "nz_g" in c:
+            axes[0].plot(t, _f(c["nz_g"]), color=col, linestyle=dash, linewidth=1.0, label=lab)
+        if "ddv_deflection_deg" in c:
+            axes[1].plot(t, _f(c["ddv_deflection_deg"]), color=col, linestyle="-", linewidth=1.0)
+        if "load_actuator_deflection_deg" in c:
+            axes[1].plot(t, _f(c["load_actuator_deflection_deg"]), color=col, linestyle="--", linewidth=1.0)
+        if "moment_replicated_lbf_in" in c:
+            axes[2].plot(t, _f(c["moment_replicated_lbf_in"]), color=col, linestyle=dash, linewidth=1.0)
+    if "moment_demand_lbf_in" in cases[0]:
+        axes[2].plot(t, _f(cases[0]["moment_demand_lbf_in"]), color="black", linewidth=2.2, alpha=0.6,
+                     label=f"demanded ({cases[0].get('label', '#0')})")
+        axes[2].legend(loc="best", fontsize=7)
+    axes[0].set_ylabel(f"n_z ({units.get('nz_g', 'g')})")
+    axes[0].set_title("(a) normal load factor")
+    axes[0].legend(loc="best", ncol=4, fontsize=6.5)
+    axes[1].set_ylabel(f"deflection ({units.get('ddv_deflection_deg', 'deg')})")
+    axes[1].set_title("(b) DDV deflection (solid) and load-actuator rotation (dashed)")
+    axes[2].set_ylabel(f"hinge moment ({units.get('moment_replicated_lbf_in', 'lbf*in')})")
+    axes[2].set_title("(c) hinge moment: demanded (thick grey) and replicated per case")
+    axes[2].set_xlabel("time (s)")
+    return svg(fig, "integrated")
 
 
 def _qft_colours(n: int):

@@ -86,6 +86,13 @@ def _build(rig, started="2026-01-02T03:04:05Z", finished="2026-01-02T03:04:09Z")
     ev["qft"] = {"templates": [{"omega_rad_s": w, "boundary": {"phase_deg": [-100.0, -90.0, -95.0, -100.0],
                                                                "mag_db": [10.0, 12.0, 8.0, 10.0]},
                                 "nominal": {"phase_deg": -100.0, "mag_db": 10.0}} for w in (10.0, 904.0)]}
+    t = [0.0, 0.1, 0.2, 0.3]
+    ev["integrated_simulation"] = {
+        "figure": "Fig. 9", "time_s": t, "units": {"nz_g": "g"},
+        "cases": [{"label": lab, "nz_g": [0.0, -0.05, 0.6, 1.0], "ddv_deflection_deg": [0.0, -0.1, 0.1, 0.2],
+                   "load_actuator_deflection_deg": [0.0, -0.1, 0.1, 0.19], "moment_demand_lbf_in": [0, -2e3, 5e3, 7e3],
+                   "moment_replicated_lbf_in": [0, -1.9e3, 4.9e3, 7e3], "replication_peak_error_pct": 3.25 + k,
+                   "replication_rms_error_pct": 1.5} for k, lab in enumerate(rig.box.vertex_labels()[:2])]}
     inputs = {"models/rigs/nam-hong-2002.yaml": rig.sha256,
               **{f"requirements/{r.id}.yaml": f"{i:064x}" for i, r in enumerate(reqs)}}
     return Qualification(
@@ -175,11 +182,13 @@ def test_requirement_section_has_definition_scope_worst_case_and_links(html):
 
 
 def test_each_shared_figure_embedded_once(q, html):
-    for key in ("bode", "nichols", "step", "qft"):
+    for key, label in (("bode", "bode"), ("nichols", "nichols"), ("step", "step"), ("qft", "qft"),
+                       ("integrated_simulation", "integrated")):
         assert html.count(f'<figure id="fig-{key}"') == 1
-        assert html.count(f'aria-label="{key}"') == 1
+        assert html.count(f'aria-label="{label}"') == 1
     n_scatter = len(q.evidence["requirements"])
-    assert html.count("<svg") == 4 + n_scatter
+    assert html.count("<svg") == 5 + n_scatter
+    assert "<td>Kq-/wn-/z+</td><td class=\"num\">4.25</td>" in html        # replication error per case
     assert html.count('href="#fig-nichols"') >= 2                           # referenced, not re-embedded
 
 
