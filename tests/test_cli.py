@@ -246,3 +246,35 @@ def test_console_script_installed():
     r = subprocess.run([exe, "check", str(ROOT / "requirements" / "DLS-FRQ-001.yaml")], capture_output=True,
                        text=True, timeout=60, env=dict(os.environ))
     assert r.returncode == 0 and r.stdout.startswith("ok:"), r.stderr
+
+
+def test_waivers_option_applies_and_records_the_file(tmp_path, capsys, fake_checks, stub_slow):
+    folder = tmp_path / "reqs"
+    write_req(folder, "DLS-TST-001.yaml", good_doc(op=">=", value=20))
+    waiver = tmp_path / "w.yaml"
+    waiver.write_text("requirement: DLS-TST-001\nscope: all of it\njustification: test\napproved_by: me\n"
+                      "date: 2020-01-01\nexpires: 2999-12-31\n")
+    out = tmp_path / "out"
+    assert main(["qualify", "--requirements", str(folder), "--out", str(out), "--waivers", str(waiver)]) == 0
+    assert "WAIVED  DLS-TST-001" in capsys.readouterr().out
+    res = json.loads((out / "results.json").read_text())
+    assert res["requirements"][0]["verdict"] == "waived" and res["overall"] == "qualified with deviations"
+    assert res["inputs"][str(waiver.resolve())] == hashlib.sha256(waiver.read_bytes()).hexdigest()
+    # a waiver naming an unknown requirement is bad input
+    waiver.write_text(waiver.read_text().replace("DLS-TST-001", "DLS-TST-999"))
+    assert main(["qualify", "--requirements", str(folder), "--out", str(out), "--waivers", str(waiver)]) == 2
+    err = capsys.readouterr().err
+    assert f"{waiver}:1" in err and "Traceback" not in err
+
+
+def test_progress_only_on_a_tty(monkeypatch, capsys):
+    from verification import cli
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
+    assert cli._progress_printer() is None
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
+    show = cli._progress_printer()
+    show(1, 2, "DLS-A-001")
+    show(2, 2, "DLS-B-001")
+    err = capsys.readouterr().err
+    assert "[1/2] DLS-A-001" in err and err.endswith("\n")
