@@ -78,6 +78,8 @@ BAD = [
     ("unknown derived_from", good_doc(derived="[DLS-NOPE-001]"), "derived_from.0", 5),
     ("misspelled scope key", good_doc(scope="{vertice: true}"), "verification.scope.vertice", 11),
     ("negative random", good_doc(scope="{random: -3}"), "verification.scope.random", 11),
+    ("empty scope", good_doc(scope="{nominal: false, vertices: false}"), "verification.scope", 11),
+    ("grid of one", good_doc(scope="{grid: 1}"), "verification.scope.grid", 11),
     ("bad id pattern", good_doc(rid="dls tst"), "id", 1),
     ("not a mapping", "- just\n- a list\n", "<root>", 1),
     ("missing criterion", good_doc().replace('  criterion: {op: ">=", value: 20, unit: Hz}\n', ""),

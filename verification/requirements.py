@@ -235,6 +235,12 @@ def _semantic_issues(req: Requirement, lines: LineMap, checks: dict) -> tuple[li
         if v.options:
             err("verification.options", "a decomposition requirement has no options", v.options, "no options")
         return issues, req
+    sc = v.scope
+    if not (sc.nominal or sc.vertices or sc.grid or sc.random):
+        err("verification.scope", "scope selects no samples", sc.model_dump(),
+            "at least one of nominal: true, vertices: true, grid: k (k >= 2), random: N (N >= 1)")
+    if sc.grid == 1:
+        err("verification.scope.grid", "a grid needs at least 2 points per axis (the faces)", 1, "0 (none) or >= 2")
     if v.check is None:
         err("verification", "missing field 'check'", None, f"one of {sorted(checks)}")
         return issues, req
