@@ -18,7 +18,7 @@ import scipy.linalg
 from models.servo_valve import as_samples
 
 __all__ = [
-    "reference_frequency", "scaled_roots", "rightmost", "loop_response", "loop_gain_db", "bisect_bracket",
+    "reference_frequency", "scaled_roots", "rightmost", "loop_response", "loop_gain_sq", "loop_gain_db", "bisect_bracket",
     "golden_max", "ModalStep", "modal_step", "step_response_batch", "pole_text",
 ]
 
@@ -141,38 +141,56 @@ def loop_response(rig, samples, omega_rad_s, target: str) -> np.ndarray:
     raise ValueError(f"loop_response: unknown target {target!r}")
 
 
-def loop_gain_db(rig, samples, omega_rad_s, target: str) -> np.ndarray:
-    """20 log10 |loop quantity| (n, m), as :func:`loop_response` but in real arithmetic only.
+def loop_gain_sq(rig, samples, omega_rad_s, target: str) -> np.ndarray:
+    """|loop quantity|^2 (n, m), as :func:`loop_response` but in real arithmetic only.
 
-    |L| = K_qi |K| / |D| and |L/(1+L)| = K_qi |K| / |D + K_qi K| (see ``_loop_parts``): the
-    magnitude-only checks evaluate these without complex division (about 3x faster).
+    |L|^2 = K_qi^2 |K|^2 / |D|^2 and |L/(1+L)|^2 = K_qi^2 |K|^2 / |D + K_qi K|^2 (see
+    ``_loop_parts``): no complex division, no logarithm, in-place updates.  The grid scans of the
+    magnitude checks use this; decibels are taken only where a value is reported.
     """
     if target == "plant":
-        return 20.0 * np.log10(np.abs(loop_response(rig, samples, omega_rad_s, target)))
-    kq, dr, di, k = _loop_parts(rig, samples, omega_rad_s)
-    num_db = 20.0 * np.log10(np.abs(k)) + 20.0 * np.log10(kq)
+        return np.abs(loop_response(rig, samples, omega_rad_s, target)) ** 2
+    x = as_samples(samples)
+    w = np.asarray(omega_rad_s, dtype=float)
+    wgrid = w[None, :] if w.ndim == 1 else w
+    kq, inv_wn, z2 = x[:, 0:1], 1.0 / x[:, 1:2], 2.0 * x[:, 2:3]
+    act = rig.actuator
+    k = act.amplifier_gain * rig.controller.freqresp(wgrid) * act.force_per_flow_freqresp(wgrid)
+    q = wgrid * inv_wn                       # w / w_n
+    di = z2 * q                              # Im D = 2 zeta w / w_n
+    np.multiply(q, q, out=q)
+    dr = np.subtract(1.0, q, out=q)          # Re D = 1 - (w / w_n)^2
+    num = (kq * kq) * (k.real ** 2 + k.imag ** 2)
     if target == "open_loop":
-        return num_db - 10.0 * np.log10(dr * dr + di * di)
-    er = dr + kq * k.real
-    ei = di + kq * k.imag
-    den_db = 10.0 * np.log10(er * er + ei * ei)
+        return num / (dr * dr + di * di)
     if target == "sensitivity":
-        return 10.0 * np.log10(dr * dr + di * di) - den_db
-    if target == "complementary" or (target == "closed_loop" and rig.prefilter is None):
-        return num_db - den_db
-    if target == "closed_loop":
-        w = np.asarray(omega_rad_s, dtype=float)
-        f_db = 20.0 * np.log10(np.abs(rig.prefilter.freqresp(w[None, :] if w.ndim == 1 else w)))
-        return f_db + num_db - den_db
-    raise ValueError(f"loop_gain_db: unknown target {target!r}")
+        d2 = dr * dr + di * di
+    er = np.add(dr, kq * k.real, out=dr)
+    ei = np.add(di, kq * k.imag, out=di)
+    np.multiply(er, er, out=er)
+    np.multiply(ei, ei, out=ei)
+    e2 = np.add(er, ei, out=er)              # |D + K_qi K|^2
+    if target == "sensitivity":
+        return d2 / e2
+    if target == "closed_loop" and rig.prefilter is not None:
+        f = rig.prefilter.freqresp(wgrid)
+        num = num * (f.real ** 2 + f.imag ** 2)
+    if target in ("complementary", "closed_loop"):
+        return np.divide(num, e2, out=e2)
+    raise ValueError(f"loop_gain_sq: unknown target {target!r}")
 
 
-def bisect_bracket(func, lo, hi, *, steps: int = 40, log: bool = True) -> np.ndarray:
+def loop_gain_db(rig, samples, omega_rad_s, target: str) -> np.ndarray:
+    """20 log10 |loop quantity| (n, m), from :func:`loop_gain_sq`."""
+    return 10.0 * np.log10(loop_gain_sq(rig, samples, omega_rad_s, target))
+
+
+def bisect_bracket(func, lo, hi, *, steps: int = 32, log: bool = True) -> np.ndarray:
     """Vectorised bisection: for every k, a root of ``func`` in [lo_k, hi_k].
 
     ``func(x (k,)) -> (k,)`` real; the caller guarantees a sign change over each bracket.  On a
-    log-spaced bracket (``log=True``) the midpoint is geometric.  40 steps shrink a grid
-    interval by 2^-40 (~1e-12 relative).
+    log-spaced bracket (``log=True``) the midpoint is geometric.  32 steps shrink a grid
+    interval by 2^-32 (a 0.7 % grid interval to ~2e-12 relative).
     """
     lo = np.asarray(lo, dtype=float).copy()
     hi = np.asarray(hi, dtype=float).copy()
@@ -190,11 +208,11 @@ def bisect_bracket(func, lo, hi, *, steps: int = 40, log: bool = True) -> np.nda
 _GOLD = (np.sqrt(5.0) - 1.0) / 2.0
 
 
-def golden_max(func, lo, hi, *, steps: int = 50, log: bool = True) -> tuple[np.ndarray, np.ndarray]:
+def golden_max(func, lo, hi, *, steps: int = 40, log: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Vectorised golden-section search for a maximum of ``func`` on every [lo_k, hi_k].
 
     Returns (argmax, max).  On a bracket around a grid maximum the function is unimodal to within
-    the grid resolution; 50 steps shrink the bracket by 0.618^50 ~ 4e-11.
+    the grid resolution; 40 steps shrink the bracket by 0.618^40 ~ 4e-9 (6e-11 relative in w).
     """
     tr = np.exp if log else (lambda v: v)
     a = np.log(lo) if log else np.asarray(lo, dtype=float)

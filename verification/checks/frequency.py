@@ -1,6 +1,6 @@
 """Frequency-domain checks (Sec. 2.1/3.1 specifications), all samples at once.
 
-Every response is evaluated factor-wise (``verification.lti.loop_response``) on a shared log
+Every response is evaluated factor-wise (``verification.lti.loop_gain_sq``, ``loop_response``) on a shared log
 grid, crossings and peaks are bracketed on the grid and refined per sample with vectorised
 bisection / golden-section search on the same factor-wise response.  Samples are processed in
 chunks of ``verification.lti.CHUNK_SAMPLES`` to bound memory.
@@ -15,7 +15,8 @@ import numpy as np
 
 from models.servo_valve import as_samples
 from verification.checks.poles import instability_reasons, rightmost_closed_loop_pole
-from verification.lti import bisect_bracket, evaluate_in_chunks, golden_max, loop_gain_db, loop_response
+from verification.lti import (_loop_parts, bisect_bracket, evaluate_in_chunks, golden_max, loop_gain_db,
+                              loop_gain_sq, loop_response)
 from verification.registry import Metric, Option, register
 
 __all__ = ["log_grid", "bandwidth", "steady_state_error", "gain_margin", "phase_margin",
@@ -83,7 +84,7 @@ def bandwidth(rig, samples, *, target, options) -> Metric:
     coefficients.  On a log grid of ``grid_points`` frequencies from ``grid_min_rad_s`` to
     ``grid_max_rad_s`` (default 2000 points, 0.1 to 1e5 rad/s), the FIRST grid frequency with
     20 log10|T| < 20 log10|T(0)| - drop_db (default 3 dB) is found, so a dip below the level
-    counts even if |T| recovers later; the crossing is refined by 40 steps of geometric bisection
+    counts even if |T| recovers later; the crossing is refined by 32 steps of geometric bisection
     of 20 log10|T(jw)| - level on the bracketing grid interval.  Value: crossing frequency / 2 pi.
     A dip narrower than one grid interval (0.7 % at the defaults) can be missed.
     Invalid: closed loop unstable (reason names the rightmost pole); no crossing up to
@@ -99,8 +100,8 @@ def bandwidth(rig, samples, *, target, options) -> Metric:
         lp = rig.loops(x)
         dc = lp.closed_num[:, -1] / lp.closed_den[:, -1]
         level = _db(dc) - drop
-        mag = loop_gain_db(rig, x, w, target)
-        below = mag < level[:, None]
+        # scan in |T|^2 (no logarithms on the grid): |T|^2 < |T(0)|^2 10^(-drop/10)
+        below = loop_gain_sq(rig, x, w, target) < (np.abs(dc) ** 2 * 10.0 ** (-drop / 10.0))[:, None]
         has = below.any(axis=1)
         j = np.argmax(below, axis=1)
         value_rad = np.where(has, w[j], w[-1])
@@ -140,19 +141,21 @@ def steady_state_error(rig, samples, *, target, options) -> Metric:
 # ---------------------------------------------------------------------------------------------
 def _phase_crossings(rig, x, w, target):
     """All refined -180 deg crossings: (sample index, frequency, L there)."""
-    loop = loop_response(rig, x, w, target)
-    im, re = loop.imag, loop.real
+    # L = K_qi K / D with K_qi > 0: sign(Im L) = sign(Im(K conj D)), sign(Re L) = sign(Re(K conj D))
+    _, dr, di, k = _loop_parts(rig, x, w)
+    im = k.imag * dr - k.real * di
+    re = k.real * dr + k.imag * di
     sign_change = np.signbit(im[:, :-1]) != np.signbit(im[:, 1:])
     cand = sign_change & ((re[:, :-1] < 0) | (re[:, 1:] < 0))
     si, ji = np.nonzero(cand)
     if si.size == 0:
-        return si, np.zeros(0), np.zeros(0, dtype=complex), loop
+        return si, np.zeros(0), np.zeros(0, dtype=complex)
     xs = x[si]
     # sign of Im L (= sin of its phase) changes across the bracket; refine that root
     wc = bisect_bracket(lambda ww: _at(rig, xs, ww, target).imag, w[ji], w[ji + 1])
     lc = _at(rig, xs, wc, target)
     keep = lc.real < 0                                      # -180 deg, not a 0 deg crossing
-    return si[keep], wc[keep], lc[keep], loop
+    return si[keep], wc[keep], lc[keep]
 
 
 @register("gain_margin", unit="dB", targets=("open_loop",), kind="frequency", options=_grid_options())
@@ -161,7 +164,7 @@ def gain_margin(rig, samples, *, target, options) -> Metric:
 
     Definition: phase crossings are the frequencies where L = G P (Eqs. 7-10) crosses the negative
     real axis (phase -180 deg mod 360): sign changes of Im L between neighbouring points of the log
-    grid (default 2000 points, 0.1 to 1e5 rad/s) with Re L < 0, refined by 40 geometric
+    grid (default 2000 points, 0.1 to 1e5 rad/s) with Re L < 0, refined by 32 geometric
     bisection steps of Im L, kept if Re L < 0 at the root.  Gain-increase margin = min over the
     crossings with |L| < 1 of -20 log10|L|; at_rad_s is that crossing.  A crossing with |L| > 1
     gives a gain-REDUCTION margin (the loop goes unstable if the gain falls by 20 log10|L| dB),
@@ -176,11 +179,11 @@ def gain_margin(rig, samples, *, target, options) -> Metric:
     def chunk(x):
         n = x.shape[0]
         _, stable, reasons = _stability(rig, x)
-        si, wc, lc, loop = _phase_crossings(rig, x, w, target)
+        si, wc, lc = _phase_crossings(rig, x, w, target)
         mag_db = _db(lc)
         inc = mag_db < 0
         pick, has = _first_per_sample(si[inc], -mag_db[inc], n)
-        value = -_db(loop[:, -1])
+        value = -_at_db(rig, x, np.full(n, w[-1]), target)
         at = np.full(n, w[-1])
         value[has] = -mag_db[inc][pick[has]]
         at[has] = wc[inc][pick[has]]
@@ -207,7 +210,7 @@ def phase_margin(rig, samples, *, target, options) -> Metric:
     """Phase margin: min over all gain crossings |L(jw)| = 1 of 180 deg + angle L (deg).
 
     Definition: L = G P (Eqs. 7-10).  Gain crossings are sign changes of 20 log10|L| between
-    neighbouring points of the log grid (default 2000 points, 0.1 to 1e5 rad/s), refined by 40
+    neighbouring points of the log grid (default 2000 points, 0.1 to 1e5 rad/s), refined by 32
     geometric bisection steps.  At each crossing PM = 180 + angle L(jw) wrapped into (-180, 180];
     the metric is the minimum over all crossings, at_rad_s its crossing frequency.  No gain
     crossing and |L| < 1 at grid_max_rad_s: no phase lag can destabilise the loop; value 180 (the
@@ -220,8 +223,8 @@ def phase_margin(rig, samples, *, target, options) -> Metric:
     def chunk(x):
         n = x.shape[0]
         _, stable, reasons = _stability(rig, x)
-        mag = loop_gain_db(rig, x, w, target)
-        si, ji = np.nonzero(np.signbit(mag[:, :-1]) != np.signbit(mag[:, 1:]))
+        above = loop_gain_sq(rig, x, w, target) >= 1.0
+        si, ji = np.nonzero(above[:, :-1] != above[:, 1:])
         pm_all = np.zeros(0)
         wc = np.zeros(0)
         if si.size:
@@ -233,7 +236,7 @@ def phase_margin(rig, samples, *, target, options) -> Metric:
         at = np.full(n, w[0])
         value[has] = pm_all[pick[has]]
         at[has] = wc[pick[has]]
-        short = ~has & (mag[:, -1] >= 0)
+        short = ~has & above[:, -1]
         note = np.full(n, None, dtype=object)
         note[~has & ~short] = f"|L| < 1 on the whole grid {w[0]:.4g}-{w[-1]:.4g} rad/s: no gain crossing"
         for i in np.flatnonzero(short):
@@ -246,11 +249,13 @@ def phase_margin(rig, samples, *, target, options) -> Metric:
 
 
 # ---------------------------------------------------------------------------------------------
-def _refined_peak(rig, x, w, target, value_fn):
-    """Grid maximum of value_fn(gain_db, w) per sample, refined by golden section: (w_peak, peak)."""
-    vals = value_fn(loop_gain_db(rig, x, w, target), w[None, :])
-    j = np.argmax(vals, axis=1)
-    grid_peak = vals[np.arange(x.shape[0]), j]
+def _refined_peak(rig, x, w, target, value_fn, grid_fn):
+    """Maximum of value_fn(gain_db, w) per sample, refined by golden section: (w_peak, peak).
+
+    ``grid_fn(gain_sq, w)`` is a monotone transform of value_fn used for the grid scan (no
+    logarithms on the whole grid)."""
+    j = np.argmax(grid_fn(loop_gain_sq(rig, x, w, target), w[None, :]), axis=1)
+    grid_peak = value_fn(_at_db(rig, x, w[j], target), w[j])
     lo, hi = w[np.maximum(j - 1, 0)], w[np.minimum(j + 1, w.size - 1)]
     wp, peak = golden_max(lambda ww: value_fn(_at_db(rig, x, ww, target), ww), lo, hi)
     better = peak >= grid_peak
@@ -262,7 +267,7 @@ def m_circle_peak(rig, samples, *, target, options) -> Metric:
     """Peak of the M-circle quantity: max over w of 20 log10|L/(1+L)| (dB); spec <= 2 dB (Sec. 3.1).
 
     Definition: L = G P (Eqs. 7-10).  20 log10|L(jw)/(1+L(jw))| on the log grid (default 2000
-    points, 0.1 to 1e5 rad/s); the grid maximum is refined by 50 golden-section steps in log w on
+    points, 0.1 to 1e5 rad/s); the grid maximum is refined by 40 golden-section steps in log w on
     the two grid intervals around it (kept only if it is not below the grid maximum).
     at_rad_s is the peak frequency.  Invalid if the closed loop is unstable.
     """
@@ -270,7 +275,7 @@ def m_circle_peak(rig, samples, *, target, options) -> Metric:
 
     def chunk(x):
         _, stable, reasons = _stability(rig, x)
-        wp, peak = _refined_peak(rig, x, w, target, lambda g, ww: g)
+        wp, peak = _refined_peak(rig, x, w, target, lambda g, ww: g, lambda gsq, ww: gsq)
         return Metric(peak, stable, tuple(reasons), wp, {})
 
     return evaluate_in_chunks(chunk, as_samples(samples))
@@ -289,7 +294,7 @@ def tracking_envelope(rig, samples, *, target, options) -> Metric:
     with T = F L/(1+L) (Eqs. 7-11); e > 0 means outside the envelope by that many dB.  Metric:
     max of e over 0 < w <= 2 pi band_hz (default 200 Hz), on a log grid of ``grid_points``
     (default 2000) from ``grid_min_rad_s`` (0.1 rad/s, standing for w -> 0+) to 2 pi band_hz,
-    refined by 50 golden-section steps in log w around the grid maximum.  at_rad_s is where; extra
+    refined by 40 golden-section steps in log w around the grid maximum.  at_rad_s is where; extra
     ``side``: "below T_L" or "above T_U" at that frequency.  Criterion: <= 0 dB.  Invalid if the
     closed loop is unstable.
     """
@@ -305,9 +310,15 @@ def tracking_envelope(rig, samples, *, target, options) -> Metric:
         below, above = sides(h, ww)
         return np.maximum(below, above)
 
+    lower_sq, upper_sq = np.abs(lower.freqresp(w)) ** 2, np.abs(upper.freqresp(w)) ** 2
+
+    def excursion_ratio(gsq, ww):
+        # 10 log10 of this is e(w): the larger of |T_L|^2/|T|^2 and |T|^2/|T_U|^2
+        return np.maximum(lower_sq[None, :] / gsq, gsq / upper_sq[None, :])
+
     def chunk(x):
         _, stable, reasons = _stability(rig, x)
-        wp, peak = _refined_peak(rig, x, w, target, excursion)
+        wp, peak = _refined_peak(rig, x, w, target, excursion, excursion_ratio)
         below, above = sides(_at_db(rig, x, wp, target), wp)
         side = np.where(below >= above, "below T_L", "above T_U").astype(object)
         return Metric(peak, stable, tuple(reasons), wp, {"side": side})

@@ -25,7 +25,9 @@ def _time_options() -> dict:
     return {
         "duration_s": Option(float, 0.2, "length of the simulated step response, s "
                              "(0.2 s = 15 time constants of the slowest closed-loop pole on the default rig)"),
-        "time_points": Option(int, 2001, "number of uniformly spaced time samples on [0, duration_s]"),
+        "time_points": Option(int, 1001, "number of uniformly spaced time samples on [0, duration_s] "
+                              "(1001 on 0.2 s: a 0.2 ms step, under a tenth of the ~2.5 ms period of the fastest "
+                              "closed-loop mode on the default rig; values between samples are exact)"),
     }
 
 
@@ -62,8 +64,8 @@ def overshoot(rig, samples, *, target, options) -> Metric:
 
     Definition: y(t) is the exact step response of T = F L/(1+L) (Eqs. 7-11) from its modal
     solution y = T(0) + sum_k (r_k/p_k) exp(p_k t).  On ``time_points`` uniform samples of
-    [0, duration_s] (default 2001 on 0.2 s) the largest sample is located and refined to the root of
-    dy/dt (40 bisection steps) between its neighbours.  y_peak = max(that maximum, T(0)), i.e. the
+    [0, duration_s] (default 1001 on 0.2 s) the largest sample is located and refined to the root of
+    dy/dt (32 bisection steps) between its neighbours.  y_peak = max(that maximum, T(0)), i.e. the
     supremum of y over t >= 0 (a response that approaches T(0) from below has y_peak = T(0)).
     Value: 100 (y_peak - ref)/ref with ref = T(0) (``reference: final_value``, value >= 0,
     0 = no overshoot) or ref = 1 (``reference: command``; negative when y never reaches the
@@ -119,8 +121,8 @@ def settling_time(rig, samples, *, target, options) -> Metric:
     Definition: y(t) as for ``overshoot`` (exact modal step response of T = F L/(1+L),
     Eqs. 7-11; final value T(0) from the DC gain).  t_s = the last time |y(t) - T(0)| exceeds
     (band_percent/100) |T(0)| (default 2 %): the last grid sample outside the band is found on
-    ``time_points`` uniform samples of [0, duration_s] (default 2001 on 0.2 s) and the exit is
-    refined by 40 bisection steps of |y - T(0)| - band on the interval to the next sample.
+    ``time_points`` uniform samples of [0, duration_s] (default 1001 on 0.2 s) and the exit is
+    refined by 32 bisection steps of |y - T(0)| - band on the interval to the next sample.
     Invalid: closed loop unstable; not settled within duration_s (last sample outside the band,
     or the modal bound sum_k |r_k/p_k| exp(Re p_k t) at duration_s exceeds the band, so the
     response could leave it again).  Extra: ``final_value``.

@@ -1,0 +1,136 @@
+"""Benchmark: vectorised checks vs a per-sample python-control loop (a script, not a test).
+
+    python3 benchmarks/bench_engine.py [--samples 2000] [--big 10000] [--seed 1] [--quick]
+
+1. On the same ``--samples`` random samples of the default rig it computes stability, bandwidth,
+   gain and phase margin, M-circle peak and overshoot (a) sample by sample with python-control and
+   (b) with the registered checks, asserts they agree within the tolerances below and prints the
+   time per sample and the speed ratio (target >= 100x).
+2. It times one ``--big``-sample evaluation of every frequency-domain and step check (target
+   < 10 s in total, peak memory < 2 GB) and prints the peak RSS.
+
+Wall-clock and CPU (process) times are both printed: on a shared machine the wall time
+includes waiting for the CPU.
+"""
+from __future__ import annotations
+
+import argparse
+import resource
+import sys
+import time
+
+import numpy as np
+
+import control
+import models
+from verification.registry import get_check
+
+#: agreement tolerances (python-control is the reference)
+TOL = {
+    "stability": ("rel", 1e-8),        # rad/s, both LAPACK eigenvalues
+    "bandwidth": ("rel", 1e-6),        # Hz, both root-refined
+    "gain_margin": ("abs", 1e-5),      # dB, both root-refined
+    "phase_margin": ("abs", 1e-5),     # deg
+    "m_circle_peak": ("abs", 0.05),    # dB: python-control on the 2000-point grid, ours refined (>= grid)
+    "overshoot": ("abs", 0.05),        # %-points: python-control's tf realisation is ~1e-4 off
+}
+CHECKS = [("stability", "closed_loop"), ("bandwidth", "closed_loop"), ("gain_margin", "open_loop"),
+          ("phase_margin", "open_loop"), ("m_circle_peak", "complementary"), ("overshoot", "closed_loop")]
+BIG = [("stability", "closed_loop"), ("bandwidth", "closed_loop"), ("steady_state_error", "closed_loop"),
+       ("gain_margin", "open_loop"), ("phase_margin", "open_loop"), ("m_circle_peak", "complementary"),
+       ("tracking_envelope", "closed_loop"), ("overshoot", "closed_loop"), ("settling_time", "closed_loop")]
+
+
+def python_control_loop(rig, samples) -> dict:
+    """The reference: one python-control object per sample."""
+    w = np.logspace(-1, 5, 2000)
+    t = np.linspace(0.0, 0.2, 2001)
+    lp = rig.loops(samples)
+    out = {k: np.zeros(len(samples)) for k, _ in CHECKS}
+    for i in range(len(samples)):
+        loop = control.tf(lp.open_num[i].tolist(), lp.open_den[i].tolist())
+        closed = control.tf(lp.closed_num[i].tolist(), lp.closed_den[i].tolist())
+        comp = control.feedback(loop, 1)
+        out["stability"][i] = max(control.poles(comp).real.max(), control.poles(rig.prefilter.to_control()).real.max())
+        out["bandwidth"][i] = control.bandwidth(closed) / (2 * np.pi)
+        gm, pm, _, _, _, _ = control.stability_margins(loop, returnall=True)
+        gm = np.asarray(gm, dtype=float)
+        out["gain_margin"][i] = 20 * np.log10(gm[gm > 1].min()) if (gm > 1).any() else np.nan
+        out["phase_margin"][i] = np.asarray(pm, dtype=float).min()
+        fr = control.frequency_response(comp, w)
+        out["m_circle_peak"][i] = 20 * np.log10(np.abs(fr.magnitude).max())
+        out["overshoot"][i] = control.step_info(closed, T=t)["Overshoot"]
+    return out
+
+
+def vectorised(rig, samples) -> dict:
+    return {k: get_check(k)(rig, samples, target=tgt) for k, tgt in CHECKS}
+
+
+def _agree(name, ours, ref) -> tuple[bool, float]:
+    kind, tol = TOL[name]
+    ok = np.isfinite(ref)
+    err = np.abs(ours[ok] - ref[ok])
+    if kind == "rel":
+        err = err / np.maximum(np.abs(ref[ok]), 1e-300)
+    worst = float(err.max()) if err.size else 0.0
+    return worst <= tol, worst
+
+
+def _clock():
+    return time.perf_counter(), time.process_time()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--samples", type=int, default=2000, help="samples for the python-control comparison")
+    ap.add_argument("--big", type=int, default=10_000, help="samples for the all-checks timing")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--quick", action="store_true", help="200 comparison samples, 2000 for the timing")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.samples, args.big = 200, 2000
+    rig = models.load_rig()
+    rng = np.random.default_rng(args.seed)
+    x = rig.box.to_unit(rng.random((args.samples, 3)))
+
+    w0, c0 = _clock()
+    ref = python_control_loop(rig, x)
+    w1, c1 = _clock()
+    mets = vectorised(rig, x)
+    w2, c2 = _clock()
+    failures = []
+    print(f"comparison on {args.samples} random samples (seed {args.seed}):")
+    for name, _ in CHECKS:
+        m = mets[name]
+        ok, worst = _agree(name, m.values, ref[name])
+        kind, tol = TOL[name]
+        print(f"  {name:15s} max {'rel' if kind == 'rel' else 'abs'} diff {worst:.3g} (tol {tol:g})"
+              f"  valid {int(m.valid.sum())}/{m.valid.size}  {'ok' if ok else 'DISAGREE'}")
+        if not ok:
+            failures.append(name)
+    pc_ps, v_ps = (w1 - w0) / args.samples, (w2 - w1) / args.samples
+    pc_cpu, v_cpu = (c1 - c0) / args.samples, (c2 - c1) / args.samples
+    print(f"  python-control loop: {1e3 * pc_ps:.3f} ms/sample wall, {1e3 * pc_cpu:.3f} ms/sample CPU")
+    print(f"  vectorised checks:   {1e3 * v_ps:.4f} ms/sample wall, {1e3 * v_cpu:.4f} ms/sample CPU")
+    print(f"  speed ratio: {pc_ps / v_ps:.0f}x wall, {pc_cpu / v_cpu:.0f}x CPU (target >= 100x)")
+
+    xb = rig.box.to_unit(np.random.default_rng(args.seed + 1).random((args.big, 3)))
+    print(f"\nall frequency-domain and step checks on {args.big} samples:")
+    tw, tc = 0.0, 0.0
+    for name, tgt in BIG:
+        a = _clock()
+        m = get_check(name)(rig, xb, target=tgt)
+        b = _clock()
+        tw, tc = tw + b[0] - a[0], tc + b[1] - a[1]
+        print(f"  {name:18s} {b[0] - a[0]:6.2f} s wall {b[1] - a[1]:6.2f} s CPU   valid {int(m.valid.sum())}/{m.valid.size}")
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    print(f"  total {tw:.2f} s wall, {tc:.2f} s CPU (target < 10 s); peak RSS {peak_mb:.0f} MB (target < 2048 MB)")
+    if failures:
+        print(f"\nDISAGREEMENT with python-control: {', '.join(failures)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
