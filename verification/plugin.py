@@ -49,31 +49,32 @@ def _folder(config) -> Path:
     return Path(config.getoption("qualify_requirements") or REQUIREMENTS_DIR).resolve()
 
 
+def _arg_paths(config) -> list[Path]:
+    base = Path(config.invocation_params.dir)
+    return [(base / a.split("::")[0]).resolve() for a in config.args]
+
+
 def pytest_configure(config):
     config.stash[_CACHE] = {}
     if config.getoption("qualify"):
         folder = _folder(config)
-        args = [Path(a.split("::")[0]).resolve() for a in config.args]
-        if not any(folder == a or folder.is_relative_to(a) for a in args):
+        if not any(folder == a or folder.is_relative_to(a) for a in _arg_paths(config)):
             config.args.append(str(folder))
 
 
-def _explicit(arg: Path) -> bool:
-    """Was ``arg`` a requirement folder or file given on the command line?"""
-    return "requirements" in arg.parts
-
-
 def _wanted(file_path: Path, config) -> bool:
+    """A YAML file directly in a requirement folder (one named ``requirements``, or the
+    ``--qualify-requirements`` folder) that was asked for: ``--qualify``, or the file or its folder
+    given on the command line."""
     if file_path.suffix not in (".yaml", ".yml"):
         return False
     p = file_path.resolve()
-    if config.getoption("qualify") and p.parent == _folder(config):
+    folder = p.parent
+    if folder.name != "requirements" and folder != _folder(config):
+        return False
+    if config.getoption("qualify") and folder == _folder(config):
         return True
-    for raw in config.args:
-        a = Path(raw.split("::")[0]).resolve()
-        if (p == a or p.is_relative_to(a)) and _explicit(a) and "requirements" in p.parent.parts:
-            return True
-    return False
+    return any(a in (p, folder) for a in _arg_paths(config))
 
 
 def pytest_collect_file(file_path: Path, parent):
