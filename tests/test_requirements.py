@@ -277,3 +277,21 @@ def test_schema_module_entry_point(capsys):
     assert main(["--schema"]) == 0
     assert json.loads(capsys.readouterr().out) == json_schema()
     assert main([]) == 2
+
+
+def test_schema_json_validates_the_documents_editors_see():
+    """The committed schema accepts every repository document and rejects what the loader
+    rejects structurally (jsonschema is optional: editors, not the suite, need it)."""
+    jsonschema = pytest.importorskip("jsonschema")
+    schema = json.loads((REQUIREMENTS_DIR / "schema.json").read_text())
+    validator = jsonschema.Draft202012Validator(schema)
+    for p in sorted(REQUIREMENTS_DIR.glob("*.yaml")):
+        errors = list(validator.iter_errors(yaml.safe_load(p.read_text())))
+        assert not errors, f"{p.name}: {errors[0].message}"
+    doc = yaml.safe_load((REQUIREMENTS_DIR / "DLS-FRQ-001.yaml").read_text())
+    bad = [json.loads(json.dumps(doc)) for _ in range(3)]
+    bad[0]["titel"] = bad[0].pop("title")
+    bad[1]["verification"]["criterion"]["unit"] = "rad/s"          # not the bandwidth check's unit
+    bad[2]["verification"]["options"]["drop_dbb"] = 3.0             # not an option of bandwidth
+    for d in bad:
+        assert list(validator.iter_errors(d)), d
