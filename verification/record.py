@@ -70,7 +70,9 @@ class Outcome:
     samples_failed: int
     scope: dict                     # what was evaluated: nominal/vertices/grid/random(N, seed)/search
     message: str                    # one line: ID, worst value, limit, worst sample
-    per_sample: dict = field(default_factory=dict)   # {"samples": (n,3) list, "values": [...], "valid": [...]}
+    # {"columns": SAMPLE_COLUMNS, "samples": (n,3) list in internal units, "values", "valid",
+    #  "passed", "at_rad_s": per-sample lists (None for a non-finite value)}; search point excluded
+    per_sample: dict = field(default_factory=dict)
     waiver: dict | None = None      # the waiver that turned a fail into "waived"
     error: str | None = None        # for verdict "error": what went wrong
     duration_s: float = 0.0
