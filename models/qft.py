@@ -10,11 +10,15 @@ Templates
     for fixed r, monotone in zeta.  Hence every constant-phase fibre of the box is connected and the
     template is *vertically convex*: at each phase it is one magnitude interval
     [lower(phase), upper(phase)].  It need not be convex.  The boundary of the image of the box
-    comes from its faces (the Jacobian of the map has rank 2 in the interior), so the envelopes are
-    computed from the six faces of the box, each sampled on an n x n grid: on every grid edge the
-    constant-phase contour is located by linear interpolation (marching squares) and the envelopes
-    are the max / min magnitude over all crossings.  n is doubled until the boundary polyline moves
-    by less than the tolerance between successive refinements (scaled Hausdorff distance).
+    comes from its faces (the Jacobian of the map has rank 2 in the interior); since P is
+    proportional to K_qi, a box point (K, omega_n, zeta) has the phase of (K_max, omega_n, zeta) and
+    (K_min, omega_n, zeta) and a magnitude between theirs, so the upper envelope comes from the face
+    K_qi = K_max and the lower from K_qi = K_min (the other four faces map inside).  Each of the two
+    faces is sampled on an n x n grid (its edges included): on every grid edge the constant-phase
+    contour is located by linear interpolation (marching squares) and the envelopes are the max
+    (K_max face) / min (K_min face) magnitude over all crossings, on 16 n phases.  n is doubled
+    (17 ... 513) until the boundary polyline moves by less than the tolerance between successive
+    refinements (scaled Hausdorff distance).
 
 Bounds (nominal loop L0 = G P0 at a nominal phase and magnitude; the controller shifts every
 template point by the same (deg, dB) offset, so L_i = L0 * P_i / P0):
@@ -48,7 +52,7 @@ BOUND_FREQUENCIES_RAD_S = TEMPLATE_FREQUENCIES_RAD_S[:7]
 #: The stability spec as an M-circle, |L/(1+L)| <= 2 dB (Sec. 3.1)
 M_CIRCLE_DB = 2.0
 
-_LEVELS = (9, 17, 33, 65, 129, 257)
+_LEVELS = (17, 33, 65, 129, 257, 513)
 
 
 def default_phase_grid(step_deg: float = 2.5) -> np.ndarray:
@@ -85,7 +89,8 @@ def _db(x) -> np.ndarray:
 class Template:
     """The plant template at one frequency on the Nichols plane (deg, dB).
 
-    ``points`` (N, 2): every sampled plant point (the box's faces at the final refinement level);
+    ``points`` (N, 2): every sampled plant point (the K_qi = min and max faces of the box at the
+    final refinement level; the template is their vertical sweep);
     ``boundary`` (M, 2): closed polyline (first point repeated last), upper envelope from the
     lowest to the highest phase then lower envelope back; ``nominal`` (2,): the nominal plant
     ``rig.nominal()``; ``change`` the scaled Hausdorff distance between the last two refinements
@@ -149,12 +154,12 @@ class Template:
         return inside_ph & (mg <= up + eps) & (mg >= lo - eps)
 
 
-def _face_units(n: int) -> list[np.ndarray]:
-    """The six faces of the unit cube, each as an (n, n, 3) grid of unit coordinates."""
+def _face_units(n: int, axes=(0,)) -> list[np.ndarray]:
+    """Faces of the unit cube normal to ``axes`` (low side, then high), each an (n, n, 3) unit grid."""
     t = np.linspace(0.0, 1.0, n)
     u, v = np.meshgrid(t, t, indexing="ij")
     faces = []
-    for axis in range(3):
+    for axis in axes:
         others = [a for a in range(3) if a != axis]
         for side in (0.0, 1.0):
             f = np.empty((n, n, 3))
@@ -283,7 +288,7 @@ def template(rig, omega_rad_s, *, tol_db: float = 0.01, tol_deg: float = 0.05) -
             c = np.array([0.5 * (pmin + pmax)])
             ph_f = [np.full_like(a, c[0]) for a in ph_f]
         else:
-            c = np.linspace(pmin, pmax, 4 * n)
+            c = np.linspace(pmin, pmax, 16 * n)   # phase sampling, finer than the face grid: corners
         upper, lower = _envelopes(ph_f, mg_f, c)
         boundary = np.vstack([np.column_stack([c, upper]), np.column_stack([c[::-1], lower[::-1]])])
         boundary = np.vstack([boundary, boundary[:1]])

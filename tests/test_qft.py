@@ -72,7 +72,7 @@ def test_nominal_phase_unwrapped_continuously(rig, tpls):
     w = np.array([t.omega_rad_s for t in tpls])
     sys = models.plant_control(rig.actuator, rig.nominal())
     dense = np.unique(np.concatenate([np.geomspace(1e-3, w.max(), 5000), w]))
-    ph = np.degrees(np.unwrap(np.angle(np.array([complex(control.evalfr(sys, 1j * x)) for x in dense]))))
+    ph = np.degrees(np.unwrap(np.angle(np.asarray(sys(1j * dense)))))
     ref = ph[np.searchsorted(dense, w)]
     np.testing.assert_allclose([t.nominal[0] for t in tpls], ref, atol=1e-6)
 
@@ -186,6 +186,30 @@ def test_tracking_bound_gain_only_template_vs_brentq(rig, phase):
     ref = brentq(excess, first_bad, first_bad + 0.25, xtol=1e-8)
     b = qft.tracking_bound(r, w, [phase], template=t)[0]
     assert abs(b - ref) < 1e-3
+
+
+@pytest.mark.parametrize("k", [1, 4, 6])
+def test_tracking_bound_against_brute_force_box_grid(rig, tpls, k):
+    """At the computed bound (nominal loop's own phase) the spread of 20log|L/(1+L)| over a 41^3 grid
+    of the whole box (interior included, independent of the boundary) equals delta: 0.01 dB lower it
+    exceeds delta, 0.01 dB higher it does not: the true bound is within 0.01 dB (the template
+    tolerance) of the computed one."""
+    t = tpls[k]
+    w = t.omega_rad_s
+    ph = float(qft.nominal_loop_nichols(rig, [w])["phase_deg"][0])
+    b = float(qft.tracking_bound(rig, w, [ph], template=t)[0])
+    delta = float(qft.tracking_tolerance_db(rig, w)[0])
+    g = np.linspace(0, 1, 41)
+    x = rig.box.to_unit(np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1).T)
+    r = models.plant_freqresp(rig.actuator, x, [w])[:, 0] / t.nominal_response
+
+    def spread(gain_db):
+        L = 10 ** (gain_db / 20) * np.exp(1j * np.radians(ph)) * r
+        return np.ptp(20 * np.log10(np.abs(L / (1 + L))))
+
+    assert spread(b - 0.01) > delta
+    assert spread(b + 0.01) <= delta
+    assert abs(spread(b) - delta) <= t.tol_db
 
 
 def test_tracking_bound_result_flags_and_delta(rig, tpls):
