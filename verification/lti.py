@@ -405,10 +405,11 @@ def step_response_batch(num, den, t) -> np.ndarray:
     return modal_step(num, den).response(t)
 
 
-#: Samples per chunk in the frequency and time checks: a (250 x 2000) complex array is 8 MB (cache
-#: friendly: measured faster than 1000 or 100 per chunk),
-#: so a 10,000-sample run stays far below the 2 GB budget.
-CHUNK_SAMPLES = 250
+#: Samples per chunk in the frequency and time checks.  A (2000 x 2000) float array is 32 MB, so a
+#: chunk's handful of temporaries stays in the low hundreds of MB (< 2 GB budget); larger chunks
+#: amortise the per-call overhead of the vectorised refinement steps (measured: 2000 per chunk
+#: ~25 % less CPU than 250).
+CHUNK_SAMPLES = 2000
 
 
 def evaluate_in_chunks(func, samples, chunk: int = CHUNK_SAMPLES):
