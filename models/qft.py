@@ -637,7 +637,9 @@ def qft_evidence(rig, *, phase_step_deg: float = 2.5, m_db: float = M_CIRCLE_DB,
     for tpl in tpls:
         out_t.append({
             "omega_rad_s": tpl.omega_rad_s,
-            "boundary": {"phase_deg": tpl.boundary[:, 0].tolist(), "mag_db": tpl.boundary[:, 1].tolist()},
+            # simplified (RDP, within 0.2 of the tolerance): the same curve at a fraction of the points
+            "boundary": {"phase_deg": tpl.boundary[tpl.bound_index, 0].tolist(),
+                         "mag_db": tpl.boundary[tpl.bound_index, 1].tolist()},
             "nominal": {"phase_deg": float(tpl.nominal[0]), "mag_db": float(tpl.nominal[1])},
             "tolerance": {"requested_db": tpl.tol_db, "requested_deg": tpl.tol_deg,
                           "achieved_db": tpl.achieved_db, "achieved_deg": tpl.achieved_deg,

@@ -252,6 +252,21 @@ def test_design_check_tracking_margin_moves_with_controller_gain(rig):
 
 
 @pytest.mark.check("qft_nominal_design")
+def test_design_margins_do_not_depend_on_the_choice_of_nominal(rig):
+    """QFT bounds move with the nominal point exactly as L0 does, so every margin is the same
+    whichever box plant is called nominal (the vertices here; 2e-3 dB: bisection and template
+    tolerance)."""
+    from verification.registry import get_check
+
+    x = np.vstack([rig.nominal(), rig.box.vertices()[[3, 6, 7]]])
+    m = get_check("qft_nominal_design")(rig, x, target="nominal_loop")
+    np.testing.assert_allclose(m.values, m.values[0], atol=2e-3)
+    for k, v in m.extra.items():
+        if "margin" in k:
+            np.testing.assert_allclose(v, v[0], atol=2e-3, err_msg=k)
+
+
+@pytest.mark.check("qft_nominal_design")
 def test_design_check_unstable_nominal_loop_is_invalid(rig):
     from verification.checks.poles import rightmost_closed_loop_pole
     from verification.registry import get_check
