@@ -81,3 +81,10 @@ def test_rightmost_and_reference_frequency():
     # w0 = |a_d / a_0|^(1/d) is the geometric mean of the root magnitudes: (s+10)(s+1000) -> 100
     assert lti.reference_frequency([[1.0, 1010.0, 1e4]])[0] == pytest.approx(100.0)
     assert lti.pole_text(-3 + 4j) == "-3 ± 4j rad/s" and lti.pole_text(complex(70.3, 0)) == "+70.3 rad/s"
+
+
+@pytest.mark.check("stability")
+def test_an_empty_batch_gives_an_empty_metric():
+    for name, target in [("stability", "closed_loop"), ("bandwidth", "closed_loop"), ("overshoot", "closed_loop")]:
+        m = get_check(name)(RIG, np.zeros((0, 3)), target=target)
+        assert m.values.shape == (0,) and m.valid.shape == (0,)

@@ -11,6 +11,7 @@ of modulus 1, and LAPACK's balanced ``geev`` (``np.linalg.eigvals``) sees entrie
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
@@ -18,8 +19,10 @@ import scipy.linalg
 from models.servo_valve import as_samples
 
 __all__ = [
-    "reference_frequency", "scaled_roots", "rightmost", "loop_response", "loop_gain_sq", "loop_gain_db", "bisect_bracket",
-    "golden_max", "ModalStep", "modal_step", "step_response_batch", "pole_text",
+    "reference_frequency", "scaled_roots", "rightmost", "pole_text", "loop_parts", "loop_response",
+    "loop_gain_sq", "loop_gain_db", "bisect_bracket", "Peak", "golden_max", "ModalStep", "modal_step",
+    "step_response_batch", "evaluate_in_chunks", "CHUNK_SAMPLES", "MODAL_AMPLIFICATION_LIMIT",
+    "MODAL_Y0_TOLERANCE",
 ]
 
 
@@ -92,7 +95,7 @@ def pole_text(p: complex) -> str:
     return f"{p.real:+.4g} ± {abs(p.imag):.4g}j rad/s"
 
 
-def _loop_parts(rig, samples, omega_rad_s):
+def loop_parts(rig, samples, omega_rad_s):
     """The loop split into its sample-dependent valve denominator and a fixed factor.
 
     With D = 1 - (w/w_n)^2 + 2 j zeta w/w_n (Eq. 7) and the fixed factor
@@ -121,7 +124,7 @@ def loop_response(rig, samples, omega_rad_s, target: str) -> np.ndarray:
     computes only what is asked and accepts per-sample frequencies (needed by the vectorised root
     refinement).
     """
-    kq, dr, di, k = _loop_parts(rig, samples, omega_rad_s)
+    kq, dr, di, k = loop_parts(rig, samples, omega_rad_s)
     d = dr + 1j * di
     if target == "plant":
         act = rig.actuator
@@ -145,7 +148,7 @@ def loop_gain_sq(rig, samples, omega_rad_s, target: str) -> np.ndarray:
     """|loop quantity|^2 (n, m), as :func:`loop_response` but in real arithmetic only.
 
     |L|^2 = K_qi^2 |K|^2 / |D|^2 and |L/(1+L)|^2 = K_qi^2 |K|^2 / |D + K_qi K|^2 (see
-    ``_loop_parts``): no complex division, no logarithm, in-place updates.  The grid scans of the
+    ``loop_parts``): no complex division, no logarithm, in-place updates.  The grid scans of the
     magnitude checks use this; decibels are taken only where a value is reported.
     """
     if target == "plant":
@@ -208,10 +211,17 @@ def bisect_bracket(func, lo, hi, *, steps: int = 32, log: bool = True) -> np.nda
 _GOLD = (np.sqrt(5.0) - 1.0) / 2.0
 
 
-def golden_max(func, lo, hi, *, steps: int = 40, log: bool = True) -> tuple[np.ndarray, np.ndarray]:
+class Peak(NamedTuple):
+    """Result of :func:`golden_max` (unpacks as ``at, value``)."""
+
+    at: np.ndarray       # argmax per bracket
+    value: np.ndarray    # the maximum there
+
+
+def golden_max(func, lo, hi, *, steps: int = 40, log: bool = True) -> Peak:
     """Vectorised golden-section search for a maximum of ``func`` on every [lo_k, hi_k].
 
-    Returns (argmax, max).  On a bracket around a grid maximum the function is unimodal to within
+    Returns ``Peak(at, value)``.  On a bracket around a grid maximum the function is unimodal to within
     the grid resolution; 40 steps shrink the bracket by 0.618^40 ~ 4e-9 (6e-11 relative in w).
     """
     tr = np.exp if log else (lambda v: v)
@@ -229,7 +239,7 @@ def golden_max(func, lo, hi, *, steps: int = 40, log: bool = True) -> tuple[np.n
         fc, fd = np.where(left, f_new, fd), np.where(left, fc, f_new)
         c, d = c_new, d_new
     best = fc >= fd
-    return tr(np.where(best, c, d)), np.where(best, fc, fd)
+    return Peak(tr(np.where(best, c, d)), np.where(best, fc, fd))
 
 
 def _polyval_rows(coefs: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -416,7 +426,9 @@ def evaluate_in_chunks(func, samples, chunk: int = CHUNK_SAMPLES):
     """Apply ``func(samples_chunk) -> Metric`` chunk by chunk and concatenate the Metrics."""
     from verification.registry import Metric
 
-    x = as_samples(samples)
+    x = as_samples(samples) if np.asarray(samples).size else np.zeros((0, 3))
+    if x.shape[0] == 0:      # nothing to evaluate (the loop algebra needs at least one row)
+        return Metric(np.zeros(0), np.zeros(0, dtype=bool), (), None, {})
     if x.shape[0] <= chunk:
         return func(x)
     parts = [func(x[i : i + chunk]) for i in range(0, x.shape[0], chunk)]

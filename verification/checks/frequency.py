@@ -13,9 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from models.servo_valve import as_samples
 from verification.checks.poles import instability_reasons, rightmost_closed_loop_pole
-from verification.lti import (_loop_parts, bisect_bracket, evaluate_in_chunks, golden_max, loop_gain_db,
+from verification.lti import (bisect_bracket, evaluate_in_chunks, golden_max, loop_gain_db, loop_parts,
                               loop_gain_sq, loop_response)
 from verification.registry import Metric, Option, register
 
@@ -119,7 +118,7 @@ def bandwidth(rig, samples, *, target, options) -> Metric:
         valid = stable & ok
         return Metric(value_rad / TWO_PI, valid, tuple(reasons), value_rad, {"dc_gain": dc})
 
-    return evaluate_in_chunks(chunk, as_samples(samples))
+    return evaluate_in_chunks(chunk, samples)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -131,18 +130,20 @@ def steady_state_error(rig, samples, *, target, options) -> Metric:
     T = F L/(1+L) (exact DC gain, no frequency grid).  Invalid if the closed loop is unstable
     (no steady state).  Extra: ``dc_gain`` T(0).
     """
-    x = as_samples(samples)
-    _, stable, reasons = _stability(rig, x)
-    lp = rig.loops(x)
-    dc = lp.closed_num[:, -1] / lp.closed_den[:, -1]
-    return Metric(100.0 * np.abs(1.0 - dc), stable, tuple(reasons), np.zeros(x.shape[0]), {"dc_gain": dc})
+    def chunk(x):
+        _, stable, reasons = _stability(rig, x)
+        lp = rig.loops(x)
+        dc = lp.closed_num[:, -1] / lp.closed_den[:, -1]
+        return Metric(100.0 * np.abs(1.0 - dc), stable, tuple(reasons), np.zeros(x.shape[0]), {"dc_gain": dc})
+
+    return evaluate_in_chunks(chunk, samples)
 
 
 # ---------------------------------------------------------------------------------------------
 def _phase_crossings(rig, x, w, target):
     """All refined -180 deg crossings: (sample index, frequency, L there)."""
     # L = K_qi K / D with K_qi > 0: sign(Im L) = sign(Im(K conj D)), sign(Re L) = sign(Re(K conj D))
-    _, dr, di, k = _loop_parts(rig, x, w)
+    _, dr, di, k = loop_parts(rig, x, w)
     im = k.imag * dr - k.real * di
     re = k.real * dr + k.imag * di
     sign_change = np.signbit(im[:, :-1]) != np.signbit(im[:, 1:])
@@ -196,7 +197,7 @@ def gain_margin(rig, samples, *, target, options) -> Metric:
                       {"phase_crossings": np.bincount(si, minlength=n), "gain_reduction_margin_db": reduction,
                        "note": note})
 
-    return evaluate_in_chunks(chunk, as_samples(samples))
+    return evaluate_in_chunks(chunk, samples)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -245,7 +246,7 @@ def phase_margin(rig, samples, *, target, options) -> Metric:
         return Metric(value, stable & ~short, tuple(reasons), at,
                       {"gain_crossings": np.bincount(si, minlength=n), "note": note})
 
-    return evaluate_in_chunks(chunk, as_samples(samples))
+    return evaluate_in_chunks(chunk, samples)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -278,7 +279,7 @@ def m_circle_peak(rig, samples, *, target, options) -> Metric:
         wp, peak = _refined_peak(rig, x, w, target, lambda g, ww: g, lambda gsq, ww: gsq)
         return Metric(peak, stable, tuple(reasons), wp, {})
 
-    return evaluate_in_chunks(chunk, as_samples(samples))
+    return evaluate_in_chunks(chunk, samples)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -323,4 +324,4 @@ def tracking_envelope(rig, samples, *, target, options) -> Metric:
         side = np.where(below >= above, "below T_L", "above T_U").astype(object)
         return Metric(peak, stable, tuple(reasons), wp, {"side": side})
 
-    return evaluate_in_chunks(chunk, as_samples(samples))
+    return evaluate_in_chunks(chunk, samples)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from models.servo_valve import as_samples
-from verification.lti import pole_text, rightmost, scaled_roots
+from verification.lti import evaluate_in_chunks, pole_text, rightmost, scaled_roots
 from verification.registry import Metric, register
 
 __all__ = ["closed_loop_poles", "rightmost_closed_loop_pole", "instability_reasons", "stability"]
@@ -47,5 +47,8 @@ def stability(rig, samples, *, target, options) -> Metric:
     magnitudes), for all samples in one batched ``numpy.linalg.eigvals`` call.  Metric:
     max Re(p).  Always valid.  Extra: ``rightmost_pole`` (complex, rad/s).
     """
-    p = rightmost_closed_loop_pole(rig, samples)
-    return Metric(p.real, np.ones(p.shape, dtype=bool), None, None, {"rightmost_pole": p})
+    def chunk(x):
+        p = rightmost_closed_loop_pole(rig, x)
+        return Metric(p.real, np.ones(p.shape, dtype=bool), None, None, {"rightmost_pole": p})
+
+    return evaluate_in_chunks(chunk, samples)

@@ -109,7 +109,7 @@ def overshoot(rig, samples, *, target, options) -> Metric:
         return Metric(value, valid, tuple(reasons), None,
                       {"peak_time_s": tp, "peak_value": peak, "final_value": final})
 
-    return evaluate_in_chunks(chunk, as_samples(samples))
+    return evaluate_in_chunks(chunk, samples)
 
 
 @register("settling_time", unit="s", targets=("closed_loop",), kind="time", options={
@@ -153,4 +153,4 @@ def settling_time(rig, samples, *, target, options) -> Metric:
         valid = (pole.real < 0) & settled
         return Metric(value, valid, tuple(reasons), None, {"final_value": final})
 
-    return evaluate_in_chunks(chunk, as_samples(samples))
+    return evaluate_in_chunks(chunk, samples)
