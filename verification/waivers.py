@@ -244,7 +244,9 @@ def _covers(w: Waiver, outcome) -> tuple[bool, str]:
         if wc is None or wc.margin is None:
             return False, "no measured worst value to compare with max_exceedance"
         if -wc.margin > s["max_exceedance"] + 1e-12:
-            return False, f"exceedance {-wc.margin:g} > max_exceedance {s['max_exceedance']:g}"
+            unit = (outcome.criterion or {}).get("unit") or ""
+            return False, (f"exceedance {-wc.margin:.4g} {unit} > max_exceedance {s['max_exceedance']:g} {unit}"
+                           .replace("  ", " ").strip())
     for key, factor, unit in (("frequency_rad_s", 1.0, "rad/s"), ("frequency_hz", 2.0 * math.pi, "Hz")):
         if key in s:
             lo, hi = s[key]
