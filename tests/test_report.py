@@ -274,3 +274,12 @@ def test_report_renders_in_headless_chromium(tmp_path, html):
     assert 'id="req-DLS-FRQ-005"' in dom.stdout and "<svg" in dom.stdout
     bad = [ln for ln in dom.stderr.splitlines() if "Uncaught" in ln or "CONSOLE" in ln.upper() and "error" in ln.lower()]
     assert not bad, bad
+
+
+def test_record_without_evidence_or_outcomes_still_renders(rig, q):
+    # e.g. an engine run whose evidence step was skipped: no figures, requirements marked unverified
+    bare = dataclasses.replace(q, outcomes=q.outcomes[:2], evidence={}, consistency=[])
+    out = render_html(bare)
+    assert "No evidence data in the record." in out and "<svg" not in out
+    assert "UNVERIFIED" in out and "no outcome in the record" in out
+    assert "No consistency findings in the record." in out
