@@ -155,6 +155,8 @@ def loop_gain_sq(rig, samples, omega_rad_s, target: str) -> np.ndarray:
         return np.abs(loop_response(rig, samples, omega_rad_s, target)) ** 2
     x = as_samples(samples)
     w = np.asarray(omega_rad_s, dtype=float)
+    if w.ndim == 1 and target in ("complementary", "closed_loop", "open_loop"):
+        return _gain_sq_shared_grid(rig, x, w, target)
     wgrid = w[None, :] if w.ndim == 1 else w
     kq, inv_wn, z2 = x[:, 0:1], 1.0 / x[:, 1:2], 2.0 * x[:, 2:3]
     act = rig.actuator
@@ -181,6 +183,34 @@ def loop_gain_sq(rig, samples, omega_rad_s, target: str) -> np.ndarray:
     if target in ("complementary", "closed_loop"):
         return np.divide(num, e2, out=e2)
     raise ValueError(f"loop_gain_sq: unknown target {target!r}")
+
+
+def _gain_sq_shared_grid(rig, x: np.ndarray, w: np.ndarray, target: str) -> np.ndarray:
+    """:func:`loop_gain_sq` on one grid shared by all samples, as two small matrix products.
+
+    Re(D + K_qi K) = [1, -1/w_n^2, K_qi] . [1, w^2, Re K] and Im(D + K_qi K) = [2 zeta/w_n, K_qi] .
+    [w, Im K]: rank-3 / rank-2 products (BLAS) instead of ~10 elementwise passes over (n, m).
+    """
+    kq, inv_wn, z = x[:, 0], 1.0 / x[:, 1], x[:, 2]
+    act = rig.actuator
+    k = act.amplifier_gain * rig.controller.freqresp(w) * act.force_per_flow_freqresp(w)
+    open_loop = target == "open_loop"
+    gain = k.real ** 2 + k.imag ** 2
+    if target == "closed_loop" and rig.prefilter is not None:
+        f = rig.prefilter.freqresp(w)
+        gain = gain * (f.real ** 2 + f.imag ** 2)
+    ones = np.ones_like(kq)
+    cr = np.stack([ones, -inv_wn ** 2] + ([] if open_loop else [kq]), axis=1)
+    br = np.stack([np.ones_like(w), w * w] + ([] if open_loop else [k.real]), axis=0)
+    ci = np.stack([2.0 * z * inv_wn] + ([] if open_loop else [kq]), axis=1)
+    bi = np.stack([w] + ([] if open_loop else [k.imag]), axis=0)
+    er = cr @ br
+    ei = ci @ bi
+    np.multiply(er, er, out=er)
+    np.multiply(ei, ei, out=ei)
+    e2 = np.add(er, ei, out=er)
+    num = np.multiply.outer(kq * kq, gain)
+    return np.divide(num, e2, out=num)
 
 
 def loop_gain_db(rig, samples, omega_rad_s, target: str) -> np.ndarray:
