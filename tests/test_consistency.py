@@ -130,6 +130,9 @@ def test_findings_structure_and_verdicts(findings):
     assert pairs[("DLS-FRQ-006", "DLS-FRQ-001")]["evidence"]["value"] < 35
     assert pairs[("DLS-FRQ-006", "DLS-TIM-001")]["implied"] is False
     assert pairs[("DLS-FRQ-006", "DLS-TIM-001")]["evidence"]["value"] >= 1.5
+    # minimum-phase evidence too: T_U itself (4.48 %) or T_U pushed down by a low-pass overshoots > 1.5 %
+    mp = pairs[("DLS-FRQ-006", "DLS-TIM-001")]["worst_minimum_phase"]
+    assert mp["holds"] is False and mp["value"] >= 4.4795 - 1e-3
     # steady-state error: the bounds sit exactly on 1 %, which the strict "< 1 %" does not admit
     sse = pairs[("DLS-FRQ-006", "DLS-FRQ-002")]
     assert sse["implied"] is False

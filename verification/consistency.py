@@ -17,8 +17,9 @@ Analyses (derived check -> parent check):
   specifications the envelope is meant to encode, Sec. 3.1).  The parent's metric is evaluated on
   fixed admissible closed loops: T_L and T_U themselves, -T_L (the envelope bounds |T| only, not
   its sign), a DC lag that starts at T_U(0) and hugs T_L (the lowest bandwidth the envelope
-  admits), and T_U or T_L times first- and second-order all-pass factors (same magnitude, other
-  phase).  Each system's admissibility is verified with the envelope check's own definition
+  admits), T_U times non-peaking second-order low-passes (minimum phase, |T| pushed from T_U
+  towards T_L), and T_U or T_L times first- and second-order all-pass factors (same magnitude,
+  other phase).  Each system's admissibility is verified with the envelope check's own definition
   (excursion <= 1e-9 dB over the band of the derived requirement).
 
 Metrics on a fixed transfer function.  The registered checks evaluate T = F L/(1+L) of a rig's
@@ -80,6 +81,13 @@ class FixedSystem:
     description: str
     tf: RationalTF
     excursion_db: float = 0.0        # envelope excursion (<= tolerance: admissible)
+
+    @property
+    def minimum_phase(self) -> bool:
+        """Zeros in the open left half-plane and a positive DC gain (the physically plausible ones)."""
+        num = np.trim_zeros(self.tf.num_array, "f")
+        zeros_ok = num.size <= 1 or bool(np.all(np.roots(num).real < 0))
+        return bool(zeros_ok and self.tf.dc_gain() > 0)
 
 
 def _db(x):
@@ -208,6 +216,17 @@ def envelope_systems(rig, options=None) -> list:
                                  "second-order all-pass (s^2 - 2 zeta wn s + wn^2)/(s^2 + 2 zeta wn s + wn^2): "
                                  "same |T|, non-minimum phase", base,
                                  np.array([1.0, -2 * z * wa, wa * wa]), np.array([1.0, 2 * z * wa, wa * wa])))
+    # minimum phase, |T| pushed from T_U down towards T_L: T_U times a non-peaking low-pass
+    # wc^2/(s^2 + 2 zeta wc s + wc^2) (zeta >= 0.75 so |R| <= 1), the lowest admissible wc of a grid
+    for z in (0.75, 0.9, 1.0):
+        for wc in np.geomspace(150.0, 3000.0, 25):
+            name = f"T_U * LP2(wn={wc:.4g}, zeta={z:g})"
+            sys = _mul(name, "T_U times a second-order low-pass: minimum phase, |T| from T_U towards T_L "
+                       "(lowest admissible corner of a 25-point grid)", up, np.array([wc * wc]),
+                       np.array([1.0, 2 * z * wc, wc * wc]))
+            if fixed_envelope_excursion_db(sys[2], lo, up, options) <= ADMISSIBLE_TOLERANCE_DB:
+                cand.append(sys)
+                break
     out = []
     for name, desc, tf in cand:
         e = fixed_envelope_excursion_db(tf, lo, up, options)
@@ -233,6 +252,7 @@ def _get(obj, *names, default=None):
 
 
 def _holds(op: str, value: float, limit: float) -> bool:
+    value, limit = float(value), float(limit)
     return {"<": value < limit, "<=": value <= limit, ">": value > limit, ">=": value >= limit}[op]
 
 
@@ -265,10 +285,12 @@ def _envelope_finding(rig, derived, parent, systems) -> dict:
             continue        # a negative-DC response has no meaningful overshoot or bandwidth ratio
         v = _FIXED_METRICS[check](s.tf, opts)
         rows.append({"system": s.name, "description": s.description, "value": v,
+                     "minimum_phase": s.minimum_phase,
                      "holds": _holds(crit["op"], v, crit["value"]),
                      "margin": _margin(crit["op"], v, crit["value"]), "envelope_excursion_db": s.excursion_db})
     rows.sort(key=lambda r: r["margin"])
     worst = rows[0]
+    mp = [r for r in rows if r["minimum_phase"]]
     implied = all(r["holds"] for r in rows)
     note = (f"{sum(not r['holds'] for r in rows)} of {len(rows)} admissible systems break "
             f"{_get(parent, 'id')} ({check} {crit['op']} {crit['value']:g} {crit['unit']})"
@@ -293,6 +315,8 @@ def _envelope_finding(rig, derived, parent, systems) -> dict:
         "implied": bool(implied), "basis": "admissible systems",
         "criterion": crit,
         "evidence": {"system": worst["system"], "metric": check, "value": worst["value"], "unit": crit["unit"]},
+        "worst_minimum_phase": ({"system": mp[0]["system"], "metric": check, "value": mp[0]["value"],
+                                 "unit": crit["unit"], "holds": mp[0]["holds"]} if mp else None),
         "systems": rows, "note": note, **extra,
     }
 
