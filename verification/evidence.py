@@ -29,6 +29,8 @@ from typing import Any
 import numpy as np
 from scipy.linalg import expm
 
+from models.servo_valve import SAMPLE_COLUMNS
+
 __all__ = [
     "collect", "frequency_grid", "random_samples", "batch_step", "m_circle", "nichols_phase",
     "DEFAULT_RANDOM_SAMPLES", "DEFAULT_SEED", "M_CIRCLE_DB", "STEP_DURATION_S",
@@ -215,6 +217,9 @@ def _per_requirement(requirements, outcomes) -> dict:
         samples = ps.get("samples")
         values = ps.get("values")
         if samples is None or values is None or len(values) == 0:
+            continue
+        cols = ps.get("columns")
+        if cols is not None and tuple(cols) != tuple(SAMPLE_COLUMNS):   # not the internal-unit columns
             continue
         x = np.asarray(samples, dtype=float).reshape(-1, 3)
         v = np.asarray([np.nan if val is None else val for val in values], dtype=float)
