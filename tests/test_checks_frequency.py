@@ -229,3 +229,24 @@ def test_loop_response_matches_models_frequency_response():
         np.testing.assert_allclose(lti.loop_response(RIG, VERTICES, w, target), ref, rtol=1e-12)
         np.testing.assert_allclose(lti.loop_gain_db(RIG, VERTICES, w, target), 20 * np.log10(np.abs(ref)),
                                    atol=1e-10)
+
+
+@pytest.mark.check("phase_margin")
+@pytest.mark.check("gain_margin")
+def test_margins_without_a_gain_crossing():
+    # Controller gain x 1e-3: |L| < 1 at every frequency (|L(0)| ~ 0.17), so there is no gain
+    # crossing: PM is reported as 180 deg with a note (no phase lag can destabilise the loop);
+    # GM still follows python-control (all crossings).
+    g = RIG.controller
+    rig = dataclasses.replace(RIG, controller=dataclasses.replace(g, num=tuple(1e-3 * c for c in g.num)))
+    x = VERTICES[:2]
+    pm = get_check("phase_margin")(rig, x, target="open_loop")
+    gm = get_check("gain_margin")(rig, x, target="open_loop")
+    assert pm.valid.all() and (pm.values == 180.0).all() and (pm.extra["gain_crossings"] == 0).all()
+    assert all("no gain crossing" in n for n in pm.extra["note"])
+    for i in range(2):
+        loop, _ = _tfs(rig, x[i])
+        gms, pms, _, _, _, _ = control.stability_margins(loop, returnall=True)
+        assert len(pms) == 0                                  # python-control: no gain crossing either
+        gms = np.asarray(gms, dtype=float)
+        assert gm.values[i] == pytest.approx(20 * np.log10(gms[gms > 1].min()), abs=1e-6)
