@@ -134,7 +134,8 @@ def fixed_overshoot_percent(tf: RationalTF, options=None) -> float:
 
     The horizon is the check's ``duration_s`` or 25 time constants of the slowest pole, whichever is
     longer (constructed systems can be slower than the rig's loop), sampled at 20 points per time
-    radian of the fastest pole (at least the check's ``time_points``, at most 400,000); the peak is refined on the
+    radian of the fastest pole (at least the check's ``time_points``, at most 400,000, or 20,000
+    when ``modal_step`` falls back to matrix exponentials); the peak is refined on the
     root of dy/dt like the check.
     """
     o = _opts("overshoot", options)
@@ -142,7 +143,9 @@ def fixed_overshoot_percent(tf: RationalTF, options=None) -> float:
     re = np.abs(ms.poles.real[0])
     mag = np.abs(ms.poles[0])
     horizon = max(float(o["duration_s"]), 25.0 / float(re.min()))
-    m = int(min(max(int(o["time_points"]), horizon * float(mag.max()) * 20.0), 400_000))
+    # the matrix-exponential fallback (ill-conditioned modes) is costly per time point: fewer of them
+    cap = 20_000 if bool(ms.fallback[0]) else 400_000
+    m = int(min(max(int(o["time_points"]), horizon * float(mag.max()) * 20.0), cap))
     t = np.linspace(0.0, horizon, m)
     y = ms.response(t)[0]
     j = int(np.argmax(y))
@@ -218,7 +221,7 @@ def envelope_systems(rig, options=None) -> list:
                                  np.array([1.0, -2 * z * wa, wa * wa]), np.array([1.0, 2 * z * wa, wa * wa])))
     # minimum phase, |T| pushed from T_U down towards T_L: T_U times a non-peaking low-pass
     # wc^2/(s^2 + 2 zeta wc s + wc^2) (zeta >= 0.75 so |R| <= 1), the lowest admissible wc of a grid
-    for z in (0.75, 0.9, 1.0):
+    for z in (0.75, 0.85, 0.95):    # not 1.0: a double pole would need the slow expm fallback
         for wc in np.geomspace(150.0, 3000.0, 25):
             name = f"T_U * LP2(wn={wc:.4g}, zeta={z:g})"
             sys = _mul(name, "T_U times a second-order low-pass: minimum phase, |T| from T_U towards T_L "
