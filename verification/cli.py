@@ -97,39 +97,9 @@ def _progress_printer():
     return show
 
 
-def _reports_package():
-    """The ``reports`` package, or None if it is not installed.
+def _render_html(qualification) -> str:
+    from reports import render_html
 
-    An editable install made before ``reports/__init__.py`` existed maps ``reports`` as a
-    namespace package (no ``__init__`` executed, so no ``render_html``); load the real package then.
-    """
-    import importlib
-    import importlib.util
-
-    try:
-        pkg = importlib.import_module("reports")
-    except ModuleNotFoundError as exc:  # only a missing package is tolerated, not a broken one
-        if exc.name != "reports":
-            raise
-        return None
-    if getattr(pkg, "__file__", None) is None:
-        init = next((Path(p) / "__init__.py" for p in getattr(pkg, "__path__", ())
-                     if (Path(p) / "__init__.py").is_file()), None)
-        if init is not None:
-            spec = importlib.util.spec_from_file_location("reports", init,
-                                                          submodule_search_locations=[str(init.parent)])
-            pkg = importlib.util.module_from_spec(spec)
-            sys.modules["reports"] = pkg
-            spec.loader.exec_module(pkg)
-    return pkg
-
-
-def _render_html(qualification) -> str | None:
-    render_html = getattr(_reports_package(), "render_html", None)
-    if render_html is None:  # TODO(integration): reports.render_html is written by the report helper
-        print("dlsq qualify: warning: report.html not written (reports.render_html not available)",
-              file=sys.stderr)
-        return None
     return render_html(qualification)
 
 
@@ -184,10 +154,8 @@ def _cmd_qualify(args, argv) -> int:
     junit = junit_xml(q).encode("utf-8")
     files["junit.xml"] = junit
     outputs = {"junit.xml": sha256_bytes(junit)}
-    html = _render_html(q)
-    if html is not None:
-        files["report.html"] = html.encode("utf-8")
-        outputs["report.html"] = sha256_bytes(files["report.html"])
+    files["report.html"] = _render_html(q).encode("utf-8")
+    outputs["report.html"] = sha256_bytes(files["report.html"])
     results = json.dumps(q.to_json(outputs=outputs), indent=2, allow_nan=False) + "\n"
     files["results.json"] = results.encode("utf-8")
     out = write_output(args.out, files)
