@@ -34,7 +34,8 @@ FIGURES = {
     "nichols": ("Nichols chart of the loop L = G P (paper Fig. 6)",
                 "Phase (deg) and magnitude (dB) of L(jω) for the 8 vertices and the nominal plant (thick), "
                 "with the 2 dB M-circle (hatched): points inside have |L/(1+L)| > 2 dB. "
-                "+ marks the critical point (-180 deg, 0 dB)."),
+                "Open circles: the vertices at 904 rad/s, the template the paper reports as slightly "
+                "penetrating the circle (Sec. 3.2). + marks the critical point (-180 deg, 0 dB)."),
     "step": ("Force step responses (paper Fig. 8)",
              "Unit-step responses of T = F L/(1+L) (force normalised by the commanded force) of the 8 vertices, "
              "the envelope over the seeded random samples (grey hatched), and the step responses of T_L "

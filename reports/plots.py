@@ -122,6 +122,12 @@ def nichols_figure(ev: dict) -> str:
         ax.plot(_f(ph), _f(mag), color=c, linestyle=d, linewidth=1.0, label=lab)
     ax.plot(_f(ni["nominal_phase_deg"]), _f(ni["nominal_magnitude_db"]), color="black", linewidth=2.2,
             label="nominal plant")
+    at = ni.get("vertices_at_template")
+    if at:
+        w0 = at["omega_rad_s"][0]
+        ax.plot(_f(at["phase_deg"])[:, 0], _f(at["magnitude_db"])[:, 0], marker="o", markersize=6,
+                markerfacecolor="white", markeredgecolor="black", linestyle="none",
+                label=f"vertices at {w0:g} rad/s (Sec. 3.2 template)")
     ax.plot([-180.0], [0.0], marker="+", color="black", markersize=10, linestyle="none")
     ax.set_xlim(-360.0, 0.0)
     ax.set_ylim(-30.0, 40.0)

@@ -184,3 +184,19 @@ def test_optional_producers_are_included_and_failures_noted(rig, monkeypatch):
     assert ev["qft"]["templates"][0]["magnitude_db"] == [None]        # NaN sanitised
     assert "integrated_simulation" not in ev
     assert any("no aircraft section" in n for n in ev["notes"])
+
+
+def test_template_points_lie_on_the_plotted_curves(rig, ev):
+    at = ev["nichols"]["vertices_at_template"]
+    assert at["omega_rad_s"] == [904.0]
+    loops = rig.loops(rig.box.vertices())
+    w = np.asarray(ev["frequency"]["omega_rad_s"])
+    for i in range(8):
+        l_ref = control.frequency_response(control.tf(loops.open_num[i].tolist(), loops.open_den[i].tolist()),
+                                           [904.0]).complex.ravel()[0]
+        assert 10 ** (at["magnitude_db"][i][0] / 20) == pytest.approx(abs(l_ref), rel=1e-9)
+        # same branch as the unwrapped curve: within a few degrees of its interpolated phase
+        curve = np.interp(np.log(904.0), np.log(w), ev["nichols"]["vertices_phase_deg"][i])
+        assert abs(at["phase_deg"][i][0] - curve) < 5.0
+        turns = (at["phase_deg"][i][0] - np.degrees(np.angle(l_ref))) / 360.0   # whole turns only
+        assert abs(turns - round(turns)) < 1e-9

@@ -49,6 +49,8 @@ FREQ_MIN_RAD_S = 1.0
 FREQ_MAX_RAD_S = 1.0e4
 FREQ_POINTS = 400
 _TIME_SCALE_RAD_S = 1000.0
+#: Sec. 3.2: "the template at 904 rad/s slightly penetrates the 2 dB M-circle".
+TEMPLATE_OF_NOTE_RAD_S = 904.0
 _TWO_PI = 2.0 * math.pi
 
 
@@ -184,11 +186,26 @@ def _closed_loop(rig, w, vertices, rand) -> dict:
     }
 
 
+def _points_on_curves(rig, samples, w, phase_curves, at_rad_s) -> dict:
+    """L(j w_k) of each sample at the given frequencies, its phase taken on the same branch as the
+    plotted (unwrapped) curve: the exact angle plus the whole turns nearest the curve's
+    interpolated phase."""
+    at = np.asarray(at_rad_s, dtype=float)
+    lk = rig.frequency_response(samples, at).open_loop
+    interp = np.array([np.interp(np.log(at), np.log(w), row) for row in phase_curves])
+    exact = np.degrees(np.angle(lk))
+    phase = exact + 360.0 * np.round((interp - exact) / 360.0)
+    return {"omega_rad_s": at, "phase_deg": phase, "magnitude_db": _db(lk)}
+
+
 def _nichols(rig, w, vertices) -> dict:
     lv = rig.frequency_response(vertices, w).open_loop
     ln = rig.frequency_response(np.asarray(rig.nominal())[None, :], w).open_loop
+    phv = nichols_phase(lv)
     return {
-        "vertices_phase_deg": nichols_phase(lv), "vertices_magnitude_db": _db(lv),
+        "vertices_phase_deg": phv, "vertices_magnitude_db": _db(lv),
+        # Sec. 3.2: the 904 rad/s template is the one the paper says penetrates the M-circle
+        "vertices_at_template": _points_on_curves(rig, vertices, w, phv, [TEMPLATE_OF_NOTE_RAD_S]),
         "nominal_phase_deg": nichols_phase(ln)[0], "nominal_magnitude_db": _db(ln)[0],
         "nominal_sample": _human_sample(np.asarray(rig.nominal())),
         "m_circle": m_circle(M_CIRCLE_DB),
