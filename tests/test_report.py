@@ -283,3 +283,22 @@ def test_record_without_evidence_or_outcomes_still_renders(rig, q):
     assert "No evidence data in the record." in out and "<svg" not in out
     assert "UNVERIFIED" in out and "no outcome in the record" in out
     assert "No consistency findings in the record." in out
+
+
+def test_generic_time_history_figure():
+    from reports.plots import series_figure
+
+    svg = series_figure({"time_s": [0.0, 1.0, 2.0], "units": {"a": "g"}, "a": [1.0, 2.0, None],
+                         "b": {"rows": [[1.0, 2.0, 3.0], [2.0, 3.0, 4.0]]}, "skip": [1.0]}, "T", "hist")
+    assert 'aria-label="hist"' in svg and "a (g)" in svg and "b.rows" in svg and "skip" not in svg
+    assert series_figure({"a": [1.0]}, "T", "x") is None
+
+
+def test_figures_are_chosen_by_check_then_kind_then_target():
+    from reports.html import figure_keys_for
+
+    assert figure_keys_for("m_circle_peak", "complementary", "frequency") == ("nichols",)
+    assert figure_keys_for("steady_state_error", "closed_loop", "frequency") == ("bode", "step")
+    assert figure_keys_for("some_sim_check", "integrated_simulation", "simulation") == ("integrated_simulation",)
+    assert figure_keys_for("new_check", "closed_loop", "frequency") == ("bode",)
+    assert figure_keys_for(None, None, None) == ()
