@@ -182,8 +182,11 @@ def _envelopes(ph_faces, mg_faces, c):
             p1, p2, m1, m2 = a_ph.ravel(), b_ph.ravel(), a_m.ravel(), b_m.ravel()
             lo = np.minimum(p1, p2)
             hi = np.maximum(p1, p2)
-            i0 = np.searchsorted(c, lo, side="left")
-            i1 = np.searchsorted(c, hi, side="right")
+            # a rounding-level slack: the K_min and K_max faces have the same phases in exact
+            # arithmetic, and the template's end phases must see crossings from both faces
+            eps = 1e-9 * (1.0 + np.abs(hi))
+            i0 = np.searchsorted(c, lo - eps, side="left")
+            i1 = np.searchsorted(c, hi + eps, side="right")
             cnt = i1 - i0
             keep = cnt > 0
             if not np.any(keep):
@@ -195,7 +198,7 @@ def _envelopes(ph_faces, mg_faces, c):
             k = start + offs
             span = p2[e] - p1[e]
             flat = np.abs(span) < 1e-12
-            t = np.where(flat, 0.0, (c[k] - p1[e]) / np.where(flat, 1.0, span))
+            t = np.clip(np.where(flat, 0.0, (c[k] - p1[e]) / np.where(flat, 1.0, span)), 0.0, 1.0)
             val = m1[e] + t * (m2[e] - m1[e])
             up = np.where(flat, np.maximum(m1[e], m2[e]), val)
             dn = np.where(flat, np.minimum(m1[e], m2[e]), val)

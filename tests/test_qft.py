@@ -85,6 +85,15 @@ def test_refinement_converges_and_records_tolerance(tpls):
         assert np.allclose(t.boundary[0], t.boundary[-1])     # closed polyline
 
 
+def test_template_ends_are_flow_gain_segments(rig, tpls):
+    """The extreme phases are reached at one (omega_n, zeta) corner only, so there the template is a
+    vertical segment of exactly 20 log10(K_max/K_min) dB (1e-9 dB)."""
+    k = 20 * np.log10(rig.box.high_array[0] / rig.box.low_array[0])
+    for t in tpls:
+        assert abs(t.upper_db[0] - t.lower_db[0] - k) < 1e-9
+        assert abs(t.upper_db[-1] - t.lower_db[-1] - k) < 1e-9
+
+
 def test_coarser_tolerance_is_recorded(rig):
     t = qft.template(rig, 514.8, tol_db=0.1, tol_deg=0.5)
     assert (t.tol_db, t.tol_deg) == (0.1, 0.5)
@@ -138,6 +147,24 @@ def test_one_point_stability_bound_is_m_circle_crossing(rig, phase):
     else:
         assert sb.forbidden[0]
         assert abs(sb.lower_db[0] - ref[0]) < 1e-9 and abs(sb.upper_db[0] - ref[1]) < 1e-9
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-360.0, 0.0), st.floats(0.5, 6.0))
+def test_m_circle_crossings_property(phase, m_db):
+    """models.qft's quadratic vs the circle geometry (1e-9 dB where the ray crosses clearly)."""
+    cr = qft.m_circle_crossings(np.array([phase]), m_db)
+    ref = _circle_crossings(phase, m_db)
+    if ref is None:
+        assert not cr.crosses[0]
+    elif ref[1] - ref[0] > 1e-6:
+        assert cr.crosses[0]
+        assert abs(cr.lower_db[0] - ref[0]) < 1e-9 and abs(cr.upper_db[0] - ref[1]) < 1e-9
+    # and at the crossings |L/(1+L)| = M
+    if cr.crosses[0]:
+        for x_db in (cr.lower_db[0], cr.upper_db[0]):
+            L = 10 ** (x_db / 20) * np.exp(1j * np.radians(phase))
+            assert abs(20 * np.log10(abs(L / (1 + L))) - m_db) < 1e-7
 
 
 def test_m_circle_contour_is_on_the_circle():
