@@ -51,6 +51,8 @@ def test_modal_step_falls_back_to_expm_for_repeated_poles():
     t = np.linspace(0.0, 10.0, 51)
     np.testing.assert_allclose(ms.response(t)[0], 1 - np.exp(-t) * (1 + t + t * t / 2), atol=1e-12)
     np.testing.assert_allclose(ms.derivative(t)[0], t * t / 2 * np.exp(-t), atol=1e-12)
+    t2 = np.array([0.0, 0.3, 2.0, 7.0])             # non-uniform times: one expm per point
+    np.testing.assert_allclose(ms.response(t2)[0], 1 - np.exp(-t2) * (1 + t2 + t2 * t2 / 2), atol=1e-12)
     assert ms.envelope(np.array([10.0]))[0, 0] >= abs(ms.response([10.0])[0, 0] - 1.0)
 
 

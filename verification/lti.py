@@ -353,7 +353,18 @@ class ModalStep:
             d = a.shape[0]
             m = np.zeros((d + 1, d + 1))
             m[:d, :d], m[:d, d] = a, b
-            e = scipy.linalg.expm(m[None, :, :] * (w0 * t[i])[:, None, None])
+            ti = t[i]
+            steps = np.diff(ti)
+            if ti.size > 8 and steps[0] > 0 and np.allclose(steps, steps[0], rtol=1e-9, atol=0.0):
+                # uniform times: exp(M (t0 + j dt)) = exp(M t0) exp(M dt)^j, one expm per factor
+                # instead of one per time point
+                e = np.empty((ti.size, d + 1, d + 1))
+                e[0] = scipy.linalg.expm(m * (w0 * ti[0]))
+                stepm = scipy.linalg.expm(m * (w0 * steps[0]))
+                for j in range(1, ti.size):
+                    e[j] = e[j - 1] @ stepm
+            else:
+                e = scipy.linalg.expm(m[None, :, :] * (w0 * ti)[:, None, None])
             out[i] = (w0 * e[:, :d, :d] @ b) @ c if derivative else e[:, :d, d] @ c
 
     def response(self, t) -> np.ndarray:
