@@ -328,8 +328,9 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
         for req in reversed(reqs):     # children come after parents: resolve bottom-up
             if req.verification.method == "decomposition":
                 own = out.get(req.id)
-                if own is not None and own.waiver is not None:
-                    continue           # waived directly: keep the waiver
+                if own is not None and own.verdict == "waived":
+                    continue           # waived directly: keep the waiver (an expired, out-of-scope
+                                       # or unused waiver record does not freeze the verdict)
                 out[req.id] = _decomposition(req, [out[c.id] for c in children(req.id) if c.id in out])
         return out
 
