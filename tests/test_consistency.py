@@ -150,3 +150,29 @@ def test_analyse_accepts_plain_objects(rig):
     out = cons.analyse(rig, reqs)
     assert len(out) == 1 and out[0]["parent"] == "A-1" and out[0]["relation"] == "derived_from"
     assert out[0]["implied"] is False and out[0]["evidence"]["value"] == pytest.approx(5.078, abs=1e-3)
+
+
+def test_qft_design_counterexamples(rig, findings):
+    """DLS-QFT-001 does not imply DLS-FRQ-005/006: on the resonance rig every QFT margin is >= 0
+    (models.qft directly) while python-control's |L/(1+L)| of the same loop peaks above 2 dB; on the
+    0.9 F rig |T(0)| = 0.9 |L/(1+L)|(0) falls below T_L(0) = 0.99."""
+    from models import qft
+
+    pairs = {(f["derived"], f["parent"]): f for f in findings}
+    f5, f6 = pairs[("DLS-QFT-001", "DLS-FRQ-005")], pairs[("DLS-QFT-001", "DLS-FRQ-006")]
+    assert f5["implied"] is False and f6["implied"] is False
+    assert f6["evidence"]["system"] == "0.9 F"
+    rigs = {name: r for name, _, r in cons.qft_counterexample_rigs(rig)}
+    r = rigs[f5["evidence"]["system"]]
+    m = qft.nichols_margins(r)
+    assert m.worst_margin_db >= 0
+    L = r.controller.to_control() * models.plant_control(r.actuator, r.nominal())
+    w = np.linspace(1500, 2100, 6001)
+    T = np.asarray(L(1j * w))
+    assert np.max(20 * np.log10(np.abs(T / (1 + T)))) > 2.0
+    assert f5["evidence"]["value"] == pytest.approx(np.max(20 * np.log10(np.abs(T / (1 + T)))), abs=1e-3)
+    r9 = rigs["0.9 F"]
+    assert qft.nichols_margins(r9).worst_margin_db >= 0
+    Lc = r9.controller.to_control() * models.plant_control(r9.actuator, r9.nominal())
+    t0 = r9.prefilter.dc_gain() * control.dcgain(Lc / (1 + Lc))
+    assert t0 < rig.lower_bound.dc_gain()

@@ -22,6 +22,11 @@ Analyses (derived check -> parent check):
   other phase).  Each system's admissibility is verified with the envelope check's own definition
   (excursion <= 1e-9 dB over the band of the derived requirement).
 
+* ``qft_nominal_design`` -> its ``derived_from`` parents (counterexample rigs, see
+  :func:`qft_counterexample_rigs`): the parent's registered check is run on rigs on which the
+  derived check passes; a failing parent there shows the derivation does not hold.  No finding is
+  reported where no counterexample was constructed.
+
 Metrics on a fixed transfer function.  The registered checks evaluate T = F L/(1+L) of a rig's
 plant family; an envelope system is a fixed T with no loop behind it, and a rig whose loop
 reproduced it exactly would need the non-physical controller G = T/(P(1-T)) whose cancellations
@@ -347,6 +352,86 @@ def _margin_finding(derived, parent) -> dict | None:
     }
 
 
+def qft_counterexample_rigs(rig) -> list:
+    """Rigs that a discrete-frequency QFT design condition cannot tell apart from a good design.
+
+    Both have a zero-width uncertainty box at the rig's nominal plant (every scope sample is then
+    that plant, so the QFT templates are points):
+
+    * ``G x N``: the controller times a narrow resonance N(s) = (s^2/w0^2 + 2 zz s/w0 + 1) /
+      (s^2/w0^2 + 2 zp s/w0 + 1), w0 = 1800 rad/s (between the template frequencies 1587.4 and
+      2103.5), zp = 0.01, zz = zp 10^(16/20) (+16 dB peak): |L/(1+L)| rises between the template
+      frequencies, where the QFT bounds do not look.
+    * ``0.9 F``: the pre-filter scaled by 0.9: QFT bounds constrain the spread of L/(1+L) only, not
+      the pre-filter, so |T| can leave T_L..T_U while every bound is met.
+    """
+    import dataclasses
+
+    nom = tuple(float(v) for v in rig.nominal())
+    point = dataclasses.replace(rig, box=dataclasses.replace(rig.box, low=nom, high=nom))
+    w0, zp = 1800.0, 0.01
+    zz = zp * 10.0 ** (16.0 / 20.0)
+    g = rig.controller
+    gn = RationalTF(tuple(np.polymul(g.num_array, [1 / w0**2, 2 * zz / w0, 1.0])),
+                    tuple(np.polymul(g.den_array, [1 / w0**2, 2 * zp / w0, 1.0])), "G*N", "consistency counterexample")
+    out = [("G x N(1800 rad/s, +16 dB)", "zero-width box at the nominal plant; controller times a +16 dB "
+            "resonance at 1800 rad/s (between omega_T 1587.4 and 2103.5)", dataclasses.replace(point, controller=gn))]
+    if rig.prefilter is not None:
+        f = rig.prefilter
+        f9 = RationalTF(tuple(0.9 * c for c in f.num), f.den, "0.9 F", "consistency counterexample")
+        out.append(("0.9 F", "zero-width box at the nominal plant; pre-filter scaled by 0.9",
+                    dataclasses.replace(point, prefilter=f9)))
+    return out
+
+
+def _check_value(req, rig) -> tuple:
+    """(value, valid) of a requirement's registered check on the rig's nominal plant."""
+    from verification.registry import get_check
+
+    v = _get(req, "verification")
+    spec = get_check(_get(v, "check"))
+    m = spec(rig, np.asarray(rig.nominal(), dtype=float)[None, :], target=_get(v, "of"),
+             options=dict(_get(v, "options", default={}) or {}))
+    return float(m.values[0]), bool(m.valid[0])
+
+
+def _qft_design_findings(rig, derived, parents) -> list:
+    dcrit = _criterion(derived)
+    if dcrit is None:
+        return []
+    out = []
+    cands = qft_counterexample_rigs(rig)
+    for p in parents:
+        pcrit = _criterion(p)
+        if pcrit is None or _get(p, "verification", "check") is None:
+            continue
+        rows = []
+        for name, desc, r in cands:
+            dv, dok = _check_value(derived, r)
+            pv, pok = _check_value(p, r)
+            rows.append({"system": name, "description": desc, "derived_value": dv, "derived_valid": dok,
+                         "derived_holds": dok and _holds(dcrit["op"], dv, dcrit["value"]),
+                         "value": pv, "valid": pok, "holds": pok and _holds(pcrit["op"], pv, pcrit["value"])})
+        breaking = [row for row in rows if row["derived_holds"] and not row["holds"]]
+        if not breaking:
+            continue        # no counterexample constructed: nothing proven either way, no finding
+        b = min(breaking, key=lambda row: _margin(pcrit["op"], row["value"], pcrit["value"]))
+        check = _get(p, "verification", "check")
+        out.append({
+            "derived": _get(derived, "id"), "parent": _get(p, "id"), "relation": "derived_from",
+            "implied": False, "basis": "counterexample rig",
+            "margin": _margin(pcrit["op"], b["value"], pcrit["value"]),
+            "criterion": pcrit,
+            "evidence": {"system": b["system"], "metric": check, "value": b["value"], "unit": pcrit["unit"]},
+            "systems": rows,
+            "note": (f"{b['system']}: {_get(derived, 'id')} holds ({_get(derived, 'verification', 'check')} = "
+                     f"{b['derived_value']:.4g} {dcrit['unit']}) but {_get(p, 'id')} fails ({check} = "
+                     f"{b['value']:.4g} {pcrit['unit']}, limit {pcrit['op']} {pcrit['value']:g}); the QFT bounds "
+                     "are met at discrete frequencies and constrain neither the loop between them nor the pre-filter"),
+        })
+    return out
+
+
 def analyse(rig, requirements) -> list:
     """Consistency findings, one dict per analysed (derived, parent) pair (see module docstring).
 
@@ -378,4 +463,9 @@ def analyse(rig, requirements) -> list:
             if _get(p, "id") in tuple(_get(d, "derived_from", default=()) or ()):
                 f["relation"] = "derived_from"
             out.append(f)
+    # the QFT design condition at discrete frequencies and the robust requirements it serves
+    ids = {_get(r, "id"): r for r in reqs}
+    for d in by_check.get("qft_nominal_design", []):
+        parents = [ids[i] for i in tuple(_get(d, "derived_from", default=()) or ()) if i in ids]
+        out.extend(_qft_design_findings(rig, d, parents))
     return out
