@@ -38,7 +38,7 @@ from .load_actuator import plant_freqresp
 
 __all__ = [
     "TEMPLATE_FREQUENCIES_RAD_S", "BOUND_FREQUENCIES_RAD_S", "M_CIRCLE_DB",
-    "Template", "TrackingBound", "StabilityBound",
+    "Template", "TrackingBound", "StabilityBound", "MCircleCrossing", "NicholsMargins",
     "template", "templates", "tracking_bound", "tracking_bound_result", "stability_bound",
     "tracking_tolerance_db", "m_circle_crossings", "m_circle_contour", "nominal_loop_nichols",
     "unwrapped_phase_deg", "nichols_margins", "qft_evidence", "default_phase_grid",
