@@ -136,15 +136,20 @@ def test_worst_case_search_does_not_replace_a_worse_sample(tmp_path, rig, fake_c
     assert o.worst_case.source != "search" and o.worst_case.value == pytest.approx(10 * KQ_LO)
 
 
-def test_samples_and_seed_override_every_scope(tmp_path, rig, fake_checks, stub_slow):
+def test_samples_and_seed_override_random_analysis_scopes(tmp_path, rig, fake_checks, stub_slow):
     from verification.sampling import scope_samples
 
-    q, _ = _run(tmp_path, {"DLS-TST-001": good_doc(op=">=", value=0)}, rig, samples=7, seed=3)
-    o = q.outcomes[0]
+    docs = {"DLS-TST-001": good_doc(op=">=", value=0, scope="{nominal: true, vertices: true, random: 5, seed: 1}"),
+            "DLS-TST-002": good_doc("DLS-TST-002", op=">=", value=0)}      # random: 0 in the document
+    q, _ = _run(tmp_path, docs, rig, samples=7, seed=3)
+    o = _by_id(q)["DLS-TST-001"]
     assert o.scope["random"] == 7 and o.scope["seed"] == 3
     expected = scope_samples(rig, dict(o.scope))
     assert o.samples_evaluated == len(expected) == 8 + 7
     np.testing.assert_array_equal(np.array(o.per_sample["samples"]), expected.samples)
+    # a scope that draws no random samples stays as its requirement says
+    assert _by_id(q)["DLS-TST-002"].scope["random"] == 0
+    assert _by_id(q)["DLS-TST-002"].samples_evaluated == 8
     assert q.configuration["samples"] == 7 and q.configuration["seed"] == 3
 
 

@@ -58,7 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="folder of requirement documents (default: the repository's requirements/)")
     q.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output folder (default {DEFAULT_OUT})")
     q.add_argument("--samples", type=_positive_int, default=None, metavar="N",
-                   help="random samples per requirement (overrides every scope's 'random')")
+                   help="random samples per analysis requirement (overrides the 'random' count of every "
+                        "analysis scope that draws random samples; simulation scopes keep theirs)")
     q.add_argument("--seed", type=_nonnegative_int, default=None, metavar="S",
                    help="seed of the random samples (overrides every scope's 'seed')")
     q.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

@@ -50,8 +50,12 @@ _REPO = Path(__file__).resolve().parent.parent
 
 
 def _scope_dict(scope, samples: int | None, seed: int | None) -> dict:
+    """The scope as a dict with the command-line overrides applied.
+
+    ``samples`` replaces the random count only of scopes that already draw random samples: a
+    nominal-only or vertices-only scope stays what its requirement says."""
     d = scope.model_dump() if hasattr(scope, "model_dump") else dict(scope)
-    if samples is not None:
+    if samples is not None and d.get("random"):
         d["random"] = int(samples)
     if seed is not None:
         d["seed"] = int(seed)
@@ -141,7 +145,8 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
     """Evaluate one (non-decomposition) requirement on ``rig``; never raises for a failing check."""
     t0 = time.perf_counter()
     v = req.verification
-    scope = _scope_dict(v.scope, samples, seed)
+    # --samples sizes the analysis scopes; a simulation keeps its own (costlier) sample count
+    scope = _scope_dict(v.scope, samples if v.method != "simulation" else None, seed)
     crit = v.criterion
     unit = crit.unit if crit is not None else None
     base = dict(requirement_id=req.id, title=req.title, check=v.check, target=v.of, scope=scope)
