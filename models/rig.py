@@ -217,6 +217,8 @@ def _tf(ctx: _Ctx, raw, path: str) -> RationalTF | None:
         facs[key] = [_factor(ctx, it, f"{path}.{key}.{i}", scale) for i, it in enumerate(items)]
         if any(f is None for f in facs[key]):
             return None
+    if "name" not in raw or "source" not in raw:
+        return None  # already reported as a missing field by ctx.keys (no KeyError traceback)
     return RationalTF.from_factors(gain, facs["zeros"], facs["poles"], name=str(raw["name"]), source=str(raw["source"]))
 
 

@@ -42,6 +42,7 @@ import models  # noqa: E402
 from models.nonlinear import _realise, linearise  # noqa: E402
 
 RESULT_PATH = ROOT / "models" / "calibration_result.json"
+SENSITIVITY_PATH = ROOT / "models" / "calibration_sensitivity_relaxed_a.json"
 RIG_FILES = (ROOT / "models" / "rigs" / "nam-hong-2002.yaml", ROOT / "models" / "rigs" / "nam-hong-2002-lead.yaml")
 
 #: Free parameters: name -> (low, high, unit) physical bounds (see docs/calibration.md for why).
@@ -56,6 +57,11 @@ FREE = {
 SOLVED = {"amplifier_gain": (0.1, 30.0, "mA/V")}
 #: Fixed starting points in the unit cube of log-parameters (deterministic multi-start).
 STARTS = ((0.5, 0.5, 0.5, 0.5, 0.5), (0.3, 0.7, 0.4, 0.3, 0.3), (0.7, 0.3, 0.6, 0.6, 0.15))
+
+A_SCALE_DB = 0.1            # item a residual scale (dB) of the primary fit (there a is solved exactly anyway)
+A_SCALE_RELAXED_DB = 1.0    # ... of the --relax-a sensitivity run
+KSV_START_UNIT = 0.596      # K_sv = 3 mA/V (the provisional value) in the log unit interval of SOLVED
+MAXFEV = 300
 
 TEMPLATE_FREQS = (10, 17.5, 30.8, 54.1, 95.1, 293.2, 514.8, 904, 1198, 1587.4, 2103.5, 2787.5, 3693.8, 4894.7)
 STABILITY_MARGIN_RAD_S = 20.0   # b: every closed-loop pole at Re(s) <= -20 rad/s (settles within ~0.2 s)
@@ -74,7 +80,8 @@ def tracking_bound_db(rig, omega_rad_s: float, phases_deg) -> np.ndarray:
 @dataclass(frozen=True)
 class StepMetrics:
     overshoot_pct: np.ndarray     # (n,) peak over final value, %
-    settling_s: np.ndarray        # (n,) last exit from the +-2 % band of the final value
+    settling_s: np.ndarray        # (n,) last exit from the +-2 % band of the final value (<= window)
+    settled: np.ndarray           # (n,) bool: inside the band at the end of the window
     steady_error_pct: np.ndarray  # (n,) |1 - T(0)| in %
 
 
@@ -135,7 +142,7 @@ def step_metrics(rig, samples) -> StepMetrics:
     outside = np.abs(y / tdc[:, None] - 1.0) > 0.02
     last = np.where(outside.any(axis=1), t[np.minimum(outside.shape[1] - 1,
                                                       outside.shape[1] - np.argmax(outside[:, ::-1], axis=1))], 0.0)
-    return StepMetrics(np.maximum(os_, 0.0), last, 100 * np.abs(1 - tdc))
+    return StepMetrics(np.maximum(os_, 0.0), last, ~outside[:, -1], 100 * np.abs(1 - tdc))
 
 
 # ----------------------------------------------------------------------------- evidence a-e
@@ -194,10 +201,13 @@ def evidence(rig, lead) -> dict:
     sm_g = step_metrics(rig, v)
     out["e_lead_mid_overshoot_pct"] = float(sm_mid.overshoot_pct[0])
     out["e_lead_mid_settling_s"] = float(sm_mid.settling_s[0])
+    out["e_lead_mid_settled"] = int(sm_mid.settled[0])
     out["e_lead_mid_steady_error_pct"] = float(sm_mid.steady_error_pct[0])
     out["e_lead_mid_bandwidth_hz"] = float(_bandwidth_hz(lead, mid))
     out["e_lead_max_overshoot_pct"] = float(sm_k.overshoot_pct.max())
     out["e_lead_max_settling_s"] = float(sm_k.settling_s.max())
+    out["e_lead_unsettled_cases"] = int(np.sum(~sm_k.settled))
+    out["e_qft_unsettled_cases"] = int(np.sum(~sm_g.settled))
     out["e_qft_max_overshoot_pct"] = float(sm_g.overshoot_pct.max())
     out["e_qft_max_settling_s"] = float(sm_g.settling_s.max())
     return out
@@ -207,11 +217,11 @@ def _hinge(x):
     return max(0.0, x)
 
 
-def residuals(ev: dict) -> dict:
+def residuals(ev: dict, a_scale_db: float = A_SCALE_DB) -> dict:
     """Normalised residuals (0 = reproduced; each scale says what '1' means)."""
     return {
-        # a: on the bound, to 0.1 dB
-        "a": ev["a_L0_minus_bound_db"] / 0.1,
+        # a: on the bound (scale a_scale_db)
+        "a": ev["a_L0_minus_bound_db"] / a_scale_db,
         # b: hard constraint, scale 5 rad/s
         "b_G": 10 * _hinge(ev["b_rightmost_pole_G_rad_s"] + STABILITY_MARGIN_RAD_S) / 5.0,
         "b_K": 10 * _hinge(ev["b_rightmost_pole_K_rad_s"] + STABILITY_MARGIN_RAD_S) / 5.0,
@@ -253,93 +263,138 @@ def _rigs_with(base, lead, values: dict):
     return r, lead.with_actuator(**{**values, "amplifier_gain": r.actuator.amplifier_gain})
 
 
-def _from_unit(u):
+def _space(relax_a: bool) -> dict:
+    return {**FREE, **SOLVED} if relax_a else FREE
+
+
+def _from_unit(u, relax_a=False):
     out = {}
-    for (k, (lo, hi, _)), x in zip(FREE.items(), np.clip(u, 0.0, 1.0)):
+    for (k, (lo, hi, _)), x in zip(_space(relax_a).items(), np.clip(u, 0.0, 1.0)):
         out[k] = float(math.exp(math.log(lo) + x * (math.log(hi) - math.log(lo))))
     return out
 
 
-def _to_unit(values):
+def _to_unit(values, relax_a=False):
     return np.array([(math.log(values[k]) - math.log(lo)) / (math.log(hi) - math.log(lo))
-                     for k, (lo, hi, _) in FREE.items()])
+                     for k, (lo, hi, _) in _space(relax_a).items()])
 
 
-def fit(base, lead, verbose=True):
+def fit(base, lead, relax_a=False, verbose=True):
+    """Deterministic multi-start bounded Nelder-Mead.  ``relax_a``: K_sv searched too and item a
+    weighted like the others (scale A_SCALE_RELAXED_DB) instead of solved exactly."""
+    space = _space(relax_a)
+    a_scale = A_SCALE_RELAXED_DB if relax_a else A_SCALE_DB
+
     def f(u):
-        r, l = _rigs_with(base, lead, _from_unit(u))
+        r, l = _rigs_with(base, lead, _from_unit(u, relax_a))
         lo, hi, _ = SOLVED["amplifier_gain"]
         ksv = r.actuator.amplifier_gain
         penalty = (100 * math.log(lo / ksv)) ** 2 if ksv < lo else (100 * math.log(ksv / hi)) ** 2 if ksv > hi else 0.0
         try:
-            return objective_value(residuals(evidence(r, l))) + penalty
+            return objective_value(residuals(evidence(r, l), a_scale)) + penalty
         except (np.linalg.LinAlgError, ValueError, FloatingPointError):
             return 1e6
     best = None
-    for start in STARTS:
-        res = minimize(f, np.array(start), method="Nelder-Mead", bounds=[(0, 1)] * len(FREE),
-                       options={"xatol": 1e-4, "fatol": 1e-6, "maxfev": 300})
+    starts = [tuple(s) + ((KSV_START_UNIT,) if relax_a else ()) for s in STARTS]
+    for start in starts:
+        res = minimize(f, np.array(start), method="Nelder-Mead", bounds=[(0, 1)] * len(space),
+                       options={"xatol": 1e-4, "fatol": 1e-6, "maxfev": MAXFEV})
         if verbose:
             print(f"start {start}: objective {res.fun:.6g} after {res.nfev} evaluations", flush=True)
         if best is None or res.fun < best.fun:
             best = res
-    values = _from_unit(best.x)
+    values = _from_unit(best.x, relax_a)
     values["amplifier_gain"] = _rigs_with(base, lead, values)[0].actuator.amplifier_gain
-    return values, best
+    return values, best, starts
 
 
 def _fmt(v: float) -> str:
     return f"{v:.6g}" if abs(v) >= 1e-3 else f"{v:.4e}"
 
 
+#: Source strings written next to the calibrated values (the "why" is in docs/calibration.md).
+SOURCES = {
+    "surface_mass": "calibrated: scripts/calibrate.py, objective a-e (docs/calibration.md); M_L = J/R_H^2, flywheel inertia at the horn radius",
+    "surface_damping": "calibrated: scripts/calibrate.py, objective a-e (docs/calibration.md); B_L of Eq. 6 with the held DDV's damping",
+    "total_volume": "calibrated: scripts/calibrate.py, objective a-e (docs/calibration.md); both chambers plus manifold",
+    "flow_pressure_coefficient": "calibrated: scripts/calibrate.py, objective a-e (docs/calibration.md); K_c at null",
+    "backup_stiffness": "calibrated: scripts/calibrate.py, objective a-e (docs/calibration.md); backup structure K_B (Eq. 4, 8)",
+    "amplifier_gain": "calibrated: scripts/calibrate.py, solved so that L0(j10) = G P0 sits on its tracking bound (item a, Sec. 3.2)",
+}
+
+
 def write_rig_values(values: dict, files=RIG_FILES) -> None:
-    """Targeted line edits of ``load_actuator.<name>: {value: X, ...}``; nothing else changes."""
+    """Targeted line edits of ``  <name>: {value: X, unit: U, source: "..."}`` in the
+    load_actuator section of each rig file; every other line stays as it is."""
     for path in files:
         text = path.read_text(encoding="utf-8")
         for k, v in values.items():
-            pat = re.compile(rf"^(  {k}: \{{value: )([^,]+)(,)", re.M)
-            text, n = pat.subn(lambda m: m.group(1) + _fmt(v) + m.group(3), text)
+            pat = re.compile(rf'^(  {k}: \{{value: )([^,]+)(, unit: [^,]+, source: )"[^"\n]*"(\}})\s*$', re.M)
+            text, n = pat.subn(lambda m: f'{m.group(1)}{_fmt(v)}{m.group(3)}"{SOURCES[k]}"{m.group(4)}', text)
             if n != 1:
                 raise SystemExit(f"{path}: expected one line for load_actuator.{k}, found {n}")
         path.write_text(text, encoding="utf-8")
+
+
+def apply_result(path: Path) -> dict:
+    """Write the values of a stored result into both rig files (no fit)."""
+    stored = json.loads(path.read_text(encoding="utf-8"))
+    values = {k: e["value"] for k, e in {**stored["free_parameters"], **stored["solved_parameters"]}.items()}
+    write_rig_values(values)
+    return values
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--evaluate", action="store_true", help="evaluate the rig files, no fit")
     ap.add_argument("--write-rigs", action="store_true", help="write fitted values into both rig files")
+    ap.add_argument("--relax-a", action="store_true",
+                    help=f"sensitivity run: K_sv searched, item a weighted at {A_SCALE_RELAXED_DB} dB "
+                         f"(writes {SENSITIVITY_PATH.name}; never the rig files)")
+    ap.add_argument("--apply", type=Path, metavar="RESULT_JSON",
+                    help="write the values stored in RESULT_JSON into both rig files, then evaluate")
     args = ap.parse_args(argv)
+    if args.apply:
+        print("applied:", json.dumps(apply_result(args.apply), indent=1))
+        args.evaluate = True
     base, lead = models.load_rig(RIG_FILES[0]), models.load_rig(RIG_FILES[1])
+    a_scale = A_SCALE_RELAXED_DB if args.relax_a else A_SCALE_DB
     if args.evaluate:
         values = {k: getattr(base.actuator, k) for k in (*FREE, *SOLVED)}
-        opt = None
+        opt = starts = None
     else:
-        values, opt = fit(base, lead)
+        values, opt, starts = fit(base, lead, relax_a=args.relax_a)
         # the rounded values that go into the files; K_sv re-solved after rounding the others so
         # that item a holds for exactly the values written
-        values = {k: float(_fmt(v)) for k, v in values.items() if k in FREE}
-        values["amplifier_gain"] = float(_fmt(_rigs_with(base, lead, values)[0].actuator.amplifier_gain))
+        values = {k: float(_fmt(v)) for k, v in values.items() if k in _space(args.relax_a)}
+        if not args.relax_a:
+            values["amplifier_gain"] = float(_fmt(_rigs_with(base, lead, values)[0].actuator.amplifier_gain))
     r, l = _rigs_with(base, lead, values)
     ev = evidence(r, l)
-    res = residuals(ev)
+    res = residuals(ev, a_scale)
     print("values:", json.dumps(values, indent=1))
     print("evidence:", json.dumps(ev, indent=1))
     print("residuals:", json.dumps(res, indent=1))
     print(f"objective: {objective_value(res):.6g}")
     if not args.evaluate:
         out = {
-            "script": "scripts/calibrate.py",
-            "free_parameters": {k: {"value": values[k], "unit": FREE[k][2], "bounds": list(FREE[k][:2])} for k in FREE},
-            "solved_parameters": {k: {"value": values[k], "unit": SOLVED[k][2], "rule": "item a exactly"} for k in SOLVED},
-            "optimiser": {"method": "Nelder-Mead (scipy), bounded, log-scaled unit cube", "starts": [list(s) for s in STARTS],
-                          "evaluations": int(opt.nfev), "message": str(opt.message)},
+            "script": "scripts/calibrate.py" + (" --relax-a" if args.relax_a else ""),
+            "free_parameters": {k: {"value": values[k], "unit": v[2], "bounds": list(v[:2])}
+                                for k, v in _space(args.relax_a).items()},
+            "solved_parameters": {} if args.relax_a else
+            {k: {"value": values[k], "unit": SOLVED[k][2], "rule": "item a exactly"} for k in SOLVED},
+            "a_scale_db": a_scale,
+            "optimiser": {"method": "Nelder-Mead (scipy), bounded, log-scaled unit cube", "starts": [list(s) for s in starts],
+                          "max_evaluations_per_start": MAXFEV, "best_run_evaluations": int(opt.nfev),
+                          "message": str(opt.message)},
             "evidence": ev,
             "residuals": res,
             "objective": objective_value(res),
         }
-        RESULT_PATH.write_text(json.dumps(out, indent=2) + "\n", encoding="utf-8")
-        print(f"wrote {RESULT_PATH.relative_to(ROOT)}")
-        if args.write_rigs:
+        path = SENSITIVITY_PATH if args.relax_a else RESULT_PATH
+        path.write_text(json.dumps(out, indent=2) + "\n", encoding="utf-8")
+        print(f"wrote {path.relative_to(ROOT)}")
+        if args.write_rigs and not args.relax_a:
             write_rig_values(values)
             print("wrote", ", ".join(str(p.relative_to(ROOT)) for p in RIG_FILES))
     return 0

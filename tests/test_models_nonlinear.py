@@ -26,20 +26,24 @@ def test_linearised_rhs_equals_linear_plant(i):
 
 
 def test_closed_loop_small_sinusoid_matches_linear_T():
-    """A 10 lbf, 30 Hz force demand through the nonlinear loop (RK4, dt 5e-5 s): its steady
-    sinusoid equals |T(j w)| and arg T(j w) of the linear two-DOF loop (relative 2e-3; the
-    sqrt law deviates by ~|P_L|/(2 P_S) ~ 5e-4 at this amplitude)."""
+    """A 10 lbf, 30 Hz force demand from rest through the simulated loop (RK4, dt 5e-5 s).
+    Linear form: equals python-control's forced response of T = F L/(1+L) built from the batch
+    coefficients (abs 1e-3 lbf, i.e. 1e-4 of the amplitude).  Nonlinear form: equals the linear
+    one to 2e-3 of the amplitude (the sqrt law deviates by ~|P_L|/(2 P_S) ~ 5e-4 here)."""
+    import control
+
     w = 2 * np.pi * 30.0
     v = RIG.box.vertices()[[0, 7]]
     amp = 10.0
-    sim = simulate_force_loop(RIG, v, lambda t: amp * np.sin(w * t), t_end_s=0.25, dt_s=5e-5)
-    keep = sim.t >= 0.15
-    t = sim.t[keep]
-    basis = np.stack([np.sin(w * t), np.cos(w * t), np.ones_like(t)], axis=1)
-    coef, *_ = np.linalg.lstsq(basis, sim.force_lbf[:, keep].T, rcond=None)
-    measured = (coef[0] + 1j * coef[1]) / amp       # y = Im(T e^{jwt}) amp -> T = a + j b
-    ref = RIG.frequency_response(v, [w]).closed_loop[:, 0]
-    np.testing.assert_allclose(measured, ref, rtol=2e-3)
+    demand = lambda t: amp * np.sin(w * t)  # noqa: E731
+    lin = simulate_force_loop(RIG, v, demand, t_end_s=0.05, dt_s=5e-5, linear=True)
+    nl = simulate_force_loop(RIG, v, demand, t_end_s=0.05, dt_s=5e-5)
+    lp = RIG.loops(v)
+    for k in range(len(v)):
+        ref = control.forced_response(control.tf(lp.closed_num[k], lp.closed_den[k]), lin.t, demand(lin.t))
+        np.testing.assert_allclose(lin.force_lbf[k], np.asarray(ref.outputs), rtol=0, atol=1e-3)
+    np.testing.assert_allclose(nl.force_lbf, lin.force_lbf, rtol=0, atol=2e-3 * amp)
+    assert np.max(np.abs(lin.force_lbf)) > 0.5 * amp      # the test drives a real response
 
 
 def test_linear_and_nonlinear_agree_for_small_steps_and_differ_for_large():
@@ -48,7 +52,7 @@ def test_linear_and_nonlinear_agree_for_small_steps_and_differ_for_large():
     small_nl = simulate_force_loop(RIG, v, 10.0, t_end_s=0.03)
     # 10 lbf: P_L ~ 3 psi, sqrt factor within 1e-3 of 1 -> responses agree to 1e-3 of the step
     assert np.max(np.abs(small_lin.force_lbf - small_nl.force_lbf)) < 1e-2
-    big = simulate_force_loop(RIG, v, 30000.0, t_end_s=0.03)
+    big = simulate_force_loop(RIG, v, 30000.0, t_end_s=0.06)
     # 30,000 lbf demand exceeds the stall force A P_S: the load pressure is held at P_S
     assert np.max(np.abs(big.load_pressure_psi)) <= RIG.actuator.supply_pressure + 1e-9
     assert np.max(big.force_lbf) <= RIG.actuator.max_force + 1e-6

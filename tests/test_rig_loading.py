@@ -186,3 +186,13 @@ def test_misspelled_keys_are_always_rejected_naming_the_key(m):
     assert hits, str(exc.value)
     assert hits[0].line == idx + 1
     assert bad in str(exc.value)
+
+
+def test_misspelled_transfer_function_field_is_an_input_error_not_a_keyerror(tmp_path):
+    """Regression: a controller without 'name' used to raise KeyError from the loader."""
+    line = _line_of(r"^  name: \"QFT force controller")
+    with pytest.raises(InputError) as exc:
+        _load_text(_with_line(line, "  name:", "  ame:"), tmp_path)
+    fields = {(i.field, i.message) for i in exc.value.issues}
+    assert ("controller.ame", "unknown key") in fields
+    assert ("controller", "missing field 'name'") in fields

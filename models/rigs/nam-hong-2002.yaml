@@ -15,19 +15,19 @@ servo_valve:
 
 load_actuator:
   piston_area: {value: 3.5, unit: in^2, source: "assumption: 3.5 in^2 x 3000 psi = 10,500 lbf stall force covers the 10,000 lbf peak hinge load (Sec. 2.1)"}
-  total_volume: {value: 20.0, unit: in^3, source: "assumption: both chambers of a 3.5 in^2, +/-2 in stroke actuator plus manifold volume"}
+  total_volume: {value: 13.6217, unit: in^3, source: "calibrated: scripts/calibrate.py, objective a-e (docs/calibration.md); both chambers plus manifold"}
   bulk_modulus: {value: 100000, unit: psi, source: "assumption: effective bulk modulus of MIL-PRF-5606 oil with hoses and entrained air (half the fluid's 200,000 psi)"}
   internal_leakage: {value: 1.0e-5, unit: in^3/s/psi, source: "assumption: piston-seal cross-port leakage of a servo actuator"}
   external_leakage: {value: 0.0, unit: in^3/s/psi, source: "assumption: no external leakage (sealed rod)"}
-  flow_pressure_coefficient: {value: 2.0e-4, unit: in^3/s/psi, source: "assumption: null flow-pressure coefficient K_c of a D761-size valve"}
-  surface_mass: {value: 0.5, unit: lbf*s^2/in, source: "assumption: flywheel inertia of the control surface referred to the horn radius (M_L = J / R_H^2)"}
-  surface_damping: {value: 200.0, unit: lbf*s/in, source: "assumption: bearing and flywheel damping B_L"}
-  backup_stiffness: {value: 500000, unit: lbf/in, source: "assumption: backup structure emulating airframe attachment stiffness K_B"}
+  flow_pressure_coefficient: {value: 1.6705e-04, unit: in^3/s/psi, source: "calibrated: scripts/calibrate.py, objective a-e (docs/calibration.md); K_c at null"}
+  surface_mass: {value: 0.169682, unit: lbf*s^2/in, source: "calibrated: scripts/calibrate.py, objective a-e (docs/calibration.md); M_L = J/R_H^2, flywheel inertia at the horn radius"}
+  surface_damping: {value: 908.326, unit: lbf*s/in, source: "calibrated: scripts/calibrate.py, objective a-e (docs/calibration.md); B_L of Eq. 6 with the held DDV's damping"}
+  backup_stiffness: {value: 45609.9, unit: lbf/in, source: "calibrated: scripts/calibrate.py, objective a-e (docs/calibration.md); backup structure K_B (Eq. 4, 8)"}
   chamber_stiffness_1: {value: 300000, unit: lbf/in, source: "assumption: DDV trapped-oil stiffness, hydraulic system 1 (K_ACT1)"}
   chamber_stiffness_2: {value: 300000, unit: lbf/in, source: "assumption: DDV trapped-oil stiffness, hydraulic system 2 (K_ACT2)"}
   ddv_rod_stiffness: {value: 1000000, unit: lbf/in, source: "assumption: DDV piston-rod stiffness K_RD"}
   rod_stiffness: {value: 100000, unit: lbf/in, source: "Nam & Hong 2002, Sec. 4.2: K_RL = 100,000 lbf/in"}
-  amplifier_gain: {value: 3.0, unit: mA/V, source: "calibrated: servo amplifier K_sv (scripts/calibrate.py, objective a)"}
+  amplifier_gain: {value: 1.96324, unit: mA/V, source: "calibrated: scripts/calibrate.py, solved so that L0(j10) = G P0 sits on its tracking bound (item a, Sec. 3.2)"}
   supply_pressure: {value: 3000, unit: psi, source: "Nam & Hong 2002, Sec. 2.2: 3000 psi"}
   rated_current: {value: 40.0, unit: mA, source: "assumption: D761 rated current, the spool-travel limit"}
 
