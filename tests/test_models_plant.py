@@ -38,8 +38,9 @@ def test_valve_poles_of_every_vertex_in_rad_s(i):
     for p in expected:
         # rel 1e-6: a double root (zeta = 1) is found to ~sqrt(machine eps) by np.roots
         assert abs(_nearest(roots, p) - p) <= 1e-6 * wn
-    # the remaining (mechanical) poles are the same for every vertex, none near the valve's
-    assert np.sum(np.abs(roots - expected[0]) < 1e-3 * wn) >= 1
+    # the other three poles are the eigenvalues of the hand-written mechanics (rel 1e-6)
+    for p in np.linalg.eigvals(_mechanics_ss(RIG.actuator).A):
+        assert abs(_nearest(roots, p) - p) <= 1e-6 * max(abs(p), 1.0)
 
 
 def test_eq8_series_stiffness():
@@ -127,6 +128,10 @@ def test_batch_coefficients_equal_python_control(u):
         n, d = num[0] / den[0, 0], den[0] / den[0, 0]
         np.testing.assert_allclose(np.trim_zeros(n, "f"), rn, rtol=1e-9)
         np.testing.assert_allclose(d, rd, rtol=1e-9)
+    # T = F L/(1+L): python-control's feedback keeps num_L/(den_L + num_L), as the batch does
+    tn, td = _coefs(_paper_f() * control.feedback(l_ref, 1))
+    np.testing.assert_allclose(np.trim_zeros(lp.closed_num[0] / lp.closed_den[0, 0], "f"), tn, rtol=1e-9)
+    np.testing.assert_allclose(lp.closed_den[0] / lp.closed_den[0, 0], td, rtol=1e-9)
     ln, ld = _coefs(l_ref)
     char_ref = np.polyadd(ld, ln)
     np.testing.assert_allclose(lp.char_poly[0] / lp.char_poly[0, 0], char_ref / char_ref[0], rtol=1e-9)
