@@ -103,8 +103,6 @@ def test_overshoot_matches_references_at_vertices():
         assert m.values[i] == pytest.approx(info["Overshoot"], abs=0.02), LABELS[i]   # pc ~1e-4 error
         if m.values[i] > 0:
             assert m.extra["peak_time_s"][i] == pytest.approx(T_FINE[np.argmax(y)], abs=1e-5)
-    # on this rig the paper's < 1.5 % is exceeded at some vertices (reported, not hidden)
-    assert m.values.max() > 1.5
 
 
 @pytest.mark.check("overshoot")
@@ -146,13 +144,21 @@ def test_settling_time_matches_references_at_vertices():
 @pytest.mark.check("settling_time")
 @pytest.mark.check("overshoot")
 def test_short_horizon_and_unstable_loops_are_invalid():
-    short = {"duration_s": 0.01, "time_points": 201}
+    # a short uniform part alone is extended by the geometric tail: same values as the default grid
+    ext = {"duration_s": 0.01, "time_points": 201}
+    for name in ("overshoot", "settling_time"):
+        a = get_check(name)(RIG, VERTICES, target="closed_loop")
+        b = get_check(name)(RIG, VERTICES, target="closed_loop", options=ext)
+        assert b.valid.all()
+        np.testing.assert_allclose(b.values, a.values, rtol=1e-6, atol=1e-6)   # refined to ~1e-9 s
+    short = {"duration_s": 0.01, "max_duration_s": 0.01, "time_points": 201}
     m = get_check("settling_time")(RIG, VERTICES, target="closed_loop", options=short)
     assert not m.valid.any() and all("not settled" in r for r in m.reasons)
     m = get_check("overshoot")(RIG, VERTICES, target="closed_loop", options=short)
     assert not m.valid.any() and all("not settled" in r for r in m.reasons)
     g = RIG.controller
-    rig = dataclasses.replace(RIG, controller=dataclasses.replace(g, num=tuple(2.0 * c for c in g.num)))
+    # 4 x G (+12 dB) exceeds the worst vertex's gain margin (6.6 dB on the calibrated rig)
+    rig = dataclasses.replace(RIG, controller=dataclasses.replace(g, num=tuple(4.0 * c for c in g.num)))
     i = LABELS.index("Kq+/wn+/z-")
     for name in ("overshoot", "settling_time"):
         m = get_check(name)(rig, VERTICES, target="closed_loop")

@@ -153,7 +153,7 @@ def test_analyse_accepts_plain_objects(rig):
 
 
 def test_qft_design_counterexamples(rig, findings):
-    """DLS-QFT-001 does not imply DLS-FRQ-005/006: on the resonance rig every QFT margin is >= 0
+    """DLS-QFT-001 does not imply DLS-FRQ-005/006: on the resonance rig (placed between two template frequencies) every QFT margin is >= 0
     (models.qft directly) while python-control's |L/(1+L)| of the same loop peaks above 2 dB; on the
     0.9 F rig |T(0)| = 0.9 |L/(1+L)|(0) falls below T_L(0) = 0.99."""
     from models import qft
@@ -167,7 +167,8 @@ def test_qft_design_counterexamples(rig, findings):
     m = qft.nichols_margins(r)
     assert m.worst_margin_db >= 0
     L = r.controller.to_control() * models.plant_control(r.actuator, r.nominal())
-    w = np.linspace(1500, 2100, 6001)
+    w0 = float(f5["evidence"]["system"].split("(")[1].split(" rad/s")[0])
+    w = np.linspace(0.9 * w0, 1.1 * w0, 20001)     # the +/-10 % around the resonance, 1e-5 w0 spacing
     T = np.asarray(L(1j * w))
     assert np.max(20 * np.log10(np.abs(T / (1 + T)))) > 2.0
     assert f5["evidence"]["value"] == pytest.approx(np.max(20 * np.log10(np.abs(T / (1 + T)))), abs=1e-3)

@@ -352,6 +352,47 @@ def _margin_finding(derived, parent) -> dict | None:
     }
 
 
+#: |L/(1+L)| the G x N counterexample aims at between template frequencies (1 dB inside the circle).
+_TARGET_M_DB = 3.0
+
+
+def _resonance_site(rig, point) -> tuple | None:
+    """(w0, k): a frequency between two template frequencies and a resonance gain k such that the
+    nominal loop times k at w0 has |L/(1+L)| = 3 dB (inside the 2 dB M-circle): the smaller root x
+    of x^2 (1 - M^2) - 2 M^2 cos(phi) x - M^2 = 0 for the loop's phase phi (real when
+    |sin phi| < 1/M).  The candidate whose closed loop stays stable is returned; None if none."""
+    import dataclasses
+
+    from models.qft import TEMPLATE_FREQUENCIES_RAD_S
+    from verification.checks.poles import rightmost_closed_loop_pole
+
+    wt = np.asarray(TEMPLATE_FREQUENCIES_RAD_S)
+    mids = np.sqrt(wt[:-1] * wt[1:])                       # geometric midpoints between templates
+    l0 = point.frequency_response(point.nominal(), mids).open_loop[0]
+    phi = np.angle(l0)
+    m2 = 10.0 ** (_TARGET_M_DB / 10.0)
+    disc = 4 * m2**2 * np.cos(phi) ** 2 + 4 * m2 * (1 - m2)
+    for i in np.argsort(np.abs(np.sin(phi))):              # deepest into the circle first
+        if disc[i] < 0:
+            continue
+        roots = (2 * m2 * np.cos(phi[i]) + np.array([1.0, -1.0]) * np.sqrt(disc[i])) / (2 * (1 - m2))
+        roots = roots[roots > 0]
+        if roots.size == 0:
+            continue
+        w0, k = float(mids[i]), float(roots.min() / np.abs(l0[i]))
+        trial = dataclasses.replace(point, controller=_times_resonance(rig.controller, w0, k))
+        if rightmost_closed_loop_pole(trial, np.asarray(trial.nominal())[None, :]).real[0] < 0:
+            return w0, k
+    return None
+
+
+def _times_resonance(g: RationalTF, w0: float, k: float, zp: float = 0.01) -> RationalTF:
+    zz = zp * k
+    return RationalTF(tuple(np.polymul(g.num_array, [1 / w0**2, 2 * zz / w0, 1.0])),
+                      tuple(np.polymul(g.den_array, [1 / w0**2, 2 * zp / w0, 1.0])), "G*N",
+                      "consistency counterexample")
+
+
 def qft_counterexample_rigs(rig) -> list:
     """Rigs that a discrete-frequency QFT design condition cannot tell apart from a good design.
 
@@ -359,9 +400,11 @@ def qft_counterexample_rigs(rig) -> list:
     that plant, so the QFT templates are points):
 
     * ``G x N``: the controller times a narrow resonance N(s) = (s^2/w0^2 + 2 zz s/w0 + 1) /
-      (s^2/w0^2 + 2 zp s/w0 + 1), w0 = 1800 rad/s (between the template frequencies 1587.4 and
-      2103.5), zp = 0.01, zz = zp 10^(16/20) (+16 dB peak): |L/(1+L)| rises between the template
-      frequencies, where the QFT bounds do not look.
+      (s^2/w0^2 + 2 zp s/w0 + 1), zp = 0.01, zz = k zp (|N(j w0)| = k), with w0 the geometric
+      midpoint between two template frequencies where the nominal loop's phase lets a gain change
+      enter the 2 dB M-circle, and k the gain that puts |L/(1+L)| at 3 dB with the closed loop
+      still stable (``_resonance_site``): |L/(1+L)| rises between the template frequencies, where the QFT
+      bounds do not look.  Omitted when no template interval offers such a phase.
     * ``0.9 F``: the pre-filter scaled by 0.9: QFT bounds constrain the spread of L/(1+L) only, not
       the pre-filter, so |T| can leave T_L..T_U while every bound is met.
     """
@@ -369,13 +412,15 @@ def qft_counterexample_rigs(rig) -> list:
 
     nom = tuple(float(v) for v in rig.nominal())
     point = dataclasses.replace(rig, box=dataclasses.replace(rig.box, low=nom, high=nom))
-    w0, zp = 1800.0, 0.01
-    zz = zp * 10.0 ** (16.0 / 20.0)
-    g = rig.controller
-    gn = RationalTF(tuple(np.polymul(g.num_array, [1 / w0**2, 2 * zz / w0, 1.0])),
-                    tuple(np.polymul(g.den_array, [1 / w0**2, 2 * zp / w0, 1.0])), "G*N", "consistency counterexample")
-    out = [("G x N(1800 rad/s, +16 dB)", "zero-width box at the nominal plant; controller times a +16 dB "
-            "resonance at 1800 rad/s (between omega_T 1587.4 and 2103.5)", dataclasses.replace(point, controller=gn))]
+    out = []
+    site = _resonance_site(rig, point)
+    if site is not None:
+        w0, k = site
+        gn = _times_resonance(rig.controller, w0, k)
+        out.append((f"G x N({w0:.0f} rad/s, {20 * np.log10(k):+.1f} dB)",
+                    f"zero-width box at the nominal plant; controller times a {20 * np.log10(k):+.1f} dB "
+                    f"resonance at {w0:.1f} rad/s (between two template frequencies)",
+                    dataclasses.replace(point, controller=gn)))
     if rig.prefilter is not None:
         f = rig.prefilter
         f9 = RationalTF(tuple(0.9 * c for c in f.num), f.den, "0.9 F", "consistency counterexample")

@@ -23,19 +23,48 @@ SETTLED_FRACTION = 1e-4
 
 def _time_options() -> dict:
     return {
-        "duration_s": Option(float, 0.2, "length of the simulated step response, s "
-                             "(0.2 s = 15 time constants of the slowest closed-loop pole on the default rig)"),
+        "duration_s": Option(float, 0.2, "length of the uniformly sampled part of the step response, s; "
+                             "the horizon is extended (geometric tail) until the response has settled"),
+        "max_duration_s": Option(float, 100.0, "longest horizon the tail may reach, s; a response not "
+                                 "settled by then is invalid"),
         "time_points": Option(int, 1001, "number of uniformly spaced time samples on [0, duration_s] "
                               "(1001 on 0.2 s: a 0.2 ms step, under a tenth of the ~2.5 ms period of the fastest "
                               "closed-loop mode on the default rig; values between samples are exact)"),
     }
 
 
+#: Samples of the geometric tail that extends the horizon past ``duration_s`` when needed.
+TAIL_POINTS = 400
+
+
 def _time_grid(options) -> np.ndarray:
     h, m = float(options["duration_s"]), int(options["time_points"])
-    if h <= 0 or m < 3:
-        raise ValueError(f"step response needs duration_s > 0 and time_points >= 3. Found: {h}, {m}")
+    hmax = float(options.get("max_duration_s", h))
+    if h <= 0 or m < 3 or hmax < h:
+        raise ValueError("step response needs duration_s > 0, time_points >= 3 and max_duration_s >= "
+                         f"duration_s. Found: {h}, {m}, {hmax}")
     return np.linspace(0.0, h, m)
+
+
+def _horizon(ms: ModalStep, t: np.ndarray, tol: np.ndarray, options) -> np.ndarray:
+    """The time grid, extended past ``duration_s`` by a geometric tail up to the latest time any row
+    needs for its modal bound sum_k |r_k/p_k| exp(Re p_k t) to fall below ``tol`` (capped at
+    ``max_duration_s``).  A slow closed-loop pole with a small residue (leakage) then no longer makes
+    a response 'unsettled' merely because the uniform part of the grid is short."""
+    hmax = float(options["max_duration_s"])
+    h = t[-1]
+    need = np.flatnonzero(ms.envelope(t[-1:])[:, 0] > tol)
+    if need.size == 0 or hmax <= h:
+        return t
+    reach = np.flatnonzero(ms.envelope(np.array([hmax]))[need, 0] <= tol[need])
+    if reach.size == 0:
+        return np.concatenate([t, np.geomspace(h, hmax, TAIL_POINTS)[1:]])
+    rows = need[reach]
+    sub = _subset(ms, rows)
+    t_need = bisect_bracket(lambda tt: sub.envelope(tt[:, None])[:, 0] - tol[rows],
+                            np.full(rows.size, h), np.full(rows.size, hmax), log=True)
+    t_end = min(hmax, 1.01 * float(t_need.max()))
+    return np.concatenate([t, np.geomspace(h, t_end, TAIL_POINTS)[1:]])
 
 
 def closed_loop_step(rig, samples) -> ModalStep:
@@ -64,16 +93,18 @@ def overshoot(rig, samples, *, target, options) -> Metric:
 
     Definition: y(t) is the exact step response of T = F L/(1+L) (Eqs. 7-11) from its modal
     solution y = T(0) + sum_k (r_k/p_k) exp(p_k t).  On ``time_points`` uniform samples of
-    [0, duration_s] (default 1001 on 0.2 s) the largest sample is located and refined to the root of
+    [0, duration_s] (default 1001 on 0.2 s), extended when needed by a 400-point geometric tail up to
+    the time the modal bound below reaches 0.01 % of T(0) (at most max_duration_s, default 100 s),
+    the largest sample is located and refined to the root of
     dy/dt (32 bisection steps) between its neighbours.  y_peak = max(that maximum, T(0)), i.e. the
     supremum of y over t >= 0 (a response that approaches T(0) from below has y_peak = T(0)).
     Value: 100 (y_peak - ref)/ref with ref = T(0) (``reference: final_value``, value >= 0,
     0 = no overshoot) or ref = 1 (``reference: command``; negative when y never reaches the
-    command).  Invalid: closed loop unstable; not settled to 0.01 % of T(0) at duration_s by the
+    command).  Invalid: closed loop unstable; not settled to 0.01 % of T(0) at max_duration_s by the
     modal bound sum_k |r_k/p_k| exp(Re p_k t) (horizon too short).  Extra: ``peak_time_s`` (time
     of the maximum on [0, duration_s]), ``peak_value``, ``final_value``.
     """
-    t = _time_grid(options)
+    t0 = _time_grid(options)
     use_command = options["reference"] == "command"
 
     def chunk(x):
@@ -81,6 +112,8 @@ def overshoot(rig, samples, *, target, options) -> Metric:
         ms = closed_loop_step(rig, x)
         pole = rightmost(ms.poles)          # poles of T = those of F and the feedback loop
         reasons = list(instability_reasons(pole))
+        stable = pole.real < 0
+        t = _horizon(ms, t0, np.where(stable, SETTLED_FRACTION * np.abs(ms.final_value), np.inf), options)
         y = ms.response(t)
         j = np.argmax(y, axis=1)
         peak = y[np.arange(n), j]
@@ -104,7 +137,7 @@ def overshoot(rig, samples, *, target, options) -> Metric:
         for i in np.flatnonzero(~settled):
             if reasons[i] is None:
                 reasons[i] = (f"step response not settled to {100 * SETTLED_FRACTION:g} % of T(0) within "
-                              f"{t[-1]:g} s (increase duration_s)")
+                              f"{t[-1]:g} s (increase max_duration_s)")
         valid = (pole.real < 0) & settled
         return Metric(value, valid, tuple(reasons), None,
                       {"peak_time_s": tp, "peak_value": peak, "final_value": final})
@@ -121,13 +154,14 @@ def settling_time(rig, samples, *, target, options) -> Metric:
     Definition: y(t) as for ``overshoot`` (exact modal step response of T = F L/(1+L),
     Eqs. 7-11; final value T(0) from the DC gain).  t_s = the last time |y(t) - T(0)| exceeds
     (band_percent/100) |T(0)| (default 2 %): the last grid sample outside the band is found on
-    ``time_points`` uniform samples of [0, duration_s] (default 1001 on 0.2 s) and the exit is
+    ``time_points`` uniform samples of [0, duration_s] (default 1001 on 0.2 s, extended by a geometric
+    tail until the modal bound is inside the band, at most max_duration_s) and the exit is
     refined by 32 bisection steps of |y - T(0)| - band on the interval to the next sample.
-    Invalid: closed loop unstable; not settled within duration_s (last sample outside the band,
-    or the modal bound sum_k |r_k/p_k| exp(Re p_k t) at duration_s exceeds the band, so the
+    Invalid: closed loop unstable; not settled within the horizon (last sample outside the band,
+    or the modal bound sum_k |r_k/p_k| exp(Re p_k t) at the horizon's end exceeds the band, so the
     response could leave it again).  Extra: ``final_value``.
     """
-    t = _time_grid(options)
+    t0 = _time_grid(options)
     frac = float(options["band_percent"]) / 100.0
 
     def chunk(x):
@@ -137,6 +171,7 @@ def settling_time(rig, samples, *, target, options) -> Metric:
         reasons = list(instability_reasons(pole))
         final = ms.final_value
         band = frac * np.abs(final)
+        t = _horizon(ms, t0, np.where(pole.real < 0, band, np.inf), options)
         outside = np.abs(ms.response(t) - final[:, None]) > band[:, None]
         any_out = outside.any(axis=1)
         last = t.size - 1 - np.argmax(outside[:, ::-1], axis=1)
