@@ -257,6 +257,14 @@ def main(argv=None) -> int:
         for issue in exc.issues:
             print(f"  {issue.format()}", file=sys.stderr)
         return 2
+    except BrokenPipeError:            # `dlsq list | head`: the reader left; not an error of ours
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    except KeyboardInterrupt:
+        print(f"dlsq {args.command}: interrupted; nothing written", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -67,18 +67,6 @@ def _module(name: str):
     return importlib.import_module(f"verification.{name}")
 
 
-def _optional(module: str, func: str):
-    """``verification.<module>.<func>`` if that module exists; a module that exists but fails to
-    import is a real error and propagates."""
-    try:
-        mod = _module(module)
-    except ModuleNotFoundError as exc:  # TODO(integration): written by another part of the suite
-        if exc.name != f"verification.{module}":
-            raise
-        return None
-    return getattr(mod, func, None)
-
-
 def _draw(rig, scope: dict):
     """(samples (n, 3), kind per sample, label per sample) for a scope (``sampling.SampleSet``)."""
     res = _module("sampling").scope_samples(rig, scope)
@@ -145,8 +133,7 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
     """Evaluate one (non-decomposition) requirement on ``rig``; never raises for a failing check."""
     t0 = time.perf_counter()
     v = req.verification
-    # --samples sizes the analysis scopes; a simulation keeps its own (costlier) sample count
-    scope = _scope_dict(v.scope, samples if v.method != "simulation" else None, seed)
+    scope = _scope_dict(v.scope, _samples_for(v, samples), seed)
     crit = v.criterion
     unit = crit.unit if crit is not None else None
     base = dict(requirement_id=req.id, title=req.title, check=v.check, target=v.of, scope=scope)
@@ -240,12 +227,18 @@ def _decomposition(req, children: list[Outcome]) -> Outcome:
 
 
 def _effective(req, samples: int | None, seed: int | None):
-    """``req`` with the run's random-count/seed overrides applied to its scope."""
+    """``req`` with the run's random-count/seed overrides applied to its scope (same rule as
+    :func:`evaluate_requirement`)."""
     v = req.verification
-    upd = {k: x for k, x in (("random", samples), ("seed", seed)) if x is not None}
-    if not upd or v.method == "decomposition":
+    if v.method == "decomposition" or (samples is None and seed is None):
         return req
-    return req.model_copy(update={"verification": v.model_copy(update={"scope": v.scope.model_copy(update=upd)})})
+    d = _scope_dict(v.scope, _samples_for(v, samples), seed)
+    return req.model_copy(update={"verification": v.model_copy(update={"scope": v.scope.model_copy(update=d)})})
+
+
+def _samples_for(v, samples: int | None) -> int | None:
+    # --samples sizes the analysis scopes; a simulation keeps its own (costlier) sample count
+    return samples if v.method != "simulation" else None
 
 
 def vertex_records(rig) -> list[dict]:
@@ -371,16 +364,16 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     evidence: dict = {}
     consistency: list = []
     warnings: list[str] = []
-    collect = _optional("evidence", "collect") if collect_evidence else None       # report helper's
-    if collect is not None:
+    if collect_evidence:
+        collect = _module("evidence").collect
         try:
             # the documents as evaluated: --samples/--seed overrides applied to their scopes
             evidence = collect(rig, tuple(_effective(r, samples, seed) for r in reqs), ordered)
         except Exception as exc:  # plot data decides no verdict: record the failure, keep the verdicts
             warnings.append(f"evidence not collected: {type(exc).__name__}: {exc}")
             evidence = {"error": warnings[-1]}
-    analyse = _optional("consistency", "analyse") if collect_evidence else None    # QFT helper's
-    if analyse is not None:
+    if collect_evidence:
+        analyse = _module("consistency").analyse
         try:
             consistency = list(analyse(rig, reqs))
         except Exception as exc:  # findings inform the reader, they decide no verdict
