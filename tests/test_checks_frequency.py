@@ -1,6 +1,7 @@
 """Tests of the frequency-domain checks against python-control on single samples, analytic
-values and synthetic rigs (notch pre-filter for the dip-below-3-dB case, doubled gain for an
-unstable loop)."""
+values and synthetic rigs (notch pre-filter for the dip-below-3-dB case, controller gain x 2.5
+for an unstable loop, x 0.562 for several gain crossings, a double lag for a gain-reduction
+crossing)."""
 from __future__ import annotations
 
 import dataclasses
@@ -37,9 +38,17 @@ def _pc_margins(loop):
     return 20 * np.log10(inc.min()), np.asarray(pm, dtype=float).min()
 
 
-def _unstable_rig():
+def _scaled_rig(factor):
+    """The default rig with the controller G multiplied by ``factor``."""
     g = RIG.controller
-    return dataclasses.replace(RIG, controller=dataclasses.replace(g, num=tuple(2.0 * c for c in g.num)))
+    return dataclasses.replace(RIG, controller=dataclasses.replace(g, num=tuple(factor * c for c in g.num)))
+
+
+def _unstable_rig():
+    # G x 2.5 = +7.96 dB: above the 6.58 dB gain margin of vertex Kq+/wn+/z- and below the 8.33 dB
+    # of the next vertex (Kq-/wn+/z-) on the calibrated rig (python-control; asserted in
+    # test_checks_poles.test_unstable_loop_has_positive_rightmost_pole): exactly that vertex is unstable.
+    return _scaled_rig(2.5)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -52,8 +61,8 @@ def test_bandwidth_matches_python_control_at_vertices():
         ref_hz = control.bandwidth(closed) / (2 * np.pi)
         assert m.values[i] == pytest.approx(ref_hz, rel=1e-6), LABELS[i]   # both root-refined
         assert m.at_rad_s[i] == pytest.approx(2 * np.pi * m.values[i])
-    # the paper's 35 Hz spec is missed at some vertices on this rig (K_sv provisional): the check
-    # reports it, it does not hide it
+    # the paper's 35 Hz spec is missed at some vertices on the calibrated rig (6.5-40.4 Hz): the
+    # check reports it, it does not hide it
     assert m.values.min() < 35.0 < m.values.max()
 
 
@@ -108,13 +117,14 @@ def test_bandwidth_of_a_first_order_response():
 def test_unstable_samples_are_invalid_with_the_pole_in_the_reason():
     rig = _unstable_rig()
     i = LABELS.index("Kq+/wn+/z-")
+    stable = get_check("stability")(rig, VERTICES, target="closed_loop").values < 0
+    assert not stable[i] and stable.sum() == 7              # the construction (see _unstable_rig)
     for name, target in [("bandwidth", "closed_loop"), ("gain_margin", "open_loop"),
                          ("phase_margin", "open_loop"), ("m_circle_peak", "complementary"),
                          ("tracking_envelope", "closed_loop"), ("steady_state_error", "closed_loop")]:
         m = get_check(name)(rig, VERTICES, target=target)
         assert not m.valid[i], name
         assert m.reasons[i].startswith("closed loop unstable: rightmost pole +"), name
-        stable = get_check("stability")(rig, VERTICES, target="closed_loop").values < 0
         assert (m.valid == stable).all() if name != "bandwidth" else not (m.valid & ~stable).any()
 
 
@@ -143,8 +153,41 @@ def test_margins_match_python_control_at_vertices():
         ref_gm, ref_pm = _pc_margins(loop)
         assert gm.values[i] == pytest.approx(ref_gm, abs=1e-6), LABELS[i]      # dB
         assert pm.values[i] == pytest.approx(ref_pm, abs=1e-6), LABELS[i]      # deg
-    # vertex Kq+/wn+/z+ has three gain crossings (python-control agrees); PM is the smallest
-    k = LABELS.index("Kq+/wn+/z+")
+    # on the calibrated rig every vertex has exactly one gain and one phase crossing
+    # (python-control agrees); several crossings: test_phase_margin_is_the_smallest_over_several_gain_crossings
+    assert (pm.extra["gain_crossings"] == 1).all() and (gm.extra["phase_crossings"] == 1).all()
+    for v in VERTICES:
+        gms, pms, _, _, _, _ = control.stability_margins(_tfs(RIG, v)[0], returnall=True)
+        assert len(pms) == 1 and len(gms) == 1
+
+
+@pytest.mark.check("phase_margin")
+@pytest.mark.check("gain_margin")
+def test_phase_margin_is_the_smallest_over_several_gain_crossings():
+    # |L| of the calibrated rig is not monotone between 100 and 500 rad/s: at vertex Kq+/wn+/z- it
+    # has a local minimum of 3.37 dB near 123 rad/s and a local maximum of 6.31 dB near 419 rad/s
+    # (asserted below on a dense grid).  With G x 10^(-5/20) = 0.562 both extrema move across
+    # 0 dB (-1.63 and +1.31 dB), so that vertex has THREE gain crossings; every other vertex keeps
+    # its extrema >= 0.4 dB away from 0 dB (no crossing that a grid could miss).
+    # Reference: python-control stability_margins(returnall=True), all crossings.
+    factor = 10 ** (-5.0 / 20)
+    rig = _scaled_rig(factor)
+    k = LABELS.index("Kq+/wn+/z-")
+    w = np.logspace(2, np.log10(600), 20001)
+    g = 20 * np.log10(np.abs(_tfs(RIG, VERTICES[k])[0](1j * w)))
+    inner = g[(w > 110) & (w < 140)].min(), g[(w > 350) & (w < 500)].max()
+    assert inner[0] + 20 * np.log10(factor) < -1.0 and inner[1] + 20 * np.log10(factor) > 1.0
+    pm = get_check("phase_margin")(rig, VERTICES, target="open_loop")
+    gm = get_check("gain_margin")(rig, VERTICES, target="open_loop")
+    assert pm.valid.all() and gm.valid.all()
+    for i, v in enumerate(VERTICES):
+        loop, _ = _tfs(rig, v)
+        ref_gm, ref_pm = _pc_margins(loop)
+        _, pms, _, _, wps, _ = control.stability_margins(loop, returnall=True)
+        assert pm.extra["gain_crossings"][i] == len(pms), LABELS[i]
+        assert pm.values[i] == pytest.approx(ref_pm, abs=1e-6), LABELS[i]      # deg
+        assert gm.values[i] == pytest.approx(ref_gm, abs=1e-6), LABELS[i]      # dB
+        assert pm.at_rad_s[i] == pytest.approx(np.asarray(wps)[np.argmin(pms)], rel=1e-6), LABELS[i]
     assert pm.extra["gain_crossings"][k] == 3
 
 

@@ -26,11 +26,18 @@ def _reference_poles(rig, sample) -> np.ndarray:
     return np.concatenate([control.poles(closed), control.poles(rig.prefilter.to_control())])
 
 
+#: Controller gain factor of the unstable test loop: 2.5 = +7.96 dB, above the 6.58 dB gain margin
+#: of vertex Kq+/wn+/z- (the worst vertex of the calibrated rig; python-control, see
+#: test_checks_frequency) and below the 8.33 dB of the next one (Kq-/wn+/z-), so exactly that
+#: vertex goes unstable.  Each vertex has a single phase crossing (python-control), so a gain
+#: increase beyond the margin moves a pole pair into the right half plane.
+UNSTABLE_GAIN = 2.5
+
+
 def unstable_rig():
-    """The default rig with the controller gain doubled: 6 dB more than the 2.96 dB gain margin
-    of vertex Kq+/wn+/z- (python-control, test_checks_frequency), so that vertex is unstable."""
+    """The default rig with the controller gain multiplied by ``UNSTABLE_GAIN`` (see above)."""
     g = RIG.controller
-    return dataclasses.replace(RIG, controller=dataclasses.replace(g, num=tuple(2.0 * c for c in g.num)))
+    return dataclasses.replace(RIG, controller=dataclasses.replace(g, num=tuple(UNSTABLE_GAIN * c for c in g.num)))
 
 
 @pytest.mark.check("stability")
@@ -57,12 +64,24 @@ def test_stability_matches_python_control_inside_the_box(u):
 
 @pytest.mark.check("stability")
 def test_unstable_loop_has_positive_rightmost_pole():
+    # the construction's premise, from python-control independently of the check under test
+    labels = RIG.box.vertex_labels()
+    gm_db = {}
+    for label, v in zip(labels, VERTICES):
+        lp = RIG.loops(v[None, :])
+        gms, _, _, _, _, _ = control.stability_margins(
+            control.tf(lp.open_num[0].tolist(), lp.open_den[0].tolist()), returnall=True)
+        gm_db[label] = 20 * np.log10(np.asarray(gms, dtype=float).min())
+    boost_db = 20 * np.log10(UNSTABLE_GAIN)
+    assert gm_db["Kq+/wn+/z-"] < boost_db < sorted(gm_db.values())[1]      # 6.58 < 7.96 < 8.33 dB
     rig = unstable_rig()
     m = get_check("stability")(rig, VERTICES, target="closed_loop")
-    i = RIG.box.vertex_labels().index("Kq+/wn+/z-")
-    ref = _reference_poles(rig, VERTICES[i])
-    assert m.values[i] > 0 and m.values[i] == pytest.approx(ref.real.max(), rel=1e-9)
     assert m.valid.all()                 # stability itself is always defined
+    for i, v in enumerate(VERTICES):
+        ref = _reference_poles(rig, v)
+        # tolerance: 1e-9 relative to the largest pole magnitude (both are LAPACK eigenvalues)
+        assert m.values[i] == pytest.approx(ref.real.max(), abs=1e-9 * abs(ref).max())
+        assert (m.values[i] > 0) == (labels[i] == "Kq+/wn+/z-"), labels[i]
 
 
 def test_scaled_roots_of_wide_coefficient_polynomials():
