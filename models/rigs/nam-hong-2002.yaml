@@ -85,17 +85,17 @@ aircraft:
     wing_area: {value: 43200, unit: in^2, source: "assumption: F-16-class main wing, 300 ft^2 (Eq. 1 normalises by the main wing's S)"}
     mean_chord: {value: 135.84, unit: in, source: "assumption: F-16-class mean aerodynamic chord, 11.32 ft"}
     ch_alpha: {value: 0.0093, unit: "1", source: "assumption: per rad, referred to the wing's S c_bar; 0.6 x ch_delta (tail downwash factor 1 - d epsilon/d alpha = 0.6); positive opposes positive travel (Eq. 6 sign)"}
-    ch_delta: {value: 0.0155, unit: "1", source: "assumption: per rad, referred to the wing's S c_bar: taileron C_h_delta = 0.15/rad on its own 54 ft^2 x 6.5 ft, scaled by (54 x 6.5)/(300 x 11.32); puts the 1 g hinge moment near 7,000 lbf in, inside the paper's 100-10,000 range (Sec. 2.1)"}
+    ch_delta: {value: 0.0155, unit: "1", source: "assumption: per rad, referred to the wing's S c_bar: taileron C_h_delta = 0.15/rad on its own 54 ft^2 x 6.5 ft, scaled by (54 x 6.5)/(300 x 11.32); puts the 1 g hinge moment near 7,000 lbf in, inside the paper's 100-10,000 range (Sec. 2.1), read as lbf in (DLS-SYS-001 reads lbf; docs/integrated-simulation.md)"}
     horn_radius: {value: 5.0, unit: in, source: "assumption: taileron actuator horn radius R_H (Eq. 6), both actuators act at R_H"}
   pitch_law:
-    g_nz: {value: 0.83, unit: "1", source: "design: deg per g, LQR-informed and rounded (docs/integrated-simulation.md)"}
-    g_q: {value: 9.8, unit: "1", source: "design: deg per rad/s, LQR-informed and rounded (docs/integrated-simulation.md)"}
-    g_i: {value: 3.2, unit: "1", source: "design: deg per (g s), LQR-informed and rounded (docs/integrated-simulation.md)"}
-    paf_zero: {value: 20, unit: rad/s, source: "design: phase-advance filter zero (docs/integrated-simulation.md)"}
-    paf_pole: {value: 40, unit: rad/s, source: "design: phase-advance filter pole (docs/integrated-simulation.md)"}
+    g_nz: {value: 1.0, unit: "1", source: "design: deg per g; models.pitch_design.design_pitch_law on the calibrated rig (LQR Q = diag(100, 1, 10), R = 1, input scaled by the surface's static gain k_s = 0.592 under the hinge moment), rounded to 2 significant figures (docs/integrated-simulation.md)"}
+    g_q: {value: 14, unit: "1", source: "design: deg per rad/s; models.pitch_design.design_pitch_law on the calibrated rig (LQR Q = diag(100, 1, 10), R = 1, input scaled by the surface's static gain k_s = 0.592 under the hinge moment), rounded to 2 significant figures (docs/integrated-simulation.md)"}
+    g_i: {value: 3.2, unit: "1", source: "design: deg per (g s); models.pitch_design.design_pitch_law on the calibrated rig (LQR Q = diag(100, 1, 10), R = 1, input scaled by the surface's static gain k_s = 0.592 under the hinge moment), rounded to 2 significant figures (docs/integrated-simulation.md)"}
+    paf_zero: {value: 20, unit: rad/s, source: "design: phase-advance filter zero; models.pitch_design.design_pitch_law picks it from w_z in {10, 20, 30}, w_p in {40, 60, 100} rad/s (largest smaller gain margin with >= 6 dB / 45 deg, docs/integrated-simulation.md)"}
+    paf_pole: {value: 100, unit: rad/s, source: "design: phase-advance filter pole; models.pitch_design.design_pitch_law picks it from w_z in {10, 20, 30}, w_p in {40, 60, 100} rad/s (largest smaller gain margin with >= 6 dB / 45 deg, docs/integrated-simulation.md)"}
   ddv:
     piston_area: {value: 2.0, unit: in^2, source: "assumption: tandem DDV, 2 in^2 per hydraulic system (2 x 2 x 3000 psi = 12,000 lbf stall); with K_ACT1 = 300,000 lbf/in it implies V_t/(4 beta) = A^2/K_ACT1 = 1.3e-5 in^3/psi"}
     flow_gain: {value: 1.0, unit: in^3/s/mA, source: "assumption: DDV flow gain per system, spool opening expressed in equivalent mA"}
     spool_frequency: {value: 80, unit: Hz, source: "assumption: closed spool-position (inner) loop of a DDV, Eq. 2 with K_fv feedback"}
     spool_damping: {value: 0.7, unit: "1", source: "assumption: inner-loop damping"}
-    outer_loop_gain: {value: 126, unit: "1", source: "assumption: mA per in of ram error (G_OUT); velocity constant K_out K_qD / A = 63 1/s, i.e. a ~10 Hz taileron actuator (our assumption for a fighter)"}
+    outer_loop_gain: {value: 126, unit: "1", source: "design: mA per in of ram (LVDT) error (G_OUT) = round(2 pi 10 Hz A / K_qD), models.pitch_design.ddv_outer_loop_gain; velocity constant 63 1/s: the ram loop has an 11.9 Hz bandwidth on the calibrated mechanics, the surface only 4.1 Hz (limited by K_EFF/B_L, not by this gain; docs/integrated-simulation.md)"}
