@@ -14,13 +14,56 @@ from verification.registry import get_check
 TWO_PI = 2 * np.pi
 
 
+#: The widened box of the interior-worst-case test (see ``wide_rig``).
+WIDE_WN_HZ = (40.0, 110.0)
+
+
+def _grid(n0, n1, n2):
+    """A regular grid over the unit cube, (n0 n1 n2, 3)."""
+    axes = [np.linspace(0, 1, n) for n in (n0, n1, n2)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+PAPER_BOX_CHECKS = [("stability", "closed_loop", max), ("gain_margin", "open_loop", min),
+                    ("phase_margin", "open_loop", min), ("m_circle_peak", "complementary", max),
+                    ("bandwidth", "closed_loop", min), ("tracking_envelope", "closed_loop", max),
+                    ("steady_state_error", "closed_loop", max)]
+
+
+@pytest.mark.check("stability")
+@pytest.mark.check("gain_margin")
+@pytest.mark.check("phase_margin")
+@pytest.mark.check("m_circle_peak")
+@pytest.mark.check("bandwidth")
+@pytest.mark.check("tracking_envelope")
+@pytest.mark.check("steady_state_error")
+def test_on_the_paper_box_the_worst_cases_are_vertices():
+    # Independent reference: a dense 5 x 41 x 9 grid over the calibrated rig's Eq. 7 box
+    # (K_qi 1.8308-2.2376, omega_n 40-75 Hz, zeta 0.5-1).  Every pole and frequency check's worst
+    # case is a vertex there (also on a 9 x 61 x 21 grid while writing this test; overshoot and
+    # settling time too, on 5 x 21 x 9): the interior-worst-case test below needs a wider box.
+    rig = models.load_rig()
+    x = rig.box.to_unit(_grid(5, 41, 9))
+    v = rig.box.vertices()
+    for name, target, worst in PAPER_BOX_CHECKS:
+        check = get_check(name)
+        dense, at_vertices = check(rig, x, target=target), check(rig, v, target=target)
+        assert dense.valid.all() and at_vertices.valid.all()
+        # the grid contains the vertices, so equality (to rounding) means no grid point is worse
+        assert worst(dense.values) == pytest.approx(worst(at_vertices.values), abs=1e-9), name
+
+
 @pytest.fixture(scope="module")
 def wide_rig():
-    # On the default box every check's worst case is a vertex (checked on a 41^3 grid while writing
-    # this suite).  With the valve's natural-frequency range widened to 40-85 Hz (a faster valve
-    # option; still stable everywhere) the tracking-envelope worst case moves INSIDE the omega_n
-    # range, to ~77 Hz on the edge Kq+/z-: no vertex sees it.
-    return models.load_rig(overrides=["servo_valve.natural_frequency=[40, 85]"])
+    # On the paper's box every check's worst case is a vertex (test above).  Widened box: the
+    # valve's natural-frequency range 40-110 Hz (a faster valve option; K_qi and zeta keep Eq. 7).
+    # Still stable everywhere (smallest vertex gain margin 0.88 dB at Kq+/wn+/z-).  The tracking-
+    # envelope worst case then lies INSIDE the omega_n range, at ~93.3 Hz on the edge Kq+/z-: there
+    # the closed-loop resonance (M-peak 9.7 dB near 222 Hz, moving up with omega_n: 191 Hz at
+    # omega_n = 80 Hz, 251 Hz at 110 Hz) lifts |T| at the 200 Hz band edge 5.28 dB above T_U; at
+    # higher omega_n the resonance leaves the band, at lower omega_n it is smaller.  The worst vertex
+    # is Kq-/wn+/z- with 3.47 dB (below T_L at ~9 Hz): no vertex sees the interior case.
+    return models.load_rig(overrides=[f"servo_valve.natural_frequency=[{WIDE_WN_HZ[0]:g}, {WIDE_WN_HZ[1]:g}]"])
 
 
 @pytest.mark.check("tracking_envelope")
@@ -31,19 +74,19 @@ def test_search_finds_the_interior_worst_case_that_the_vertices_miss(wide_rig):
     assert mv.valid.all()
     best_vertex = mv.values.max()
 
-    # independent reference: a dense grid (7 x 41 x 7 over the box) then a 1001-point line in
+    # independent reference: a dense grid (7 x 71 x 7 over the box) then a 1001-point line in
     # omega_n through the grid's worst point (Kq and zeta there are box faces)
-    u = np.stack(np.meshgrid(np.linspace(0, 1, 7), np.linspace(0, 1, 41), np.linspace(0, 1, 7),
-                             indexing="ij"), axis=-1).reshape(-1, 3)
+    u = _grid(7, 71, 7)
     dense = check(rig, rig.box.to_unit(u), target="closed_loop")
     assert dense.valid.all()
     k = np.argmax(dense.values)
+    assert u[k][0] == 1.0 and u[k][2] == 0.0                # on the edge Kq+/z-
     line = np.repeat(u[k][None, :], 1001, axis=0)
     line[:, 1] = np.linspace(0, 1, 1001)
     ref = check(rig, rig.box.to_unit(line), target="closed_loop")
     j = np.argmax(ref.values)
     ref_value, ref_wn_hz = ref.values[j], rig.box.to_unit(line[j])[1] / TWO_PI
-    assert 41.0 < ref_wn_hz < 84.0                          # strictly inside the omega_n range
+    assert WIDE_WN_HZ[0] + 1.0 < ref_wn_hz < WIDE_WN_HZ[1] - 1.0   # strictly inside the omega_n range
     assert ref_value > best_vertex + 1.0                    # and >= 1 dB worse than any vertex
 
     starts = vertices[np.argsort(-mv.values)[:3]]           # as the engine does: the 3 worst samples
@@ -51,7 +94,7 @@ def test_search_finds_the_interior_worst_case_that_the_vertices_miss(wide_rig):
     assert res.valid and res.improved
     assert res.start_value == pytest.approx(best_vertex)
     assert res.value > best_vertex + 1.0
-    # tolerance: 0.01 dB of the dense optimum, 0.5 Hz in omega_n (line spacing 0.045 Hz; the
+    # tolerance: 0.01 dB of the dense optimum, 0.5 Hz in omega_n (line spacing 0.07 Hz; the
     # search may beat the line slightly, never by more than its resolution allows)
     assert res.value == pytest.approx(ref_value, abs=0.01)
     assert res.value <= ref_value + 1e-3
@@ -62,9 +105,12 @@ def test_search_finds_the_interior_worst_case_that_the_vertices_miss(wide_rig):
 
 @pytest.mark.check("m_circle_peak")
 def test_search_is_drawn_into_instability():
-    # With omega_n up to 100 Hz the loop goes unstable near Kq+/wn+/z-.  From a stable interior
-    # start the M-peak search must end at an unstable (invalid) point: invalid is worst.
-    rig = models.load_rig(overrides=["servo_valve.natural_frequency=[40, 100]"])
+    # With omega_n up to 150 Hz the loop goes unstable at the vertices Kq-/wn+/z- and Kq+/wn+/z-
+    # (rightmost poles +80 and +168 rad/s).  From a stable interior start (K_qi 2.0, 80 Hz,
+    # zeta 0.75; M-peak -0.06 dB) the M-peak search must end at an unstable (invalid) point, and,
+    # as invalid points are ranked by their rightmost pole, at the most unstable one of the box.
+    # Reference for the latter: the stability check on a 5 x 23 x 5 grid over the box.
+    rig = models.load_rig(overrides=["servo_valve.natural_frequency=[40, 150]"])
     check = get_check("m_circle_peak")
     start = np.array([[2.0, TWO_PI * 80.0, 0.75]])
     assert check(rig, start, target="complementary").valid[0]
@@ -72,7 +118,10 @@ def test_search_is_drawn_into_instability():
                             max_evaluations=200)
     assert not res.valid and res.improved
     assert res.reason.startswith("closed loop unstable: rightmost pole +")
-    assert get_check("stability")(rig, res.sample[None, :], target="closed_loop").values[0] > 0
+    stability = get_check("stability")
+    growth = stability(rig, res.sample[None, :], target="closed_loop").values[0]
+    dense = stability(rig, rig.box.to_unit(_grid(5, 23, 5)), target="closed_loop").values
+    assert growth > 0 and growth >= dense.max() - 1e-6 * abs(dense.max())
 
 
 @pytest.mark.check("m_circle_peak")
@@ -90,18 +139,25 @@ def test_search_keeps_a_vertex_worst_case_and_is_deterministic():
 @pytest.mark.check("bandwidth")
 def test_search_min_sense_on_a_parameter_slice():
     # A slice: flow gain fixed (low == high) -> only omega_n and zeta are searched.  Reference for
-    # the minimum bandwidth: the vertex Kq-/wn+/z+ (29.83 Hz, python-control in
-    # test_checks_frequency) is the slice's worst; the search from the opposite corner reaches it.
+    # the minimum bandwidth: a dense 41 x 41 grid over the slice (its minimum, 6.49 Hz, is the
+    # corner wn+/z-, i.e. vertex Kq-/wn+/z-); the search starts from the opposite corner wn-/z+
+    # (8.53 Hz) and must reach it.
     rig = models.load_rig()
     lo, hi = rig.box.low_array.copy(), rig.box.high_array.copy()
     hi[0] = lo[0]
     rig = dataclasses.replace(rig, box=UncertaintyBox(tuple(lo), tuple(hi)))
     check = get_check("bandwidth")
-    start = np.array([[lo[0], lo[1], lo[2]]])
+    u = np.stack(np.meshgrid([0.0], np.linspace(0, 1, 41), np.linspace(0, 1, 41), indexing="ij"),
+                 axis=-1).reshape(-1, 3)
+    dense = check(rig, rig.box.to_unit(u), target="closed_loop")
+    assert dense.valid.all()
+    ref = dense.values.min()
+    start = np.array([[lo[0], lo[1], hi[2]]])
     res = worst_case.search(check, rig, target="closed_loop", options={}, sense="min", starts=start)
-    ref = check(rig, np.array([[lo[0], hi[1], hi[2]]]), target="closed_loop").values[0]
-    assert res.sample[0] == lo[0]
-    assert res.value == pytest.approx(ref, abs=1e-3) and res.improved
+    assert res.sample[0] == lo[0] and res.improved
+    assert res.start_value > ref + 1.0                       # the start is far from the minimum
+    # tolerance 1e-3 Hz (the grid holds the corner, so the search cannot legitimately beat it)
+    assert res.value == pytest.approx(ref, abs=1e-3)
 
 
 def test_search_rejects_bad_arguments():
