@@ -1,4 +1,6 @@
 """Unit tests of the Sec. 4.2 simulation checks (verification/checks/simulation.py)."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -108,7 +110,10 @@ def test_travel_following_error():
 
 @pytest.mark.check("hinge_moment_peak_error")
 def test_unstable_vertex_fails_the_nonlinear_check_without_crashing():
-    rig = RIG.with_actuator(rod_stiffness=170000.0)
+    # force controller G x 2.5 (+7.96 dB): exceeds the 6.58 dB force-loop gain margin of vertex
+    # Kq+/wn+/z- (index 6) only; the other seven vertices keep >= 8.33 dB
+    g = RIG.controller
+    rig = dataclasses.replace(RIG, controller=dataclasses.replace(g, num=tuple(2.5 * c for c in g.num)))
     m = _run("hinge_moment_peak_error", rig=rig, duration_s=1.0)
     assert list(np.flatnonzero(~m.valid)) == [6]
     assert "unstable" in m.reasons[6] and np.all(np.isfinite(m.values))

@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import models
+from models import pitch_design
 from models.integrated import (F, YS, Z, force_loop, integrated_model, load_path,
                                pitch_loop_margins)
 from models.tf import polyval_batch
@@ -67,9 +68,17 @@ def test_force_loop_is_the_closed_loop_T():
 def test_augmented_aircraft_is_stable_for_every_vertex():
     m = integrated_model(RIG, RIG.box.vertices())
     assert np.all(m.poles().real.max(axis=1) < 0)
-    # slowest closed-loop mode stated in docs/integrated-simulation.md: -4.63 +/- 4.79j rad/s
+    # slowest closed-loop mode stated in docs/integrated-simulation.md: -2.49 +/- 3.99j rad/s
     slow = m.poles()[0][np.argmin(np.abs(m.poles()[0]))]
-    assert abs(slow.real + 4.63) < 0.01 and abs(abs(slow.imag) - 4.79) < 0.01
+    assert abs(slow.real + 2.49) < 0.01 and abs(abs(slow.imag) - 3.99) < 0.01
+    # independent reference: python-control closes the pitch loop broken at the actuator input
+    # (L = -c (sI - A_open)^-1 b, unity negative feedback) and must give the same eigenvalues
+    import control
+    from models.integrated import pitch_loop
+
+    cl = control.feedback(pitch_loop(RIG, RIG.nominal()), 1)
+    ref = np.sort_complex(np.linalg.eigvals(cl.A))
+    np.testing.assert_allclose(np.sort_complex(m.poles()[0]), ref, rtol=1e-9)
 
 
 def _margins_from_grid(m):
@@ -100,42 +109,120 @@ def test_pitch_loop_margins_rederived():
     # the design targets (docs/integrated-simulation.md): >= 6 dB both ways, >= 45 deg
     assert mg.upper_gain_margin_db >= 6.0 and mg.lower_gain_margin_db <= -6.0 and mg.phase_margin_deg >= 45.0
     # the documented values
-    assert mg.upper_gain_margin_db == pytest.approx(7.59, abs=0.01)
-    assert mg.lower_gain_margin_db == pytest.approx(-10.84, abs=0.01)
-    assert mg.phase_margin_deg == pytest.approx(53.09, abs=0.01)
+    assert mg.upper_gain_margin_db == pytest.approx(7.65, abs=0.01)
+    assert mg.lower_gain_margin_db == pytest.approx(-6.80, abs=0.01)
+    assert mg.phase_margin_deg == pytest.approx(57.91, abs=0.01)
 
 
 def test_pitch_loop_margins_hold_at_every_vertex():
     for v in RIG.box.vertices():
         mg = pitch_loop_margins(RIG, v)
-        assert mg.stable and mg.upper_gain_margin_db >= 6.0 and mg.phase_margin_deg >= 45.0
+        assert mg.stable and mg.upper_gain_margin_db >= 6.0 and mg.lower_gain_margin_db <= -6.0
+        assert mg.phase_margin_deg >= 45.0
+
+
+def _analytic_surface_gain(rig):
+    """k_s = 1 / (1 + T(0) K_h (1/K_B + 1/K_RD)): the hinge-moment spring K_h = dF_cmd/dy_s [lbf/in]
+    loads the compliances outside the DDV's LVDT (backup structure and rod); the load actuator
+    delivers T(0) of the commanded force at DC."""
+    act, hm = rig.actuator, rig.aircraft.hinge
+    kh = hm.per_delta_deg * (180.0 / math.pi) / hm.horn_radius_in**2
+    loops = rig.loops(rig.nominal())
+    t0 = loops.closed_num[0, -1] / loops.closed_den[0, -1]
+    return 1.0 / (1.0 + t0 * kh * (1.0 / act.backup_stiffness + 1.0 / act.ddv_rod_stiffness))
+
+
+def test_surface_static_gain_matches_the_spring_formula():
+    ks = pitch_design.surface_static_gain(RIG)
+    assert ks == pytest.approx(_analytic_surface_gain(RIG), rel=1e-9)       # same physics, two derivations
+    assert ks == pytest.approx(0.592, abs=5e-4)                               # docs/integrated-simulation.md
 
 
 def test_pitch_law_gains_are_the_rounded_lqr_design():
     air = RIG.aircraft.airframe
-    # augmented state [alpha, q, xi], xi' = n_cmd - n_z; input delta (deg)
+    ks = _analytic_surface_gain(RIG)
+    # augmented state [alpha, q, xi], xi' = n_cmd - n_z; input delta_cmd (deg) reaching k_s of it
     aa = np.zeros((3, 3))
     aa[:2, :2] = air.a
     aa[2, :2] = -air.nz_row
-    ba = np.r_[air.b, -air.nz_delta][:, None]
-    k, _, _ = control.lqr(aa, ba, np.diag([100.0, 1.0, 10.0]), np.eye(1))
-    k = np.asarray(k)[0]
-    law = RIG.aircraft.law
+    ba = ks * np.r_[air.b, -air.nz_delta][:, None]
+    # independent LQR solution: scipy's continuous algebraic Riccati equation, K = R^-1 B^T P
+    from scipy.linalg import solve_continuous_are
+
+    p = solve_continuous_are(aa, ba, np.diag([100.0, 1.0, 10.0]), np.eye(1))
+    k = (ba.T @ p)[0]
     # u = -K x = -k_a alpha - k_q q - k_i xi ; n_z ~ (V/g)(-Z_w) alpha maps k_a to G_nz
-    assert law.g_nz == pytest.approx(-k[0] / air.nz_row[0], rel=0.01)
-    assert law.g_q == pytest.approx(-k[1], rel=0.01)
-    assert law.g_i == pytest.approx(k[2], rel=0.02)
+    raw = np.array([-k[0] / air.nz_row[0], -k[1], k[2]])
+    np.testing.assert_allclose(pitch_design.lqr_gains(air, ks), raw, rtol=1e-6)   # python-control vs scipy
+    law = RIG.aircraft.law
+    # stored values = the LQR gains rounded to two significant figures (exactly)
+    assert (law.g_nz, law.g_q, law.g_i) == tuple(pitch_design.round_sig(v, 2) for v in raw) == (1.0, 14.0, 3.2)
+
+
+def test_design_procedure_rederives_the_stored_pitch_law():
+    d = pitch_design.design_pitch_law(RIG)
+    law = RIG.aircraft.law
+    assert d.meets_targets
+    assert (d.g_nz, d.g_q, d.g_i, d.paf_zero, d.paf_pole) == (law.g_nz, law.g_q, law.g_i, law.paf_zero, law.paf_pole)
+    # the chosen PAF is the one with the largest smaller gain margin among those meeting 6 dB / 45 deg
+    ok = [c for c in d.candidates if c.meets_targets]
+    best = max(ok, key=lambda c: min(c.upper_gain_margin_db, -c.lower_gain_margin_db))
+    assert (best.paf_zero, best.paf_pole) == (20.0, 100.0)
+    # the old PAF (s/20+1)/(s/40+1) with the old gains no longer meets the targets on the calibrated rig
+    old = pitch_design.with_pitch_law(RIG, g_nz=0.83, g_q=9.8, g_i=3.2, paf_zero=20.0, paf_pole=40.0)
+    mg = pitch_loop_margins(old, RIG.nominal())
+    assert mg.lower_gain_margin_db > -6.0 and mg.phase_margin_deg < 45.0
+    # the lead rig shares the aircraft section; the procedure on its force loop gives the same law
+    if "nam-hong-2002-lead" in models.available_rigs():
+        dl = pitch_design.design_pitch_law(models.load_rig("nam-hong-2002-lead"))
+        assert (dl.g_nz, dl.g_q, dl.g_i, dl.paf_zero, dl.paf_pole) == (d.g_nz, d.g_q, d.g_i, d.paf_zero, d.paf_pole)
+
+
+def _bandwidth_hz(h, w):
+    """First frequency where |h| falls below |h(0)|/sqrt(2), h sampled on an ascending grid w."""
+    h = np.abs(h)
+    return w[np.argmax(h < h[0] / math.sqrt(2))] / (2 * math.pi)
+
+
+UNLOADED = ["aircraft.hinge_moment.ch_alpha=0", "aircraft.hinge_moment.ch_delta=0"]
 
 
 def test_ddv_bandwidth_is_the_documented_one():
-    rig = models.load_rig(overrides=["aircraft.hinge_moment.ch_alpha=0", "aircraft.hinge_moment.ch_delta=0"])
+    rig = models.load_rig(overrides=UNLOADED)
+    ddv = rig.aircraft.ddv
+    assert ddv.outer_loop_gain == pitch_design.ddv_outer_loop_gain(ddv) == 126.0   # round(2 pi 10 Hz A / K_qD)
     m = integrated_model(rig, rig.nominal())
     w = np.logspace(0, 3, 3000)
-    h = np.abs(_freqresp(m.a_open, m.b_v[None, :], m.outputs["delta_deg"], w)[0])
-    assert h[0] == pytest.approx(1.0, abs=1e-3)           # the DDV holds its command at DC
-    bw_hz = w[np.argmax(h < h[0] / math.sqrt(2))] / (2 * math.pi)
-    assert 10.0 <= bw_hz <= 15.0                           # our assumption: a 10-15 Hz taileron actuator
-    assert bw_hz == pytest.approx(12.26, abs=0.05)         # docs/integrated-simulation.md
+    ram = _freqresp(m.a_open, m.b_v[None, :], m.outputs["ddv_lvdt_in"], w)[0]
+    surf = _freqresp(m.a_open, m.b_v[None, :], m.outputs["delta_deg"], w)[0]
+    assert abs(surf[0]) == pytest.approx(1.0, abs=1e-3)   # the DDV holds its command at DC
+    # the ram (LVDT) loop is in our 10-15 Hz class; the surface behind K_B, K_RD and B_L is not
+    assert 10.0 <= _bandwidth_hz(ram, w) <= 15.0
+    assert _bandwidth_hz(ram, w) == pytest.approx(11.95, abs=0.05)      # docs/integrated-simulation.md
+    assert _bandwidth_hz(surf, w) == pytest.approx(4.08, abs=0.05)      # docs/integrated-simulation.md
+
+
+def test_surface_bandwidth_is_bounded_by_the_mechanics_not_the_ddv_gain():
+    # Analytic limit: an ideal ram loop (LVDT = command) and no load force leave the surface on the
+    # spring K2 = (1/K_B + 1/K_RD)^-1 against M_L and B_L:  delta/delta_cmd = K2/(M_L s^2 + B_L s + K2)
+    from scipy.optimize import brentq
+
+    act = RIG.actuator
+    k2 = 1.0 / (1.0 / act.backup_stiffness + 1.0 / act.ddv_rod_stiffness)
+    mag = lambda w: abs(k2 / (k2 - act.surface_mass * w * w + 1j * act.surface_damping * w))
+    bound_hz = brentq(lambda w: mag(w) - 1 / math.sqrt(2), 1.0, 1e4) / (2 * math.pi)
+    assert bound_hz == pytest.approx(7.71, abs=0.01) and bound_hz < 10.0   # docs: no K_out reaches 10 Hz
+    w = np.logspace(0, 3, 3000)
+    # an 8x stiffer ram loop (K_out 1000 mA/in, ram bandwidth ~98 Hz) with an ideal force source
+    # approaches the limit (5 %: the 80 Hz spool adds a little peaking); with the real load actuator
+    # and its force loop on the surface the bandwidth stays below 5 Hz
+    stiff = models.load_rig(overrides=UNLOADED + ["aircraft.ddv.outer_loop_gain=1000"])
+    ideal = integrated_model(stiff, stiff.nominal(), load_model="force_source", force_lag_s=1e-6)
+    real = integrated_model(stiff, stiff.nominal())
+    bw_ideal = _bandwidth_hz(_freqresp(ideal.a_open, ideal.b_v[None, :], ideal.outputs["delta_deg"], w)[0], w)
+    bw_real = _bandwidth_hz(_freqresp(real.a_open, real.b_v[None, :], real.outputs["delta_deg"], w)[0], w)
+    assert bw_ideal == pytest.approx(bound_hz, rel=0.05)
+    assert bw_real < 5.0
 
 
 def test_force_source_model_rejects_bad_lag():

@@ -15,8 +15,19 @@ V = RIG.box.vertices()
 TWO = V[[0, 7]]                    # the two opposite extreme valve cases
 
 
+def unstable_vertex_rig():
+    """The default rig with the force controller G x 2.5 (+7.96 dB): above the 6.58 dB force-loop
+    gain margin of vertex Kq+/wn+/z- (index 6) and below the 8.33 dB of the next vertex on the
+    calibrated rig, so exactly that vertex's coupled loop is unstable (asserted where used)."""
+    import dataclasses
+
+    g = RIG.controller
+    return dataclasses.replace(RIG, controller=dataclasses.replace(g, num=tuple(2.5 * c for c in g.num)))
+
+
 def test_nz_shows_the_non_minimum_phase_dip_then_reaches_1g():
-    r = simulate(RIG, TWO)
+    # 6 s: the slowest closed-loop mode (-2.49 +/- 3.99j rad/s) has decayed to < 1e-6 of its start
+    r = simulate(RIG, TWO, duration_s=6.0)
     t = r.time_s
     early = t < 0.3
     # the taileron's direct lift first pushes n_z the wrong way (Fig. 9, first plot)
@@ -118,7 +129,7 @@ def test_result_is_frozen_and_cached():
 
 def test_stiffer_rod_gives_a_larger_mismatch():
     # Sec. 4.2: a stiffer connection than K_RL = 100,000 lbf/in is expected to give a larger mismatch
-    # (compared while the force loop stays stable: on our rig it loses stability near 165,000 lbf/in)
+    # (on the calibrated rig the coupled loop stays stable over this range, asserted below)
     peaks = []
     for k in (50000.0, 100000.0, 150000.0):
         r = simulate(RIG.with_actuator(rod_stiffness=k), V)
@@ -128,7 +139,7 @@ def test_stiffer_rod_gives_a_larger_mismatch():
 
 
 def test_nonlinear_skips_unstable_samples_and_flags_them():
-    rig = RIG.with_actuator(rod_stiffness=170000.0)        # vertex Kq+/wn+/z- loses force-loop stability
+    rig = unstable_vertex_rig()                            # vertex Kq+/wn+/z- loses force-loop stability
     r = simulate(rig, V, variant="nonlinear", duration_s=1.0)
     np.testing.assert_array_equal(r.integrated, r.stable)
     assert r.stable.sum() == 7 and not r.stable[6]
