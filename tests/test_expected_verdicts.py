@@ -1,0 +1,102 @@
+"""The verdicts the suite gives the paper's designs on our calibrated models — pinned.
+
+These are not targets: they are what the models give (docs/calibration.md says why several of the
+paper's own specifications are missed).  Pinning them means a change to a model, a check or a
+requirement that flips a verdict shows up here and has to be explained, instead of silently
+turning the qualification green or red.  The random part of every analysis scope is reduced to
+100 samples (seed 1) to keep the test fast; the worst cases of these requirements lie on vertices
+of the valve box or are found by the worst-case search from them, so the verdicts are those of the
+full 2000-sample default run (checked by hand with `dlsq qualify`).
+"""
+from __future__ import annotations
+
+import pytest
+
+from models import load_rig
+from verification.engine import qualify
+from verification.requirements import load_requirements
+
+REQ_DIR = __import__("pathlib").Path(__file__).resolve().parent.parent / "requirements"
+
+EXPECTED = {
+    "nam-hong-2002": {
+        "DLS-SYS-001": "fail",
+        "DLS-STB-001": "pass",
+        "DLS-FRQ-001": "fail",   # -3 dB bandwidth 6.5 Hz at Kq-/wn+/z- (the loop dips below -3 dB near 40 rad/s)
+        "DLS-FRQ-002": "pass",
+        "DLS-FRQ-003": "pass",
+        "DLS-FRQ-004": "pass",
+        "DLS-FRQ-005": "fail",   # M-circle peak 3.3 dB at Kq+/wn+/z-, ~1100 rad/s
+        "DLS-FRQ-006": "fail",   # 3.0 dB outside T_L/T_U
+        "DLS-QFT-001": "fail",   # nominal loop 8.9 dB below its tracking bound at 30.8 rad/s
+        "DLS-TIM-001": "pass",
+        "DLS-TIM-002": "pass",
+        "DLS-SIM-001": "pass",
+        "DLS-SIM-002": "pass",
+        "DLS-SIM-003": "pass",
+        "DLS-SIM-004": "pass",
+        "DLS-SIM-005": "pass",
+    },
+    "nam-hong-2002-lead": {
+        "DLS-SYS-001": "fail",
+        "DLS-STB-001": "pass",
+        "DLS-FRQ-001": "fail",   # 2.8 Hz: the lead K of Eq. 12 crosses over far below 35 Hz on this plant
+        "DLS-FRQ-002": "fail",   # 1.6 % steady-state error (no pre-filter, lower DC loop gain)
+        "DLS-FRQ-003": "pass",
+        "DLS-FRQ-004": "pass",
+        "DLS-FRQ-005": "fail",
+        "DLS-FRQ-006": "fail",
+        "DLS-QFT-001": "fail",
+        "DLS-TIM-001": "pass",
+        "DLS-TIM-002": "pass",
+        "DLS-SIM-001": "pass",
+        "DLS-SIM-002": "pass",
+        "DLS-SIM-003": "pass",
+        "DLS-SIM-004": "pass",
+        "DLS-SIM-005": "pass",
+    },
+}
+
+
+@pytest.fixture(scope="module", params=sorted(EXPECTED))
+def outcome(request):
+    rig = load_rig(request.param)
+    q = qualify(rig, load_requirements(REQ_DIR), samples=100, seed=1, collect_evidence=False)
+    return request.param, q, {o.requirement_id: o for o in q.outcomes}
+
+
+def test_every_requirement_has_a_pinned_verdict(outcome):
+    name, _, by_id = outcome
+    assert set(by_id) == set(EXPECTED[name])
+
+
+def test_verdicts_are_the_pinned_ones(outcome):
+    name, q, by_id = outcome
+    got = {rid: o.verdict for rid, o in by_id.items()}
+    assert got == EXPECTED[name]
+    assert q.overall == "not qualified" and q.exit_code == 1
+
+
+def test_failures_show_where(outcome):
+    """Every failing requirement with a check names its worst value beyond the limit and a sample."""
+    _, _, by_id = outcome
+    for rid, o in by_id.items():
+        if o.verdict != "fail" or o.check == "decomposition":
+            continue
+        wc = o.worst_case
+        assert wc is not None and wc.margin is not None and wc.margin < 0, rid
+        assert set(wc.sample) == {"flow_gain_in3_s_mA", "natural_frequency_hz", "damping"}, rid
+        assert o.samples_failed >= 1 and rid in o.message and "worst" in o.message
+
+
+def test_default_rig_m_circle_worst_case_is_the_fast_light_valve():
+    """Independent of the engine: the M-circle peak over the vertices, on a dense grid, is largest at
+    max K_qi, max omega_n, min zeta (the valve resonance the paper's Fig. 6 shows near 904 rad/s)."""
+    import numpy as np
+
+    rig = load_rig()
+    w = np.geomspace(100, 1e4, 20001)
+    peak = 20 * np.log10(np.abs(rig.frequency_response(rig.box.vertices(), w).complementary)).max(axis=1)
+    labels = rig.box.vertex_labels()
+    assert labels[int(np.argmax(peak))] == "Kq+/wn+/z-"
+    assert peak.max() > 2.0           # outside the 2 dB M-circle: DLS-FRQ-005 must fail
