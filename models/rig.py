@@ -361,6 +361,8 @@ def load_rig(name_or_path="nam-hong-2002", overrides=()) -> Rig:
         sources=tuple(valve[k].source for k in VALVE_PARAMS),
     )
     actuator = LoadActuator(**{k: p.value for k, p in act.items()})
+    for sec in extras.values():        # optional sections carry their own Parameter records
+        params.extend(getattr(sec, "parameters", ()) or ())
     return Rig(
         name=name, title=str(data.get("title", name)), description=str(data.get("description", "")),
         file=str(path), nominal_kind=nominal, box=box, actuator=actuator, controller=controller,

@@ -87,8 +87,10 @@ def polymul_batch(a, b) -> np.ndarray:
     """Row-wise polynomial product; a single row broadcasts against a batch."""
     a, b = _as2d(a), _as2d(b)
     n = max(a.shape[0], b.shape[0])
-    a = np.broadcast_to(a, (n, a.shape[1]))
-    b = np.broadcast_to(b, (n, b.shape[1]))
+    if 0 in (a.shape[0], b.shape[0]):
+        n = 0                     # an empty batch stays empty (no broadcasting of a single row)
+    a = np.broadcast_to(a, (n, a.shape[1])) if a.shape[0] != n else a
+    b = np.broadcast_to(b, (n, b.shape[1])) if b.shape[0] != n else b
     out = np.zeros((n, a.shape[1] + b.shape[1] - 1))
     for j in range(b.shape[1]):
         out[:, j : j + a.shape[1]] += a * b[:, j : j + 1]

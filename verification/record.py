@@ -51,7 +51,8 @@ VERDICTS = ("pass", "fail", "waived", "error")
 class WorstCase:
     value: float | None             # the metric at the worst sample (None if no valid sample)
     margin: float | None            # signed distance to the limit in the criterion's unit; >= 0 passes
-    sample: dict                    # {"flow_gain": .., "natural_frequency_hz": .., "damping": ..}
+    sample: dict                    # verification.sampling.display_sample: {"flow_gain_in3_s_mA": ..,
+                                    #   "natural_frequency_hz": .., "damping": ..}
     frequency_rad_s: float | None = None
     source: str = ""                # "vertices" | "random" | "grid" | "nominal" | "search"
     note: str = ""                  # e.g. "closed loop unstable: rightmost pole +70.3 rad/s"
