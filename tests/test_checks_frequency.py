@@ -76,26 +76,57 @@ def test_bandwidth_matches_python_control_inside_the_box(u):
     assert m.values[0] == pytest.approx(control.bandwidth(closed) / (2 * np.pi), rel=1e-6)
 
 
+def _first_and_last_crossing(closed, w):
+    """Brute force on the grid w: the first frequency where |T| < |T(0)| - 3 dB, and the start of
+    the last run below that level (the final roll-off crossing); equal if |T| never recovers."""
+    mag = 20 * np.log10(np.abs(closed(1j * w)))
+    below = mag < 20 * np.log10(abs(control.dcgain(closed))) - 3.0
+    last_above = below.size - 1 - np.argmax(~below[::-1])
+    return w[np.argmax(below)], w[min(last_above + 1, w.size - 1)], below
+
+
 @pytest.mark.check("bandwidth")
 def test_bandwidth_first_crossing_of_a_narrow_dip():
     # Pre-filter with a notch at 100 rad/s (depth zeta_z/zeta_p = 0.1, -20 dB): |T| dips below
     # -3 dB around 100 rad/s and recovers; the bandwidth is the FIRST crossing (< 100 rad/s),
-    # not the ~30 Hz roll-off.  Reference: python-control's bandwidth (first crossing, refined)
-    # and a brute-force scan on 2e5 points.
+    # not the 40.4 Hz roll-off of vertex Kq+/wn-/z- (whose |T| stays above -3 dB up to there
+    # without the notch: asserted).  Reference: python-control's bandwidth (first crossing,
+    # refined) and a brute-force scan on 2e5 points.
+    x = VERTICES[LABELS.index("Kq+/wn-/z-")]
+    _, plain = _tfs(RIG, x)
+    assert control.bandwidth(plain) / (2 * np.pi) > 35.0
     notch_num, notch_den = second_order(100.0, 0.02), second_order(100.0, 0.2)
     f = RIG.prefilter
     pre = RationalTF(tuple(np.polymul(f.num_array, notch_num)), tuple(np.polymul(f.den_array, notch_den)))
     rig = dataclasses.replace(RIG, prefilter=pre)
-    x = VERTICES[LABELS.index("Kq-/wn-/z-")]
     m = get_check("bandwidth")(rig, x[None, :], target="closed_loop")
     assert m.valid[0]
     _, closed = _tfs(rig, x)
     w = np.linspace(1.0, 100.0, 200_001)
-    mag = 20 * np.log10(np.abs(closed(1j * w)))
-    first = w[np.argmax(mag < 20 * np.log10(abs(control.dcgain(closed))) - 3.0)]
+    first, _, _ = _first_and_last_crossing(closed, w)
     assert m.at_rad_s[0] == pytest.approx(first, abs=2 * (w[1] - w[0]))
     assert m.values[0] == pytest.approx(control.bandwidth(closed) / (2 * np.pi), rel=1e-6)
     assert m.at_rad_s[0] < 100.0
+
+
+@pytest.mark.check("bandwidth")
+def test_bandwidth_is_the_first_crossing_of_the_calibrated_mid_band_sag():
+    # On the calibrated rig |T| of vertex Kq-/wn-/z- sags to -3.4 dB between ~45 and ~120 rad/s,
+    # comes back above |T(0)| - 3 dB (to about -2.7 dB near 150 rad/s) and finally crosses it at
+    # 210 rad/s (33.5 Hz, brute force).  The bandwidth is the FIRST crossing (7.25 Hz), as defined
+    # (and as python-control defines it); the final roll-off crossing is not the metric (here it
+    # would miss the 35 Hz requirement too).  Reference: python-control bandwidth and a
+    # brute-force scan on 2e5 points.
+    x = VERTICES[LABELS.index("Kq-/wn-/z-")]
+    _, closed = _tfs(RIG, x)
+    w = np.linspace(1.0, 1000.0, 200_001)
+    first, last, below = _first_and_last_crossing(closed, w)
+    assert below[-1] and last > 2 * first                # |T| recovers in between (roll-off later)
+    m = get_check("bandwidth")(RIG, x[None, :], target="closed_loop")
+    assert m.valid[0]
+    assert m.at_rad_s[0] == pytest.approx(first, abs=2 * (w[1] - w[0]))
+    assert m.values[0] == pytest.approx(control.bandwidth(closed) / (2 * np.pi), rel=1e-6)
+    assert m.values[0] < 10.0 and last > 4 * first       # 7.25 Hz reported; final crossing 33.5 Hz
 
 
 @pytest.mark.check("bandwidth")
@@ -205,21 +236,29 @@ def test_margins_match_python_control_inside_the_box(u):
 
 @pytest.mark.check("gain_margin")
 def test_gain_reduction_crossing_is_not_a_gain_increase_margin():
-    # A conditionally stable loop: the controller gets a double lag (s/30+1)^2/(s/1+1)^2, so L
-    # crosses -180 deg at low frequency with |L| > 1 (a gain-REDUCTION margin) and again near
-    # 1.3 krad/s with |L| < 1 (the gain-increase margin).  Reference: python-control returnall.
+    # A conditionally stable loop: the controller gets a double lag-lead ((s+30)/(s+1))^2 (x 900
+    # = +59 dB at DC, -> 1 above ~300 rad/s, up to 139 deg of lag near 5.5 rad/s).  At vertex
+    # Kq-/wn-/z- the phase of L then crosses -180 deg twice at low frequency with |L| > 1 (1.48 rad/s,
+    # |L| = +79 dB, and 18.5 rad/s, |L| = +20.3 dB: gain-REDUCTION margins), and once near
+    # 1.29 krad/s with |L| < 1 (the gain-increase margin, 17.8 dB); the loop is still stable
+    # (the two low-frequency crossings of the negative real axis left of -1 cancel in the Nyquist
+    # count; asserted from python-control's closed-loop poles).  Reference: python-control returnall.
     g = RIG.controller
-    lag_num = np.polymul(first_order(30.0), first_order(30.0))
-    lag_den = np.polymul(first_order(1.0), first_order(1.0))
-    c = RationalTF(tuple(np.polymul(g.num_array, lag_num) * 1.0), tuple(np.polymul(g.den_array, lag_den)))
+    lag_num = np.polymul([1.0, 30.0], [1.0, 30.0])
+    lag_den = np.polymul([1.0, 1.0], [1.0, 1.0])
+    c = RationalTF(tuple(np.polymul(g.num_array, lag_num)), tuple(np.polymul(g.den_array, lag_den)))
     rig = dataclasses.replace(RIG, controller=c)
     x = VERTICES[:1]
     m = get_check("gain_margin")(rig, x, target="open_loop")
     loop, _ = _tfs(rig, x[0])
+    assert control.poles(control.feedback(loop, 1)).real.max() < 0      # stable, conditionally
+    assert m.valid[0]
     gms, _, _, wgs, _, _ = control.stability_margins(loop, returnall=True)
     gms = np.asarray(gms, dtype=float)
-    assert (gms < 1).any() and (gms > 1).any()          # both kinds of crossing exist
+    assert (gms < 1).sum() == 2 and (gms > 1).sum() == 1  # both kinds of crossing exist
     assert m.values[0] == pytest.approx(20 * np.log10(gms[gms > 1].min()), abs=1e-6)
+    assert m.at_rad_s[0] == pytest.approx(np.asarray(wgs)[gms > 1][0], rel=1e-6)
+    # the smaller of the two reductions (the crossing with the smaller |L| is reached first)
     assert m.extra["gain_reduction_margin_db"][0] == pytest.approx(-20 * np.log10(gms[gms < 1].max()), abs=1e-6)
     assert m.extra["phase_crossings"][0] == gms.size
 
@@ -244,7 +283,7 @@ def test_m_circle_peak_matches_a_dense_python_control_scan():
         # tolerance 1e-6 dB: python-control evaluates the degree-8 polynomials, we the factors
         assert m.values[i] == pytest.approx(ref, abs=1e-6), LABELS[i]
     k = LABELS.index("Kq+/wn+/z-")
-    assert m.values[k] > 2.0     # the 2 dB M-circle spec is violated at this vertex on this rig
+    assert m.values[k] > 2.0     # the 2 dB M-circle spec is violated at this vertex (3.32 dB, calibrated rig)
 
 
 @pytest.mark.check("tracking_envelope")
@@ -277,7 +316,8 @@ def test_loop_response_matches_models_frequency_response():
 @pytest.mark.check("phase_margin")
 @pytest.mark.check("gain_margin")
 def test_margins_without_a_gain_crossing():
-    # Controller gain x 1e-3: |L| < 1 at every frequency (|L(0)| ~ 0.17), so there is no gain
+    # Controller gain x 1e-3: |L| < 1 at every frequency (|L(0)| = 0.128 at Kq-; python-control
+    # finds no gain crossing either, asserted below), so there is no gain
     # crossing: PM is reported as 180 deg with a note (no phase lag can destabilise the loop);
     # GM still follows python-control (all crossings).
     g = RIG.controller
