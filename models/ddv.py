@@ -19,7 +19,9 @@ and the LVDT reads Y_P/B = z - F_D/(K_ACT1 + K_ACT2); the absolute ram position 
 Y_P = y_s + F_D/K_RD.  With z frozen this is exactly the spring K_EFF of Eq. 8.  The surface
 (Eq. 6) is the rig's equivalent mass M_L at the horn radius with damping B_L.
 
-The ram loop's velocity constant K_a = K_out K_qD / A (1/s) sets the actuator bandwidth.
+The ram loop's velocity constant K_a = K_out K_qD / A (1/s) sets the ram (LVDT) loop's bandwidth.
+The surface behind K_B, K_RD and the damping B_L is slower whatever K_a: with an ideal ram loop
+delta/delta_cmd = K2/(M_L s^2 + B_L s + K2), K2 = (1/K_B + 1/K_RD)^-1 (docs/integrated-simulation.md).
 """
 from __future__ import annotations
 

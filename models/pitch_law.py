@@ -1,6 +1,7 @@
 """Pitch control law of Fig. 1 (Nam & Hong 2002): n_z command, integral G_I/s, n_z gain G_nz,
 pitch-rate gain G_q and a phase-advance filter (PAF).  The paper gives no gains; ours are designed
-in docs/integrated-simulation.md (LQR-informed, rounded).
+by ``models.pitch_design.design_pitch_law`` (LQR-informed, rounded, lead filter;
+docs/integrated-simulation.md).
 
     u_c       = G_nz n_z + G_q q - G_I xi,       xi_dot = n_cmd - n_z
     delta_cmd = PAF(s) u_c,                      PAF(s) = (s/w_z + 1) / (s/w_p + 1)   [deg]
