@@ -62,7 +62,8 @@ def wide_rig():
     # the closed-loop resonance (M-peak 9.7 dB near 222 Hz, moving up with omega_n: 191 Hz at
     # omega_n = 80 Hz, 251 Hz at 110 Hz) lifts |T| at the 200 Hz band edge 5.28 dB above T_U; at
     # higher omega_n the resonance leaves the band, at lower omega_n it is smaller.  The worst vertex
-    # is Kq-/wn+/z- with 3.47 dB (below T_L at ~9 Hz): no vertex sees the interior case.
+    # is Kq-/wn+/z- with 3.47 dB (same mechanism, also at the 200 Hz band edge; Kq+/wn+/z- has
+    # 3.25 dB): no vertex sees the interior case.
     return models.load_rig(overrides=[f"servo_valve.natural_frequency=[{WIDE_WN_HZ[0]:g}, {WIDE_WN_HZ[1]:g}]"])
 
 
