@@ -3,7 +3,7 @@
 Everything works on a batch of samples at once (arrays, no per-sample python-control objects).
 
 Conditioning.  The loop polynomials have degree 8-10 with coefficients spanning ~20 decades
-(e.g. ``char_poly`` runs from 1e-9 to 5e13).  Before forming a companion matrix every row is
+(e.g. ``char_poly`` of the calibrated default rig: degree 8, 3e-10 to 2.5e13).  Before forming a companion matrix every row is
 rescaled by its own reference frequency ``w0 = |a_d / a_0|^(1/d)`` (the geometric mean of the
 root magnitudes): with ``s = w0 x`` the scaled polynomial has leading and constant coefficients
 of modulus 1, and LAPACK's balanced ``geev`` (``np.linalg.eigvals``) sees entries of order one.
