@@ -107,3 +107,29 @@ def test_an_empty_batch_gives_an_empty_metric():
     for name, target in [("stability", "closed_loop"), ("bandwidth", "closed_loop"), ("overshoot", "closed_loop")]:
         m = get_check(name)(RIG, np.zeros((0, 3)), target=target)
         assert m.values.shape == (0,) and m.valid.shape == (0,)
+
+
+def test_modal_step_on_a_uniform_grid_with_a_geometric_tail():
+    # The step checks evaluate y(t) on a uniform grid followed by a geometric tail (horizon
+    # extension); the modal response uses a running product on the uniform part and exp on the
+    # tail.  Reference: the analytic step response of wn^2/(s^2 + 2 zeta wn s + wn^2),
+    # y = 1 - exp(-zeta wn t) (cos wd t + zeta/sqrt(1-zeta^2) sin wd t), wd = wn sqrt(1-zeta^2);
+    # tolerance 1e-12 absolute (running product: ~j eps after j steps).
+    wn, zeta = np.array([300.0, 40.0]), np.array([0.3, 0.7])
+    num = np.stack([np.zeros(2), np.zeros(2), wn ** 2], axis=1)
+    den = np.stack([np.ones(2), 2 * zeta * wn, wn ** 2], axis=1)
+    wd = wn * np.sqrt(1 - zeta ** 2)
+
+    def analytic(tt):                      # tt (2, m): one time row per system
+        return 1 - np.exp(-(zeta * wn)[:, None] * tt) * (
+            np.cos(wd[:, None] * tt) + (zeta / np.sqrt(1 - zeta ** 2))[:, None] * np.sin(wd[:, None] * tt))
+
+    t = np.concatenate([np.linspace(0.0, 0.2, 1001), np.geomspace(0.2, 5.0, 400)[1:]])
+    ms = lti.modal_step(num, den)
+    assert not ms.fallback.any()
+    shared = np.vstack([t, t])
+    np.testing.assert_allclose(ms.response(t), analytic(shared), rtol=0, atol=1e-12)
+    # the same on a grid that is uniform throughout, and on per-sample (not shared) times
+    np.testing.assert_allclose(ms.response(t[:1001]), analytic(shared[:, :1001]), rtol=0, atol=1e-12)
+    own = np.vstack([t, 0.5 * t])
+    np.testing.assert_allclose(ms.response(own), analytic(own), rtol=0, atol=1e-12)

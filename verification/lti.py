@@ -332,20 +332,21 @@ class ModalStep:
     def _modal(self, t: np.ndarray, derivative: bool) -> np.ndarray:
         out = np.zeros(t.shape)
         poles, amp = self._half(derivative)
-        step = np.diff(t[0]) if t.shape[1] > 1 else np.zeros(0)
-        uniform = (t.shape[1] > 2 and np.all(t == t[0]) and step[0] > 0
-                   and np.allclose(step, step[0], rtol=1e-9, atol=0.0))
+        u = _uniform_prefix(t)            # times [0, u) are shared and uniformly spaced (u = 0: none)
+        dt = t[0, 1] - t[0, 0] if u else 0.0
         for k in range(poles.shape[1]):
             p, c = poles[:, k : k + 1], amp[:, k : k + 1]
-            if uniform:
+            if u:
                 # exp(p t_j) = exp(p t_0) * lambda^j with lambda = exp(p dt): a running product is
-                # ~3x cheaper than exp and loses only ~j*eps (4e-13 after 2000 steps).
-                z = np.empty(t.shape, dtype=complex)
+                # ~3x cheaper than exp and loses only ~j*eps (4e-13 after 2000 steps).  Only the
+                # uniform prefix: a step check's grid is uniform on [0, duration_s] and may be
+                # followed by a geometric tail (verification.checks.step), evaluated with exp.
+                z = np.empty((t.shape[0], u), dtype=complex)
                 z[:, :1] = c * np.exp(p * t[:, :1])
-                z[:, 1:] = np.exp(p * step[0])
-                out += np.cumprod(z, axis=1).real
-            else:
-                out += (c * np.exp(p * t)).real
+                z[:, 1:] = np.exp(p * dt)
+                out[:, :u] += np.cumprod(z, axis=1).real
+            if u < t.shape[1]:
+                out[:, u:] += (c * np.exp(p * t[:, u:])).real
         return out if derivative else out + self.final_value[:, None]
 
     def _expm_rows(self, t: np.ndarray, out: np.ndarray, derivative: bool) -> None:
@@ -400,6 +401,19 @@ class ModalStep:
                 dev = np.abs(sub.response(probe[rows]) - self.final_value[rows, None]).max(axis=1)
                 out[rows, j] = 2.0 * dev
         return out
+
+
+def _uniform_prefix(t: np.ndarray) -> int:
+    """Length of the leading run of times shared by all rows of ``t`` (n, m) and uniformly spaced
+    (relative step tolerance 1e-9); 0 if that run has fewer than 3 points."""
+    if t.shape[1] < 3 or not np.all(t == t[0]):
+        return 0
+    step = np.diff(t[0])
+    if step[0] <= 0:
+        return 0
+    same = np.isclose(step, step[0], rtol=1e-9, atol=0.0)
+    run = step.size if same.all() else int(np.argmin(same))      # number of equal leading steps
+    return run + 1 if run >= 2 else 0
 
 
 def _realisation(num_row: np.ndarray, den_row: np.ndarray, w0: float):
