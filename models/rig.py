@@ -233,6 +233,11 @@ def parse_override(text: str) -> tuple[list[str], Any]:
         value = yaml.safe_load(val)
     except yaml.YAMLError:
         value = val
+    if isinstance(value, str):
+        try:                      # YAML 1.1 reads '2e-4' (no dot) as a string; a user means the number
+            value = float(value)
+        except ValueError:
+            pass
     return parts, value
 
 

@@ -34,7 +34,7 @@ def _time_options() -> dict:
 
 
 #: Samples of the geometric tail that extends the horizon past ``duration_s`` when needed.
-TAIL_POINTS = 400
+TAIL_POINTS = 120
 
 
 def _time_grid(options) -> np.ndarray:
@@ -93,7 +93,7 @@ def overshoot(rig, samples, *, target, options) -> Metric:
 
     Definition: y(t) is the exact step response of T = F L/(1+L) (Eqs. 7-11) from its modal
     solution y = T(0) + sum_k (r_k/p_k) exp(p_k t).  On ``time_points`` uniform samples of
-    [0, duration_s] (default 1001 on 0.2 s), extended when needed by a 400-point geometric tail up to
+    [0, duration_s] (default 1001 on 0.2 s), extended when needed by a 120-point geometric tail up to
     the time the modal bound below reaches 0.01 % of T(0) (at most max_duration_s, default 100 s),
     the largest sample is located and refined to the root of
     dy/dt (32 bisection steps) between its neighbours.  y_peak = max(that maximum, T(0)), i.e. the
