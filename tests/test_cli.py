@@ -278,3 +278,25 @@ def test_progress_only_on_a_tty(monkeypatch, capsys):
     show(2, 2, "DLS-B-001")
     err = capsys.readouterr().err
     assert "[1/2] DLS-A-001" in err and err.endswith("\n")
+
+
+def test_check_single_files_of_the_repository_in_their_folder_context(capsys):
+    """`dlsq check requirements/DLS-SYS-001.yaml`: a decomposition requirement's children live in
+    sibling files, so a single file is judged with its folder, reporting only its own issues."""
+    req = Path(__file__).resolve().parent.parent / "requirements"
+    assert main(["check", str(req / "DLS-SYS-001.yaml")]) == 0
+    assert "ok: 1 requirement(s)" in capsys.readouterr().out
+    assert main(["check", str(req / "DLS-FRQ-001.yaml"), str(RIGS_DIR / "nam-hong-2002.yaml")]) == 0
+    assert "ok: 1 requirement(s), 1 rig file(s)" in capsys.readouterr().out
+
+
+def test_check_single_file_with_a_broken_sibling_is_not_judged_alone(tmp_path, capsys):
+    req = Path(__file__).resolve().parent.parent / "requirements"
+    for p in req.glob("*.yaml"):
+        (tmp_path / p.name).write_text(p.read_text().replace("check: bandwidth", "check: bandwith"))
+    assert main(["check", str(tmp_path / "DLS-FRQ-002.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert "sibling requirement files" in err and "Traceback" not in err
+    assert main(["check", str(tmp_path / "DLS-FRQ-001.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert "DLS-FRQ-001.yaml:12: verification.check: unknown check" in err

@@ -228,13 +228,23 @@ def _cmd_check(args, argv) -> int:
     n_reqs = 0
     if req_paths:
         given = {q.resolve() for q in req_paths}
-        # single files may link to siblings that were not given: the ID is the file name
-        siblings = {s.stem for q in req_paths if q.is_file() for s in q.parent.glob("*.y*ml")
-                    if s.resolve() not in given}
+        # A single file is validated in the context of its folder (its links, and for a
+        # decomposition requirement its children, live in sibling files); only the issues of the
+        # files asked about are reported.
+        siblings = [s for q in req_paths if q.is_file() for s in sorted(q.parent.glob("*.y*ml"))
+                    if s.resolve() not in given and s.name != "schema.json"]
         try:
-            n_reqs = len(load_requirements(req_paths, external_ids=siblings))
+            loaded = load_requirements([*req_paths, *siblings])
+            sib = {s.resolve() for s in siblings}
+            n_reqs = sum(1 for path in loaded.locations.values() if Path(path).resolve() not in sib)
         except InputError as exc:
-            issues += exc.issues
+            sib = {s.resolve() for s in siblings}
+            mine = [i for i in exc.issues if Path(i.file).resolve() not in sib]
+            if not mine and exc.issues:   # only siblings are broken: the given files can't be judged alone
+                mine = [Issue(str(req_paths[0]), None, "<context>",
+                              "sibling requirement files in the same folder have errors", None,
+                              f"run dlsq check {req_paths[0].parent}")]
+            issues += mine
     if issues:
         raise InputError(issues)
     print(f"ok: {n_reqs} requirement(s), {n_rigs} rig file(s) valid")
