@@ -75,28 +75,10 @@ class AircraftConfig:
 
 
 def _signed_parameter(ctx, raw, path: str, dimension: str):
-    """Like ``models.rig._parameter`` but the value may be negative (stability derivatives)."""
-    from .rig import Parameter
-    from .units import DIMENSIONS, convert
+    """``models.rig._parameter`` whose value may be negative (stability derivatives)."""
+    from .rig import _parameter
 
-    if not ctx.keys(raw, path, {"value", "unit", "source"}, {"value", "unit", "source"}):
-        return None
-    unit = raw.get("unit")
-    unit = None if unit is None else str(unit)
-    ok = True
-    if unit is not None and unit not in DIMENSIONS[dimension]:
-        ctx.err(f"{path}.unit", "unknown unit", unit, f"a {dimension} unit: {', '.join(sorted(DIMENSIONS[dimension]))}")
-        ok = False
-    source = raw.get("source")
-    if source is not None and (not isinstance(source, str) or not source.strip()):
-        ctx.err(f"{path}.source", "must be a non-empty string", source, "a paper equation, catalogue or 'assumption: why'")
-        ok = False
-    if "value" not in raw or unit is None or source is None:
-        return None
-    v = ctx.number(raw["value"], f"{path}.value")
-    if v is None or not ok:
-        return None
-    return Parameter(path, dimension, unit, source, raw["value"], value=convert(v, unit, dimension))
+    return _parameter(ctx, raw, path, dimension, uncertain=False, signed=True)
 
 
 def parse_aircraft_section(raw, ctx, prefix: str = "aircraft") -> AircraftConfig | None:

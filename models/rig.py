@@ -142,7 +142,9 @@ class _Ctx:
         return True
 
 
-def _parameter(ctx: _Ctx, raw, path: str, dimension: str, uncertain: bool) -> Parameter | None:
+def _parameter(ctx: _Ctx, raw, path: str, dimension: str, uncertain: bool,
+               signed: bool = False) -> Parameter | None:
+    """One ``{value|range, unit, source}`` entry; ``signed`` admits negative values."""
     vkey = "range" if uncertain else "value"
     if not ctx.keys(raw, path, {vkey, "unit", "source"}, {vkey, "unit", "source"}):
         return None
@@ -179,7 +181,7 @@ def _parameter(ctx: _Ctx, raw, path: str, dimension: str, uncertain: bool) -> Pa
             return None
         return Parameter(path, dimension, unit, source, rng, low=convert(lo, unit, dimension),
                          high=convert(hi, unit, dimension))
-    v = ctx.number(raw["value"], f"{path}.value", nonnegative=True)
+    v = ctx.number(raw["value"], f"{path}.value", nonnegative=not signed)
     if v is None or not ok:
         return None
     return Parameter(path, dimension, unit, source, raw["value"], value=convert(v, unit, dimension))
