@@ -20,9 +20,9 @@ from models.servo_valve import as_samples
 
 __all__ = [
     "reference_frequency", "scaled_roots", "rightmost", "pole_text", "loop_parts", "loop_response",
-    "loop_gain_sq", "loop_gain_db", "bisect_bracket", "Peak", "golden_max", "ModalStep", "modal_step",
+    "loop_gain_sq", "loop_gain_sq_scan", "loop_gain_db", "open_loop_phase_parts", "bisect_bracket", "Peak", "golden_max", "ModalStep", "modal_step",
     "step_response_batch", "evaluate_in_chunks", "CHUNK_SAMPLES", "MODAL_AMPLIFICATION_LIMIT",
-    "MODAL_Y0_TOLERANCE",
+    "MODAL_Y0_TOLERANCE", "NEGLIGIBLE_MODE",
 ]
 
 
@@ -213,6 +213,85 @@ def _gain_sq_shared_grid(rig, x: np.ndarray, w: np.ndarray, target: str) -> np.n
     return np.divide(num, e2, out=num)
 
 
+def loop_gain_sq_scan(rig, samples, omega_rad_s, target: str) -> np.ndarray:
+    """|loop quantity|^2 (n, m) on one grid (m,) shared by all samples, for grid SCANS only.
+
+    Locating crossings / grid maxima needs the grid values only to decide comparisons; every value
+    a check reports is recomputed factor-wise (:func:`loop_gain_sq` / :func:`loop_response` at the
+    refined frequencies).  Here the squared moduli are expanded into one quadratic form per
+    sample, a single small matrix product (BLAS) and one in-place division:
+
+        |D|^2 / K_qi^2 = [1, (4 zeta^2 - 2)/w_n^2, 1/w_n^4] . [1, w^2, w^4] / K_qi^2        (open loop)
+        |D + K_qi K|^2 / K_qi^2 = (Re^2 + Im^2) / K_qi^2 with Re = 1 - w^2/w_n^2 + K_qi Re K,
+            Im = 2 zeta w/w_n + K_qi Im K, expanded into 9 products (rank 9)
+
+    and |L|^2 = |K|^2 / (|D|^2/K_qi^2), |L/(1+L)|^2 = |K|^2 / (|D + K_qi K|^2 / K_qi^2), times |F|^2
+    for ``closed_loop``.  Expanding a square costs relative accuracy ~eps (sum of |terms|)^2 / value:
+    measured <= 4e-15 against :func:`loop_response` on both shipped rigs (1.1e-14 on a
+    re-tuned rig with a 5.8 % overshoot); a comparison can come out
+    differently only where two grid values (or a value and a level) agree to ~1e-14, and then the
+    refinement that follows brackets the same root / peak from the neighbouring interval.
+    Other targets or per-sample frequencies: :func:`loop_gain_sq`.
+    """
+    w = np.asarray(omega_rad_s, dtype=float)
+    if w.ndim != 1 or target not in ("open_loop", "complementary", "closed_loop"):
+        return loop_gain_sq(rig, samples, omega_rad_s, target)
+    x = as_samples(samples)
+    kq, inv_wn, z = x[:, 0], 1.0 / x[:, 1], x[:, 2]
+    inv_kq2 = 1.0 / (kq * kq)
+    act = rig.actuator
+    k = act.amplifier_gain * rig.controller.freqresp(w) * act.force_per_flow_freqresp(w)
+    kr, ki = k.real, k.imag
+    gain = kr * kr + ki * ki
+    if target == "closed_loop" and rig.prefilter is not None:
+        f = rig.prefilter.freqresp(w)
+        gain = gain * (f.real ** 2 + f.imag ** 2)
+    w2 = w * w
+    iw2 = inv_wn * inv_wn
+    if target == "open_loop":
+        a = np.stack([inv_kq2, (4.0 * z * z - 2.0) * iw2 * inv_kq2, iw2 * iw2 * inv_kq2], axis=1)
+        b = np.stack([np.ones_like(w), w2, w2 * w2], axis=0)
+    else:
+        # Re^2 = 1 + w^4/w_n^4 + K_qi^2 Re K^2 - 2 w^2/w_n^2 + 2 K_qi Re K - 2 K_qi w^2 Re K/w_n^2,
+        # Im^2 = 4 zeta^2 w^2/w_n^2 + 4 zeta K_qi w Im K/w_n + K_qi^2 Im K^2; all over K_qi^2
+        ones = np.ones_like(kq)
+        a = np.stack([inv_kq2, iw2 * iw2 * inv_kq2, ones, -2.0 * iw2 * inv_kq2, 2.0 / kq,
+                      -2.0 * iw2 / kq, 4.0 * z * z * iw2 * inv_kq2, 4.0 * z * inv_wn / kq, ones], axis=1)
+        b = np.stack([np.ones_like(w), w2 * w2, kr * kr, w2, kr, w2 * kr, w2, w * ki, ki * ki], axis=0)
+    den = a @ b
+    return np.divide(gain[None, :], den, out=den)
+
+
+def open_loop_phase_parts(rig, samples, omega_rad_s, *, imag_only: bool = False):
+    """Im and Re of K(jw) conj(D(jw)): on a shared grid (m,) two real arrays (n, m) (only Im if
+    ``imag_only``); on per-sample pairs of frequencies (n, 2) the Re parts at each, (n,) and (n,).
+
+    L = K_qi K / D = K_qi K conj(D) / |D|^2 with K_qi > 0 (see ``loop_parts``), so these have the
+    signs of Im L and Re L (the phase-crossing scan of the gain margin).  With D = 1 - w^2/w_n^2 +
+    2 j zeta w/w_n both are rank-3 products (BLAS on the shared grid):
+
+        Im(K conj D) = [1, -1/w_n^2, -2 zeta/w_n] . [Im K, w^2 Im K, w Re K],
+        Re(K conj D) = [1, -1/w_n^2,  2 zeta/w_n] . [Re K, w^2 Re K, w Im K].
+    """
+    x = as_samples(samples) if np.asarray(samples).size else np.zeros((0, 3))
+    w = np.asarray(omega_rad_s, dtype=float)
+    inv_wn, z = 1.0 / x[:, 1], x[:, 2]
+    act = rig.actuator
+    k = act.amplifier_gain * rig.controller.freqresp(w) * act.force_per_flow_freqresp(w)
+    kr, ki = k.real, k.imag
+    if w.ndim == 2:          # per-sample (n, 2): Re at both frequencies of every row
+        inv, zz = inv_wn[:, None], z[:, None]
+        re = kr * (1.0 - (w * inv) ** 2) + ki * (2.0 * zz * w * inv)
+        return re[:, 0], re[:, 1]
+    a = np.stack([np.ones_like(inv_wn), -inv_wn ** 2, -2.0 * z * inv_wn], axis=1)
+    im = a @ np.stack([ki, w * w * ki, w * kr], axis=0)
+    if imag_only:
+        return im
+    a[:, 2] *= -1.0
+    re = a @ np.stack([kr, w * w * kr, w * ki], axis=0)
+    return im, re
+
+
 def loop_gain_db(rig, samples, omega_rad_s, target: str) -> np.ndarray:
     """20 log10 |loop quantity| (n, m), from :func:`loop_gain_sq`."""
     return 10.0 * np.log10(loop_gain_sq(rig, samples, omega_rad_s, target))
@@ -333,20 +412,30 @@ class ModalStep:
         out = np.zeros(t.shape)
         poles, amp = self._half(derivative)
         u = _uniform_prefix(t)            # times [0, u) are shared and uniformly spaced (u = 0: none)
-        dt = t[0, 1] - t[0, 0] if u else 0.0
-        for k in range(poles.shape[1]):
-            p, c = poles[:, k : k + 1], amp[:, k : k + 1]
-            if u:
-                # exp(p t_j) = exp(p t_0) * lambda^j with lambda = exp(p dt): a running product is
-                # ~3x cheaper than exp and loses only ~j*eps (4e-13 after 2000 steps).  Only the
-                # uniform prefix: a step check's grid is uniform on [0, duration_s] and may be
-                # followed by a geometric tail (verification.checks.step), evaluated with exp.
-                z = np.empty((t.shape[0], u), dtype=complex)
-                z[:, :1] = c * np.exp(p * t[:, :1])
-                z[:, 1:] = np.exp(p * dt)
-                out[:, :u] += np.cumprod(z, axis=1).real
-            if u < t.shape[1]:
-                out[:, u:] += (c * np.exp(p * t[:, u:])).real
+        if u:
+            # A step check's grid is uniform on [0, duration_s] (verification.checks.step), possibly
+            # followed by a geometric tail (evaluated with exp below).
+            out[:, :u] = _uniform_modal_sum(poles, amp, t[0, 0], t[0, 1] - t[0, 0], u)
+        if u < t.shape[1]:
+            rest = t[:, u:]
+            if rest.shape[1] >= _SKIP_MIN_POINTS:
+                # A mode whose bound |c_k| exp(Re p_k t) is below NEGLIGIBLE_MODE of the row's scale
+                # |T(0)| + sum_k |c_k| at the first of these times (the bound only falls later for
+                # Re p_k < 0) changes y there by less than that fraction: such (row, mode) pairs are
+                # skipped (the fast modes on a step check's geometric tail, ~60 % of its exp calls).
+                scale = np.abs(self.final_value) + np.abs(amp).sum(axis=1)
+                with np.errstate(over="ignore", under="ignore", invalid="ignore"):
+                    bound = np.abs(amp) * np.exp(poles.real * rest.min(axis=1)[:, None])
+                    active = ~(bound < NEGLIGIBLE_MODE * scale[:, None])
+            for k in range(poles.shape[1]):
+                if rest.shape[1] >= _SKIP_MIN_POINTS:
+                    rows = np.flatnonzero(active[:, k])
+                    if rows.size < rest.shape[0]:
+                        if rows.size:
+                            out[rows, u:] += (amp[rows, k : k + 1] * np.exp(poles[rows, k : k + 1] * rest[rows])).real
+                        continue
+                p, c = poles[:, k : k + 1], amp[:, k : k + 1]
+                out[:, u:] += (c * np.exp(p * rest)).real
         return out if derivative else out + self.final_value[:, None]
 
     def _expm_rows(self, t: np.ndarray, out: np.ndarray, derivative: bool) -> None:
@@ -401,6 +490,48 @@ class ModalStep:
                 dev = np.abs(sub.response(probe[rows]) - self.final_value[rows, None]).max(axis=1)
                 out[rows, j] = 2.0 * dev
         return out
+
+
+#: A mode contributing less than this fraction of |T(0)| + sum_k |c_k| to y (by its bound) on the
+#: non-uniform part of a time grid is not evaluated there (see ``ModalStep._modal``).
+NEGLIGIBLE_MODE = 1e-18
+_SKIP_MIN_POINTS = 16      # the skip test costs more than it saves on short time rows
+
+
+def _uniform_modal_sum(poles: np.ndarray, amp: np.ndarray, t0: float, dt: float, u: int) -> np.ndarray:
+    """sum_k Re(c_k exp(p_k t_j)) on the uniform times t_j = t0 + j dt, j < u: (n, u) real.
+
+    Split j = a B + b (B ~ sqrt(u)): c_k exp(p_k t_j) = [c_k exp(p_k (t0 + a B dt))] [exp(p_k b dt)],
+    so with U_ak = c_k exp(p_k (t0 + a B dt)) and V_kb = exp(p_k b dt) the response block is
+
+        y[a, b] = sum_k Re(U_ak V_kb) = [Re U, -Im U] @ [Re V; Im V],
+
+    one small real matrix product per sample (batched BLAS) instead of one complex pass over the
+    whole (n, u) grid per mode.  Every term is a product of two exp values (error ~3 eps relative to
+    |c_k exp(p_k t_j)| plus ~sqrt(u) eps from the two short running products, instead of ~u eps
+    for one running product along the whole grid).
+    """
+    n, h = poles.shape
+    nb = max(1, int(np.ceil(np.sqrt(u))))
+    na = -(-u // nb)
+    ta = t0 + dt * nb * np.arange(na)                     # block start times (na,)
+    tb = dt * np.arange(nb)                               # offsets inside a block (nb,)
+    with np.errstate(over="ignore", invalid="ignore"):
+        # exp(p (t0 + a B dt)) = exp(p t0) exp(p B dt)^a and exp(p b dt) = exp(p dt)^b: running
+        # products over <= sqrt(u) ~ 32 factors (error <= ~32 eps relative), 2 exp calls per mode
+        # instead of sqrt(u) (complex exp is ~20x the cost of a complex multiply)
+        big = np.empty((n, na, h), dtype=complex)
+        big[:, 0, :] = amp * np.exp(poles * t0)
+        big[:, 1:, :] = np.exp(poles * (nb * dt))[:, None, :]
+        np.cumprod(big, axis=1, out=big)                                           # (n, na, h)
+        small = np.empty((n, h, nb), dtype=complex)
+        small[:, :, 0] = 1.0
+        small[:, :, 1:] = np.exp(poles * dt)[:, :, None]
+        np.cumprod(small, axis=2, out=small)                                       # (n, h, nb)
+        left = np.concatenate([big.real, -big.imag], axis=2)                       # (n, na, 2h)
+        right = np.concatenate([small.real, small.imag], axis=1)                   # (n, 2h, nb)
+        y = np.matmul(left, right)                                                 # (n, na, nb)
+    return y.reshape(n, na * nb)[:, :u]
 
 
 def _uniform_prefix(t: np.ndarray) -> int:

@@ -1,8 +1,9 @@
 """Frequency-domain checks (Sec. 2.1/3.1 specifications), all samples at once.
 
-Every response is evaluated factor-wise (``verification.lti.loop_gain_sq``, ``loop_response``) on a shared log
-grid, crossings and peaks are bracketed on the grid and refined per sample with vectorised
-bisection / golden-section search on the same factor-wise response.  Samples are processed in
+Crossings and peaks are bracketed on a shared log grid (scanned with
+``verification.lti.loop_gain_sq_scan`` / ``open_loop_phase_parts``: one small matrix product per
+scan) and refined per sample with vectorised bisection / golden-section search on the factor-wise
+response (``loop_response``, ``loop_gain_db``), which also gives every reported value.  Samples are processed in
 chunks of ``verification.lti.CHUNK_SAMPLES`` to bound memory.
 
 A frequency-domain metric of an unstable closed loop is meaningless, so such samples are invalid
@@ -14,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 from verification.checks.poles import instability_reasons, rightmost_closed_loop_pole
-from verification.lti import (bisect_bracket, evaluate_in_chunks, golden_max, loop_gain_db, loop_parts,
-                              loop_gain_sq, loop_response)
+from verification.lti import (bisect_bracket, evaluate_in_chunks, golden_max, loop_gain_db, loop_gain_sq_scan,
+                              loop_response, open_loop_phase_parts)
 from verification.registry import Metric, Option, register
 
 __all__ = ["log_grid", "bandwidth", "steady_state_error", "gain_margin", "phase_margin",
@@ -61,6 +62,13 @@ def _stability(rig, x):
     return pole, pole.real < 0, list(instability_reasons(pole))
 
 
+def _nonzero_2d(mask: np.ndarray):
+    """``np.nonzero`` of a C-contiguous 2-D mask (same order: row-major), via the flat index
+    (numpy's 2-D nonzero is ~10x slower than ``flatnonzero`` on a (2000, 2000) mask)."""
+    flat = np.flatnonzero(mask)
+    return np.divmod(flat, mask.shape[1])
+
+
 def _first_per_sample(sample_idx: np.ndarray, key: np.ndarray, n: int):
     """For candidates (sample_idx, key): index of the smallest key per sample, and a has-mask (n,)."""
     order = np.lexsort((key, sample_idx))
@@ -100,7 +108,7 @@ def bandwidth(rig, samples, *, target, options) -> Metric:
         dc = lp.closed_num[:, -1] / lp.closed_den[:, -1]
         level = _db(dc) - drop
         # scan in |T|^2 (no logarithms on the grid): |T|^2 < |T(0)|^2 10^(-drop/10)
-        below = loop_gain_sq(rig, x, w, target) < (np.abs(dc) ** 2 * 10.0 ** (-drop / 10.0))[:, None]
+        below = loop_gain_sq_scan(rig, x, w, target) < (np.abs(dc) ** 2 * 10.0 ** (-drop / 10.0))[:, None]
         has = below.any(axis=1)
         j = np.argmax(below, axis=1)
         value_rad = np.where(has, w[j], w[-1])
@@ -143,12 +151,12 @@ def steady_state_error(rig, samples, *, target, options) -> Metric:
 def _phase_crossings(rig, x, w, target):
     """All refined -180 deg crossings: (sample index, frequency, L there)."""
     # L = K_qi K / D with K_qi > 0: sign(Im L) = sign(Im(K conj D)), sign(Re L) = sign(Re(K conj D))
-    _, dr, di, k = loop_parts(rig, x, w)
-    im = k.imag * dr - k.real * di
-    re = k.real * dr + k.imag * di
-    sign_change = np.signbit(im[:, :-1]) != np.signbit(im[:, 1:])
-    cand = sign_change & ((re[:, :-1] < 0) | (re[:, 1:] < 0))
-    si, ji = np.nonzero(cand)
+    neg_im = np.signbit(open_loop_phase_parts(rig, x, w, imag_only=True))
+    si, ji = _nonzero_2d(neg_im[:, :-1] != neg_im[:, 1:])          # sign changes of Im L
+    # ... with Re L < 0 at one end (Re only at these few grid points)
+    re_lo, re_hi = open_loop_phase_parts(rig, x[si], np.stack([w[ji], w[ji + 1]], axis=1))
+    cand = (re_lo < 0) | (re_hi < 0)
+    si, ji = si[cand], ji[cand]
     if si.size == 0:
         return si, np.zeros(0), np.zeros(0, dtype=complex)
     xs = x[si]
@@ -224,8 +232,8 @@ def phase_margin(rig, samples, *, target, options) -> Metric:
     def chunk(x):
         n = x.shape[0]
         _, stable, reasons = _stability(rig, x)
-        above = loop_gain_sq(rig, x, w, target) >= 1.0
-        si, ji = np.nonzero(above[:, :-1] != above[:, 1:])
+        above = loop_gain_sq_scan(rig, x, w, target) >= 1.0
+        si, ji = _nonzero_2d(above[:, :-1] != above[:, 1:])
         pm_all = np.zeros(0)
         wc = np.zeros(0)
         if si.size:
@@ -255,7 +263,7 @@ def _refined_peak(rig, x, w, target, value_fn, grid_fn):
 
     ``grid_fn(gain_sq, w)`` is a monotone transform of value_fn used for the grid scan (no
     logarithms on the whole grid)."""
-    j = np.argmax(grid_fn(loop_gain_sq(rig, x, w, target), w[None, :]), axis=1)
+    j = np.argmax(grid_fn(loop_gain_sq_scan(rig, x, w, target), w[None, :]), axis=1)
     grid_peak = value_fn(_at_db(rig, x, w[j], target), w[j])
     lo, hi = w[np.maximum(j - 1, 0)], w[np.minimum(j + 1, w.size - 1)]
     wp, peak = golden_max(lambda ww: value_fn(_at_db(rig, x, ww, target), ww), lo, hi)
