@@ -9,12 +9,16 @@
 2. It times one ``--big``-sample evaluation of every frequency-domain and step check (target
    < 10 s in total, peak memory < 2 GB) and prints the peak RSS.
 
-Wall-clock and CPU (process) times are both printed: on a shared machine the wall time
-includes waiting for the CPU.
+Timing: both sides are warmed up on ``WARMUP`` samples first; python-control is timed over one
+pass (it takes ~40 s), the vectorised checks are timed ``REPEATS`` times and the best is
+reported (each repeat recomputes everything: nothing is cached between calls).  Wall-clock and
+CPU (process, all threads) times are both printed: on a shared machine the wall time includes
+waiting for the CPU, and the CPU time counts BLAS threads.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import sys
 import time
@@ -42,16 +46,22 @@ BIG = [("stability", "closed_loop"), ("bandwidth", "closed_loop"), ("steady_stat
 
 
 def python_control_loop(rig, samples) -> dict:
-    """The reference: one python-control object per sample."""
+    """The reference: one python-control object per sample.
+
+    Only work a competent user would not repeat per sample is hoisted out of the loop: the
+    pre-filter F is fixed, so its poles are computed once (before: ``control.poles(F)`` in every
+    iteration).  Everything that depends on the sample is computed per sample as before.
+    """
     w = np.logspace(-1, 5, 2000)
     t = np.linspace(0.0, 0.2, 2001)
     lp = rig.loops(samples)
+    f_poles_max = control.poles(rig.prefilter.to_control()).real.max() if rig.prefilter is not None else -np.inf
     out = {k: np.zeros(len(samples)) for k, _ in CHECKS}
     for i in range(len(samples)):
         loop = control.tf(lp.open_num[i].tolist(), lp.open_den[i].tolist())
         closed = control.tf(lp.closed_num[i].tolist(), lp.closed_den[i].tolist())
         comp = control.feedback(loop, 1)
-        out["stability"][i] = max(control.poles(comp).real.max(), control.poles(rig.prefilter.to_control()).real.max())
+        out["stability"][i] = max(control.poles(comp).real.max(), f_poles_max)
         out["bandwidth"][i] = control.bandwidth(closed) / (2 * np.pi)
         gm, pm, _, _, _, _ = control.stability_margins(loop, returnall=True)
         gm = np.asarray(gm, dtype=float)
@@ -77,6 +87,16 @@ def _agree(name, ours, ref) -> tuple[bool, float]:
     return worst <= tol, worst
 
 
+WARMUP = 20       # samples evaluated untimed by both sides before timing
+REPEATS = 3       # our evaluation is timed this many times, the best is reported
+
+
+def threads_note() -> str:
+    """CPU time counts every thread; wall time is what a user waits (2 shared cores here)."""
+    return (f"{os.cpu_count()} cores, OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}, "
+            f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}")
+
+
 def _clock():
     return time.perf_counter(), time.process_time()
 
@@ -94,11 +114,20 @@ def main(argv=None) -> int:
     rng = np.random.default_rng(args.seed)
     x = rig.box.to_unit(rng.random((args.samples, 3)))
 
+    # warm-up (imports, first-call caches, allocator) on both sides, untimed
+    python_control_loop(rig, x[:WARMUP])
+    vectorised(rig, x[:WARMUP])
     w0, c0 = _clock()
-    ref = python_control_loop(rig, x)
+    ref = python_control_loop(rig, x)            # one pass: ~40 s at 2000 samples
     w1, c1 = _clock()
-    mets = vectorised(rig, x)
-    w2, c2 = _clock()
+    pc_wall, pc_cpu_s = w1 - w0, c1 - c0
+    walls, cpus = [], []
+    for _ in range(REPEATS):                     # ours: best of REPEATS full evaluations (no state
+        a = _clock()                             # is carried between them: every call recomputes)
+        mets = vectorised(rig, x)
+        b = _clock()
+        walls.append(b[0] - a[0])
+        cpus.append(b[1] - a[1])
     failures = []
     print(f"comparison on {args.samples} random samples (seed {args.seed}):")
     for name, _ in CHECKS:
@@ -109,11 +138,23 @@ def main(argv=None) -> int:
               f"  valid {int(m.valid.sum())}/{m.valid.size}  {'ok' if ok else 'DISAGREE'}")
         if not ok:
             failures.append(name)
-    pc_ps, v_ps = (w1 - w0) / args.samples, (w2 - w1) / args.samples
-    pc_cpu, v_cpu = (c1 - c0) / args.samples, (c2 - c1) / args.samples
-    print(f"  python-control loop: {1e3 * pc_ps:.3f} ms/sample wall, {1e3 * pc_cpu:.3f} ms/sample CPU")
-    print(f"  vectorised checks:   {1e3 * v_ps:.4f} ms/sample wall, {1e3 * v_cpu:.4f} ms/sample CPU")
-    print(f"  speed ratio: {pc_ps / v_ps:.0f}x wall, {pc_cpu / v_cpu:.0f}x CPU (target >= 100x)")
+    pc_ps, pc_cpu = pc_wall / args.samples, pc_cpu_s / args.samples
+    v_ps, v_cpu = min(walls) / args.samples, min(cpus) / args.samples
+    print(f"  python-control loop: {1e3 * pc_ps:.3f} ms/sample wall, {1e3 * pc_cpu:.3f} ms/sample CPU (one pass)")
+    print(f"  vectorised checks:   {1e3 * v_ps:.4f} ms/sample wall, {1e3 * v_cpu:.4f} ms/sample CPU "
+          f"(best of {REPEATS}; all wall: {', '.join(f'{1e3 * v / args.samples:.4f}' for v in walls)})")
+    print(f"  speed ratio: {pc_ps / v_ps:.0f}x wall, {pc_cpu / v_cpu:.0f}x CPU (target >= 100x); "
+          f"{threads_note()}")
+    per = {}
+    for name, tgt in CHECKS:                     # per-check CPU, best of REPEATS
+        best = np.inf
+        for _ in range(REPEATS):
+            a = time.process_time()
+            get_check(name)(rig, x, target=tgt)
+            best = min(best, time.process_time() - a)
+        per[name] = best
+    print("  per check (CPU, best of %d): " % REPEATS
+          + ", ".join(f"{k} {1e3 * v / args.samples:.4f}" for k, v in per.items()) + " ms/sample")
 
     xb = rig.box.to_unit(np.random.default_rng(args.seed + 1).random((args.big, 3)))
     print(f"\nall frequency-domain and step checks on {args.big} samples:")

@@ -409,13 +409,22 @@ class ModalStep:
         return half
 
     def _modal(self, t: np.ndarray, derivative: bool) -> np.ndarray:
-        out = np.zeros(t.shape)
         poles, amp = self._half(derivative)
         u = _uniform_prefix(t)            # times [0, u) are shared and uniformly spaced (u = 0: none)
+        final = None if derivative else self.final_value[:, None]
         if u:
             # A step check's grid is uniform on [0, duration_s] (verification.checks.step), possibly
             # followed by a geometric tail (evaluated with exp below).
-            out[:, :u] = _uniform_modal_sum(poles, amp, t[0, 0], t[0, 1] - t[0, 0], u)
+            # (the head is written straight into the output buffer; its block padding beyond u is
+            # overwritten by the tail)
+            out = _uniform_modal_sum(poles, amp, t[0, 0], t[0, 1] - t[0, 0], u, width=t.shape[1])
+            if final is not None:
+                out[:, :u] += final
+            if u == t.shape[1]:
+                return out
+            out[:, u:] = 0.0
+        else:
+            out = np.zeros(t.shape)
         if u < t.shape[1]:
             rest = t[:, u:]
             if rest.shape[1] >= _SKIP_MIN_POINTS:
@@ -429,14 +438,20 @@ class ModalStep:
                     active = ~(bound < NEGLIGIBLE_MODE * scale[:, None])
             for k in range(poles.shape[1]):
                 if rest.shape[1] >= _SKIP_MIN_POINTS:
-                    rows = np.flatnonzero(active[:, k])
-                    if rows.size < rest.shape[0]:
-                        if rows.size:
-                            out[rows, u:] += (amp[rows, k : k + 1] * np.exp(poles[rows, k : k + 1] * rest[rows])).real
-                        continue
+                    # real poles (leakage, lags) in real arithmetic: Re(c exp(p t)) = Re c exp(p t)
+                    real = poles[:, k].imag == 0.0
+                    rows = np.flatnonzero(active[:, k] & ~real)
+                    if rows.size:
+                        out[rows, u:] += (amp[rows, k : k + 1] * np.exp(poles[rows, k : k + 1] * rest[rows])).real
+                    rows = np.flatnonzero(active[:, k] & real)
+                    if rows.size:
+                        out[rows, u:] += amp[rows, k : k + 1].real * np.exp(poles[rows, k : k + 1].real * rest[rows])
+                    continue
                 p, c = poles[:, k : k + 1], amp[:, k : k + 1]
                 out[:, u:] += (c * np.exp(p * rest)).real
-        return out if derivative else out + self.final_value[:, None]
+            if final is not None:
+                out[:, u:] += final          # after the modes (the order of the sums as on the head)
+        return out
 
     def _expm_rows(self, t: np.ndarray, out: np.ndarray, derivative: bool) -> None:
         for i, (a, b, c, w0) in self.realisations.items():
@@ -498,46 +513,47 @@ NEGLIGIBLE_MODE = 1e-18
 _SKIP_MIN_POINTS = 16      # the skip test costs more than it saves on short time rows
 
 
-def _uniform_modal_sum(poles: np.ndarray, amp: np.ndarray, t0: float, dt: float, u: int) -> np.ndarray:
-    """sum_k Re(c_k exp(p_k t_j)) on the uniform times t_j = t0 + j dt, j < u: (n, u) real.
+def _uniform_modal_sum(poles: np.ndarray, amp: np.ndarray, t0: float, dt: float, u: int,
+                       width: int = 0) -> np.ndarray:
+    """sum_k Re(c_k exp(p_k t_j)) on the uniform times t_j = t0 + j dt, j < u: columns [0, u) of a
+    writable (n, max(u, width)) array (a view; columns from u on hold scratch values).
 
     Split j = a B + b (B ~ sqrt(u)): c_k exp(p_k t_j) = [c_k exp(p_k (t0 + a B dt))] [exp(p_k b dt)],
     so with U_ak = c_k exp(p_k (t0 + a B dt)) and V_kb = exp(p_k b dt) the response block is
 
-        y[a, b] = sum_k Re(U_ak V_kb) = [Re U, -Im U] @ [Re V; Im V],
+        y[a, b] = sum_k Re(U_ak V_kb) = sum_k (Re U_ak Re V_kb + Im U_ak Im conj(V_kb)),
 
-    one small real matrix product per sample (batched BLAS) instead of one complex pass over the
-    whole (n, u) grid per mode.  Every term is a product of two exp values (error ~3 eps relative to
-    |c_k exp(p_k t_j)| plus ~sqrt(u) eps from the two short running products, instead of ~u eps
-    for one running product along the whole grid).
+    one small real matrix product per sample (batched BLAS; the complex arrays are read as
+    interleaved (re, im) floats) instead of one complex pass over the whole (n, u) grid per mode.
+    U and V are running products over <= sqrt(u) ~ 32 factors (2 exp calls per mode instead of
+    sqrt(u): complex exp costs ~20 complex multiplies), so every term is accurate to ~2 sqrt(u) eps
+    relative to |c_k exp(p_k t_j)| (one running product along the whole grid: ~u eps).
     """
     n, h = poles.shape
     nb = max(1, int(np.ceil(np.sqrt(u))))
     na = -(-u // nb)
-    ta = t0 + dt * nb * np.arange(na)                     # block start times (na,)
-    tb = dt * np.arange(nb)                               # offsets inside a block (nb,)
-    with np.errstate(over="ignore", invalid="ignore"):
-        # exp(p (t0 + a B dt)) = exp(p t0) exp(p B dt)^a and exp(p b dt) = exp(p dt)^b: running
-        # products over <= sqrt(u) ~ 32 factors (error <= ~32 eps relative), 2 exp calls per mode
-        # instead of sqrt(u) (complex exp is ~20x the cost of a complex multiply)
-        big = np.empty((n, na, h), dtype=complex)
-        big[:, 0, :] = amp * np.exp(poles * t0)
-        big[:, 1:, :] = np.exp(poles * (nb * dt))[:, None, :]
-        np.cumprod(big, axis=1, out=big)                                           # (n, na, h)
-        small = np.empty((n, h, nb), dtype=complex)
-        small[:, :, 0] = 1.0
-        small[:, :, 1:] = np.exp(poles * dt)[:, :, None]
-        np.cumprod(small, axis=2, out=small)                                       # (n, h, nb)
-        left = np.concatenate([big.real, -big.imag], axis=2)                       # (n, na, 2h)
-        right = np.concatenate([small.real, small.imag], axis=1)                   # (n, 2h, nb)
-        y = np.matmul(left, right)                                                 # (n, na, nb)
-    return y.reshape(n, na * nb)[:, :u]
+    with np.errstate(over="ignore", invalid="ignore", under="ignore"):
+        big = np.empty((na, n, h), dtype=complex)           # big[a] = c exp(p (t0 + a B dt))
+        big[0] = amp * np.exp(poles * t0)
+        step = np.exp(poles * (nb * dt))
+        for a in range(1, na):
+            np.multiply(big[a - 1], step, out=big[a])
+        small = np.empty((nb, n, h), dtype=complex)         # small[b] = conj(exp(p b dt))
+        small[0] = 1.0
+        step = np.conj(np.exp(poles * dt))
+        for b in range(1, nb):
+            np.multiply(small[b - 1], step, out=small[b])
+        left = big.view(float).transpose(1, 0, 2)           # (n, na, 2h): Re U, Im U interleaved
+        right = small.view(float).transpose(1, 2, 0)        # (n, 2h, nb): Re V, -Im V interleaved
+        buf = np.empty((n, max(na * nb, width)))
+        np.matmul(left, right, out=buf[:, : na * nb].reshape(n, na, nb))    # (n, na, nb) blocks
+    return buf[:, : max(u, width)]
 
 
 def _uniform_prefix(t: np.ndarray) -> int:
     """Length of the leading run of times shared by all rows of ``t`` (n, m) and uniformly spaced
     (relative step tolerance 1e-9); 0 if that run has fewer than 3 points."""
-    if t.shape[1] < 3 or not np.all(t == t[0]):
+    if t.shape[1] < 3 or not (t.strides[0] == 0 or np.all(t == t[0])):     # stride 0: one shared row
         return 0
     step = np.diff(t[0])
     if step[0] <= 0:
