@@ -378,6 +378,12 @@ class ModalStep:
     amplitudes, or y(0) != 0 beyond ``MODAL_Y0_TOLERANCE``) are evaluated instead from a scaled
     controllable-canonical realisation with the matrix exponential of the augmented matrix
     [[A, B], [0, 0]] (``scipy.linalg.expm``), also exact; ``fallback`` marks them.
+
+    Evaluation (same values as one ``exp`` per mode and time, to ~1e-13 of |T(0)| + sum_k |c_k|):
+    on the uniform prefix of a time grid shared by all rows, one small batched matrix product per
+    row (``_uniform_modal_sum``); on other times ``exp`` per mode, skipping a (row, mode) whose
+    bound |c_k| exp(Re p_k t) is below ``NEGLIGIBLE_MODE`` of that scale (real poles in real
+    arithmetic).
     """
 
     poles: np.ndarray          # (n, d) complex, rad/s
