@@ -129,7 +129,7 @@ def test_worst_case_search_keeps_the_worse_point(tmp_path, rig, fake_checks, stu
 
 def test_worst_case_search_does_not_replace_a_worse_sample(tmp_path, rig, fake_checks, stub_slow, monkeypatch):
     monkeypatch.setattr(stub_slow.worst_case, "search",
-                        lambda spec, r, **k: type("R", (), {"sample": r.box.high_array})())
+                        lambda spec, r, **k: type("R", (), {"sample": r.box.high_array, "evaluations": 1})())
     scope = "{vertices: true, worst_case_search: true}"
     q, _ = _run(tmp_path, {"DLS-TST-001": good_doc(op=">=", value=20, scope=scope)}, rig)
     o = q.outcomes[0]

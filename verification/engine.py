@@ -81,14 +81,7 @@ def _display(rig, sample) -> dict:
 def _search(spec, rig, *, target, options, sense, starts):
     """Run the worst-case search; return the sample it found (3,) and its evaluation count."""
     res = _module("worst_case").search(spec, rig, target=target, options=options, sense=sense, starts=starts)
-    for name in ("sample", "x", "worst_sample", "point"):
-        if hasattr(res, name):
-            x = np.asarray(getattr(res, name), dtype=float).reshape(-1)
-            break
-    else:
-        x = np.asarray(res, dtype=float).reshape(-1)
-    n = getattr(res, "evaluations", None) or getattr(res, "n_evaluations", None) or 0
-    return x, int(n)
+    return np.asarray(res.sample, dtype=float).reshape(-1), int(res.evaluations)
 
 
 # ---------------------------------------------------------------------------------------------
