@@ -26,8 +26,8 @@ import time
 import numpy as np
 
 import control
-import models
-from verification.registry import get_check
+from dlsq import models
+from dlsq.verification.registry import get_check
 
 #: agreement tolerances (python-control is the reference)
 TOL = {

@@ -52,7 +52,7 @@ TOP_KEYS = {"rig", "title", "description", "nominal", "servo_valve", "load_actua
             "controller", "prefilter", "tracking_bounds"}
 #: Optional sections parsed by other model modules: name -> "module:function".
 #: The function takes (raw, ctx: _Ctx, prefix: str) and returns a frozen object or None.
-OPTIONAL_SECTIONS = {"aircraft": "models.integrated:parse_aircraft_section"}
+OPTIONAL_SECTIONS = {"aircraft": "dlsq.models.integrated:parse_aircraft_section"}
 
 
 @dataclass(frozen=True)

@@ -38,8 +38,8 @@ from scipy.optimize import minimize
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import models  # noqa: E402
-from models.nonlinear import _realise, linearise  # noqa: E402
+from dlsq import models  # noqa: E402
+from dlsq.models.nonlinear import _realise, linearise  # noqa: E402
 
 RESULT_PATH = ROOT / "models" / "calibration_result.json"
 SENSITIVITY_PATH = ROOT / "models" / "calibration_sensitivity_relaxed_a.json"
@@ -71,7 +71,7 @@ STEP_T_END, STEP_DT = 0.2, 5e-5
 # ----------------------------------------------------------------------------- tracking bound
 def tracking_bound_db(rig, omega_rad_s: float, phases_deg) -> np.ndarray:
     """Magnitude (dB) of the tracking bound at ``omega`` for each nominal-loop phase (shared QFT code)."""
-    from models.qft import tracking_bound
+    from dlsq.models.qft import tracking_bound
 
     return np.asarray(tracking_bound(rig, omega_rad_s, np.atleast_1d(np.asarray(phases_deg, float))), dtype=float)
 

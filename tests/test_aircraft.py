@@ -9,9 +9,9 @@ import control
 import numpy as np
 import pytest
 
-import models
-from models import InputError
-from models.atmosphere import flight_condition, isa
+from dlsq import models
+from dlsq.models import InputError
+from dlsq.models.atmosphere import flight_condition, isa
 
 # Eq. 13 as printed in the paper (signs as read in paper-facts.md), typed here independently of the rig
 A13 = np.array([[-2.9367, 1.0], [27.7276, -0.5582]])
@@ -142,7 +142,7 @@ def test_bad_aircraft_section_names_file_line_field(pattern, old, new, field, me
 
 
 def test_rig_without_aircraft_section_loads_and_simulate_says_so():
-    from models.simulate import simulate
+    from dlsq.models.simulate import simulate
 
     head = TEXT.split("\n# Aircraft-integrated simulation")[0]
     rig = _load(head)

@@ -12,10 +12,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import models
-from models.tf import RationalTF, first_order, second_order
-from verification import lti
-from verification.registry import get_check
+from dlsq import models
+from dlsq.models.tf import RationalTF, first_order, second_order
+from dlsq.verification import lti
+from dlsq.verification.registry import get_check
 
 RIG = models.load_rig()
 VERTICES = RIG.box.vertices()

@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import models
-from verification import lti
-from verification.registry import get_check
+from dlsq import models
+from dlsq.verification import lti
+from dlsq.verification.registry import get_check
 
 RIG = models.load_rig()
 VERTICES = RIG.box.vertices()

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import pytest
 
-from models.rig import RIGS_DIR
+from dlsq.models.rig import RIGS_DIR
 from test_requirements_fakes import fake_checks, good_doc, stub_slow, write_req  # noqa: F401
-from verification.cli import main
-from verification.output import write_output
+from dlsq.verification.cli import main
+from dlsq.verification.output import write_output
 
 ROOT = Path(__file__).resolve().parent.parent
 SYS = "id: DLS-SYS-001\ntitle: System\ntext: T\nsource: s\nverification: {method: decomposition}\n"
@@ -175,9 +175,9 @@ def test_failed_run_leaves_previous_output_intact(tmp_path, capsys, fake_checks,
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     # a crash while producing the files: nothing touched either
     write_req(folder, "DLS-TST-001.yaml", good_doc(op="<", value=25))
-    import verification.junit
+    import dlsq.verification.junit
 
-    monkeypatch.setattr(verification.junit, "junit_xml", lambda q: 1 / 0)
+    monkeypatch.setattr(dlsq.verification.junit, "junit_xml", lambda q: 1 / 0)
     with pytest.raises(ZeroDivisionError):
         main(["qualify", "--requirements", str(folder), "--out", str(out)])
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
@@ -268,7 +268,7 @@ def test_waivers_option_applies_and_records_the_file(tmp_path, capsys, fake_chec
 
 
 def test_progress_only_on_a_tty(monkeypatch, capsys):
-    from verification import cli
+    from dlsq.verification import cli
 
     monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
     assert cli._progress_printer() is None

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from models import load_rig
-from verification.cli import main
+from dlsq.models import load_rig
+from dlsq.verification.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = 20

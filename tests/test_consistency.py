@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-import models
-from verification import consistency as cons
+from dlsq import models
+from dlsq.verification import consistency as cons
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +22,7 @@ def rig():
 
 @pytest.fixture(scope="module")
 def findings(rig):
-    from verification.requirements import REQUIREMENTS_DIR, load_requirements
+    from dlsq.verification.requirements import REQUIREMENTS_DIR, load_requirements
 
     return cons.analyse(rig, load_requirements(REQUIREMENTS_DIR))
 
@@ -156,7 +156,7 @@ def test_qft_design_counterexamples(rig, findings):
     """DLS-QFT-001 does not imply DLS-FRQ-005/006: on the resonance rig (placed between two template frequencies) every QFT margin is >= 0
     (models.qft directly) while python-control's |L/(1+L)| of the same loop peaks above 2 dB; on the
     0.9 F rig |T(0)| = 0.9 |L/(1+L)|(0) falls below T_L(0) = 0.99."""
-    from models import qft
+    from dlsq.models import qft
 
     pairs = {(f["derived"], f["parent"]): f for f in findings}
     f5, f6 = pairs[("DLS-QFT-001", "DLS-FRQ-005")], pairs[("DLS-QFT-001", "DLS-FRQ-006")]

@@ -13,10 +13,10 @@ import json
 import numpy as np
 import pytest
 
-from models import load_rig
+from dlsq.models import load_rig
 from test_requirements_fakes import fake_checks, good_doc, stub_slow, write_req  # noqa: F401
-from verification.engine import qualify, vertex_records
-from verification.requirements import load_requirements
+from dlsq.verification.engine import qualify, vertex_records
+from dlsq.verification.requirements import load_requirements
 
 KQ_LO, KQ_HI = 1.8308, 2.2376
 SYS = "id: DLS-SYS-001\ntitle: System\ntext: T\nsource: s\nverification: {method: decomposition}\n"
@@ -137,7 +137,7 @@ def test_worst_case_search_does_not_replace_a_worse_sample(tmp_path, rig, fake_c
 
 
 def test_samples_and_seed_override_random_analysis_scopes(tmp_path, rig, fake_checks, stub_slow):
-    from verification.sampling import scope_samples
+    from dlsq.verification.sampling import scope_samples
 
     docs = {"DLS-TST-001": good_doc(op=">=", value=0, scope="{nominal: true, vertices: true, random: 5, seed: 1}"),
             "DLS-TST-002": good_doc("DLS-TST-002", op=">=", value=0)}      # random: 0 in the document
@@ -154,7 +154,7 @@ def test_samples_and_seed_override_random_analysis_scopes(tmp_path, rig, fake_ch
 
 
 def test_waiver_turns_fail_into_waived_never_pass(tmp_path, rig, fake_checks, stub_slow):
-    from verification.waivers import Waiver
+    from dlsq.verification.waivers import Waiver
 
     docs = {"DLS-SYS-001": SYS, "DLS-TST-001": good_doc(derived="[DLS-SYS-001]", op=">=", value=20),
             "DLS-TST-002": good_doc("DLS-TST-002", derived="[DLS-SYS-001]", op="<", value=25)}
@@ -222,8 +222,8 @@ def test_vertex_coefficients_reproduce_the_frequency_response(rig):
 def test_junit_xml_failures_errors_and_waivers(tmp_path, rig, fake_checks, stub_slow):
     import xml.etree.ElementTree as ET
 
-    from verification.junit import junit_xml
-    from verification.waivers import Waiver
+    from dlsq.verification.junit import junit_xml
+    from dlsq.verification.waivers import Waiver
 
     docs = {"DLS-TST-001": good_doc(op=">=", value=20), "DLS-TST-002": good_doc("DLS-TST-002", check="t_boom", unit="dB"),
             "DLS-TST-003": good_doc("DLS-TST-003", op=">=", value=20), "DLS-TST-004": good_doc("DLS-TST-004", op="<", value=25)}

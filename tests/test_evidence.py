@@ -14,9 +14,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import signal
 
-import models
-from verification import evidence as E
-from verification.record import Outcome, WorstCase
+from dlsq import models
+from dlsq.verification import evidence as E
+from dlsq.verification.record import Outcome, WorstCase
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +35,7 @@ def _outcome(rid, samples, values, scope=None):
 
 def _no_producers(mp):
     """Hide the (slow) QFT and simulation producers: these tests are about the loop evidence."""
-    for name in ("models.qft", "models.integrated"):
+    for name in ("dlsq.models.qft", "dlsq.models.integrated"):
         mp.setitem(sys.modules, name, types.ModuleType(name))
 
 
@@ -170,16 +170,16 @@ def test_batch_step_feedthrough_and_improper():
 
 
 def test_optional_producers_are_included_and_failures_noted(rig, monkeypatch):
-    fake_qft = types.ModuleType("models.qft")
+    fake_qft = types.ModuleType("dlsq.models.qft")
     fake_qft.qft_evidence = lambda r: {"templates": [{"omega_rad_s": 904.0, "phase_deg": [1.0], "magnitude_db": [np.nan]}]}
-    fake_int = types.ModuleType("models.integrated")
+    fake_int = types.ModuleType("dlsq.models.integrated")
 
     def broken(r):
         raise RuntimeError("no aircraft section")
 
     fake_int.simulation_evidence = broken
-    monkeypatch.setitem(sys.modules, "models.qft", fake_qft)
-    monkeypatch.setitem(sys.modules, "models.integrated", fake_int)
+    monkeypatch.setitem(sys.modules, "dlsq.models.qft", fake_qft)
+    monkeypatch.setitem(sys.modules, "dlsq.models.integrated", fake_int)
     ev = E.collect(rig, [], [])
     assert ev["qft"]["templates"][0]["magnitude_db"] == [None]        # NaN sanitised
     assert "integrated_simulation" not in ev

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import pytest
 
-from models import load_rig
-from verification.engine import qualify
-from verification.requirements import load_requirements
+from dlsq.models import load_rig
+from dlsq.verification.engine import qualify
+from dlsq.verification.requirements import load_requirements
 
 REQ_DIR = __import__("pathlib").Path(__file__).resolve().parent.parent / "requirements"
 

@@ -7,8 +7,8 @@ square-root law Q = K_qi x_v sqrt(1 - sign(x_v) P_L/P_S) for the valve; A P_S fo
 import numpy as np
 import pytest
 
-import models
-from models.nonlinear import (STATE_NAMES, force_loop_rhs, linearise, load_force, servo_valve_flow,
+from dlsq import models
+from dlsq.models.nonlinear import (STATE_NAMES, force_loop_rhs, linearise, load_force, servo_valve_flow,
                               simulate_force_loop, spool_limit)
 
 RIG = models.load_rig("nam-hong-2002")

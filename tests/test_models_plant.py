@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-import models
-from models.load_actuator import effective_stiffness
-from models.units import convert
+from dlsq import models
+from dlsq.models.load_actuator import effective_stiffness
+from dlsq.models.units import convert
 
 RIG = models.load_rig("nam-hong-2002")
 unit3 = st.tuples(*[st.floats(0.0, 1.0, allow_nan=False)] * 3)

@@ -7,7 +7,7 @@ Tolerance: relative 1e-12 (the only difference is floating-point rounding of the
 import numpy as np
 import pytest
 
-import models
+from dlsq import models
 
 RTOL = 1e-12
 

@@ -24,9 +24,9 @@ def _warm_imports(tmp_path_factory, fake_checks, stub_slow):
     """Run the engine once in this process before any inner pytest: pytester drops the modules an
     inner run imported, and C extensions (pydantic_core, numpy.fft) cannot be imported twice."""
     if not _WARM:
-        from models import load_rig
-        from verification.engine import qualify
-        from verification.requirements import load_requirements
+        from dlsq.models import load_rig
+        from dlsq.verification.engine import qualify
+        from dlsq.verification.requirements import load_requirements
 
         folder = tmp_path_factory.mktemp("warm")
         write_req(folder, "DLS-TST-001.yaml", good_doc())
@@ -66,7 +66,7 @@ def test_plain_pytest_does_not_collect_requirements(pytester, req_folder, fake_c
 
 
 def test_explicit_requirements_path_collects(pytester, req_folder, fake_checks, stub_slow, monkeypatch):
-    import verification.engine as engine
+    import dlsq.verification.engine as engine
 
     seen = []
     real = engine.qualify
@@ -90,7 +90,7 @@ def test_bad_requirement_is_a_collection_error_with_file_line(pytester, req_fold
 
 
 def test_engine_runs_once_per_session(pytester, req_folder, fake_checks, stub_slow, monkeypatch):
-    import verification.engine as engine
+    import dlsq.verification.engine as engine
 
     calls = []
     real = engine.qualify

@@ -11,9 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import brentq
 
-import models
-from models import qft
-from models.uncertainty import UncertaintyBox
+from dlsq import models
+from dlsq.models import qft
+from dlsq.models.uncertainty import UncertaintyBox
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +24,7 @@ def rig():
 @pytest.fixture(scope="module")
 def tpls(rig):
     # the design check's cache: the templates are computed once for this module and the check
-    from verification.checks.qft import design_templates
+    from dlsq.verification.checks.qft import design_templates
 
     return design_templates(rig, 0.01, 0.05)
 
@@ -249,7 +249,7 @@ def test_tracking_bound_result_flags_and_delta(rig, tpls):
 # --------------------------------------------------------------------------------- design check
 @pytest.mark.check("qft_nominal_design")
 def test_design_check_registered_and_consistent(rig, tpls):
-    from verification.registry import get_check
+    from dlsq.verification.registry import get_check
 
     spec = get_check("qft_nominal_design")
     assert (spec.unit, spec.kind, spec.targets) == ("dB", "design", ("nominal_loop",))
@@ -266,7 +266,7 @@ def test_design_check_registered_and_consistent(rig, tpls):
 def test_design_check_tracking_margin_moves_with_controller_gain(rig):
     """Bounds do not depend on G: doubling G raises every tracking margin by 20 log10(2) dB (1e-3 dB,
     the bisection resolution plus template tolerance effects are far below)."""
-    from verification.registry import get_check
+    from dlsq.verification.registry import get_check
 
     spec = get_check("qft_nominal_design")
     g2 = dataclasses.replace(rig.controller, num=tuple(2 * c for c in rig.controller.num))
@@ -283,7 +283,7 @@ def test_design_margins_do_not_depend_on_the_choice_of_nominal(rig):
     """QFT bounds move with the nominal point exactly as L0 does, so every margin is the same
     whichever box plant is called nominal (the vertices here; 2e-3 dB: bisection and template
     tolerance)."""
-    from verification.registry import get_check
+    from dlsq.verification.registry import get_check
 
     x = np.vstack([rig.nominal(), rig.box.vertices()[[3, 6, 7]]])
     m = get_check("qft_nominal_design")(rig, x, target="nominal_loop")
@@ -295,8 +295,8 @@ def test_design_margins_do_not_depend_on_the_choice_of_nominal(rig):
 
 @pytest.mark.check("qft_nominal_design")
 def test_design_check_unstable_nominal_loop_is_invalid(rig):
-    from verification.checks.poles import rightmost_closed_loop_pole
-    from verification.registry import get_check
+    from dlsq.verification.checks.poles import rightmost_closed_loop_pole
+    from dlsq.verification.registry import get_check
 
     g = dataclasses.replace(rig.controller, num=tuple(30 * c for c in rig.controller.num))
     r = dataclasses.replace(rig, controller=g)
@@ -307,7 +307,7 @@ def test_design_check_unstable_nominal_loop_is_invalid(rig):
 
 
 def test_requirement_document_loads():
-    from verification.requirements import REQUIREMENTS_DIR, load_requirements
+    from dlsq.verification.requirements import REQUIREMENTS_DIR, load_requirements
 
     reqs = load_requirements(REQUIREMENTS_DIR)
     r = reqs.by_id["DLS-QFT-001"]

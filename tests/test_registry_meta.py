@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from verification.registry import TARGETS, all_checks
+from dlsq.verification.registry import TARGETS, all_checks
 
 TESTS = Path(__file__).resolve().parent
 SCHEMA = TESTS.parent / "requirements" / "schema.json"

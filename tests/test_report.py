@@ -14,12 +14,12 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-import models
-from reports import configuration_id, render_html
-from verification import evidence as E
-from verification.record import Outcome, Qualification, WorstCase
-from verification.registry import all_checks, get_check
-from verification.waivers import Waiver, apply_waivers
+from dlsq import models
+from dlsq.reports import configuration_id, render_html
+from dlsq.verification import evidence as E
+from dlsq.verification.record import Outcome, Qualification, WorstCase
+from dlsq.verification.registry import all_checks, get_check
+from dlsq.verification.waivers import Waiver, apply_waivers
 
 XSS = "<script>alert(1)</script>"
 
@@ -80,7 +80,7 @@ def _build(rig, started="2026-01-02T03:04:05Z", finished="2026-01-02T03:04:09Z")
     reqs = (sys_, bw, mc, ov, tr, ins)
     outcomes = (o_sys, *outs)
     with pytest.MonkeyPatch.context() as mp:          # hide the slow QFT/simulation producers
-        for name in ("models.qft", "models.integrated"):
+        for name in ("dlsq.models.qft", "dlsq.models.integrated"):
             mp.setitem(sys.modules, name, types.ModuleType(name))
         ev = E.collect(rig, reqs, outcomes)
     ev["qft"] = {"templates": [{"omega_rad_s": w, "boundary": {"phase_deg": [-100.0, -90.0, -95.0, -100.0],
@@ -228,7 +228,7 @@ def test_print_stylesheet_and_black_and_white_verdicts(html):
 def test_dense_scatter_is_rasterised_and_small(rig):
     # 2000 samples x 3 panels as vector circles would be ~1 MB per requirement; raster markers
     # inside the vector axes keep the default report (10 requirements) well under 3 MB
-    from reports.plots import scatter_figure
+    from dlsq.reports.plots import scatter_figure
 
     rng = np.random.default_rng(1)
     x = rig.box.to_unit(rng.random((2000, 3)))
@@ -286,7 +286,7 @@ def test_record_without_evidence_or_outcomes_still_renders(rig, q):
 
 
 def test_generic_time_history_figure():
-    from reports.plots import series_figure
+    from dlsq.reports.plots import series_figure
 
     svg = series_figure({"time_s": [0.0, 1.0, 2.0], "units": {"a": "g"}, "a": [1.0, 2.0, None],
                          "b": {"rows": [[1.0, 2.0, 3.0], [2.0, 3.0, 4.0]]}, "skip": [1.0]}, "T", "hist")
@@ -295,7 +295,7 @@ def test_generic_time_history_figure():
 
 
 def test_figures_are_chosen_by_check_then_kind_then_target():
-    from reports.html import figure_keys_for
+    from dlsq.reports.html import figure_keys_for
 
     assert figure_keys_for("m_circle_peak", "complementary", "frequency") == ("nichols",)
     assert figure_keys_for("steady_state_error", "closed_loop", "frequency") == ("bode", "step")

@@ -11,9 +11,9 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from models.errors import InputError
+from dlsq.models.errors import InputError
 from test_requirements_fakes import fake_checks, good_doc, write_req  # noqa: F401  (fixtures)
-from verification.requirements import (REQUIREMENTS_DIR, Requirement, RequirementSet, json_schema,
+from dlsq.verification.requirements import (REQUIREMENTS_DIR, Requirement, RequirementSet, json_schema,
                                        load_requirements, schema_text)
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -230,7 +230,7 @@ def test_property_valid_documents_round_trip(fake_checks, title, text, op, value
 @given(value=st.floats(-100, 100, allow_nan=False), limit=st.floats(-100, 100, allow_nan=False),
        op=st.sampled_from(["<", "<=", ">", ">="]))
 def test_property_margin_sign_agrees_with_criterion(value, limit, op):
-    from verification.requirements import Criterion
+    from dlsq.verification.requirements import Criterion
 
     c = Criterion(op=op, value=limit, unit="Hz")
     holds = bool(c.holds([value])[0])
@@ -261,7 +261,7 @@ def test_committed_schema_equals_generated():
 
 
 def test_schema_rejects_unknown_keys_and_lists_checks():
-    from verification.registry import all_checks
+    from dlsq.verification.registry import all_checks
 
     s = json_schema()
     assert s["additionalProperties"] is False
@@ -272,7 +272,7 @@ def test_schema_rejects_unknown_keys_and_lists_checks():
 
 
 def test_schema_module_entry_point(capsys):
-    from verification.requirements import main
+    from dlsq.verification.requirements import main
 
     assert main(["--schema"]) == 0
     assert json.loads(capsys.readouterr().out) == json_schema()

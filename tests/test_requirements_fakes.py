@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from verification import registry
-from verification.registry import CheckSpec, Metric, Option
+from dlsq.verification import registry
+from dlsq.verification.registry import CheckSpec, Metric, Option
 
 __all__ = ["fake_checks", "stub_slow", "write_req", "good_doc", "FLOW_GAIN_RANGE"]
 
@@ -68,13 +68,13 @@ def fake_checks(monkeypatch):
 def stub_slow(monkeypatch):
     """Replace the evidence/consistency producers (other helpers' plot data, seconds per run) and
     give a deterministic worst-case search (returns its first start) when the real one is absent."""
-    ev = types.ModuleType("verification.evidence")
+    ev = types.ModuleType("dlsq.verification.evidence")
     ev.collect = lambda rig, requirements, outcomes: {"stub": True}
-    monkeypatch.setitem(sys.modules, "verification.evidence", ev)
-    co = types.ModuleType("verification.consistency")
+    monkeypatch.setitem(sys.modules, "dlsq.verification.evidence", ev)
+    co = types.ModuleType("dlsq.verification.consistency")
     co.analyse = lambda rig, requirements: []
-    monkeypatch.setitem(sys.modules, "verification.consistency", co)
-    wc = types.ModuleType("verification.worst_case")
+    monkeypatch.setitem(sys.modules, "dlsq.verification.consistency", co)
+    wc = types.ModuleType("dlsq.verification.worst_case")
     calls = []
 
     def search(spec, rig, *, target, options, sense, starts):
@@ -83,7 +83,7 @@ def stub_slow(monkeypatch):
 
     wc.search = search
     wc.calls = calls
-    monkeypatch.setitem(sys.modules, "verification.worst_case", wc)
+    monkeypatch.setitem(sys.modules, "dlsq.verification.worst_case", wc)
     return types.SimpleNamespace(evidence=ev, consistency=co, worst_case=wc)
 
 

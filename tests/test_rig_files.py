@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import yaml
 
-import models
+from dlsq import models
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULT = json.loads((ROOT / "models" / "calibration_result.json").read_text(encoding="utf-8"))
@@ -82,7 +82,7 @@ def test_stored_evidence_is_reproduced_by_the_rig_files():
 
 def test_item_a_nominal_loop_on_its_10_rad_s_bound():
     """Independent of the script: L0 = G P0 at 10 rad/s against models.qft.tracking_bound (1e-3 dB)."""
-    from models.qft import tracking_bound
+    from dlsq.models.qft import tracking_bound
 
     l0 = QFT.frequency_response(QFT.nominal()[None], [10.0]).open_loop[0, 0]
     bound = float(np.asarray(tracking_bound(QFT, 10.0, [math.degrees(np.angle(l0))]))[0])

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-import models
-from models import InputError
-from models.rig import ACTUATOR_PARAMS, TF_KEYS, TOP_KEYS, VALVE_PARAMS
+from dlsq import models
+from dlsq.models import InputError
+from dlsq.models.rig import ACTUATOR_PARAMS, TF_KEYS, TOP_KEYS, VALVE_PARAMS
 
 DEFAULT = models.rig_path("nam-hong-2002")
 TEXT = DEFAULT.read_text(encoding="utf-8")

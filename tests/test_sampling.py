@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import models
-from verification import sampling
+from dlsq import models
+from dlsq.verification import sampling
 
 RIG = models.load_rig()
 BOX = RIG.box

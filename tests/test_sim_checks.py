@@ -4,9 +4,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-import models
-from models.simulate import nz_settling_time, replication_error, replication_spread, simulate, travel_mismatch
-from verification.registry import get_check
+from dlsq import models
+from dlsq.models.simulate import nz_settling_time, replication_error, replication_spread, simulate, travel_mismatch
+from dlsq.verification.registry import get_check
 
 RIG = models.load_rig()
 V = RIG.box.vertices()
@@ -61,7 +61,7 @@ def test_hinge_moment_peak_error():
 
 @pytest.mark.check("hinge_moment_peak_error")
 def test_peak_error_chunks_give_the_same_values():
-    from verification.checks import simulation as mod
+    from dlsq.verification.checks import simulation as mod
 
     rng = np.random.default_rng(3)
     x = RIG.box.to_unit(rng.random((mod.CHUNK_SAMPLES + 3, 3)))

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-import models
-from models import pitch_design
-from models.integrated import (F, YS, Z, force_loop, integrated_model, load_path,
+from dlsq import models
+from dlsq.models import pitch_design
+from dlsq.models.integrated import (F, YS, Z, force_loop, integrated_model, load_path,
                                pitch_loop_margins)
-from models.tf import polyval_batch
+from dlsq.models.tf import polyval_batch
 
 RIG = models.load_rig()
 W = np.logspace(-1, 4, 120)       # 0.1 .. 10,000 rad/s
@@ -74,7 +74,7 @@ def test_augmented_aircraft_is_stable_for_every_vertex():
     # independent reference: python-control closes the pitch loop broken at the actuator input
     # (L = -c (sI - A_open)^-1 b, unity negative feedback) and must give the same eigenvalues
     import control
-    from models.integrated import pitch_loop
+    from dlsq.models.integrated import pitch_loop
 
     cl = control.feedback(pitch_loop(RIG, RIG.nominal()), 1)
     ref = np.sort_complex(np.linalg.eigvals(cl.A))

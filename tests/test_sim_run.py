@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-import models
-from models.simulate import (SimulationResult, clear_cache, nz_settling_time, replication_error,
+from dlsq import models
+from dlsq.models.simulate import (SimulationResult, clear_cache, nz_settling_time, replication_error,
                              replication_spread, simulate, simulate_force_source, simulation_evidence,
                              travel_mismatch)
 
@@ -186,7 +186,7 @@ def test_evidence_is_json_with_fig9_traces():
 def test_linear_run_matches_an_independent_lti_solver():
     from scipy import signal
 
-    from models.integrated import integrated_model
+    from dlsq.models.integrated import integrated_model
 
     r = simulate(RIG, TWO[:1])
     m = integrated_model(RIG, TWO[:1])

@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from models import InputError
-from verification.record import Outcome, WorstCase
-from verification.waivers import Waiver, apply_waivers, load_waivers
+from dlsq.models import InputError
+from dlsq.verification.record import Outcome, WorstCase
+from dlsq.verification.waivers import Waiver, apply_waivers, load_waivers
 
 REPO = Path(__file__).resolve().parent.parent
 SHIPPED = REPO / "waivers" / "nam-hong-2002-authors-mcircle.yaml"

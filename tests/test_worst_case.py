@@ -6,10 +6,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-import models
-from models.uncertainty import UncertaintyBox
-from verification import worst_case
-from verification.registry import get_check
+from dlsq import models
+from dlsq.models.uncertainty import UncertaintyBox
+from dlsq.verification import worst_case
+from dlsq.verification.registry import get_check
 
 TWO_PI = 2 * np.pi
 

@@ -17,7 +17,7 @@ import json
 import sys
 from pathlib import Path
 
-from models.errors import InputError, Issue
+from dlsq.models.errors import InputError, Issue
 
 __all__ = ["main", "build_parser", "DEFAULT_OUT", "DEFAULT_RIG"]
 
@@ -99,7 +99,7 @@ def _progress_printer():
 
 
 def _render_html(qualification) -> str:
-    from reports import render_html
+    from dlsq.reports import render_html
 
     return render_html(qualification)
 
@@ -121,7 +121,7 @@ def _summary_line(o) -> str:
 
 
 def _cmd_qualify(args, argv) -> int:
-    from models import load_rig
+    from dlsq.models import load_rig
 
     from .engine import qualify
     from .junit import junit_xml
@@ -195,8 +195,8 @@ def _cmd_list(args, argv) -> int:
 
 
 def _cmd_check(args, argv) -> int:
-    from models import load_rig
-    from models.yamlsrc import load_yaml
+    from dlsq.models import load_rig
+    from dlsq.models.yamlsrc import load_yaml
 
     from .requirements import load_requirements
 

@@ -42,8 +42,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models.tf import RationalTF
-from verification.lti import bisect_bracket, modal_step
+from dlsq.models.tf import RationalTF
+from dlsq.verification.lti import bisect_bracket, modal_step
 
 __all__ = [
     "analyse", "FixedSystem", "m_circle_margin_bounds", "MarginBounds",
@@ -101,7 +101,7 @@ def _db(x):
 
 def _opts(check_name: str, given) -> dict:
     """The check's declared option defaults, overridden by the requirement's options."""
-    from verification.registry import get_check
+    from dlsq.verification.registry import get_check
 
     out = {k: o.default for k, o in get_check(check_name).options.items()}
     out.update(dict(given or {}))
@@ -171,7 +171,7 @@ def fixed_overshoot_percent(tf: RationalTF, options=None) -> float:
 def fixed_envelope_excursion_db(tf: RationalTF, lower: RationalTF, upper: RationalTF, options=None) -> float:
     """``tracking_envelope`` check's definition on a fixed T: max over 0 < w <= 2 pi band_hz of
     max(20log|T_L| - 20log|T|, 20log|T| - 20log|T_U|) (dB), grid maximum refined by golden section."""
-    from verification.lti import golden_max
+    from dlsq.verification.lti import golden_max
 
     o = _opts("tracking_envelope", options)
     w = np.logspace(np.log10(o["grid_min_rad_s"]), np.log10(TWO_PI * float(o["band_hz"])), int(o["grid_points"]))
@@ -363,8 +363,8 @@ def _resonance_site(rig, point) -> tuple | None:
     |sin phi| < 1/M).  The candidate whose closed loop stays stable is returned; None if none."""
     import dataclasses
 
-    from models.qft import TEMPLATE_FREQUENCIES_RAD_S
-    from verification.checks.poles import rightmost_closed_loop_pole
+    from dlsq.models.qft import TEMPLATE_FREQUENCIES_RAD_S
+    from dlsq.verification.checks.poles import rightmost_closed_loop_pole
 
     wt = np.asarray(TEMPLATE_FREQUENCIES_RAD_S)
     mids = np.sqrt(wt[:-1] * wt[1:])                       # geometric midpoints between templates
@@ -431,7 +431,7 @@ def qft_counterexample_rigs(rig) -> list:
 
 def _check_value(req, rig) -> tuple:
     """(value, valid) of a requirement's registered check on the rig's nominal plant."""
-    from verification.registry import get_check
+    from dlsq.verification.registry import get_check
 
     v = _get(req, "verification")
     spec = get_check(_get(v, "check"))

@@ -30,7 +30,7 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from models.servo_valve import SAMPLE_COLUMNS
+from dlsq.models.servo_valve import SAMPLE_COLUMNS
 
 from .record import Outcome, Qualification, WorstCase
 from .registry import get_check
@@ -64,7 +64,7 @@ def _scope_dict(scope, samples: int | None, seed: int | None) -> dict:
 
 def _module(name: str):
     # through sys.modules (not the package attribute), so tests can substitute a module
-    return importlib.import_module(f"verification.{name}")
+    return importlib.import_module(f"dlsq.verification.{name}")
 
 
 def _draw(rig, scope: dict):

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg import expm
 
-from models.servo_valve import SAMPLE_COLUMNS
+from dlsq.models.servo_valve import SAMPLE_COLUMNS
 
 __all__ = [
     "collect", "frequency_grid", "random_samples", "batch_step", "m_circle", "nichols_phase",
@@ -323,8 +323,8 @@ def collect(rig, requirements, outcomes) -> dict:
         "requirements": _per_requirement(requirements, outcomes),
         "notes": [],
     }
-    for key, (mod, fn) in {"integrated_simulation": ("models.integrated", "simulation_evidence"),
-                           "qft": ("models.qft", "qft_evidence")}.items():
+    for key, (mod, fn) in {"integrated_simulation": ("dlsq.models.integrated", "simulation_evidence"),
+                           "qft": ("dlsq.models.qft", "qft_evidence")}.items():
         data, err = _optional(mod, fn, rig)
         if data is not None:
             ev[key] = data

@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 import scipy.linalg
 
-from models.servo_valve import as_samples
+from dlsq.models.servo_valve import as_samples
 
 __all__ = [
     "reference_frequency", "scaled_roots", "rightmost", "pole_text", "loop_parts", "loop_response",
@@ -632,7 +632,7 @@ CHUNK_SAMPLES = 2000
 
 def evaluate_in_chunks(func, samples, chunk: int = CHUNK_SAMPLES):
     """Apply ``func(samples_chunk) -> Metric`` chunk by chunk and concatenate the Metrics."""
-    from verification.registry import Metric
+    from dlsq.verification.registry import Metric
 
     x = as_samples(samples) if np.asarray(samples).size else np.zeros((0, 3))
     if x.shape[0] == 0:      # nothing to evaluate (the loop algebra needs at least one row)

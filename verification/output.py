@@ -13,7 +13,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from models.errors import InputError
+from dlsq.models.errors import InputError
 
 __all__ = ["write_output", "sha256_bytes", "OUTPUT_FILES"]
 

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from models.errors import InputError
+from dlsq.models.errors import InputError
 
 __all__ = ["RequirementFile", "RequirementItem", "RequirementFailure"]
 
@@ -118,7 +118,7 @@ def _selected(session, reqs, folder: Path):
 
 def _qualification(config, session, folder: Path):
     """Run the engine once per session and folder; the same result (or input error) for every item."""
-    from models import load_rig
+    from dlsq.models import load_rig
 
     from .engine import qualify
 

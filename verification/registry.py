@@ -101,7 +101,7 @@ def register(name: str, *, unit: str, targets: tuple, kind: str, options: dict |
 def _load_builtin() -> None:
     import importlib
 
-    importlib.import_module("verification.checks")
+    importlib.import_module("dlsq.verification.checks")
 
 
 def get_check(name: str) -> CheckSpec:

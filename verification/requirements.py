@@ -28,9 +28,10 @@ from typing import Annotated, Any, Iterable, Literal, Mapping
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from models.errors import InputError, Issue
-from models.units import DIMENSIONS
-from models.yamlsrc import LineMap, load_yaml
+from dlsq import paper_requirements as _shipped
+from dlsq.models.errors import InputError, Issue
+from dlsq.models.units import DIMENSIONS
+from dlsq.models.yamlsrc import LineMap, load_yaml
 
 __all__ = [
     "Criterion", "Scope", "Verification", "Requirement", "RequirementSet", "load_requirements",
@@ -38,7 +39,17 @@ __all__ = [
 ]
 
 #: The repository's requirement folder (the CLI's and the plugin's default).
-REQUIREMENTS_DIR = Path(__file__).resolve().parent.parent / "requirements"
+SHIPPED_REQUIREMENTS_DIR = Path(next(iter(_shipped.__path__))).resolve()
+#: Default requirement folder: ``./requirements`` when it exists, else the shipped paper set.
+REQUIREMENTS_DIR = SHIPPED_REQUIREMENTS_DIR
+
+
+def default_requirements_dir(cwd: Path | None = None) -> tuple[Path, str]:
+    """(folder, why): ``./requirements`` of the working folder when it exists, else the shipped set."""
+    local = (cwd or Path.cwd()) / "requirements"
+    if local.is_dir():
+        return local.resolve(), "./requirements"
+    return SHIPPED_REQUIREMENTS_DIR, "the shipped Nam & Hong (2002) requirement set"
 
 METHODS = ("analysis", "simulation", "inspection", "decomposition")
 OPERATORS = ("<", "<=", ">", ">=")

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models.servo_valve import as_samples
+from dlsq.models.servo_valve import as_samples
 
 __all__ = ["SampleSet", "SCOPE_KEYS", "nominal", "vertices", "grid", "random", "scope_samples",
            "display_sample"]

@@ -33,8 +33,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from models.errors import InputError, Issue
-from models.yamlsrc import LineMap, load_yaml
+from dlsq.models.errors import InputError, Issue
+from dlsq.models.yamlsrc import LineMap, load_yaml
 
 __all__ = ["Waiver", "load_waivers", "apply_waivers", "WAIVER_KEYS", "SCOPE_KEYS", "STATUSES"]
 

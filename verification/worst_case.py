@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.optimize
 
-from models.servo_valve import as_samples
-from verification.checks.poles import rightmost_closed_loop_pole
+from dlsq.models.servo_valve import as_samples
+from dlsq.verification.checks.poles import rightmost_closed_loop_pole
 
 __all__ = ["SearchResult", "search", "INVALID_PENALTY"]
 

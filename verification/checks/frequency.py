@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from verification.checks.poles import instability_reasons, rightmost_closed_loop_pole
-from verification.lti import (bisect_bracket, evaluate_in_chunks, golden_max, loop_gain_db, loop_gain_sq_scan,
+from dlsq.verification.checks.poles import instability_reasons, rightmost_closed_loop_pole
+from dlsq.verification.lti import (bisect_bracket, evaluate_in_chunks, golden_max, loop_gain_db, loop_gain_sq_scan,
                               loop_response, open_loop_phase_parts)
-from verification.registry import Metric, Option, register
+from dlsq.verification.registry import Metric, Option, register
 
 __all__ = ["log_grid", "bandwidth", "steady_state_error", "gain_margin", "phase_margin",
            "m_circle_peak", "tracking_envelope"]

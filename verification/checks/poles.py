@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from models.servo_valve import as_samples
-from verification.lti import evaluate_in_chunks, pole_text, rightmost, scaled_roots
-from verification.registry import Metric, register
+from dlsq.models.servo_valve import as_samples
+from dlsq.verification.lti import evaluate_in_chunks, pole_text, rightmost, scaled_roots
+from dlsq.verification.registry import Metric, register
 
 __all__ = ["closed_loop_poles", "rightmost_closed_loop_pole", "instability_reasons", "stability"]
 

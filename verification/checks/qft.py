@@ -5,11 +5,11 @@ import dataclasses
 
 import numpy as np
 
-from models import qft
-from models.load_actuator import plant_freqresp
-from models.servo_valve import as_samples
-from verification.checks.poles import instability_reasons, rightmost_closed_loop_pole
-from verification.registry import Metric, Option, register
+from dlsq.models import qft
+from dlsq.models.load_actuator import plant_freqresp
+from dlsq.models.servo_valve import as_samples
+from dlsq.verification.checks.poles import instability_reasons, rightmost_closed_loop_pole
+from dlsq.verification.registry import Metric, Option, register
 
 __all__ = ["qft_nominal_design", "design_templates", "renominal"]
 

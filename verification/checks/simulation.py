@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from models.servo_valve import as_samples
+from dlsq.models.servo_valve import as_samples
 from collections import OrderedDict
 
-from models.simulate import (DEFAULTS, VARIANTS, SimulationError, nz_settling_time, physics_key,
+from dlsq.models.simulate import (DEFAULTS, VARIANTS, SimulationError, nz_settling_time, physics_key,
                              replication_error, replication_spread, simulate, travel_mismatch)
-from verification.registry import Metric, Option, register
+from dlsq.verification.registry import Metric, Option, register
 
 __all__ = ["nz_command_settling", "hinge_moment_peak_error", "hinge_moment_rms_error", "hinge_moment_spread",
            "travel_following_error", "CHUNK_SAMPLES"]

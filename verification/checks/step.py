@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from models.servo_valve import as_samples
-from verification.checks.poles import instability_reasons
-from verification.lti import ModalStep, bisect_bracket, evaluate_in_chunks, modal_step, rightmost
-from verification.registry import Metric, Option, register
+from dlsq.models.servo_valve import as_samples
+from dlsq.verification.checks.poles import instability_reasons
+from dlsq.verification.lti import ModalStep, bisect_bracket, evaluate_in_chunks, modal_step, rightmost
+from dlsq.verification.registry import Metric, Option, register
 
 __all__ = ["overshoot", "settling_time", "closed_loop_step", "SETTLED_FRACTION"]
 
