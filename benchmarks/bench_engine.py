@@ -27,7 +27,7 @@ import numpy as np
 
 import control
 from dlsq import models
-from dlsq.verification.registry import get_check
+from dlsq.verification.catalog import get_check
 
 #: agreement tolerances (python-control is the reference)
 TOL = {

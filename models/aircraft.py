@@ -4,7 +4,7 @@ Short-period model, Mach 0.9 at sea level, alpha in rad, q in rad/s, delta in **
 
     d/dt [alpha, q] = [[Z_w, 1], [M_alpha, M_q]] [alpha, q] + [Z_delta/V_T, M_delta] delta      (Eq. 13)
 
-Sign reading (paper-facts.md): the extracted text lost the minus signs; Z_w and M_q are read as
+Sign reading (docs/paper-readings.md, section 1): the extracted text lost the minus signs; Z_w and M_q are read as
 negative, M_alpha positive (the paper calls the aircraft statically unstable) and Z_delta/V_T,
 M_delta negative (a positive, trailing-edge-down deflection gives a nose-down moment).
 

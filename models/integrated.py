@@ -31,13 +31,13 @@ from scipy import signal
 from .aircraft import DEG_PER_RAD, HingeMoment, ShortPeriod
 from .atmosphere import FlightCondition, flight_condition
 from .ddv import DDVActuator
+from .parameters import parameter
 from .pitch_law import PitchLaw
 from .servo_valve import as_samples
 
 __all__ = [
     "AircraftConfig", "IntegratedModel", "ForceLoop", "force_loop", "parse_aircraft_section", "integrated_model", "load_path",
     "LoadPath", "STATE_NAMES", "PitchLoopMargins", "pitch_loop", "pitch_loop_margins",
-    "simulate", "simulation_evidence", "SimulationResult",
 ]
 
 # --- the aircraft section of a rig file --------------------------------------------------------
@@ -74,17 +74,13 @@ class AircraftConfig:
     parameters: tuple = ()       # tuple[models.rig.Parameter, ...] with provenance
 
 
-def _signed_parameter(ctx, raw, path: str, dimension: str):
-    """``models.rig._parameter`` whose value may be negative (stability derivatives)."""
-    from .rig import _parameter
-
-    return _parameter(ctx, raw, path, dimension, uncertain=False, signed=True)
+def _signedparameter(ctx, raw, path: str, dimension: str):
+    """``models.parameters.parameter`` whose value may be negative (stability derivatives)."""
+    return parameter(ctx, raw, path, dimension, uncertain=False, signed=True)
 
 
 def parse_aircraft_section(raw, ctx, prefix: str = "aircraft") -> AircraftConfig | None:
     """Validate the ``aircraft:`` section (problems go to ``ctx`` as file:line:field issues)."""
-    from .rig import _parameter
-
     if not ctx.keys(raw, prefix, SECTION_KEYS, set(SECTION_PARAMS)):
         return None
     values: dict[str, dict[str, float]] = {}
@@ -105,9 +101,9 @@ def parse_aircraft_section(raw, ctx, prefix: str = "aircraft") -> AircraftConfig
                 continue
             path = f"{spath}.{name}"
             if rule == "signed":
-                p = _signed_parameter(ctx, raw[sec][name], path, dim)
+                p = _signedparameter(ctx, raw[sec][name], path, dim)
             else:
-                p = _parameter(ctx, raw[sec][name], path, dim, uncertain=False)
+                p = parameter(ctx, raw[sec][name], path, dim, uncertain=False)
                 if p is not None and rule == "positive" and p.value <= 0:
                     ctx.err(f"{path}.value", "must be positive", p.given, "a number > 0")
                     p = None
@@ -132,7 +128,7 @@ def parse_aircraft_section(raw, ctx, prefix: str = "aircraft") -> AircraftConfig
         return None
     if pl["paf_pole"] <= pl["paf_zero"]:
         ctx.err(f"{prefix}.pitch_law.paf_pole", "a phase-advance filter needs its pole above its zero",
-                raw["pitch_law"]["paf_pole"].get("value"), f"paf_pole > paf_zero")
+                raw["pitch_law"]["paf_pole"].get("value"), "paf_pole > paf_zero")
         return None
     return AircraftConfig(
         flight=fc,
@@ -437,11 +433,3 @@ def pitch_loop_margins(rig, sample) -> PitchLoopMargins:
         float(wgc[ok][k]) if k is not None and wgc.size == pm.size else None,
         m.poles()[0],
     )
-
-
-def __getattr__(name):          # simulate lives in models.simulate; re-exported lazily (no import cycle)
-    if name in ("simulate", "simulation_evidence", "SimulationResult"):
-        from . import simulate as _sim
-
-        return getattr(_sim, name)
-    raise AttributeError(name)

@@ -6,21 +6,21 @@ whose issues name the file, the line, the field, the value and what was expected
 """
 from __future__ import annotations
 
-import importlib
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from .errors import InputError, Issue
+from .errors import InputError
+from .integrated import parse_aircraft_section
 from .load_actuator import LoadActuator
 from .loop import FrequencyResponse, Loops, build_loops, frequency_response
 from .tf import RationalTF, first_order, second_order
 from .uncertainty import UncertaintyBox
-from .units import DIMENSIONS, convert
-from .yamlsrc import LineMap, load_yaml
+from .parameters import IssueCollector, Parameter, parameter
+from .units import DIMENSIONS
+from .yamlsrc import load_yaml
 
 __all__ = ["Parameter", "Rig", "load_rig", "rig_path", "available_rigs", "parse_override", "RIGS_DIR"]
 
@@ -50,27 +50,8 @@ ACTUATOR_PARAMS = {
 TF_KEYS = {"name", "source", "unit", "frequency_unit", "gain", "zeros", "poles"}
 TOP_KEYS = {"rig", "title", "description", "nominal", "servo_valve", "load_actuator",
             "controller", "prefilter", "tracking_bounds"}
-#: Optional sections parsed by other model modules: name -> "module:function".
-#: The function takes (raw, ctx: _Ctx, prefix: str) and returns a frozen object or None.
-OPTIONAL_SECTIONS = {"aircraft": "dlsq.models.integrated:parse_aircraft_section"}
-
-
-@dataclass(frozen=True)
-class Parameter:
-    """One rig parameter with its provenance.  ``value``/``low``/``high`` are internal units."""
-
-    name: str
-    dimension: str
-    unit: str
-    source: str
-    given: Any
-    value: float | None = None
-    low: float | None = None
-    high: float | None = None
-
-    @property
-    def uncertain(self) -> bool:
-        return self.low is not None
+#: Optional sections and their parsers: (raw, ctx: IssueCollector, prefix: str) -> frozen object or None.
+OPTIONAL_SECTIONS = {"aircraft": parse_aircraft_section}
 
 
 @dataclass(frozen=True)
@@ -106,88 +87,7 @@ class Rig:
         return dataclasses.replace(self, actuator=dataclasses.replace(self.actuator, **changes))
 
 
-class _Ctx:
-    def __init__(self, lines: LineMap):
-        self.lines = lines
-        self.issues: list[Issue] = []
-
-    def err(self, path: str, message: str, value=None, expected=None) -> None:
-        self.issues.append(Issue(self.lines.file, self.lines.line(path), path, message, value, expected))
-
-    def number(self, raw, path: str, positive=False, nonnegative=False):
-        if isinstance(raw, bool) or not isinstance(raw, (int, float)):
-            self.err(path, "must be a number", raw, "a finite number")
-            return None
-        v = float(raw)
-        if not math.isfinite(v):
-            self.err(path, "must be finite", raw, "a finite number (not NaN or infinity)")
-            return None
-        if positive and v <= 0:
-            self.err(path, "must be positive", raw, "a number > 0")
-            return None
-        if nonnegative and v < 0:
-            self.err(path, "must not be negative", raw, "a number >= 0")
-            return None
-        return v
-
-    def keys(self, raw, path: str, allowed: set, required: set = frozenset()) -> bool:
-        if not isinstance(raw, dict):
-            self.err(path, "must be a mapping", raw, f"a mapping with keys {sorted(allowed)}")
-            return False
-        for k in raw:
-            if k not in allowed:
-                self.err(f"{path}.{k}" if path else str(k), "unknown key", k, f"one of {sorted(allowed)}")
-        for k in sorted(required - set(raw)):
-            self.err(path or "<root>", f"missing field '{k}'", None, f"'{k}' to be given")
-        return True
-
-
-def _parameter(ctx: _Ctx, raw, path: str, dimension: str, uncertain: bool,
-               signed: bool = False) -> Parameter | None:
-    """One ``{value|range, unit, source}`` entry; ``signed`` admits negative values."""
-    vkey = "range" if uncertain else "value"
-    if not ctx.keys(raw, path, {vkey, "unit", "source"}, {vkey, "unit", "source"}):
-        return None
-    ok = True
-    unit = raw.get("unit")
-    if unit is not None and not isinstance(unit, str):
-        unit = str(unit)
-    if unit is not None and unit not in DIMENSIONS[dimension]:
-        ctx.err(f"{path}.unit", "unknown unit", unit, f"a {dimension} unit: {', '.join(sorted(DIMENSIONS[dimension]))}")
-        ok = False
-    source = raw.get("source")
-    if source is not None and (not isinstance(source, str) or not source.strip()):
-        ctx.err(f"{path}.source", "must be a non-empty string", source, "a paper equation, catalogue or 'assumption: why'")
-        ok = False
-    if vkey not in raw or unit is None or source is None:
-        return None
-    if uncertain:
-        rng = raw["range"]
-        if not isinstance(rng, list) or len(rng) != 2:
-            ctx.err(f"{path}.range", "must be a list [low, high]", rng, "two numbers")
-            return None
-        lo = ctx.number(rng[0], f"{path}.range.0")
-        hi = ctx.number(rng[1], f"{path}.range.1")
-        if lo is None or hi is None or not ok:
-            return None
-        if lo > hi:
-            ctx.err(f"{path}.range", "inverted range (low > high)", rng, "[low, high] with low <= high")
-            return None
-        if dimension != "dimensionless" and lo <= 0:
-            ctx.err(f"{path}.range", "must be positive", rng, "0 < low <= high")
-            return None
-        if dimension == "dimensionless" and lo <= 0:
-            ctx.err(f"{path}.range", "damping must be positive", rng, "0 < low <= high")
-            return None
-        return Parameter(path, dimension, unit, source, rng, low=convert(lo, unit, dimension),
-                         high=convert(hi, unit, dimension))
-    v = ctx.number(raw["value"], f"{path}.value", nonnegative=not signed)
-    if v is None or not ok:
-        return None
-    return Parameter(path, dimension, unit, source, raw["value"], value=convert(v, unit, dimension))
-
-
-def _factor(ctx: _Ctx, raw, path: str, scale: float):
+def _factor(ctx: IssueCollector, raw, path: str, scale: float):
     if isinstance(raw, dict) and set(raw) == {"corner"}:
         a = ctx.number(raw["corner"], f"{path}.corner", positive=True)
         return None if a is None else first_order(a * scale)
@@ -199,7 +99,7 @@ def _factor(ctx: _Ctx, raw, path: str, scale: float):
     return None
 
 
-def _tf(ctx: _Ctx, raw, path: str) -> RationalTF | None:
+def _tf(ctx: IssueCollector, raw, path: str) -> RationalTF | None:
     if not ctx.keys(raw, path, TF_KEYS, {"name", "source", "gain", "frequency_unit", "zeros", "poles"}):
         return None
     fu = raw.get("frequency_unit")
@@ -301,7 +201,7 @@ def load_rig(name_or_path="nam-hong-2002", overrides=()) -> Rig:
             parts, value = parse_override(ov) if isinstance(ov, str) else ov
             _apply_override(data, parts, value, str(path))
             applied.append((".".join(parts), value))
-    ctx = _Ctx(lines)
+    ctx = IssueCollector(lines)
     if not ctx.keys(data, "", TOP_KEYS | set(OPTIONAL_SECTIONS),
                     {"rig", "servo_valve", "load_actuator", "controller", "tracking_bounds"}):
         raise InputError(ctx.issues)
@@ -317,7 +217,7 @@ def load_rig(name_or_path="nam-hong-2002", overrides=()) -> Rig:
     if ctx.keys(data.get("servo_valve"), "servo_valve", set(VALVE_PARAMS), set(VALVE_PARAMS)):
         for k, dim in VALVE_PARAMS.items():
             if k in data["servo_valve"]:
-                p = _parameter(ctx, data["servo_valve"][k], f"servo_valve.{k}", dim, uncertain=True)
+                p = parameter(ctx, data["servo_valve"][k], f"servo_valve.{k}", dim, uncertain=True)
                 if p is not None:
                     valve[k] = p
                     params.append(p)
@@ -325,7 +225,7 @@ def load_rig(name_or_path="nam-hong-2002", overrides=()) -> Rig:
     if ctx.keys(data.get("load_actuator"), "load_actuator", set(ACTUATOR_PARAMS), set(ACTUATOR_PARAMS)):
         for k, dim in ACTUATOR_PARAMS.items():
             if k in data["load_actuator"]:
-                p = _parameter(ctx, data["load_actuator"][k], f"load_actuator.{k}", dim, uncertain=False)
+                p = parameter(ctx, data["load_actuator"][k], f"load_actuator.{k}", dim, uncertain=False)
                 if p is not None:
                     act[k] = p
                     params.append(p)
@@ -352,13 +252,7 @@ def load_rig(name_or_path="nam-hong-2002", overrides=()) -> Rig:
     extras = {}
     for sec, target in OPTIONAL_SECTIONS.items():
         if sec in data:
-            mod_name, fn_name = target.split(":")
-            try:
-                fn = getattr(importlib.import_module(mod_name), fn_name)
-            except (ImportError, AttributeError):
-                ctx.err(sec, "section not supported by this version", None, "no such section")
-                continue
-            extras[sec] = fn(data[sec], ctx, sec)
+            extras[sec] = target(data[sec], ctx, sec)
 
     if ctx.issues:
         raise InputError(ctx.issues)

@@ -198,7 +198,6 @@ def simulate_force_source(rig, samples, lag_s: float, *, duration_s: float = DEF
     _check_settings("linear", duration_s, dt_s, command_g, 1e-6, 1e-6)
     x = as_samples(samples)
     model = integrated_model(rig, x, load_model="force_source", force_lag_s=lag_s)
-    n, N = model.a.shape[0], model.n_states
     t = _grid(duration_s, dt_s)
     states = _propagate(model, t.size, dt_s, command_g)
     return _result(rig, model, x, states, t, "force_source", duration_s, dt_s, command_g, 0.0, 0.0,

@@ -126,7 +126,7 @@ def _check_spec(name):
     if not name or name == "decomposition":
         return None
     try:
-        from dlsq.verification.registry import get_check
+        from dlsq.verification.catalog import get_check
 
         return get_check(name)
     except Exception:          # unknown or broken check: the report still renders, saying so
@@ -135,7 +135,7 @@ def _check_spec(name):
 
 def _all_checks() -> dict:
     try:
-        from dlsq.verification.registry import all_checks
+        from dlsq.verification.catalog import all_checks
 
         return all_checks()
     except Exception:

@@ -1,5 +1,4 @@
 """Airframe (Eq. 13), ISA flight condition, hinge moment (Eq. 1) and the rig's aircraft section."""
-import json
 import math
 import re
 import tempfile
@@ -13,7 +12,7 @@ from dlsq import models
 from dlsq.models import InputError
 from dlsq.models.atmosphere import flight_condition, isa
 
-# Eq. 13 as printed in the paper (signs as read in paper-facts.md), typed here independently of the rig
+# Eq. 13 as printed in the paper (signs as read in docs/paper-readings.md), typed here independently of the rig
 A13 = np.array([[-2.9367, 1.0], [27.7276, -0.5582]])
 B13 = np.array([-0.0087, -1.5682])
 

@@ -13,9 +13,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dlsq import models
-from dlsq.models.tf import RationalTF, first_order, second_order
+from dlsq.models.tf import RationalTF, second_order
 from dlsq.verification import lti
-from dlsq.verification.registry import get_check
+from dlsq.verification.catalog import get_check
 
 RIG = models.load_rig()
 VERTICES = RIG.box.vertices()

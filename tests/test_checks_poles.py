@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from dlsq import models
 from dlsq.verification import lti
-from dlsq.verification.registry import get_check
+from dlsq.verification.catalog import get_check
 
 RIG = models.load_rig()
 VERTICES = RIG.box.vertices()

@@ -17,7 +17,7 @@ import pytest
 from dlsq import models
 from dlsq.verification import lti
 from dlsq.verification.checks import frequency, step
-from dlsq.verification.registry import get_check
+from dlsq.verification.catalog import get_check
 
 #: re-tuned load actuator whose step response overshoots (several % over the box)
 OVERSHOOT_RIG = ("load_actuator.amplifier_gain=3", "load_actuator.surface_mass=0.5",

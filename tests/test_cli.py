@@ -1,6 +1,6 @@
 """``dlsq`` CLI: exit codes, messages naming file:line and field without traceback, atomic output.
 
-Most cases run ``main([...])`` in-process (fast, and the fake checks of ``test_requirements_fakes``
+Most cases run ``main([...])`` in-process (fast, and the fake checks of ``fakes`` and ``conftest``
 are visible); a few run the installed ``dlsq`` script in a subprocess, end to end.
 """
 from __future__ import annotations
@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from dlsq.models.rig import RIGS_DIR
-from test_requirements_fakes import fake_checks, good_doc, stub_slow, write_req  # noqa: F401
+from fakes import good_doc, write_req
 from dlsq.verification.cli import main
 from dlsq.verification.output import write_output
 
@@ -25,7 +25,7 @@ SYS = "id: DLS-SYS-001\ntitle: System\ntext: T\nsource: s\nverification: {method
 
 def _dlsq(*args, cwd=None, timeout=120):
     """The installed console script if on PATH, else the module (same entry point)."""
-    cmd = [sys.executable, "-c", "import sys; from verification.cli import main; sys.exit(main())", *args]
+    cmd = [sys.executable, "-c", "import sys; from dlsq.verification.cli import main; sys.exit(main())", *args]
     return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd or ROOT, timeout=timeout)
 
 

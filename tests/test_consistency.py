@@ -36,7 +36,7 @@ def test_m_circle_margin_bounds_geometry():
         M = 10 ** (m_db / 20)
         c, r = -M**2 / (M**2 - 1), M / (M**2 - 1)
         gm = -20 * math.log10(-(c + r))
-        theta = brentq(lambda th: abs(np.exp(1j * th) / (1 + np.exp(1j * th))) - M, math.pi / 2, math.pi - 1e-9,
+        theta = brentq(lambda th, M=M: abs(np.exp(1j * th) / (1 + np.exp(1j * th))) - M, math.pi / 2, math.pi - 1e-9,
                        xtol=1e-14)
         pm = 180 - math.degrees(theta)
         b = cons.m_circle_margin_bounds(m_db)

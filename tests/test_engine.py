@@ -1,6 +1,6 @@
 """Engine: verdicts, worst cases, errors, decomposition, waivers, the record and its JSON.
 
-The fake checks (``test_requirements_fakes``) are analytic in the sample: ``t_metric`` = 10 x
+The fake checks (``fakes`` and ``conftest``) are analytic in the sample: ``t_metric`` = 10 x
 flow gain, so on the default rig (Eq. 7: K_qi in [1.8308, 2.2376] in^3/s/mA) every worst value
 below is known exactly.
 """
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from dlsq.models import load_rig
-from test_requirements_fakes import fake_checks, good_doc, stub_slow, write_req  # noqa: F401
+from fakes import good_doc, write_req
 from dlsq.verification.engine import qualify, vertex_records
 from dlsq.verification.requirements import load_requirements
 

@@ -3,8 +3,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
-import types
 from types import SimpleNamespace
 
 import control
@@ -33,17 +31,9 @@ def _outcome(rid, samples, values, scope=None):
                                "valid": [v is not None for v in values]})
 
 
-def _no_producers(mp):
-    """Hide the (slow) QFT and simulation producers: these tests are about the loop evidence."""
-    for name in ("dlsq.models.qft", "dlsq.models.integrated"):
-        mp.setitem(sys.modules, name, types.ModuleType(name))
-
-
 @pytest.fixture(scope="module")
 def ev(rig):
-    with pytest.MonkeyPatch.context() as mp:
-        _no_producers(mp)
-        return _collect(rig)
+    return _collect(rig)
 
 
 def _collect(rig):
@@ -51,7 +41,7 @@ def _collect(rig):
     outs = [_outcome("R-1", vx, [40.0 + i for i in range(7)] + [None], scope={"random": 64, "seed": 7}),
             _outcome("R-2", vx[:3], [1.0, 2.0, 3.0], scope={"random": 16, "seed": 1})]
     reqs = [SimpleNamespace(id="R-1", title="one", verification=SimpleNamespace(scope=SimpleNamespace(random=32, seed=3)))]
-    return E.collect(rig, reqs, outs)
+    return E.collect(rig, reqs, outs, producers={})   # without the slow QFT/simulation producers
 
 
 def test_json_serialisable_without_nan(ev):
@@ -169,18 +159,14 @@ def test_batch_step_feedthrough_and_improper():
         E.batch_step([[1.0, 0.0, 0.0]], [[1.0, 1.0]], t)
 
 
-def test_optional_producers_are_included_and_failures_noted(rig, monkeypatch):
-    fake_qft = types.ModuleType("dlsq.models.qft")
-    fake_qft.qft_evidence = lambda r: {"templates": [{"omega_rad_s": 904.0, "phase_deg": [1.0], "magnitude_db": [np.nan]}]}
-    fake_int = types.ModuleType("dlsq.models.integrated")
+def test_optional_producers_are_included_and_failures_noted(rig):
+    def fake_qft(r):
+        return {"templates": [{"omega_rad_s": 904.0, "phase_deg": [1.0], "magnitude_db": [np.nan]}]}
 
     def broken(r):
         raise RuntimeError("no aircraft section")
 
-    fake_int.simulation_evidence = broken
-    monkeypatch.setitem(sys.modules, "dlsq.models.qft", fake_qft)
-    monkeypatch.setitem(sys.modules, "dlsq.models.integrated", fake_int)
-    ev = E.collect(rig, [], [])
+    ev = E.collect(rig, [], [], producers={"qft": ("qft", fake_qft), "integrated_simulation": ("sim", broken)})
     assert ev["qft"]["templates"][0]["magnitude_db"] == [None]        # NaN sanitised
     assert "integrated_simulation" not in ev
     assert any("no aircraft section" in n for n in ev["notes"])

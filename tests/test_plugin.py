@@ -1,6 +1,6 @@
 """pytest plugin: requirement documents as test items (run in-process with ``pytester``).
 
-The inner pytest runs in this process, so the fake checks and stubs of ``test_requirements_fakes``
+The inner pytest runs in this process, so the fake checks and stubs of ``fakes`` and ``conftest``
 are visible to it; the expected verdicts follow from t_metric = 10 x flow gain (Eq. 7 box).
 """
 from __future__ import annotations
@@ -9,7 +9,7 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from test_requirements_fakes import fake_checks, good_doc, stub_slow, write_req  # noqa: F401
+from fakes import good_doc, write_req
 
 pytest_plugins = ["pytester"]
 

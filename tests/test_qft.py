@@ -183,7 +183,7 @@ def test_stability_band_against_sampled_template(rig, tpls):
     for k, ph in enumerate(phases):
         assert sb.forbidden[k]
 
-        def peak(g):
+        def peak(g, ph=ph):
             L = 10 ** ((g + rel[:, 1]) / 20) * np.exp(1j * np.radians(ph + rel[:, 0]))
             return np.max(20 * np.log10(np.abs(L / (1 + L))))
 
@@ -249,7 +249,7 @@ def test_tracking_bound_result_flags_and_delta(rig, tpls):
 # --------------------------------------------------------------------------------- design check
 @pytest.mark.check("qft_nominal_design")
 def test_design_check_registered_and_consistent(rig, tpls):
-    from dlsq.verification.registry import get_check
+    from dlsq.verification.catalog import get_check
 
     spec = get_check("qft_nominal_design")
     assert (spec.unit, spec.kind, spec.targets) == ("dB", "design", ("nominal_loop",))
@@ -266,7 +266,7 @@ def test_design_check_registered_and_consistent(rig, tpls):
 def test_design_check_tracking_margin_moves_with_controller_gain(rig):
     """Bounds do not depend on G: doubling G raises every tracking margin by 20 log10(2) dB (1e-3 dB,
     the bisection resolution plus template tolerance effects are far below)."""
-    from dlsq.verification.registry import get_check
+    from dlsq.verification.catalog import get_check
 
     spec = get_check("qft_nominal_design")
     g2 = dataclasses.replace(rig.controller, num=tuple(2 * c for c in rig.controller.num))
@@ -283,7 +283,7 @@ def test_design_margins_do_not_depend_on_the_choice_of_nominal(rig):
     """QFT bounds move with the nominal point exactly as L0 does, so every margin is the same
     whichever box plant is called nominal (the vertices here; 2e-3 dB: bisection and template
     tolerance)."""
-    from dlsq.verification.registry import get_check
+    from dlsq.verification.catalog import get_check
 
     x = np.vstack([rig.nominal(), rig.box.vertices()[[3, 6, 7]]])
     m = get_check("qft_nominal_design")(rig, x, target="nominal_loop")
@@ -296,7 +296,7 @@ def test_design_margins_do_not_depend_on_the_choice_of_nominal(rig):
 @pytest.mark.check("qft_nominal_design")
 def test_design_check_unstable_nominal_loop_is_invalid(rig):
     from dlsq.verification.checks.poles import rightmost_closed_loop_pole
-    from dlsq.verification.registry import get_check
+    from dlsq.verification.catalog import get_check
 
     g = dataclasses.replace(rig.controller, num=tuple(30 * c for c in rig.controller.num))
     r = dataclasses.replace(rig, controller=g)

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from dlsq.verification.registry import TARGETS, all_checks
+from dlsq.verification.catalog import all_checks
+from dlsq.verification.registry import TARGETS
 
 TESTS = Path(__file__).resolve().parent
 SCHEMA = TESTS.parent / "requirements" / "schema.json"

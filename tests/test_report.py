@@ -7,8 +7,6 @@ import difflib
 import re
 import shutil
 import subprocess
-import sys
-import types
 from types import SimpleNamespace
 
 import numpy as np
@@ -18,7 +16,7 @@ from dlsq import models
 from dlsq.reports import configuration_id, render_html
 from dlsq.verification import evidence as E
 from dlsq.verification.record import Outcome, Qualification, WorstCase
-from dlsq.verification.registry import all_checks, get_check
+from dlsq.verification.catalog import all_checks, get_check
 from dlsq.verification.waivers import Waiver, apply_waivers
 
 XSS = "<script>alert(1)</script>"
@@ -79,10 +77,7 @@ def _build(rig, started="2026-01-02T03:04:05Z", finished="2026-01-02T03:04:09Z")
                     message="DLS-SYS-001 FAIL: worst of children")
     reqs = (sys_, bw, mc, ov, tr, ins)
     outcomes = (o_sys, *outs)
-    with pytest.MonkeyPatch.context() as mp:          # hide the slow QFT/simulation producers
-        for name in ("dlsq.models.qft", "dlsq.models.integrated"):
-            mp.setitem(sys.modules, name, types.ModuleType(name))
-        ev = E.collect(rig, reqs, outcomes)
+    ev = E.collect(rig, reqs, outcomes, producers={})     # without the slow QFT/simulation producers
     ev["qft"] = {"templates": [{"omega_rad_s": w, "boundary": {"phase_deg": [-100.0, -90.0, -95.0, -100.0],
                                                                "mag_db": [10.0, 12.0, 8.0, 10.0]},
                                 "nominal": {"phase_deg": -100.0, "mag_db": 10.0}} for w in (10.0, 904.0)]}

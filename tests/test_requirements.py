@@ -6,13 +6,14 @@ import string
 import tempfile
 from pathlib import Path
 
+import pydantic
 import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from dlsq.models.errors import InputError
-from test_requirements_fakes import fake_checks, good_doc, write_req  # noqa: F401  (fixtures)
+from fakes import good_doc, write_req
 from dlsq.verification.requirements import (REQUIREMENTS_DIR, Requirement, RequirementSet, json_schema,
                                        load_requirements, schema_text)
 
@@ -43,7 +44,7 @@ def test_valid_document_loads_with_option_defaults(tmp_path, fake_checks):
 
     path = str(tmp_path / "DLS-TST-001.yaml")
     assert rs.files[path] == hashlib.sha256(Path(path).read_bytes()).hexdigest()
-    with pytest.raises(Exception):       # frozen
+    with pytest.raises(pydantic.ValidationError):       # frozen
         r.title = "x"
 
 
@@ -261,7 +262,7 @@ def test_committed_schema_equals_generated():
 
 
 def test_schema_rejects_unknown_keys_and_lists_checks():
-    from dlsq.verification.registry import all_checks
+    from dlsq.verification.catalog import all_checks
 
     s = json_schema()
     assert s["additionalProperties"] is False

@@ -1,6 +1,7 @@
 """Tests of the sampling scopes (verification.sampling)."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -80,7 +81,7 @@ def test_sample_set_is_frozen():
     s = sampling.vertices(RIG)
     with pytest.raises(ValueError):
         s.samples[0, 0] = 1.0
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         s.seed = 3  # type: ignore[misc]
 
 

@@ -6,7 +6,7 @@ import pytest
 
 from dlsq import models
 from dlsq.models.simulate import nz_settling_time, replication_error, replication_spread, simulate, travel_mismatch
-from dlsq.verification.registry import get_check
+from dlsq.verification.catalog import get_check
 
 RIG = models.load_rig()
 V = RIG.box.vertices()

@@ -73,7 +73,6 @@ def test_augmented_aircraft_is_stable_for_every_vertex():
     assert abs(slow.real + 2.49) < 0.01 and abs(abs(slow.imag) - 3.99) < 0.01
     # independent reference: python-control closes the pitch loop broken at the actuator input
     # (L = -c (sI - A_open)^-1 b, unity negative feedback) and must give the same eigenvalues
-    import control
     from dlsq.models.integrated import pitch_loop
 
     cl = control.feedback(pitch_loop(RIG, RIG.nominal()), 1)
@@ -209,7 +208,9 @@ def test_surface_bandwidth_is_bounded_by_the_mechanics_not_the_ddv_gain():
 
     act = RIG.actuator
     k2 = 1.0 / (1.0 / act.backup_stiffness + 1.0 / act.ddv_rod_stiffness)
-    mag = lambda w: abs(k2 / (k2 - act.surface_mass * w * w + 1j * act.surface_damping * w))
+    def mag(w):
+        return abs(k2 / (k2 - act.surface_mass * w * w + 1j * act.surface_damping * w))
+
     bound_hz = brentq(lambda w: mag(w) - 1 / math.sqrt(2), 1.0, 1e4) / (2 * math.pi)
     assert bound_hz == pytest.approx(7.71, abs=0.01) and bound_hz < 10.0   # docs: no K_out reaches 10 Hz
     w = np.logspace(0, 3, 3000)

@@ -1,4 +1,5 @@
 """Time simulation of the Sec. 4.2 pull-up (models.simulate): physics, limits, accuracy, settings."""
+import dataclasses
 import json
 import math
 
@@ -6,7 +7,7 @@ import numpy as np
 import pytest
 
 from dlsq import models
-from dlsq.models.simulate import (SimulationResult, clear_cache, nz_settling_time, replication_error,
+from dlsq.models.simulate import (clear_cache, nz_settling_time, replication_error,
                              replication_spread, simulate, simulate_force_source, simulation_evidence,
                              travel_mismatch)
 
@@ -119,7 +120,7 @@ def test_result_is_frozen_and_cached():
     assert simulate(RIG, TWO, variant="nonlinear") is not a
     with pytest.raises(ValueError):
         a.nz_g[0, 0] = 1.0
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         a.variant = "x"
     other = RIG.with_actuator(rod_stiffness=200000.0)
     assert simulate(other, TWO) is not a                       # the physics is part of the key

@@ -9,7 +9,7 @@ import pytest
 from dlsq import models
 from dlsq.models.uncertainty import UncertaintyBox
 from dlsq.verification import worst_case
-from dlsq.verification.registry import get_check
+from dlsq.verification.catalog import get_check
 
 TWO_PI = 2 * np.pi
 

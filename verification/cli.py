@@ -5,7 +5,7 @@
     dlsq list    [--requirements DIR]
     dlsq check   PATH...
 
-Exit codes (DESIGN.md contract): 0 every requirement passes or is waived; 1 at least one fails
+Exit codes (a stable contract): 0 every requirement passes or is waived; 1 at least one fails
 (or its check raised); 2 bad input or usage, with a message on stderr naming file, line and field
 and no traceback.
 """
@@ -17,7 +17,10 @@ import json
 import sys
 from pathlib import Path
 
+import dlsq
 from dlsq.models.errors import InputError, Issue
+
+from .requirements import default_requirements_dir
 
 __all__ = ["main", "build_parser", "DEFAULT_OUT", "DEFAULT_RIG"]
 
@@ -45,17 +48,26 @@ def _nonnegative_int(text: str) -> int:
     return v
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from .requirements import REQUIREMENTS_DIR
+def _requirements_dir(args) -> Path:
+    """``--requirements`` when given; else ``./requirements`` or the shipped set (said on stderr)."""
+    if args.requirements is not None:
+        return Path(args.requirements)
+    folder, why = default_requirements_dir()
+    print(f"dlsq: requirements from {why} ({folder})", file=sys.stderr)
+    return folder
 
+
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dlsq", description="Qualification suite for force-control loops of "
                                 "aerodynamic load simulators (Nam & Hong 2002).")
+    p.add_argument("--version", action="version", version=f"dlsq {dlsq.__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="{qualify,list,check}")
 
     q = sub.add_parser("qualify", help="evaluate every requirement and write results.json, junit.xml, report.html")
     q.add_argument("--rig", default=DEFAULT_RIG, help=f"rig name or YAML path (default {DEFAULT_RIG})")
-    q.add_argument("--requirements", default=str(REQUIREMENTS_DIR), metavar="DIR",
-                   help="folder of requirement documents (default: the repository's requirements/)")
+    q.add_argument("--requirements", default=None, metavar="DIR",
+                   help="folder of requirement documents (default: ./requirements when it exists, "
+                   "else the shipped Nam & Hong 2002 set)")
     q.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output folder (default {DEFAULT_OUT})")
     q.add_argument("--samples", type=_positive_int, default=None, metavar="N",
                    help="random samples per analysis requirement (overrides the 'random' count of every "
@@ -69,7 +81,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.set_defaults(func=_cmd_qualify)
 
     ls = sub.add_parser("list", help="print the requirements with IDs, titles, sources and links")
-    ls.add_argument("--requirements", default=str(REQUIREMENTS_DIR), metavar="DIR")
+    ls.add_argument("--requirements", default=None, metavar="DIR",
+                    help="requirement folder (default: ./requirements when it exists, else the shipped set)")
     ls.set_defaults(func=_cmd_list)
 
     ck = sub.add_parser("check", help="validate requirement and rig files only (exit 0 or 2)")
@@ -135,7 +148,7 @@ def _cmd_qualify(args, argv) -> int:
     except InputError as exc:
         issues += exc.issues
     try:
-        reqs = load_requirements(args.requirements)
+        reqs = load_requirements(_requirements_dir(args))
     except InputError as exc:
         issues += exc.issues
     waivers: tuple = ()
@@ -175,7 +188,7 @@ def _cmd_qualify(args, argv) -> int:
 def _cmd_list(args, argv) -> int:
     from .requirements import load_requirements
 
-    reqs = load_requirements(args.requirements)
+    reqs = load_requirements(_requirements_dir(args))
     for r in reqs:
         v = r.verification
         print(f"{r.id}  {r.title}")

@@ -101,7 +101,7 @@ def _db(x):
 
 def _opts(check_name: str, given) -> dict:
     """The check's declared option defaults, overridden by the requirement's options."""
-    from dlsq.verification.registry import get_check
+    from dlsq.verification.catalog import get_check
 
     out = {k: o.default for k, o in get_check(check_name).options.items()}
     out.update(dict(given or {}))
@@ -431,7 +431,7 @@ def qft_counterexample_rigs(rig) -> list:
 
 def _check_value(req, rig) -> tuple:
     """(value, valid) of a requirement's registered check on the rig's nominal plant."""
-    from dlsq.verification.registry import get_check
+    from dlsq.verification.catalog import get_check
 
     v = _get(req, "verification")
     spec = get_check(_get(v, "check"))

@@ -20,20 +20,30 @@ writes files except the version/git probes recorded in ``configuration``.
 from __future__ import annotations
 
 import datetime as _dt
-import importlib
-import importlib.metadata
 import platform
 import subprocess
 import time
 from pathlib import Path
 from typing import Callable, Iterable
 
+import control
+import jinja2
+import matplotlib
 import numpy as np
+import pydantic
+import scipy
+import yaml
+
+import dlsq
 
 from dlsq.models.servo_valve import SAMPLE_COLUMNS
 
+from . import consistency as _consistency
+from . import evidence as _evidence
+from . import sampling as _sampling
+from . import worst_case as _worst_case
 from .record import Outcome, Qualification, WorstCase
-from .registry import get_check
+from .catalog import get_check
 
 __all__ = ["qualify", "evaluate_requirement", "vertex_records", "software_versions", "git_state",
            "SEARCH_STARTS", "VERDICT_RANK"]
@@ -42,7 +52,6 @@ __all__ = ["qualify", "evaluate_requirement", "vertex_records", "software_versio
 SEARCH_STARTS = 3
 #: Severity of verdicts, for "worst of children".
 VERDICT_RANK = {"pass": 0, "waived": 1, "fail": 2, "error": 3}
-_REPO = Path(__file__).resolve().parent.parent
 
 
 # ---------------------------------------------------------------------------------------------
@@ -62,25 +71,20 @@ def _scope_dict(scope, samples: int | None, seed: int | None) -> dict:
     return d
 
 
-def _module(name: str):
-    # through sys.modules (not the package attribute), so tests can substitute a module
-    return importlib.import_module(f"dlsq.verification.{name}")
-
-
 def _draw(rig, scope: dict):
     """(samples (n, 3), kind per sample, label per sample) for a scope (``sampling.SampleSet``)."""
-    res = _module("sampling").scope_samples(rig, scope)
+    res = _sampling.scope_samples(rig, scope)
     x = np.atleast_2d(np.asarray(res.samples, dtype=float))
     return x, list(res.kinds), list(res.sources)
 
 
 def _display(rig, sample) -> dict:
-    return dict(_module("sampling").display_sample(sample))
+    return dict(_sampling.display_sample(sample))
 
 
-def _search(spec, rig, *, target, options, sense, starts):
+def _search(search, spec, rig, *, target, options, sense, starts):
     """Run the worst-case search; return the sample it found (3,) and its evaluation count."""
-    res = _module("worst_case").search(spec, rig, target=target, options=options, sense=sense, starts=starts)
+    res = search(spec, rig, target=target, options=options, sense=sense, starts=starts)
     return np.asarray(res.sample, dtype=float).reshape(-1), int(res.evaluations)
 
 
@@ -122,8 +126,12 @@ def _criterion_dict(req, unit: str | None) -> dict:
     return {"op": c.op, "value": float(c.value), "unit": c.unit}
 
 
-def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | None = None) -> Outcome:
-    """Evaluate one (non-decomposition) requirement on ``rig``; never raises for a failing check."""
+def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | None = None,
+                         search: Callable | None = None) -> Outcome:
+    """Evaluate one (non-decomposition) requirement on ``rig``; never raises for a failing check.
+
+    ``search`` is the worst-case search (default :func:`verification.worst_case.search`)."""
+    search = search or _worst_case.search
     t0 = time.perf_counter()
     v = req.verification
     scope = _scope_dict(v.scope, _samples_for(v, samples), seed)
@@ -151,7 +159,7 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
         if v.scope.worst_case_search and w_ok:
             order = np.argsort(values if sense == "min" else -values, kind="stable")
             starts = x[order[:SEARCH_STARTS]]
-            sx, n_search = _search(spec, rig, target=v.of, options=dict(v.options), sense=sense, starts=starts)
+            sx, n_search = _search(search, spec, rig, target=v.of, options=dict(v.options), sense=sense, starts=starts)
             # re-evaluate the point found, so the verdict rests on the check itself
             m2 = spec(rig, sx[None, :], target=v.of, options=dict(v.options))
             s_val, s_ok = float(m2.values[0]), bool(m2.valid[0])
@@ -254,36 +262,48 @@ def vertex_records(rig) -> list[dict]:
 
 
 def software_versions() -> dict:
-    dists = {"numpy": "numpy", "scipy": "scipy", "control": "control", "pydantic": "pydantic",
-             "yaml": "PyYAML", "jinja2": "Jinja2", "matplotlib": "matplotlib", "dlsq": "dlsq"}
-    out = {"python": platform.python_version()}
-    for key, dist in dists.items():
-        try:
-            out[key] = importlib.metadata.version(dist)
-        except importlib.metadata.PackageNotFoundError:
-            out[key] = None
-    return out
+    """Versions of Python, the numerical stack and dlsq (each package's own ``__version__``)."""
+    return {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
+            "control": control.__version__, "pydantic": pydantic.__version__, "yaml": yaml.__version__,
+            "jinja2": jinja2.__version__, "matplotlib": matplotlib.__version__, "dlsq": dlsq.__version__}
 
 
-def git_state(repo: Path = _REPO) -> dict:
-    """{'commit': sha or None, 'dirty': bool or None} of the repository holding the suite."""
+def _input_folder(rig, requirements) -> Path:
+    """The folder whose version state is recorded: the requirement set's, else the rig file's."""
+    files = list(dict(getattr(requirements, "files", {}) or {}))
+    if files:
+        return Path(files[0]).resolve().parent
+    if getattr(rig, "file", None):
+        return Path(rig.file).resolve().parent
+    return Path.cwd()
+
+
+def git_state(folder: Path) -> dict:
+    """Version state of the git work tree holding ``folder``: {'commit', 'dirty', 'state'}.
+
+    ``state`` is "clean", "dirty" or "not under version control" (no git, or not in a work tree);
+    never an error."""
     def run(*args):
-        return subprocess.run(["git", "-C", str(repo), *args], capture_output=True, text=True, timeout=10)
+        return subprocess.run(["git", "-C", str(folder), *args], capture_output=True, text=True, timeout=10)
 
+    outside = {"commit": None, "dirty": None, "state": "not under version control"}
     try:
         head = run("rev-parse", "HEAD")
         if head.returncode != 0:
-            return {"commit": None, "dirty": None}
+            return outside
         status = run("status", "--porcelain", "--untracked-files=no")
-        return {"commit": head.stdout.strip(), "dirty": bool(status.stdout.strip()) if status.returncode == 0 else None}
+        dirty = bool(status.stdout.strip()) if status.returncode == 0 else None
+        return {"commit": head.stdout.strip(), "dirty": dirty,
+                "state": "dirty" if dirty else "clean" if dirty is not None else "unknown"}
     except (OSError, subprocess.SubprocessError):
-        return {"commit": None, "dirty": None}
+        return outside
 
 
 def _relpath(p) -> str:
+    """``p`` relative to the working folder when under it, else absolute."""
     p = Path(p).resolve()
     try:
-        return str(p.relative_to(_REPO))
+        return str(p.relative_to(Path.cwd().resolve()))
     except ValueError:
         return str(p)
 
@@ -291,7 +311,8 @@ def _relpath(p) -> str:
 def qualify(rig, requirements, *, samples: int | None = None, seed: int | None = None, waivers=(),
             today=None, progress: Callable[[int, int, str], None] | None = None,
             command_line: Iterable[str] | None = None, extra_inputs: dict | None = None,
-            collect_evidence: bool = True) -> Qualification:
+            collect_evidence: bool = True, search: Callable | None = None,
+            collect: Callable | None = None, analyse: Callable | None = None) -> Qualification:
     """Qualify ``rig`` against ``requirements`` (a :class:`RequirementSet` or requirements in order).
 
     ``samples``/``seed`` override every scope's random count and seed; ``waivers`` are passed to
@@ -300,7 +321,13 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     ``extra_inputs`` adds path -> SHA-256 entries (e.g. waiver files) to ``inputs``;
     ``collect_evidence=False`` skips the report's plot data and the consistency findings (the
     pytest plugin, which renders no report); they decide no verdict.
+    ``search``, ``collect`` and ``analyse`` are the worst-case search, the evidence collector and
+    the consistency analysis (defaults: :func:`verification.worst_case.search`,
+    :func:`verification.evidence.collect`, :func:`verification.consistency.analyse`).
     """
+    search = search or _worst_case.search
+    collect = collect or _evidence.collect
+    analyse = analyse or _consistency.analyse
     started = _dt.datetime.now(_dt.timezone.utc)
     reqs = tuple(requirements)
     n = len(reqs)
@@ -309,7 +336,7 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
         if progress is not None:
             progress(k + 1, n, req.id)
         if req.verification.method != "decomposition":
-            outcomes[req.id] = evaluate_requirement(rig, req, samples=samples, seed=seed)
+            outcomes[req.id] = evaluate_requirement(rig, req, samples=samples, seed=seed, search=search)
 
     def children(rid):
         return [r for r in reqs if rid in r.derived_from]
@@ -352,13 +379,12 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
         "waivers": len(tuple(waivers)),
         "today": str(today) if today else None,
         "started_at": started.isoformat(timespec="seconds").replace("+00:00", "Z"),
-        **{f"git_{k}": v for k, v in git_state().items()},
+        **{f"git_{k}": v for k, v in git_state(_input_folder(rig, requirements)).items()},
     }
     evidence: dict = {}
     consistency: list = []
     warnings: list[str] = []
     if collect_evidence:
-        collect = _module("evidence").collect
         try:
             # the documents as evaluated: --samples/--seed overrides applied to their scopes
             evidence = collect(rig, tuple(_effective(r, samples, seed) for r in reqs), ordered)
@@ -366,7 +392,6 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
             warnings.append(f"evidence not collected: {type(exc).__name__}: {exc}")
             evidence = {"error": warnings[-1]}
     if collect_evidence:
-        analyse = _module("consistency").analyse
         try:
             consistency = list(analyse(rig, reqs))
         except Exception as exc:  # findings inform the reader, they decide no verdict

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg import expm
 
+from dlsq.models import qft, simulate
 from dlsq.models.servo_valve import SAMPLE_COLUMNS
 
 __all__ = [
@@ -259,23 +260,12 @@ def _per_requirement(requirements, outcomes) -> dict:
     return out
 
 
-def _optional(module: str, func: str, rig) -> tuple[Any, str | None]:
-    import importlib
-
+def _optional(name: str, producer, rig) -> tuple[Any, str | None]:
+    """Plot data from an optional producer; a failure is recorded as a note, never hidden."""
     try:
-        mod = importlib.import_module(module)
-    except ImportError:
-        return None, None
-    try:
-        fn = getattr(mod, func, None)
-    except (ImportError, AttributeError):   # a lazily imported producer that is not there yet
-        fn = None
-    if fn is None:
-        return None, None
-    try:
-        return fn(rig), None
+        return producer(rig), None
     except Exception as exc:  # evidence is not a verdict: record the failure, never hide it
-        return None, f"{module}.{func} failed: {type(exc).__name__}: {exc}"
+        return None, f"{name} failed: {type(exc).__name__}: {exc}"
 
 
 def jsonable(obj):
@@ -306,8 +296,19 @@ def jsonable(obj):
     return str(obj)
 
 
-def collect(rig, requirements, outcomes) -> dict:
-    """All plot data of the report (see the module docstring).  JSON-serialisable, no NaN."""
+def default_producers(rig) -> dict:
+    """The optional evidence producers for ``rig``: key -> (name, function of the rig)."""
+    producers = {"qft": ("models.qft.qft_evidence", qft.qft_evidence)}
+    if getattr(rig, "aircraft", None) is not None:
+        producers["integrated_simulation"] = ("models.simulate.simulation_evidence", simulate.simulation_evidence)
+    return producers
+
+
+def collect(rig, requirements, outcomes, *, producers: dict | None = None) -> dict:
+    """All plot data of the report (see the module docstring).  JSON-serialisable, no NaN.
+
+    ``producers`` (key -> (name, function of the rig)) adds optional evidence, by default
+    :func:`default_producers`; a producer that raises is recorded in ``notes``."""
     w = frequency_grid()
     vertices = rig.box.vertices()
     plan = _random_plan(requirements, outcomes)
@@ -323,9 +324,10 @@ def collect(rig, requirements, outcomes) -> dict:
         "requirements": _per_requirement(requirements, outcomes),
         "notes": [],
     }
-    for key, (mod, fn) in {"integrated_simulation": ("dlsq.models.integrated", "simulation_evidence"),
-                           "qft": ("dlsq.models.qft", "qft_evidence")}.items():
-        data, err = _optional(mod, fn, rig)
+    if producers is None:
+        producers = default_producers(rig)
+    for key, (name, producer) in producers.items():
+        data, err = _optional(name, producer, rig)
         if data is not None:
             ev[key] = data
         if err:

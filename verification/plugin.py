@@ -9,8 +9,8 @@ pytest's own ``--junitxml`` records them as ``<properties>``.
 Requirement items are collected only when asked, so a plain ``pytest`` stays the project's own
 test suite:
 
-- ``pytest --qualify`` adds the requirement folder (``--qualify-requirements``, default the
-  repository's ``requirements/``) to what is collected; ``--qualify-rig`` and
+- ``pytest --qualify`` adds the requirement folder (``--qualify-requirements``, default
+  ``<rootdir>/requirements`` when it exists, else the shipped set) to what is collected; ``--qualify-rig`` and
   ``--qualify-samples`` / ``--qualify-seed`` choose the rig and the random samples;
 - ``pytest requirements/`` (or a file in it) given explicitly collects those documents.
 
@@ -40,13 +40,15 @@ def pytest_addoption(parser):
     g.addoption("--qualify-seed", type=int, default=None, metavar="S",
                 help="seed of the random samples (overrides the documents' scopes)")
     g.addoption("--qualify-requirements", default=None, metavar="DIR",
-                help="requirement folder for --qualify (default: the repository's requirements/)")
+                help="requirement folder for --qualify (default: <rootdir>/requirements when it exists, "
+                "else the shipped set)")
 
 
 def _folder(config) -> Path:
-    from .requirements import REQUIREMENTS_DIR
+    from .requirements import default_requirements_dir
 
-    return Path(config.getoption("qualify_requirements") or REQUIREMENTS_DIR).resolve()
+    given = config.getoption("qualify_requirements")
+    return Path(given).resolve() if given else default_requirements_dir(Path(str(config.rootpath)))[0]
 
 
 def _arg_paths(config) -> list[Path]:

@@ -1,6 +1,6 @@
 """The qualification record: the one immutable object every reporter reads.
 
-``Qualification.to_json()`` is the ``results.json`` contract of ``../shared/DESIGN.md``:
+``Qualification.to_json()`` is the ``results.json`` contract (README.md, "results.json"):
 ``rig``, ``inputs`` (path -> SHA-256), ``software`` (package versions), ``requirements`` (a list of
 ``{id, title, verdict, check, criterion {op, value, unit}, worst_case {value, margin, sample},
 samples_evaluated}``), ``vertices`` (the 8 extreme cases with L and T coefficients), plus
@@ -159,7 +159,7 @@ class Qualification:
                 "derived_from": list(req.derived_from), "method": v.method, "options": dict(v.options)}
 
     def to_json(self, *, outputs: dict | None = None, per_sample: bool = False) -> dict:
-        """The results.json contract (DESIGN.md); JSON-safe (no NaN: ``null``).
+        """The results.json contract; JSON-safe (no NaN: ``null``).
 
         ``outputs``: name -> SHA-256 of the files written beside results.json (e.g. report.html).
         """

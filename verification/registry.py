@@ -22,7 +22,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["Option", "Metric", "CheckSpec", "register", "get_check", "all_checks", "TARGETS", "KINDS"]
+__all__ = ["Option", "Metric", "CheckSpec", "register", "registered", "TARGETS", "KINDS"]
 
 #: What a check may be applied to (a requirement's ``verification.of``).
 TARGETS = ("closed_loop", "open_loop", "complementary", "sensitivity", "plant", "nominal_loop",
@@ -98,20 +98,6 @@ def register(name: str, *, unit: str, targets: tuple, kind: str, options: dict |
     return deco
 
 
-def _load_builtin() -> None:
-    import importlib
-
-    importlib.import_module("dlsq.verification.checks")
-
-
-def get_check(name: str) -> CheckSpec:
-    _load_builtin()
-    try:
-        return _REGISTRY[name]
-    except KeyError:
-        raise KeyError(f"unknown check {name!r}; registered: {', '.join(sorted(_REGISTRY))}") from None
-
-
-def all_checks() -> dict[str, CheckSpec]:
-    _load_builtin()
+def registered() -> dict[str, CheckSpec]:
+    """Every check registered so far, by name (``verification.catalog`` imports the built-in ones)."""
     return dict(sorted(_REGISTRY.items()))

@@ -33,6 +33,8 @@ from dlsq.models.errors import InputError, Issue
 from dlsq.models.units import DIMENSIONS
 from dlsq.models.yamlsrc import LineMap, load_yaml
 
+from .catalog import all_checks
+
 __all__ = [
     "Criterion", "Scope", "Verification", "Requirement", "RequirementSet", "load_requirements",
     "json_schema", "REQUIREMENTS_DIR", "METHODS", "OPERATORS", "ID_PATTERN", "KNOWN_UNITS",
@@ -368,7 +370,6 @@ def load_requirements(folder_or_files, *, external_ids: Iterable[str] = ()) -> R
     ``external_ids``: IDs that ``derived_from`` may name without being loaded (``dlsq check`` on
     single files).  Raises :class:`models.InputError` with every issue found.
     """
-    from .registry import all_checks
 
     checks = all_checks()
     paths, issues = _collect_paths(folder_or_files)
@@ -447,7 +448,6 @@ def _option_schema(opt) -> dict:
 def json_schema() -> dict:
     """JSON Schema of a requirement document: the pydantic model plus the registered checks
     (an enum of names, and per check its targets, unit and options)."""
-    from .registry import all_checks
 
     checks = all_checks()
     schema = Requirement.model_json_schema()

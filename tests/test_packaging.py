@@ -1,0 +1,105 @@
+"""Packaging: one import package ``dlsq``, static imports only, a self-contained repository."""
+from __future__ import annotations
+
+import ast
+import re
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+import dlsq
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGE_DIRS = ("dlsq", "models", "verification", "reports")
+BARE = ("models", "verification", "reports")
+
+
+def _package_sources():
+    for d in PACKAGE_DIRS:
+        yield from sorted((ROOT / d).rglob("*.py"))
+
+
+def _python_sources():
+    for d in (*PACKAGE_DIRS, "tests", "benchmarks", "scripts"):
+        if (ROOT / d).is_dir():
+            yield from sorted((ROOT / d).rglob("*.py"))
+
+
+@pytest.mark.parametrize("path", list(_python_sources()), ids=lambda p: str(p.relative_to(ROOT)))
+def test_no_bare_project_imports(path):
+    """Everything imports ``dlsq.models`` etc., never a top-level ``models`` that could be another project's."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    bad = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            bad += [a.name for a in node.names if a.name.split(".")[0] in BARE]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            if node.module.split(".")[0] in BARE:
+                bad.append(node.module)
+    assert not bad, f"{path}: bare project imports {bad}"
+
+
+@pytest.mark.parametrize("path", list(_package_sources()), ids=lambda p: str(p.relative_to(ROOT)))
+def test_package_code_has_only_static_imports(path):
+    text = path.read_text(encoding="utf-8")
+    tree = ast.parse(text)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            assert not any(a.name.split(".")[0] == "importlib" for a in node.names), path
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            assert node.module.split(".")[0] != "importlib", path
+        elif isinstance(node, ast.Name):
+            assert node.id != "__import__", path
+    # no lazy module attributes (a module-level __getattr__ hides an import circle)
+    assert not any(isinstance(n, ast.FunctionDef) and n.name == "__getattr__" for n in tree.body), path
+
+
+_OUTSIDE = re.compile(r"paper-facts\.md|STYLE\.md|DESIGN\.md|\.\./shared|/work/|/root/")
+
+
+def test_no_file_names_a_document_outside_the_repository():
+    tracked = subprocess.run(["git", "-C", str(ROOT), "ls-files"], capture_output=True, text=True)
+    if tracked.returncode != 0:
+        pytest.skip("not a git checkout")
+    offenders = []
+    for name in tracked.stdout.split():
+        p = ROOT / name
+        if p.suffix in {".py", ".md", ".yaml", ".yml", ".toml", ".j2", ".css", ".txt", ".json", ""} and p.is_file():
+            try:
+                text = p.read_text(encoding="utf-8")
+            except UnicodeDecodeError:
+                continue
+            if p.name == "test_packaging.py":
+                continue
+            for m in _OUTSIDE.finditer(text):
+                offenders.append(f"{name}: {m.group(0)}")
+    assert not offenders, offenders
+
+
+def test_version_in_one_place_and_cli():
+    assert re.fullmatch(r"\d+\.\d+\.\d+", dlsq.__version__)
+    toml = (ROOT / "pyproject.toml").read_text(encoding="utf-8")
+    assert 'version = {attr = "dlsq.__version__"}' in toml
+    r = subprocess.run([sys.executable, "-m", "dlsq", "--version"], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.strip() == f"dlsq {dlsq.__version__}"
+    assert (ROOT / "LICENSE").read_text(encoding="utf-8").startswith("MIT License")
+    assert 'license = {text = "MIT"}' in toml
+
+
+def test_wheel_holds_exactly_one_top_level_package(tmp_path):
+    """A non-editable build ships ``dlsq`` (and its data: rigs, templates, requirements, schema) only."""
+    r = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q",
+                        "-w", str(tmp_path), str(ROOT)], capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot build a wheel here: {r.stderr.strip()[-300:]}")
+    wheel = next(tmp_path.glob("dlsq-*.whl"))
+    names = zipfile.ZipFile(wheel).namelist()
+    tops = {n.split("/")[0] for n in names}
+    assert {t for t in tops if not t.endswith(".dist-info")} == {"dlsq"}
+    for needed in ("dlsq/models/rigs/nam-hong-2002.yaml", "dlsq/reports/templates/report.html.j2",
+                   "dlsq/paper_requirements/DLS-FRQ-001.yaml", "dlsq/paper_requirements/schema.json",
+                   "dlsq/verification/catalog.py", "dlsq/__init__.py"):
+        assert needed in names, needed
