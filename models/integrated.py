@@ -36,7 +36,8 @@ from .pitch_law import PitchLaw
 from .servo_valve import as_samples
 
 __all__ = [
-    "AircraftConfig", "IntegratedModel", "ForceLoop", "force_loop", "parse_aircraft_section", "integrated_model", "load_path",
+    "AircraftConfig", "IntegratedModel", "ForceLoop", "force_loop", "parse_aircraft_section", "integrated_model",
+    "load_path",
     "LoadPath", "STATE_NAMES", "PitchLoopMargins", "pitch_loop", "pitch_loop_margins",
 ]
 
@@ -223,7 +224,8 @@ class ForceLoop:
 
 
 def force_loop(rig, samples) -> ForceLoop:
-    """Load path + force controller G (Eq. 10, or any proper G such as Eq. 12) on F_ref - F + pre-filter F(s) (Eq. 11, optional), batched."""
+    """Load path + force controller G (Eq. 10, or any proper G such as Eq. 12) on F_ref - F, with the
+    pre-filter F(s) (Eq. 11, optional), batched."""
     x = as_samples(samples)
     n = x.shape[0]
     lp = load_path(rig, x)
@@ -297,7 +299,8 @@ def _require_aircraft(rig) -> AircraftConfig:
     return rig.aircraft
 
 
-def integrated_model(rig, samples, *, load_model: str = "hydraulic", force_lag_s: float | None = None) -> IntegratedModel:
+def integrated_model(rig, samples, *, load_model: str = "hydraulic",
+                     force_lag_s: float | None = None) -> IntegratedModel:
     """Assemble the coupled model for every valve sample.
 
     ``load_model="force_source"`` (tests only) replaces the load actuator by an idealised force

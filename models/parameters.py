@@ -89,7 +89,8 @@ def parameter(ctx: IssueCollector, raw, path: str, dimension: str, uncertain: bo
         ok = False
     source = raw.get("source")
     if source is not None and (not isinstance(source, str) or not source.strip()):
-        ctx.err(f"{path}.source", "must be a non-empty string", source, "a paper equation, catalogue or 'assumption: why'")
+        ctx.err(f"{path}.source", "must be a non-empty string", source,
+                "a paper equation, catalogue or 'assumption: why'")
         ok = False
     if vkey not in raw or unit is None or source is None:
         return None

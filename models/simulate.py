@@ -33,7 +33,8 @@ from .nonlinear import servo_valve_flow, spool_limit
 from .servo_valve import as_samples
 
 __all__ = [
-    "VARIANTS", "DEFAULTS", "physics_key", "SimulationResult", "SimulationError", "simulate", "simulate_force_source", "clear_cache",
+    "VARIANTS", "DEFAULTS", "physics_key", "SimulationResult", "SimulationError", "simulate", "simulate_force_source",
+    "clear_cache",
     "ReplicationError", "replication_error", "replication_spread", "SettlingTime", "nz_settling_time",
     "travel_mismatch", "simulation_evidence",
 ]
@@ -110,13 +111,16 @@ def _check_settings(variant, duration_s, dt_s, command_g, rtol, atol):
     if variant not in VARIANTS:
         raise ValueError(f"variant must be one of {VARIANTS}. Found: {variant!r}")
     for name, v in (("duration_s", duration_s), ("dt_s", dt_s), ("rtol", rtol), ("atol", atol)):
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v) or v <= 0:
+        number = not isinstance(v, bool) and isinstance(v, (int, float, np.floating, np.integer))
+        if not number or not math.isfinite(v) or v <= 0:
             raise ValueError(f"{name} must be a positive finite number. Found: {name}={v!r}")
     if dt_s > duration_s:
         raise ValueError(f"dt_s must not exceed duration_s. Found: dt_s={dt_s!r}, duration_s={duration_s!r}")
     if duration_s / dt_s > 2e6:
-        raise ValueError(f"duration_s/dt_s gives more than 2e6 output points. Found: duration_s={duration_s!r}, dt_s={dt_s!r}")
-    if isinstance(command_g, bool) or not isinstance(command_g, (int, float, np.floating, np.integer)) or not math.isfinite(command_g):
+        raise ValueError("duration_s/dt_s gives more than 2e6 output points. "
+                         f"Found: duration_s={duration_s!r}, dt_s={dt_s!r}")
+    number = not isinstance(command_g, bool) and isinstance(command_g, (int, float, np.floating, np.integer))
+    if not number or not math.isfinite(command_g):
         raise ValueError(f"command_g must be a finite number (g). Found: command_g={command_g!r}")
     if rtol >= 1.0:
         raise ValueError(f"rtol must be below 1. Found: rtol={rtol!r}")
@@ -151,7 +155,8 @@ def simulate(rig, samples, *, variant: str = "linear", duration_s: float = DEFAU
     _check_settings(variant, duration_s, dt_s, command_g, rtol, atol)
     x = as_samples(samples)
     if not np.all(np.isfinite(x)) or np.any(x <= 0):
-        raise ValueError(f"samples must be finite and positive (flow gain, natural frequency in rad/s, damping). Found: {x.tolist()}")
+        raise ValueError("samples must be finite and positive (flow gain, natural frequency in rad/s, damping). "
+                         f"Found: {x.tolist()}")
     key = (physics_key(rig), x.shape, x.tobytes(), variant, float(duration_s), float(dt_s), float(command_g),
            float(rtol), float(atol))
     hit = _CACHE.get(key)
@@ -286,7 +291,8 @@ def _radau(rig, model, lin_states, t, command_g, rtol, atol):
     except (RuntimeError, ValueError, FloatingPointError) as exc:
         raise SimulationError(f"nonlinear simulation failed: {exc}") from exc
     if sol.status != 0 or sol.y.shape[1] != t.size or not np.all(np.isfinite(sol.y)):
-        raise SimulationError(f"nonlinear simulation failed at t = {sol.t[-1] if sol.t.size else 0.0:.4g} s: {sol.message}")
+        t_fail = sol.t[-1] if sol.t.size else 0.0
+        raise SimulationError(f"nonlinear simulation failed at t = {t_fail:.4g} s: {sol.message}")
     states = sol.y.reshape(n, N, t.size).transpose(0, 2, 1)
     return states, {"method": "Radau", "nfev": int(sol.nfev), "njev": int(sol.njev), "nlu": int(sol.nlu),
                     "message": str(sol.message)}
@@ -379,7 +385,8 @@ def simulation_evidence(rig, *, variant: str = "nonlinear", max_points: int = 40
         s = res.samples[i]
         cases.append({
             "label": label,
-            "sample": {"flow_gain": float(s[0]), "natural_frequency_hz": float(s[1] / (2 * math.pi)), "damping": float(s[2])},
+            "sample": {"flow_gain": float(s[0]), "natural_frequency_hz": float(s[1] / (2 * math.pi)),
+                       "damping": float(s[2])},
             "nz_g": tr(res.nz_g[i]),
             "ddv_deflection_deg": tr(res.ddv_travel_in[i] * deg),
             "load_actuator_deflection_deg": tr(-res.load_travel_in[i] * deg),

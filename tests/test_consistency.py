@@ -111,7 +111,8 @@ def test_lowest_envelope_bandwidth(rig):
     """Infimum: T_L(w) = T_U(0)/sqrt(2)-ish level, solved independently with brentq on |T_L|."""
     level = 20 * math.log10(rig.upper_bound.dc_gain()) - 3.0
     ref = brentq(lambda w: 20 * math.log10(abs(rig.lower_bound.freqresp(w))) - level, 1.0, 1e4, xtol=1e-12)
-    assert cons.lowest_envelope_bandwidth_hz(rig.lower_bound, rig.upper_bound) == pytest.approx(ref / (2 * math.pi), rel=1e-9)
+    got = cons.lowest_envelope_bandwidth_hz(rig.lower_bound, rig.upper_bound)
+    assert got == pytest.approx(ref / (2 * math.pi), rel=1e-9)
 
 
 # ------------------------------------------------------------------------- analyse()
@@ -153,7 +154,8 @@ def test_analyse_accepts_plain_objects(rig):
 
 
 def test_qft_design_counterexamples(rig, findings):
-    """DLS-QFT-001 does not imply DLS-FRQ-005/006: on the resonance rig (placed between two template frequencies) every QFT margin is >= 0
+    """DLS-QFT-001 does not imply DLS-FRQ-005/006: on the resonance rig (placed between two template
+    frequencies) every QFT margin is >= 0
     (models.qft directly) while python-control's |L/(1+L)| of the same loop peaks above 2 dB; on the
     0.9 F rig |T(0)| = 0.9 |L/(1+L)|(0) falls below T_L(0) = 0.99."""
     from dlsq.models import qft

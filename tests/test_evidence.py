@@ -40,7 +40,8 @@ def _collect(rig):
     vx = rig.box.vertices()
     outs = [_outcome("R-1", vx, [40.0 + i for i in range(7)] + [None], scope={"random": 64, "seed": 7}),
             _outcome("R-2", vx[:3], [1.0, 2.0, 3.0], scope={"random": 16, "seed": 1})]
-    reqs = [SimpleNamespace(id="R-1", title="one", verification=SimpleNamespace(scope=SimpleNamespace(random=32, seed=3)))]
+    scope = SimpleNamespace(random=32, seed=3)
+    reqs = [SimpleNamespace(id="R-1", title="one", verification=SimpleNamespace(scope=scope))]
     return E.collect(rig, reqs, outs, producers={})   # without the slow QFT/simulation producers
 
 

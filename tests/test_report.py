@@ -267,7 +267,8 @@ def test_report_renders_in_headless_chromium(tmp_path, html):
     dom = SimpleNamespace(stdout=(tmp_path / "dom.html").read_text(), stderr=(tmp_path / "console.log").read_text())
     assert "1. Summary" in dom.stdout and "NOT QUALIFIED" in dom.stdout
     assert 'id="req-DLS-FRQ-005"' in dom.stdout and "<svg" in dom.stdout
-    bad = [ln for ln in dom.stderr.splitlines() if "Uncaught" in ln or "CONSOLE" in ln.upper() and "error" in ln.lower()]
+    bad = [ln for ln in dom.stderr.splitlines()
+           if "Uncaught" in ln or "CONSOLE" in ln.upper() and "error" in ln.lower()]
     assert not bad, bad
 
 

@@ -205,7 +205,8 @@ def hinge_moment_spread(rig, samples, *, target, options) -> Metric:
     nominal_bad = d["nominal_pole"] >= 0.0
     return _metric(d, "spread", {"nominal_max_pole_real_rad_s": np.full(n, d["nominal_pole"])},
                    more_invalid=np.full(n, nominal_bad),
-                   more_reason=f"nominal valve's coupled closed loop unstable: rightmost pole {d['nominal_pole']:+.4g} rad/s")
+                   more_reason="nominal valve's coupled closed loop unstable: "
+                               f"rightmost pole {d['nominal_pole']:+.4g} rad/s")
 
 
 @register("travel_following_error", unit="%", targets=TARGETS, kind="simulation", options=_sim_options("linear"))
