@@ -14,8 +14,8 @@ from hypothesis import strategies as st
 
 from dlsq import models
 from dlsq.models.tf import RationalTF, second_order
-from dlsq.verification import lti
 from dlsq.verification.catalog import get_check
+from dlsq.verification.metrics import polynomials, roots
 
 RIG = models.load_rig()
 VERTICES = RIG.box.vertices()
@@ -135,7 +135,7 @@ def test_bandwidth_of_a_first_order_response():
     a = 250.0
     g = lambda ww: 20 * np.log10(np.abs(1.0 / (1j * ww / a + 1.0)))  # noqa: E731
     level = -10 * np.log10(2.0)
-    w = lti.bisect_bracket(lambda ww: g(ww) - level, np.array([100.0]), np.array([400.0]))
+    w = roots.bisect_bracket(lambda ww: g(ww) - level, np.array([100.0]), np.array([400.0]))
     assert w[0] == pytest.approx(a, rel=1e-10)
 
 
@@ -278,7 +278,8 @@ def test_m_circle_peak_matches_a_dense_python_control_scan():
         loop, _ = _tfs(RIG, v)
         comp = control.feedback(loop, 1)
         w0 = m.at_rad_s[i]
-        w = np.linspace(0.97 * w0, 1.03 * w0, 20001) if w0 > 1.0 else np.linspace(0.1, 1.0, 2001)
+        # the supremum over 0 <= w < inf: at w = 0 when |L/(1+L)| falls from DC on
+        w = np.linspace(0.97 * w0, 1.03 * w0, 20001) if w0 > 1.0 else np.linspace(0.0, 1.0, 2001)
         ref, at = _dense_peak(comp(1j * w), w)
         # tolerance 1e-6 dB: python-control evaluates the degree-8 polynomials, we the factors
         assert m.values[i] == pytest.approx(ref, abs=1e-6), LABELS[i]
@@ -303,14 +304,23 @@ def test_tracking_envelope_matches_a_dense_python_control_scan():
     assert m.at_rad_s.max() <= 2 * np.pi * 200 * (1 + 1e-12)
 
 
-def test_loop_response_matches_models_frequency_response():
+def test_coefficient_evaluation_matches_the_factor_wise_response():
+    # the metrics evaluate the loop polynomials (Horner at jw); the models evaluate the physics
+    # factor by factor: they agree to 1e-11 relative over six decades on every vertex
     w = np.logspace(-1, 5, 300)
     fr = RIG.frequency_response(VERTICES, w)
-    for target, ref in [("open_loop", fr.open_loop), ("complementary", fr.complementary),
-                        ("closed_loop", fr.closed_loop), ("sensitivity", fr.sensitivity), ("plant", fr.plant)]:
-        np.testing.assert_allclose(lti.loop_response(RIG, VERTICES, w, target), ref, rtol=1e-12)
-        np.testing.assert_allclose(lti.loop_gain_db(RIG, VERTICES, w, target), 20 * np.log10(np.abs(ref)),
-                                   atol=1e-10)
+    lp = RIG.loops(VERTICES)
+    n, m = VERTICES.shape[0], w.size
+    rows = np.repeat(np.arange(n), m)
+    s = 1j * np.tile(w, n)
+
+    def tf(num, den):
+        return (polynomials.polyval_rows(num, rows, s) / polynomials.polyval_rows(den, rows, s)).reshape(n, m)
+
+    np.testing.assert_allclose(tf(lp.open_num, lp.open_den), fr.open_loop, rtol=1e-11)
+    np.testing.assert_allclose(tf(lp.open_num, lp.char_poly), fr.complementary, rtol=1e-11)
+    np.testing.assert_allclose(tf(lp.closed_num, lp.closed_den), fr.closed_loop, rtol=1e-11)
+    np.testing.assert_allclose(tf(lp.sens_num, lp.sens_den), fr.sensitivity, rtol=1e-11)
 
 
 @pytest.mark.check("phase_margin")
@@ -318,15 +328,15 @@ def test_loop_response_matches_models_frequency_response():
 def test_margins_without_a_gain_crossing():
     # Controller gain x 1e-3: |L| < 1 at every frequency (|L(0)| = 0.128 at Kq-; python-control
     # finds no gain crossing either, asserted below), so there is no gain
-    # crossing: PM is reported as 180 deg with a note (no phase lag can destabilise the loop);
+    # crossing: PM is +inf (no phase lag can destabilise the loop: the metric is unbounded), valid;
     # GM still follows python-control (all crossings).
     g = RIG.controller
     rig = dataclasses.replace(RIG, controller=dataclasses.replace(g, num=tuple(1e-3 * c for c in g.num)))
     x = VERTICES[:2]
     pm = get_check("phase_margin")(rig, x, target="open_loop")
     gm = get_check("gain_margin")(rig, x, target="open_loop")
-    assert pm.valid.all() and (pm.values == 180.0).all() and (pm.extra["gain_crossings"] == 0).all()
-    assert all("no gain crossing" in n for n in pm.extra["note"])
+    assert pm.valid.all() and np.isposinf(pm.values).all() and (pm.extra["gain_crossings"] == 0).all()
+    assert np.isnan(pm.at_rad_s).all()
     for i in range(2):
         loop, _ = _tfs(rig, x[i])
         gms, pms, _, _, _, _ = control.stability_margins(loop, returnall=True)

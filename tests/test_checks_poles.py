@@ -1,4 +1,4 @@
-"""Tests of the stability check and the batched root finder (verification.lti / checks.poles)."""
+"""Tests of the stability check and the batched root finder (verification.metrics.roots / checks.poles)."""
 from __future__ import annotations
 
 import dataclasses
@@ -10,8 +10,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dlsq import models
-from dlsq.verification import lti
 from dlsq.verification.catalog import get_check
+from dlsq.verification.metrics import roots as lti_roots
+from dlsq.verification.metrics import step_response as lti_step
 
 RIG = models.load_rig()
 VERTICES = RIG.box.vertices()
@@ -89,17 +90,17 @@ def test_scaled_roots_of_wide_coefficient_polynomials():
     # Reference: the known roots; tolerance 1e-9 relative.
     roots = np.array([-0.5, -30.0, -200 + 900j, -200 - 900j, -5e3, -1.2e4 + 3e4j, -1.2e4 - 3e4j, -8e4])
     poly = np.real(np.poly(roots)) * 1e-7
-    got = np.sort_complex(lti.scaled_roots(np.vstack([poly, 3.0 * poly]))[1])
+    got = np.sort_complex(lti_roots.scaled_roots(np.vstack([poly, 3.0 * poly]))[1])
     ref = np.sort_complex(roots)
     assert np.max(np.abs(got - ref) / np.abs(ref)) < 1e-9
 
 
 def test_rightmost_and_reference_frequency():
     r = np.array([[-1 + 2j, -1 - 2j, -3.0], [0.5, -2.0, -1 + 0j]])
-    assert lti.rightmost(r)[0] == -1 + 2j and lti.rightmost(r)[1] == 0.5
+    assert lti_roots.rightmost(r)[0] == -1 + 2j and lti_roots.rightmost(r)[1] == 0.5
     # w0 = |a_d / a_0|^(1/d) is the geometric mean of the root magnitudes: (s+10)(s+1000) -> 100
-    assert lti.reference_frequency([[1.0, 1010.0, 1e4]])[0] == pytest.approx(100.0)
-    assert lti.pole_text(-3 + 4j) == "-3 ± 4j rad/s" and lti.pole_text(complex(70.3, 0)) == "+70.3 rad/s"
+    assert lti_roots.reference_frequency([[1.0, 1010.0, 1e4]])[0] == pytest.approx(100.0)
+    assert lti_roots.pole_text(-3 + 4j) == "-3 ± 4j rad/s" and lti_roots.pole_text(complex(70.3, 0)) == "+70.3 rad/s"
 
 
 @pytest.mark.check("stability")
@@ -125,7 +126,7 @@ def test_modal_step_on_a_uniform_grid_with_a_geometric_tail():
             np.cos(wd[:, None] * tt) + (zeta / np.sqrt(1 - zeta ** 2))[:, None] * np.sin(wd[:, None] * tt))
 
     t = np.concatenate([np.linspace(0.0, 0.2, 1001), np.geomspace(0.2, 5.0, 400)[1:]])
-    ms = lti.modal_step(num, den)
+    ms = lti_step.modal_step(num, den)
     assert not ms.fallback.any()
     shared = np.vstack([t, t])
     np.testing.assert_allclose(ms.response(t), analytic(shared), rtol=0, atol=1e-12)

@@ -1,4 +1,4 @@
-"""Tests of the exact step response (verification.lti.ModalStep) and the time-domain checks."""
+"""Tests of the exact step response (verification.metrics.step_response.ModalStep) and the time-domain checks."""
 from __future__ import annotations
 
 import dataclasses
@@ -12,8 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dlsq import models
-from dlsq.verification import lti
 from dlsq.verification.catalog import get_check
+from dlsq.verification.metrics import step_response as lti_step
 
 RIG = models.load_rig()
 VERTICES = RIG.box.vertices()
@@ -34,7 +34,7 @@ def test_modal_step_of_a_second_order_system_is_analytic():
     # exp(-pi z / sqrt(1 - z^2)).  Tolerance 1e-12 absolute.
     w, z = 300.0, 0.3
     wd = w * np.sqrt(1 - z * z)
-    ms = lti.modal_step([[w * w]], [[1.0, 2 * z * w, w * w]])
+    ms = lti_step.modal_step([[w * w]], [[1.0, 2 * z * w, w * w]])
     t = np.linspace(0, 0.1, 1001)
     ref = 1 - np.exp(-z * w * t) * (np.cos(wd * t) + z / np.sqrt(1 - z * z) * np.sin(wd * t))
     np.testing.assert_allclose(ms.response(t)[0], ref, atol=1e-12)
@@ -46,7 +46,7 @@ def test_modal_step_of_a_second_order_system_is_analytic():
 
 def test_modal_step_falls_back_to_expm_for_repeated_poles():
     # 1/(s+1)^3 has a triple pole: partial fractions break down; the expm path is exact.
-    ms = lti.modal_step([[1.0]], [np.poly([-1.0, -1.0, -1.0])])
+    ms = lti_step.modal_step([[1.0]], [np.poly([-1.0, -1.0, -1.0])])
     assert ms.fallback.all()
     t = np.linspace(0.0, 10.0, 51)
     np.testing.assert_allclose(ms.response(t)[0], 1 - np.exp(-t) * (1 + t + t * t / 2), atol=1e-12)
@@ -59,14 +59,14 @@ def test_modal_step_falls_back_to_expm_for_repeated_poles():
 def test_step_response_matches_scipy_and_python_control_at_vertices():
     lp = RIG.loops(VERTICES)
     t = np.linspace(0.0, 0.2, 2001)
-    y = lti.step_response_batch(lp.closed_num, lp.closed_den, t)
+    y = lti_step.step_response_batch(lp.closed_num, lp.closed_den, t)
     for i in range(8):
         _, ref = scipy.signal.step((lp.closed_num[i], lp.closed_den[i]), T=t)
         np.testing.assert_allclose(y[i], ref, atol=1e-9)     # scipy: eigen-decomposition too
         pc = control.step_response(control.tf(lp.closed_num[i].tolist(), lp.closed_den[i].tolist()), T=t)
         # python-control's own realisation of the wide-coefficient tf is less accurate (~1e-4)
         np.testing.assert_allclose(y[i], pc.outputs, atol=3e-4)
-    env = lti.modal_step(lp.closed_num, lp.closed_den).envelope(t)
+    env = lti_step.modal_step(lp.closed_num, lp.closed_den).envelope(t)
     assert (env + 1e-12 >= np.abs(y - lp.closed_num[:, -1:] / lp.closed_den[:, -1:])).all()
 
 
@@ -143,19 +143,15 @@ def test_settling_time_matches_references_at_vertices():
 
 @pytest.mark.check("settling_time")
 @pytest.mark.check("overshoot")
-def test_short_horizon_and_unstable_loops_are_invalid():
-    # a short uniform part alone is extended by the geometric tail: same values as the default grid
-    ext = {"duration_s": 0.01, "time_points": 201}
+def test_grid_options_are_ignored_and_unstable_loops_are_invalid():
+    # the horizon and the time grid come from the loop's own modes: the former grid options
+    # (kept so requirement files stay valid) change nothing
+    short = {"duration_s": 0.01, "max_duration_s": 0.01, "time_points": 201}
     for name in ("overshoot", "settling_time"):
         a = get_check(name)(RIG, VERTICES, target="closed_loop")
-        b = get_check(name)(RIG, VERTICES, target="closed_loop", options=ext)
+        b = get_check(name)(RIG, VERTICES, target="closed_loop", options=short)
         assert b.valid.all()
-        np.testing.assert_allclose(b.values, a.values, rtol=1e-6, atol=1e-6)   # refined to ~1e-9 s
-    short = {"duration_s": 0.01, "max_duration_s": 0.01, "time_points": 201}
-    m = get_check("settling_time")(RIG, VERTICES, target="closed_loop", options=short)
-    assert not m.valid.any() and all("not settled" in r for r in m.reasons)
-    m = get_check("overshoot")(RIG, VERTICES, target="closed_loop", options=short)
-    assert not m.valid.any() and all("not settled" in r for r in m.reasons)
+        np.testing.assert_array_equal(b.values, a.values)
     g = RIG.controller
     # 4 x G (+12 dB) exceeds the worst vertex's gain margin (6.6 dB on the calibrated rig)
     rig = dataclasses.replace(RIG, controller=dataclasses.replace(g, num=tuple(4.0 * c for c in g.num)))

@@ -28,12 +28,11 @@ Analyses (derived check -> parent check):
   reported where no counterexample was constructed.
 
 Metrics on a fixed transfer function.  The registered checks evaluate T = F L/(1+L) of a rig's
-plant family; an envelope system is a fixed T with no loop behind it, and a rig whose loop
-reproduced it exactly would need the non-physical controller G = T/(P(1-T)) whose cancellations
-the checks' stability test (roots of den L + num L) would then judge instead of T.  So the parent
-metrics are computed here on the fixed T with the checks' documented definitions and options and
-the checks' shared primitives (``verification.lti.bisect_bracket`` / ``modal_step``), and the
-tests compare them with python-control (``control.bandwidth``, ``control.step_info``).
+plant family; an envelope system is a fixed T with no loop behind it.  Its metrics come from the
+same implementation as the checks, ``verification.metrics.evaluate``, applied to the open loop
+L = num_T / (den_T - num_T), for which den L + num L = den_T and L/(1+L) = T exactly (no
+cancellation: the stability gate judges the poles of T itself).  The tests compare them with
+python-control (``control.bandwidth``, ``control.step_info``).
 """
 from __future__ import annotations
 
@@ -43,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dlsq.models.tf import RationalTF
-from dlsq.verification.lti import bisect_bracket, modal_step
+from dlsq.verification.metrics import evaluate
 
 __all__ = [
     "analyse", "FixedSystem", "m_circle_margin_bounds", "MarginBounds",
@@ -113,78 +112,40 @@ def _stable(tf: RationalTF) -> bool:
     return bool(den.size <= 1 or np.all(np.roots(den).real < 0))
 
 
+def _as_loop(tf: RationalTF) -> tuple:
+    """The open loop L = num_T / (den_T - num_T) whose unity feedback is exactly T (module docstring)."""
+    num, den = tf.num_array, tf.den_array
+    k = max(num.size, den.size)
+    n, d = np.zeros(k), np.zeros(k)
+    n[k - num.size:], d[k - den.size:] = num, den
+    return n, d - n
+
+
+def _fixed(metric: str, tf: RationalTF, **kw) -> float:
+    return float(evaluate(metric, open_loop=_as_loop(tf), **kw).value[0])
+
+
 def fixed_bandwidth_hz(tf: RationalTF, options=None) -> float:
-    """``bandwidth`` check's definition on a fixed T: first grid frequency where 20log|T| drops below
-    20log|T(0)| - drop_db, refined by bisection (Hz)."""
-    o = _opts("bandwidth", options)
-    w = np.logspace(np.log10(o["grid_min_rad_s"]), np.log10(o["grid_max_rad_s"]), int(o["grid_points"]))
-    level = float(_db(tf.dc_gain())) - float(o["drop_db"])
-    below = _db(tf.freqresp(w)) < level
-    if not below.any():
-        return float(w[-1] / TWO_PI)
-    j = int(np.argmax(below))
-    if j == 0:
-        return float(w[0] / TWO_PI)
-    wc = bisect_bracket(lambda ww: _db(tf.freqresp(ww)) - level, np.array([w[j - 1]]), np.array([w[j]]))
-    return float(wc[0] / TWO_PI)
+    """``bandwidth`` check's definition on a fixed T (Hz): first w where |T| drops drop_db below |T(0)|."""
+    return _fixed("bandwidth", tf, drop_db=float(_opts("bandwidth", options)["drop_db"]))
 
 
 def fixed_steady_state_error_percent(tf: RationalTF, options=None) -> float:
     """``steady_state_error`` check's definition: 100 |1 - T(0)| (%)."""
-    return float(100.0 * abs(1.0 - tf.dc_gain()))
+    return _fixed("steady_state_error", tf)
 
 
 def fixed_overshoot_percent(tf: RationalTF, options=None) -> float:
-    """``overshoot`` check's definition on a fixed T: exact modal step response, sup_t y vs T(0) or 1 (%).
-
-    The horizon is the check's ``duration_s`` or 25 time constants of the slowest pole, whichever is
-    longer (constructed systems can be slower than the rig's loop), sampled at 20 points per time
-    radian of the fastest pole (at least the check's ``time_points``, at most 400,000, or 20,000
-    when ``modal_step`` falls back to matrix exponentials); the peak is refined on the
-    root of dy/dt like the check.
-    """
-    o = _opts("overshoot", options)
-    ms = modal_step(tf.num_array[None, :], tf.den_array[None, :])
-    re = np.abs(ms.poles.real[0])
-    mag = np.abs(ms.poles[0])
-    horizon = max(float(o["duration_s"]), 25.0 / float(re.min()))
-    # the matrix-exponential fallback (ill-conditioned modes) is costly per time point: fewer of them
-    cap = 20_000 if bool(ms.fallback[0]) else 400_000
-    m = int(min(max(int(o["time_points"]), horizon * float(mag.max()) * 20.0), cap))
-    t = np.linspace(0.0, horizon, m)
-    y = ms.response(t)[0]
-    j = int(np.argmax(y))
-    peak = float(y[j])
-    if 0 < j < t.size - 1:
-        def dy(tt):
-            return ms.derivative(np.asarray(tt)[:, None])[:, 0]
-
-        lo, hi = np.array([t[j - 1]]), np.array([t[j + 1]])
-        if dy(lo)[0] > 0 > dy(hi)[0]:
-            tr = bisect_bracket(dy, lo, hi, log=False)
-            peak = max(peak, float(ms.response(tr[:, None])[0, 0]))
-    final = float(ms.final_value[0])
-    ref = 1.0 if o.get("reference") == "command" else final
-    return float(100.0 * (max(peak, final) - ref) / ref)
+    """``overshoot`` check's definition on a fixed T (%): exact sup of the step response vs T(0) or 1."""
+    return _fixed("overshoot", tf, reference=str(_opts("overshoot", options)["reference"]))
 
 
 def fixed_envelope_excursion_db(tf: RationalTF, lower: RationalTF, upper: RationalTF, options=None) -> float:
-    """``tracking_envelope`` check's definition on a fixed T: max over 0 < w <= 2 pi band_hz of
-    max(20log|T_L| - 20log|T|, 20log|T| - 20log|T_U|) (dB), grid maximum refined by golden section."""
-    from dlsq.verification.lti import golden_max
-
+    """``tracking_envelope`` check's definition on a fixed T: max over 0 <= w <= 2 pi band_hz of
+    max(20log|T_L| - 20log|T|, 20log|T| - 20log|T_U|) (dB)."""
     o = _opts("tracking_envelope", options)
-    w = np.logspace(np.log10(o["grid_min_rad_s"]), np.log10(TWO_PI * float(o["band_hz"])), int(o["grid_points"]))
-
-    def exc(ww):
-        t = _db(tf.freqresp(ww))
-        return np.maximum(_db(lower.freqresp(ww)) - t, t - _db(upper.freqresp(ww)))
-
-    e = exc(w)
-    j = int(np.argmax(e))
-    lo, hi = w[max(j - 1, 0)], w[min(j + 1, w.size - 1)]
-    _, fmax = golden_max(exc, np.array([lo]), np.array([hi]))
-    return float(max(e[j], float(np.asarray(fmax).ravel()[0])))
+    return _fixed("tracking_envelope", tf, lower=(lower.num_array, lower.den_array),
+                  upper=(upper.num_array, upper.den_array), band_hz=float(o["band_hz"]))
 
 
 # ----------------------------------------------------------------------------- envelope systems
@@ -194,13 +155,10 @@ def _mul(name, desc, a: RationalTF, num, den) -> tuple:
 
 def lowest_envelope_bandwidth_hz(lower: RationalTF, upper: RationalTF, drop_db: float = 3.0) -> float:
     """Infimum of the -drop_db bandwidth over the envelope: |T(0)| <= T_U(0), and |T| >= T_L, so the
-    drop below |T(0)| cannot come before T_L(w) = T_U(0) 10^(-drop/20) (first such w, Hz)."""
-    level = float(_db(upper.dc_gain())) - drop_db
-    w = np.logspace(-1, 5, 6001)
-    below = _db(lower.freqresp(w)) <= level
-    j = int(np.argmax(below))
-    wc = bisect_bracket(lambda ww: _db(lower.freqresp(ww)) - level, np.array([w[j - 1]]), np.array([w[j]]))
-    return float(wc[0] / TWO_PI)
+    drop below |T(0)| cannot come before T_L(w) = T_U(0) 10^(-drop/20) (first such w, Hz): the
+    bandwidth of T_L itself with the drop measured from T_U(0) instead of T_L(0)."""
+    drop = drop_db + 20.0 * math.log10(abs(lower.dc_gain()) / abs(upper.dc_gain()))
+    return _fixed("bandwidth", lower, drop_db=drop)
 
 
 def envelope_systems(rig, options=None) -> list:

@@ -1,28 +1,27 @@
-"""Pole-based checks: closed-loop stability of the feedback loop (roots of ``Loops.char_poly``)."""
+"""Pole-based checks: closed-loop stability (an adapter over ``verification.metrics``)."""
 from __future__ import annotations
 
 import numpy as np
 
 from dlsq.models.servo_valve import as_samples
-from dlsq.verification.lti import evaluate_in_chunks, pole_text, rightmost, scaled_roots
+from dlsq.verification.checks.adapter import rig_metric, tf_pair
+from dlsq.verification.metrics import closed_loop_poles as _poles
+from dlsq.verification.metrics.roots import pole_text, rightmost
 from dlsq.verification.registry import Metric, register
 
 __all__ = ["closed_loop_poles", "rightmost_closed_loop_pole", "instability_reasons", "stability"]
 
 
 def closed_loop_poles(rig, samples) -> np.ndarray:
-    """Poles of T = F L/(1+L) for every sample, (n, d) complex, rad/s.
+    """Poles of T = F L/(1+L) for every sample, (n, d) complex, rad/s (NaN padding).
 
     The roots of the characteristic polynomial den(L) + num(L) (computed from the unreduced
     products, so an unstable pole-zero cancellation between G and P would still show), plus the
     fixed poles of the pre-filter F.
     """
     x = as_samples(samples)
-    roots = scaled_roots(rig.loops(x).char_poly)
-    if rig.prefilter is not None and len(rig.prefilter.den) > 1:
-        fp = np.roots(rig.prefilter.den_array)
-        roots = np.concatenate([roots, np.broadcast_to(fp, (x.shape[0], fp.size))], axis=1)
-    return roots
+    pre = tf_pair(rig.prefilter)
+    return _poles(rig.loops(x), None if pre is None else pre[1])
 
 
 def rightmost_closed_loop_pole(rig, samples) -> np.ndarray:
@@ -43,12 +42,10 @@ def stability(rig, samples, *, target, options) -> Metric:
     Definition: the poles of T = F L/(1+L) are the roots of the characteristic polynomial
     den(L)(s) + num(L)(s) (L = G P, Fig. 3, Eqs. 7-10, from unreduced coefficient products) and the
     fixed poles of F (Eq. 11).  Roots are the eigenvalues of the companion matrix of the
-    polynomial rescaled by s = w0 x, w0 = |a_d / a_0|^(1/d) (geometric mean of the root
-    magnitudes), for all samples in one batched ``numpy.linalg.eigvals`` call.  Metric:
-    max Re(p).  Always valid.  Extra: ``rightmost_pole`` (complex, rad/s).
+    polynomial rescaled by s = w0 x, w0 = the geometric mean of the root magnitudes, for all
+    samples in one batched ``numpy.linalg.eigvals`` call.  Metric: max Re(p).  A pole within
+    1e-9 relative of the jw axis (|Re p| <= 1e-9 |p|, or |p| <= 1e-9 max|p_k|: a pole at the
+    origin) is marginal: the sample is then invalid (not stable, fails), and every other check of
+    it is invalid too.  Extra: ``rightmost_pole`` (complex, rad/s).
     """
-    def chunk(x):
-        p = rightmost_closed_loop_pole(rig, x)
-        return Metric(p.real, np.ones(p.shape, dtype=bool), None, None, {"rightmost_pole": p})
-
-    return evaluate_in_chunks(chunk, samples)
+    return rig_metric("stability", rig, samples, frequency=False)

@@ -1,0 +1,40 @@
+"""Registered checks as thin adapters over ``verification.metrics.evaluate``: the rig's loop
+coefficients in, a ``registry.Metric`` out (one implementation of every metric)."""
+from __future__ import annotations
+
+import numpy as np
+
+from dlsq.models.servo_valve import as_samples
+from dlsq.verification.metrics import evaluate
+from dlsq.verification.registry import Metric
+
+__all__ = ["rig_metric", "tf_pair", "DEPRECATED_GRID_NOTE"]
+
+#: description of the grid / time-step options the exact metrics no longer use
+DEPRECATED_GRID_NOTE = ("ignored (kept so existing requirement files stay valid): the metric is exact over the "
+                        "whole axis")
+
+
+def tf_pair(tf):
+    """(num, den) arrays of a ``models.tf.RationalTF`` (None stays None)."""
+    return None if tf is None else (tf.num_array, tf.den_array)
+
+
+def rig_metric(name: str, rig, samples, *, frequency: bool = True, extra_at: str | None = None,
+               **options) -> Metric:
+    """``evaluate(name)`` on the rig's loops L = G P (Eqs. 7-10) with its pre-filter F (Eq. 11).
+
+    ``frequency``: ``Result.at`` becomes ``Metric.at_rad_s``; otherwise it goes to extra ``extra_at``.
+    """
+    x = as_samples(samples) if np.asarray(samples).size else np.zeros((0, 3))
+    if x.shape[0] == 0:
+        return Metric(np.zeros(0), np.zeros(0, dtype=bool), (), None, {})
+    lp = rig.loops(x)
+    if name == "tracking_envelope":
+        options = dict(options, lower=tf_pair(rig.lower_bound), upper=tf_pair(rig.upper_bound))
+    r = evaluate(name, open_loop=(lp.open_num, lp.open_den), prefilter=tf_pair(rig.prefilter), **options)
+    extra = dict(r.extra)
+    if not frequency and extra_at:
+        extra[extra_at] = r.at
+    reasons = r.reason if any(v is not None for v in r.reason) else None
+    return Metric(r.value, r.valid, reasons, r.at if frequency else None, extra)

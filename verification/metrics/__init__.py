@@ -1,0 +1,13 @@
+"""Exact, rig-independent loop metrics: ``evaluate(metric, open_loop=(num, den), ...)``.
+
+Modules: ``polynomials`` (batched coefficient algebra, |p(jw)|^2 in w^2), ``roots`` (scaled
+companion roots, bracketed real positive crossings), ``frequency`` (crossings and extrema over
+0 <= w < inf), ``step_response`` (exact modal step responses), ``step_metrics`` (overshoot and
+settling time on mode-set grids), ``api`` (the stability gate and :func:`evaluate`).
+Definitions and tolerances: docs/metrics.md.
+"""
+from dlsq.verification.metrics.api import (CHUNK_ROWS, MARGINAL_TOLERANCE, METRICS, UNITS, Result,
+                                           closed_loop_poles, evaluate, stability_gate)
+
+__all__ = ["evaluate", "Result", "METRICS", "UNITS", "MARGINAL_TOLERANCE", "CHUNK_ROWS", "closed_loop_poles",
+           "stability_gate"]

@@ -1,0 +1,177 @@
+"""``evaluate(metric, open_loop=(num, den), prefilter=..., ...)``: exact metrics of any loop batch.
+
+Input: coefficients in descending powers of s (rad/s); 1-D arrays are one loop, 2-D (n, k) arrays
+a batch (rows may carry leading zeros; a single row broadcasts against a batch).  The loop is
+unity feedback around L = num/den with the pre-filter F (1 when omitted): T = F L/(1+L), closed-loop
+poles = roots of den + num (unreduced) and of den F.
+
+Stability gate.  A closed-loop pole p is *marginal* if |Re p| <= ``MARGINAL_TOLERANCE`` |p|, or
+|p| <= ``MARGINAL_TOLERANCE`` max_k |p_k| (a pole at the origin).  A loop with a pole in the open
+right half-plane or a marginal pole is not stable: ``stability`` is then invalid for a marginal
+loop (value max Re p, which may be -3e-16) and every other metric is invalid for both.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dlsq.models.loop import Loops, feedback_loops
+from dlsq.verification.metrics import frequency, step_metrics
+from dlsq.verification.metrics.polynomials import as_rows, degrees
+from dlsq.verification.metrics.roots import pole_text, rightmost, roots_rows
+from dlsq.verification.metrics.step_response import modal_step
+
+__all__ = ["Result", "evaluate", "METRICS", "UNITS", "MARGINAL_TOLERANCE", "CHUNK_ROWS", "closed_loop_poles",
+           "stability_gate"]
+
+#: relative distance from the jw axis within which a closed-loop pole is marginal (not stable)
+MARGINAL_TOLERANCE = 1e-9
+#: rows evaluated together (bounds memory; larger chunks amortise per-call overhead)
+CHUNK_ROWS = 2000
+
+UNITS = {"stability": "rad/s", "bandwidth": "Hz", "steady_state_error": "%", "gain_margin": "dB",
+         "phase_margin": "deg", "m_circle_peak": "dB", "overshoot": "%", "settling_time": "s",
+         "tracking_envelope": "dB"}
+METRICS = tuple(UNITS)
+_OPTIONS = {"bandwidth": {"drop_db": 3.0}, "overshoot": {"reference": "final_value"},
+            "settling_time": {"band_percent": 2.0}, "tracking_envelope": {"band_hz": 200.0}}
+
+
+@dataclass(frozen=True)
+class Result:
+    """Per-loop metric values; every array has length n (the number of loops)."""
+
+    metric: str
+    unit: str
+    value: np.ndarray          # float, in ``unit``; +inf where the metric is unbounded
+    valid: np.ndarray          # bool: False where undefined (unstable or marginal closed loop, ...)
+    at: np.ndarray             # rad/s (frequency metrics) or s (step metrics) of the worst point; NaN if none
+    reason: tuple = ()         # per loop: why it is invalid (None where valid)
+    extra: dict = field(default_factory=dict)    # further per-loop arrays (evidence)
+
+    def __len__(self) -> int:
+        return self.value.shape[0]
+
+
+def closed_loop_poles(lp: Loops, pre_den) -> np.ndarray:
+    """Poles of T: roots of char = den L + num L and of den F, (n, d) complex (NaN padding)."""
+    roots = roots_rows(lp.char_poly)
+    if pre_den is not None and degrees(as_rows(pre_den)).max() > 0:
+        fp = roots_rows(as_rows(pre_den))
+        fp = np.broadcast_to(fp, (roots.shape[0], fp.shape[1]))
+        roots = np.concatenate([roots, fp], axis=1)
+    return roots
+
+
+def stability_gate(poles: np.ndarray):
+    """(rightmost pole (n,), stable (n,), marginal (n,), reasons list)."""
+    with np.errstate(invalid="ignore"):
+        mag = np.abs(poles)
+        rho = np.nanmax(np.where(np.isfinite(mag), mag, np.nan), axis=1, initial=0.0) if poles.shape[1] else \
+            np.zeros(poles.shape[0])
+        near = (np.abs(poles.real) <= MARGINAL_TOLERANCE * mag) | (mag <= MARGINAL_TOLERANCE * rho[:, None])
+        marginal = np.any(near & np.isfinite(mag), axis=1)
+    p = rightmost(poles)
+    re = np.where(np.isnan(p.real), -np.inf, p.real)
+    stable = (re < 0) & ~marginal
+    reasons = []
+    for i in range(p.size):
+        if marginal[i]:
+            q = poles[i][np.argmax(np.where(near[i] & np.isfinite(mag[i]), 1, 0))]
+            reasons.append(f"closed loop marginal: pole {pole_text(q)} on the jw axis (within "
+                           f"{MARGINAL_TOLERANCE:g} relative)")
+        elif not stable[i]:
+            reasons.append(f"closed loop unstable: rightmost pole {pole_text(p[i])}")
+        else:
+            reasons.append(None)
+    return p, stable, marginal, reasons
+
+
+def _pair(x, name):
+    if x is None:
+        return None
+    try:
+        num, den = x
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a (num, den) pair of coefficient arrays") from None
+    num, den = as_rows(num), as_rows(den)
+    for label, a in (("num", num), ("den", den)):
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{name} {label} has non-finite coefficients")
+    if np.any(degrees(den) < 0):
+        raise ValueError(f"{name} den has a zero row")
+    return num, den
+
+
+def _chunk(metric, lp, fd, lower, upper, opts):
+    n = lp.char_poly.shape[0]
+    poles = closed_loop_poles(lp, fd)
+    p, stable, marginal, reasons = stability_gate(poles)
+    if metric == "stability":
+        valid = ~marginal
+        return p.real, valid, np.abs(p.imag), reasons if marginal.any() else [None] * n, {"rightmost_pole": p}
+    if metric in ("overshoot", "settling_time"):
+        tn, td = lp.closed_num, lp.closed_den
+        improper = degrees(tn) > degrees(td)
+        ok = stable & ~improper
+        for i in np.flatnonzero(stable & improper):
+            reasons[i] = "T is improper: no step response"
+        num = np.where(improper[:, None], 0.0, tn) if tn.shape[1] <= td.shape[1] else tn[:, -td.shape[1]:]
+        ms = modal_step(num, td, poles)
+        zero = ms.final_value == 0
+        for i in np.flatnonzero(ok & zero):
+            reasons[i] = "T(0) = 0: no final value to measure from"
+        rows = np.flatnonzero(ok & ~zero)
+        valid = np.zeros(n, dtype=bool)
+        valid[rows] = True
+        if metric == "overshoot":
+            value, at, peak = step_metrics.overshoot(ms, rows, reference=opts["reference"])
+            return value, valid, at, reasons, {"peak_value": peak, "final_value": ms.final_value,
+                                               "peak_time_s": at}
+        value = step_metrics.settling_time(ms, rows, band_fraction=float(opts["band_percent"]) / 100.0)
+        return value, valid, value.copy(), reasons, {"final_value": ms.final_value}
+    if metric == "tracking_envelope":
+        value, at, ok, own, extra = frequency.tracking_envelope(lp, lower, upper, band_hz=float(opts["band_hz"]))
+    elif metric == "bandwidth":
+        value, at, ok, own, extra = frequency.bandwidth(lp, drop_db=float(opts["drop_db"]))
+    else:
+        value, at, ok, own, extra = getattr(frequency, metric)(lp)
+    merged = [r if r is not None else o for r, o in zip(reasons, own)]
+    return value, stable & ok, at, merged, extra
+
+
+def evaluate(metric: str, *, open_loop, prefilter=None, lower=None, upper=None, **options) -> Result:
+    """The metric ``metric`` (a registered check name, see ``METRICS``) of every loop (module docstring).
+
+    Options: ``drop_db`` (bandwidth, 3), ``reference`` ("final_value" | "command", overshoot),
+    ``band_percent`` (settling_time, 2), ``band_hz`` (tracking_envelope, 200; also needs ``lower``
+    and ``upper`` = (num, den) of T_L and T_U).
+    """
+    if metric not in UNITS:
+        raise ValueError(f"unknown metric {metric!r}; expected one of {', '.join(METRICS)}")
+    opts = dict(_OPTIONS.get(metric, {}))
+    bad = sorted(set(options) - set(opts))
+    if bad:
+        raise ValueError(f"{metric}: unknown option(s) {', '.join(bad)}; expected {sorted(opts) or 'none'}")
+    opts.update(options)
+    num, den = _pair(open_loop, "open_loop")
+    pre = _pair(prefilter, "prefilter")
+    fn, fd = (None, None) if pre is None else pre
+    if metric == "tracking_envelope":
+        if lower is None or upper is None:
+            raise ValueError("tracking_envelope needs lower=(num, den) and upper=(num, den)")
+        lower, upper = _pair(lower, "lower"), _pair(upper, "upper")
+    n = max(num.shape[0], den.shape[0])
+    num = np.broadcast_to(num, (n, num.shape[1]))
+    den = np.broadcast_to(den, (n, den.shape[1]))
+    parts = []
+    for a in range(0, n, CHUNK_ROWS):
+        lp = feedback_loops(num[a : a + CHUNK_ROWS], den[a : a + CHUNK_ROWS], fn, fd)
+        parts.append(_chunk(metric, lp, fd, lower, upper, opts))
+    value = np.concatenate([np.asarray(p[0], dtype=float) for p in parts]) if parts else np.zeros(0)
+    valid = np.concatenate([np.asarray(p[1], dtype=bool) for p in parts]) if parts else np.zeros(0, dtype=bool)
+    at = np.concatenate([np.asarray(p[2], dtype=float) for p in parts]) if parts else np.zeros(0)
+    reason = tuple(r for p in parts for r in p[3])
+    extra = {k: np.concatenate([np.asarray(p[4][k]) for p in parts]) for k in (parts[0][4] if parts else {})}
+    return Result(metric, UNITS[metric], value, valid, at, reason, extra)

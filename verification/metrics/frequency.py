@@ -1,0 +1,240 @@
+"""Exact frequency-domain metrics over the whole axis 0 <= w < inf (no grid, no band).
+
+Every crossing or extremum is a real positive root of a polynomial in u = w^2
+(``verification.metrics.polynomials``), located by its eigenvalues and refined by bisection on a
+well-conditioned function of the same sign (``verification.metrics.roots.positive_crossings``):
+
+* gain crossings |L| = 1: |N|^2 - |D|^2 = 0, refined on log|N(jw)| - log|D(jw)|;
+* phase crossings Im L = 0: O_N E_D - E_N O_D = 0, refined on Im(N conj D)/(|N| |D|);
+* a level of |T|: |num|^2 - c^2 |den|^2 = 0, refined on log|num| - log|den| - log c;
+* extrema of |a/b|: A'B - AB' = 0 (A = |a|^2, B = |b|^2), refined on
+  d/dw log|a/b| = Re(j a'/a) - Re(j b'/b) at s = jw.
+
+Values are then evaluated at the refined frequency with Horner's rule (complex), plus the limits
+at w = 0 and w -> inf from the constant and leading coefficients.  Each function takes a
+``models.loop.Loops`` batch and returns ``(value, at, ok, reason, extra)`` per row; the stability
+gate (unstable or marginal closed loop: invalid) is applied by ``verification.metrics.evaluate``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from dlsq.verification.metrics.polynomials import (abs2_u, cross_u, degrees, deriv_s, deriv_u, leading,
+                                                   polyadd_rows, polymul_rows, polyval_rows)
+from dlsq.verification.metrics.roots import positive_crossings
+
+__all__ = ["bandwidth", "steady_state_error", "gain_margin", "phase_margin", "m_circle_peak",
+           "tracking_envelope", "dc_gain", "TWO_PI"]
+
+TWO_PI = 2.0 * np.pi
+
+
+def _at_jw(p, rows, w):
+    return polyval_rows(p, rows, 1j * np.asarray(w, dtype=float))
+
+
+def _logabs(p, rows, w):
+    with np.errstate(divide="ignore"):
+        return np.log(np.abs(_at_jw(p, rows, w)))
+
+
+def _logderiv(p, dp, rows, w):
+    """d/dw log|p(jw)| = Re(j p'(jw) / p(jw))."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return (1j * _at_jw(dp, rows, w) / _at_jw(p, rows, w)).real
+
+
+def dc_gain(num, den) -> np.ndarray:
+    """num(0)/den(0) per row (inf/NaN where den(0) = 0)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return num[:, -1] / den[:, -1]
+
+
+def _limit_inf(num, den) -> np.ndarray:
+    """lim_{s->inf} num/den per row: ratio of leading coefficients if the degrees agree, 0 if
+    strictly proper, inf if improper."""
+    dn, dd = degrees(num), degrees(den)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = leading(num) / leading(den)
+    return np.where(dn == dd, ratio, np.where(dn < dd, 0.0, np.inf))
+
+
+def _stationary(a, b, rows_n, upper=None):
+    """Real positive stationary points of |a(jw)/b(jw)| (crossings of d/dw log|a/b|)."""
+    aa, bb = abs2_u(a), abs2_u(b)
+    poly = polyadd_rows(polymul_rows(deriv_u(aa), bb), -polymul_rows(aa, deriv_u(bb)), ascending=True)
+    da, db = deriv_s(a), deriv_s(b)
+    return positive_crossings(poly, lambda r, w: _logderiv(a, da, r, w) - _logderiv(b, db, r, w), upper=upper)
+
+
+def _first_per_row(rows, key, n):
+    """Index (into rows/key) of the smallest key per row, and a has-mask (n,)."""
+    order = np.lexsort((key, rows))
+    rs = rows[order]
+    first = np.ones(rs.size, dtype=bool)
+    first[1:] = rs[1:] != rs[:-1]
+    pick = np.full(n, -1)
+    pick[rs[first]] = order[first]
+    return pick, pick >= 0
+
+
+def _none(n):
+    return [None] * n
+
+
+# ----------------------------------------------------------------------------------------------
+def steady_state_error(lp):
+    """100 |1 - T(0)| (%), T(0) = num_T(0) / den_T(0); at = 0."""
+    dc = dc_gain(lp.closed_num, lp.closed_den)
+    n = dc.size
+    return 100.0 * np.abs(1.0 - dc), np.zeros(n), np.isfinite(dc), _none(n), {"dc_gain": dc}
+
+
+def bandwidth(lp, *, drop_db: float = 3.0):
+    """First w > 0 where |T(jw)| falls below |T(0)| 10^(-drop_db/20); value in Hz, +inf if never."""
+    tn, td = lp.closed_num, lp.closed_den
+    n = tn.shape[0]
+    dc = dc_gain(tn, td)
+    level = np.abs(dc) * 10.0 ** (-drop_db / 20.0)
+    ok = np.isfinite(dc) & (dc != 0.0)
+    lev = np.where(ok, level, 1.0)
+    poly = polyadd_rows(abs2_u(tn), -(lev ** 2)[:, None] * abs2_u(td), ascending=True)
+    loglev = np.log(lev)
+    cr = positive_crossings(poly, lambda r, w: _logabs(tn, r, w) - _logabs(td, r, w) - loglev[r])
+    falling = ~cr.rising
+    pick, has = _first_per_row(cr.rows[falling], cr.w[falling], n)
+    w_bw = np.full(n, np.inf)
+    w_bw[has] = cr.w[falling][pick[has]]
+    reason = _none(n)
+    for i in np.flatnonzero(~ok):
+        reason[i] = "T(0) = 0: no DC level to drop from" if np.isfinite(dc[i]) else "T(0) undefined"
+    note = np.full(n, None, dtype=object)
+    note[ok & ~has] = f"|T| never drops {drop_db:g} dB below |T(0)| (0 <= w < inf): bandwidth unbounded"
+    at = np.where(has, w_bw, np.nan)
+    return w_bw / TWO_PI, at, ok, reason, {"dc_gain": dc, "note": note}
+
+
+def gain_margin(lp):
+    """Smallest gain INCREASE k > 1 (dB) putting a closed-loop pole on the jw axis (+inf if none).
+
+    k at a phase crossing L(jw) = -1/k (w = 0 and w -> inf included); k < 1 gives the reduction
+    margin -20 log10 k (extra ``gain_reduction_margin_db``, smallest; NaN if none).
+    """
+    num, den = lp.open_num, lp.open_den
+    n = num.shape[0]
+    rows_l, k_l, w_l = [], [], []
+    l0 = dc_gain(num, den)                                    # w = 0
+    m0 = np.isfinite(l0) & (l0 < 0)
+    rows_l.append(np.flatnonzero(m0))
+    k_l.append(-1.0 / l0[m0])
+    w_l.append(np.zeros(int(m0.sum())))
+    linf = _limit_inf(num, den)                               # w -> inf (biproper L)
+    mi = np.isfinite(linf) & (linf < 0)
+    rows_l.append(np.flatnonzero(mi))
+    k_l.append(-1.0 / linf[mi])
+    w_l.append(np.full(int(mi.sum()), np.inf))
+
+    def sin_phase(r, w):
+        a, b = _at_jw(num, r, w), _at_jw(den, r, w)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return (a * np.conj(b)).imag / (np.abs(a) * np.abs(b))
+
+    cr = positive_crossings(cross_u(num, den), sin_phase)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lc = _at_jw(num, cr.rows, cr.w) / _at_jw(den, cr.rows, cr.w)
+    neg = np.isfinite(lc) & (lc.real < 0) & (lc != 0)
+    rows_l.append(cr.rows[neg])
+    k_l.append(1.0 / np.abs(lc[neg]))
+    w_l.append(cr.w[neg])
+    rows, k, wk = np.concatenate(rows_l), np.concatenate(k_l), np.concatenate(w_l)
+    inc = k > 1.0
+    pick, has = _first_per_row(rows[inc], k[inc], n)
+    value = np.full(n, np.inf)
+    at = np.full(n, np.nan)
+    value[has] = 20.0 * np.log10(k[inc][pick[has]])
+    at[has] = wk[inc][pick[has]]
+    rpick, rhas = _first_per_row(rows[~inc], -k[~inc], n)
+    reduction = np.full(n, np.nan)
+    reduction[rhas] = -20.0 * np.log10(k[~inc][rpick[rhas]])
+    crossings = np.bincount(rows, minlength=n)
+    return value, at, np.ones(n, dtype=bool), _none(n), {
+        "gain_reduction_margin_db": reduction, "phase_crossings": crossings}
+
+
+def _wrap_deg(a):
+    return 180.0 - np.mod(180.0 - a, 360.0)
+
+
+def phase_margin(lp):
+    """min over all gain crossings |L(jw)| = 1 of 180 + angle L (deg, wrapped into (-180, 180]);
+    +inf if there is no gain crossing."""
+    num, den = lp.open_num, lp.open_den
+    n = num.shape[0]
+    poly = polyadd_rows(abs2_u(num), -abs2_u(den), ascending=True)
+    cr = positive_crossings(poly, lambda r, w: _logabs(num, r, w) - _logabs(den, r, w))
+    lc = _at_jw(num, cr.rows, cr.w) / _at_jw(den, cr.rows, cr.w)
+    pm = _wrap_deg(180.0 + np.degrees(np.angle(lc)))
+    pick, has = _first_per_row(cr.rows, pm, n)
+    value = np.full(n, np.inf)
+    at = np.full(n, np.nan)
+    value[has] = pm[pick[has]]
+    at[has] = cr.w[pick[has]]
+    zero = ~np.any(np.abs(poly) > 0, axis=1)
+    reason = _none(n)
+    for i in np.flatnonzero(zero):
+        reason[i] = "|L(jw)| = 1 at every frequency: phase margin undefined"
+    return value, at, ~zero, reason, {"gain_crossings": np.bincount(cr.rows, minlength=n)}
+
+
+def _max_abs_ratio(a, b, rows_n, upper=None):
+    """max over 0 <= w (< upper) of |a(jw)/b(jw)|: (value, at) from the stationary points and the ends."""
+    n = rows_n
+    cr = _stationary(a, b, n, upper)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vals = np.abs(_at_jw(a, cr.rows, cr.w) / _at_jw(b, cr.rows, cr.w))
+        v0 = np.abs(dc_gain(a, b))
+    best = np.where(np.isnan(v0), -np.inf, v0)
+    at = np.zeros(n)
+    if upper is None:
+        vinf = np.abs(_limit_inf(a, b))
+    else:
+        up = np.asarray(upper, dtype=float)
+        vinf = np.abs(_at_jw(a, np.arange(n), up) / _at_jw(b, np.arange(n), up))
+    end = vinf > best
+    best = np.where(end, vinf, best)
+    at = np.where(end, np.inf if upper is None else np.asarray(upper, dtype=float), at)
+    order = np.argsort(-vals, kind="stable")
+    r, v, w = cr.rows[order], vals[order], cr.w[order]
+    first = np.unique(r, return_index=True)[1]
+    r, v, w = r[first], v[first], w[first]
+    better = v > best[r]
+    best[r[better]] = v[better]
+    at[r[better]] = w[better]
+    return best, at
+
+
+def m_circle_peak(lp):
+    """max over 0 <= w < inf of 20 log10 |L/(1+L)| (dB) = |num L / char|."""
+    n = lp.open_num.shape[0]
+    peak, at = _max_abs_ratio(lp.open_num, lp.char_poly, n)
+    with np.errstate(divide="ignore"):
+        return 20.0 * np.log10(peak), at, np.ones(n, dtype=bool), _none(n), {}
+
+
+def tracking_envelope(lp, lower, upper, *, band_hz: float = 200.0):
+    """max over 0 <= w <= 2 pi band_hz of e(w) = max(20log|T_L/T|, 20log|T/T_U|) (dB).
+
+    The maximum of the larger of two smooth branches lies at a stationary point of the branch
+    that is larger there, or at an end of the band (where they cross, e has a local minimum).
+    """
+    (ln, ld), (un, ud) = lower, upper
+    tn, td = lp.closed_num, lp.closed_den
+    n = tn.shape[0]
+    wmax = np.full(n, TWO_PI * float(band_hz))
+    b1, a1 = _max_abs_ratio(polymul_rows(ln, td), polymul_rows(ld, tn), n, wmax)    # |T_L / T|
+    b2, a2 = _max_abs_ratio(polymul_rows(tn, ud), polymul_rows(td, un), n, wmax)    # |T / T_U|
+    with np.errstate(divide="ignore"):
+        e1, e2 = 20.0 * np.log10(b1), 20.0 * np.log10(b2)
+    below = e1 >= e2
+    side = np.where(below, "below T_L", "above T_U").astype(object)
+    return np.where(below, e1, e2), np.where(below, a1, a2), np.ones(n, dtype=bool), _none(n), {"side": side}

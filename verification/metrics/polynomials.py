@@ -1,0 +1,141 @@
+"""Batched polynomial algebra on coefficient rows: padding, products, jw-parts, |p(jw)|^2 in w^2.
+
+Conventions.  Public coefficient arrays are in DESCENDING powers of s (rad/s), one row per loop
+(n, k); a row may carry leading zeros (padding to a common width).  The polynomials in
+u = w^2 built here (``abs2_u``, ``cross_u``, ...) are in ASCENDING powers of u, (n, k), padded
+with trailing zeros, which makes sums and products of rows of different degrees simple.
+
+For p(s) = sum_i a_i s^i with real a_i, on the imaginary axis s = jw:
+
+    p(jw) = E(u) + j w O(u),   E(u) = sum_m (-1)^m a_{2m} u^m,   O(u) = sum_m (-1)^m a_{2m+1} u^m,
+
+so |p(jw)|^2 = E^2 + u O^2 and Im(p(jw) conj q(jw)) = w (O_p E_q - E_p O_q) are polynomials in u.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["as_rows", "pad_pair", "desc_to_asc", "asc_to_desc", "polymul_rows", "polyadd_rows",
+           "jw_parts", "abs2_u", "cross_u", "deriv_u", "deriv_s", "polyval_rows", "leading",
+           "degrees"]
+
+
+def as_rows(c) -> np.ndarray:
+    """Coefficients as a float array (n, k): a 1-D array is one row."""
+    a = np.asarray(c, dtype=float)
+    if a.ndim == 1:
+        a = a[None, :]
+    if a.ndim != 2 or a.shape[1] == 0:
+        raise ValueError(f"coefficients must be a 1-D array or a 2-D (n, k) array of rows. Found shape {a.shape}")
+    return a
+
+
+def pad_pair(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two batches of descending rows broadcast to one row count (n,) and one width (leading zeros)."""
+    n = max(a.shape[0], b.shape[0])
+    if a.shape[0] not in (1, n) or b.shape[0] not in (1, n):
+        raise ValueError(f"batches of {a.shape[0]} and {b.shape[0]} rows cannot be combined")
+    k = max(a.shape[1], b.shape[1])
+    out_a = np.zeros((n, k))
+    out_b = np.zeros((n, k))
+    out_a[:, k - a.shape[1]:] = a
+    out_b[:, k - b.shape[1]:] = b
+    return out_a, out_b
+
+
+def desc_to_asc(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a[:, ::-1])
+
+
+def asc_to_desc(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a[:, ::-1])
+
+
+def polymul_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise product of two batches (same order convention in and out; broadcasts 1 row)."""
+    n = max(a.shape[0], b.shape[0])
+    out = np.zeros((n, a.shape[1] + b.shape[1] - 1))
+    for i in range(a.shape[1]):
+        out[:, i : i + b.shape[1]] += a[:, i : i + 1] * b
+    return out
+
+
+def polyadd_rows(a: np.ndarray, b: np.ndarray, *, ascending: bool = False) -> np.ndarray:
+    """Row-wise sum; descending rows are aligned at the constant term, ascending at u^0."""
+    if ascending:
+        k = max(a.shape[1], b.shape[1])
+        n = max(a.shape[0], b.shape[0])
+        out = np.zeros((n, k))
+        out[:, : a.shape[1]] += a
+        out[:, : b.shape[1]] += b
+        return out
+    pa, pb = pad_pair(a, b)
+    return pa + pb
+
+
+def jw_parts(p_desc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(E, O), ascending in u, with p(jw) = E(w^2) + j w O(w^2) (module docstring)."""
+    a = desc_to_asc(p_desc)
+    k = a.shape[1]
+    even = a[:, 0::2].copy()
+    odd = a[:, 1::2].copy() if k > 1 else np.zeros((a.shape[0], 1))
+    even[:, 1::2] *= -1.0
+    odd[:, 1::2] *= -1.0
+    return even, odd
+
+
+def _shift(a: np.ndarray) -> np.ndarray:
+    """u * a(u) (ascending)."""
+    return np.concatenate([np.zeros((a.shape[0], 1)), a], axis=1)
+
+
+def abs2_u(p_desc: np.ndarray) -> np.ndarray:
+    """|p(jw)|^2 = E^2 + u O^2 as an ascending polynomial in u = w^2."""
+    e, o = jw_parts(p_desc)
+    return polyadd_rows(polymul_rows(e, e), _shift(polymul_rows(o, o)), ascending=True)
+
+
+def cross_u(p_desc: np.ndarray, q_desc: np.ndarray) -> np.ndarray:
+    """g(u) with Im(p(jw) conj q(jw)) = w g(w^2): g = O_p E_q - E_p O_q (ascending in u)."""
+    ep, op = jw_parts(p_desc)
+    eq, oq = jw_parts(q_desc)
+    return polyadd_rows(polymul_rows(op, eq), -polymul_rows(ep, oq), ascending=True)
+
+
+def deriv_u(a_asc: np.ndarray) -> np.ndarray:
+    """d/du of ascending rows."""
+    if a_asc.shape[1] == 1:
+        return np.zeros_like(a_asc)
+    return a_asc[:, 1:] * np.arange(1, a_asc.shape[1])[None, :]
+
+
+def deriv_s(p_desc: np.ndarray) -> np.ndarray:
+    """d/ds of descending rows."""
+    k = p_desc.shape[1]
+    if k == 1:
+        return np.zeros_like(p_desc)
+    return p_desc[:, :-1] * np.arange(k - 1, 0, -1)[None, :]
+
+
+def polyval_rows(p_desc: np.ndarray, rows: np.ndarray, s) -> np.ndarray:
+    """p_rows[r](s_r) by Horner: ``rows`` (m,) row indices (into a 1-row batch: all 0), ``s`` (m,)."""
+    s = np.asarray(s)
+    c = p_desc[rows] if p_desc.shape[0] > 1 else np.broadcast_to(p_desc, (s.shape[0], p_desc.shape[1]))
+    out = np.zeros(s.shape, dtype=np.result_type(s, float))
+    for j in range(c.shape[1]):
+        out = out * s + c[:, j]
+    return out
+
+
+def degrees(p_desc: np.ndarray) -> np.ndarray:
+    """Degree of every row (leading zeros skipped); -1 for a zero row."""
+    nz = p_desc != 0.0
+    first = np.argmax(nz, axis=1)
+    return np.where(nz.any(axis=1), p_desc.shape[1] - 1 - first, -1)
+
+
+def leading(p_desc: np.ndarray) -> np.ndarray:
+    """The leading (highest nonzero) coefficient of every row (0 for a zero row)."""
+    nz = p_desc != 0.0
+    first = np.argmax(nz, axis=1)
+    return np.where(nz.any(axis=1), p_desc[np.arange(p_desc.shape[0]), first], 0.0)

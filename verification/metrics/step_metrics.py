@@ -1,0 +1,292 @@
+"""Exact overshoot and settling time of unit-step responses, on time grids set by each loop's modes.
+
+Horizon.  With y(t) = T(0) + sum_k c_k exp(p_k t) (``verification.metrics.step_response``),
+|y(t) - T(0)| <= E(t) = sum_k |c_k| exp(Re p_k t) for every later time, and E(t) <= eps as soon as
+t >= max_k ln(h |c_k| / eps) / |Re p_k| (h modes).  That time is the horizon: eps = ``PEAK_EPS``
+|T(0)| for the overshoot (a later excursion changes it by less than 1e-7 %), eps = the settling band
+for the settling time (the response cannot leave the band again).
+
+Grid.  Mode k matters until its bound |c_k| exp(Re p_k t) falls below ``NEGLIGIBLE_MODE`` |T(0)|
+(``ModalStep.alive_until``); between consecutive such times the grid is uniform with step
+``GRID_STEP`` / max|p_k| over the modes still alive (about 12.6 points per period of the fastest live
+oscillation, per time constant of the fastest live real mode), so the step grows as fast modes die.
+
+Extrema and exits.  Every sign change of dy/dt between grid points brackets an extremum; one whose
+certified upper bound y(a) + h y'(a)+ + h^2/2 sum_k |c_k||p_k|^2 exp(Re p_k a) can exceed the best
+value (overshoot) or the band (settling) is refined by bisection on dy/dt to ~1e-15 of its bracket.
+The settling time is the last time |y - T(0)| exceeds the band: the latest grid point or refined
+extremum outside it, then the root of |y - T(0)| - band up to the next grid point, by bisection.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from dlsq.verification.metrics.step_response import ModalStep
+
+__all__ = ["overshoot", "settling_time", "time_grid", "PEAK_EPS", "GRID_STEP", "MAX_POINTS"]
+
+#: the overshoot horizon: E(t) <= PEAK_EPS |T(0)| beyond it
+PEAK_EPS = 1e-9
+#: grid step times the largest |p_k| of the live modes (rad)
+GRID_STEP = 0.5
+#: refuse to grid more than this many points for one row (ValueError: such a loop needs a closer look)
+MAX_POINTS = 5_000_000
+_ILLINOIS = 16      # Illinois iterations: from a grid interval to machine precision for a simple root
+
+
+def _horizon(ms: ModalStep, eps: np.ndarray) -> np.ndarray:
+    """max_k ln(h |c_k| / eps) / |Re p_k| per row (0 if none); fallback rows: 40 slowest time constants."""
+    p, c = ms.poles, np.abs(ms.amplitudes)
+    h = np.maximum((c > 0).sum(axis=1), 1)[:, None]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        t = np.log(h * c / eps[:, None]) / np.abs(p.real)
+        t = np.where(np.isfinite(t) & (c > 0), np.maximum(t, 0.0), 0.0)
+        fb = np.where(np.isfinite(p.real), 40.0 / np.abs(p.real), 0.0)
+    return np.where(ms.fallback, fb.max(axis=1, initial=0.0), t.max(axis=1, initial=0.0))
+
+
+def time_grid(ms: ModalStep, rows: np.ndarray, t_end: np.ndarray):
+    """Dense per-row grids for ``rows``: (t (r, M), runs (r, h+2), steps (r, h)).
+
+    Row i's grid is uniform on every segment [b_s, b_{s+1}] between consecutive mode lifetimes
+    (clipped to t_end[row]) with ``runs[i, 1 + s]`` steps of ``steps[i, s]`` <= GRID_STEP / max|p|
+    over the modes alive there, starts at 0, ends at t_end, and is padded with copies of t_end up to
+    the common width M (``runs[i, 0]`` = 1 for the first point, ``runs[i, -1]`` the padding).
+    """
+    tau = ms.alive_until()[rows]                       # (r, h)
+    mag = np.abs(ms.poles[rows])
+    mag = np.where(np.isfinite(mag) & (tau > 0), mag, 0.0)
+    order = np.argsort(tau, axis=1)
+    ri = np.arange(rows.size)[:, None]
+    tau_s, mag_s = tau[ri, order], mag[ri, order]
+    te = t_end[rows][:, None]
+    b = np.minimum(np.concatenate([np.zeros((rows.size, 1)), tau_s], axis=1), te)
+    b[:, -1] = te[:, 0]                                # the last segment runs to the horizon
+    omega = np.maximum.accumulate(mag_s[:, ::-1], axis=1)[:, ::-1]
+    length = np.diff(b, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cnt = np.where(length > 0, np.ceil(length * omega / GRID_STEP), 0)
+    cnt = np.where((length > 0) & (cnt < 1), 1, cnt).astype(np.int64)
+    per_row = cnt.sum(axis=1) + 1
+    m = int(per_row.max(initial=1))
+    if m > MAX_POINTS:
+        i = int(np.argmax(per_row))
+        raise ValueError(f"step response of row {int(rows[i])} needs {int(per_row[i])} grid points "
+                         f"(> {MAX_POINTS}): its modes span too many time scales")
+    steps = length / np.maximum(cnt, 1)
+    runs = np.concatenate([np.ones((rows.size, 1), dtype=np.int64), cnt, (m - per_row)[:, None]], axis=1)
+    dt = np.repeat(np.concatenate([np.zeros((rows.size, 1)), steps, np.zeros((rows.size, 1))], axis=1).ravel(),
+                   runs.ravel()).reshape(rows.size, m)
+    t = np.cumsum(dt, axis=1)
+    t[np.arange(rows.size), per_row - 1] = te[:, 0]
+    t = np.where(np.arange(m)[None, :] >= per_row[:, None] - 1, te, t)
+    return t, runs, steps
+
+
+def _dense_eval(ms: ModalStep, rows: np.ndarray, t: np.ndarray, runs: np.ndarray, steps: np.ndarray):
+    """y and dy/dt on the dense grid by running products exp(p t_j) = exp(p t_{j-1}) exp(p h_seg)
+    (one exp per mode and segment; ~M eps relative); fallback rows by the matrix exponential."""
+    p, c = ms.poles[rows], ms.amplitudes[rows]
+    y = np.repeat(ms.final_value[rows][:, None], t.shape[1], axis=1)
+    dy = np.zeros(t.shape)
+    m = t.shape[1]
+    for k in range(p.shape[1]):
+        live = np.flatnonzero(c[:, k] != 0)
+        if live.size == 0:
+            continue
+        pk, ck = p[live, k], c[live, k]
+        full = live.size == rows.size
+        with np.errstate(under="ignore", over="ignore", invalid="ignore"):
+            real = bool(np.all(pk.imag == 0))
+            step = np.exp((pk.real if real else pk)[:, None] * steps[live])
+            one = np.ones((live.size, 1), dtype=step.dtype)
+            table = np.concatenate([one, step, one], axis=1)
+            e = np.cumprod(np.repeat(table.ravel(), (runs if full else runs[live]).ravel()).reshape(live.size, m),
+                           axis=1)
+            cd = ck * pk
+            if real:
+                add_y, add_d = ck.real[:, None] * e, cd.real[:, None] * e
+            else:
+                er, ei = e.real, e.imag
+                add_y = ck.real[:, None] * er
+                add_y -= ck.imag[:, None] * ei
+                add_d = cd.real[:, None] * er
+                add_d -= cd.imag[:, None] * ei
+            if full:
+                y += add_y
+                dy += add_d
+            else:
+                y[live] += add_y
+                dy[live] += add_d
+    y[:, 0] = ms.direct[rows]
+    fb = np.flatnonzero(ms.fallback[rows])
+    for i in fb:
+        rw = np.full(t.shape[1], rows[i])
+        y[i] = ms.at(rw, t[i])
+        dy[i] = ms.at(rw, t[i], derivative=True)
+    return y, dy
+
+
+#: points evaluated at once (rows of very different grid lengths are processed in groups)
+GROUP_POINTS = 4_000_000
+
+
+def _groups(ms: ModalStep, rows: np.ndarray, t_end: np.ndarray):
+    """Split ``rows`` into groups of similar grid length with at most GROUP_POINTS dense points."""
+    if rows.size == 0:
+        return []
+    tau = ms.alive_until()[rows]
+    mag = np.where(np.isfinite(ms.poles[rows]) & (tau > 0), np.abs(ms.poles[rows]), 0.0)
+    est = (np.minimum(tau, t_end[rows][:, None]) * mag / GRID_STEP).sum(axis=1) + 2 * tau.shape[1] + 2
+    order = np.argsort(est)
+    out, start = [], 0
+    while start < order.size:
+        stop = start + 1
+        while stop < order.size and (stop - start + 1) * est[order[stop]] <= GROUP_POINTS:
+            stop += 1
+        out.append(np.sort(rows[order[start:stop]]))
+        start = stop
+    return out
+
+
+def _bisect_linear(func, lo, hi, flo, iters: int = _ILLINOIS):
+    """A root of ``func`` in every bracket [lo, hi] (sign change, f(lo) = flo): Illinois-modified
+    regula falsi (superlinear, the bracket is kept), then the end with the smaller |f|."""
+    fhi = func(hi)
+    side = np.zeros(lo.shape, dtype=int)
+    for _ in range(iters):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = hi - fhi * (hi - lo) / (fhi - flo)
+        x = np.where(np.isfinite(x) & (x > lo) & (x < hi), x, 0.5 * (lo + hi))
+        fx = func(x)
+        left = np.sign(fx) == np.sign(flo)              # the root is in [x, hi]
+        lo, flo = np.where(left, x, lo), np.where(left, fx, flo)
+        hi, fhi = np.where(left, hi, x), np.where(left, fhi, fx)
+        fhi = np.where(left & (side == 1), 0.5 * fhi, fhi)
+        flo = np.where(~left & (side == -1), 0.5 * flo, flo)
+        side = np.where(left, 1, -1)
+    return np.where(np.abs(flo) <= np.abs(fhi), lo, hi)
+
+
+def _best_per_row(r, v, n):
+    """(max v per row, index into v) with -inf / -1 where a row has none."""
+    order = np.lexsort((-v, r))
+    f = np.ones(order.size, dtype=bool)
+    f[1:] = r[order][1:] != r[order][:-1]
+    o = order[f]
+    best = np.full(n, -np.inf)
+    idx = np.full(n, -1)
+    best[r[o]] = v[o]
+    idx[r[o]] = o
+    return best, idx
+
+
+def _overshoot_rows(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_value"):
+    """100 (sup_t s y - |T(0)|) / |T(0)| (%), s = sign T(0) (sup over t >= 0 including t -> inf);
+    ``reference="command"``: 100 (sup_t y - 1).  Rows ``rows`` only; (value, at, peak) arrays (n,)."""
+    n = len(ms)
+    value, at, peak = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+    if rows.size == 0:
+        return value, at, peak
+    final = ms.final_value[rows]
+    s = np.sign(final)
+    fa = np.abs(final)
+    t_end = np.zeros(n)
+    t_end[rows] = _horizon(ms, PEAK_EPS * np.abs(ms.final_value))[rows]
+    t, runs, steps = time_grid(ms, rows, t_end)
+    y, dy = _dense_eval(ms, rows, t, runs, steps)
+    z, dz = s[:, None] * y, s[:, None] * dy
+    jg = np.argmax(z, axis=1)
+    ri = np.arange(rows.size)
+    best = np.maximum(z[ri, jg], fa)
+    best_t = np.where(z[ri, jg] > fa, t[ri, jg], np.nan)
+    a, j = np.nonzero((dz[:, :-1] > 0) & (dz[:, 1:] <= 0))      # local maxima between grid points
+    if a.size:
+        ta, hstep = t[a, j], t[a, j + 1] - t[a, j]
+        bound = z[a, j] + hstep * dz[a, j] + 0.5 * hstep ** 2 * ms.bound(rows[a], ta, order=2)
+        keep = ~(bound <= best[a])
+        a, j = a[keep], j[keep]
+    if a.size:
+        ra = rows[a]
+        tp = _bisect_linear(lambda tt: s[a] * ms.at(ra, tt, derivative=True), t[a, j], t[a, j + 1], dz[a, j])
+        zp = s[a] * ms.at(ra, tp)
+        bz, bi = _best_per_row(a, zp, rows.size)
+        up = bz > best
+        best = np.where(up, bz, best)
+        best_t = np.where(up, tp[np.maximum(bi, 0)] if bi.size else best_t, best_t)
+    if reference == "command":
+        ysup = np.where(s > 0, best, np.maximum(final, y.max(axis=1)))
+        value[rows] = 100.0 * (ysup - 1.0)
+    else:
+        value[rows] = 100.0 * (best - fa) / fa
+    at[rows] = best_t
+    peak[rows] = s * best
+    return value, at, peak
+
+
+def _settling_rows(ms: ModalStep, rows: np.ndarray, *, band_fraction: float = 0.02):
+    """Last time |y(t) - T(0)| > band_fraction |T(0)| (s), 0 if never; rows ``rows`` only."""
+    n = len(ms)
+    value = np.full(n, np.nan)
+    if rows.size == 0:
+        return value
+    final = ms.final_value[rows]
+    band = band_fraction * np.abs(final)
+    t_end = np.zeros(n)
+    t_end[rows] = _horizon(ms, np.where(band_fraction > 0, band_fraction * np.abs(ms.final_value), 1.0))[rows]
+    t, runs, steps = time_grid(ms, rows, t_end)
+    y, dy = _dense_eval(ms, rows, t, runs, steps)
+    g = np.abs(y - final[:, None]) - band[:, None]
+    outside = g > 0
+    m = t.shape[1]
+    last = np.where(outside.any(axis=1), m - 1 - np.argmax(outside[:, ::-1], axis=1), -1)
+    ri = np.arange(rows.size)
+    out_t = np.where(last >= 0, t[ri, np.maximum(last, 0)], np.nan)
+    a, j = np.nonzero(np.sign(dy[:, :-1]) * np.sign(dy[:, 1:]) < 0)      # extrema between grid points
+    keep = j >= last[a]                                                    # ... after the last grid exit
+    a, j = a[keep], j[keep]
+    if a.size:
+        hstep = t[a, j + 1] - t[a, j]
+        bound = (np.abs(y[a, j] - final[a]) + hstep * np.abs(dy[a, j])
+                 + 0.5 * hstep ** 2 * ms.bound(rows[a], t[a, j], order=2))
+        keep = ~(bound <= band[a])
+        a, j = a[keep], j[keep]
+    jn = np.where(last >= 0, np.minimum(last + 1, m - 1), 0)               # next grid point
+    if a.size:
+        ra = rows[a]
+        te = _bisect_linear(lambda tt: ms.at(ra, tt, derivative=True), t[a, j], t[a, j + 1], dy[a, j])
+        ge = np.abs(ms.at(ra, te) - final[a]) - band[a]
+        o = ge > 0
+        bt, bi = _best_per_row(a[o], te[o], rows.size)
+        later = np.isfinite(bt) & ~(bt <= out_t)
+        out_t = np.where(later, bt, out_t)
+        jn = np.where(later, j[o][np.maximum(bi, 0)] + 1 if bi.size else jn, jn)
+    value[rows] = 0.0
+    sel = np.flatnonzero(np.isfinite(out_t))
+    if sel.size:
+        lo, hi = out_t[sel], t[sel, jn[sel]]
+        rs = rows[sel]
+        glo = np.abs(ms.at(rs, lo) - final[sel]) - band[sel]
+        value[rows[sel]] = _bisect_linear(lambda tt: np.abs(ms.at(rs, tt) - final[sel]) - band[sel], lo, hi, glo)
+    return value
+
+
+def overshoot(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_value"):
+    """Overshoot of the rows ``rows`` (see :func:`_overshoot_rows`): (value, at, peak) arrays (n,)."""
+    n = len(ms)
+    value, at, peak = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+    t_end = _horizon(ms, PEAK_EPS * np.abs(ms.final_value))
+    for g in _groups(ms, np.asarray(rows, dtype=int), t_end):
+        v, a, p = _overshoot_rows(ms, g, reference=reference)
+        value[g], at[g], peak[g] = v[g], a[g], p[g]
+    return value, at, peak
+
+
+def settling_time(ms: ModalStep, rows: np.ndarray, *, band_fraction: float = 0.02):
+    """Settling time of the rows ``rows`` (see :func:`_settling_rows`), (n,)."""
+    n = len(ms)
+    value = np.full(n, np.nan)
+    t_end = _horizon(ms, np.maximum(band_fraction * np.abs(ms.final_value), 1e-300))
+    for g in _groups(ms, np.asarray(rows, dtype=int), t_end):
+        value[g] = _settling_rows(ms, g, band_fraction=band_fraction)[g]
+    return value
