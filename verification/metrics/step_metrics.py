@@ -257,10 +257,11 @@ def _settling_rows(ms: ModalStep, rows: np.ndarray, *, band_fraction: float = 0.
         te = _bisect_linear(lambda tt: ms.at(ra, tt, derivative=True), t[a, j], t[a, j + 1], dy[a, j])
         ge = np.abs(ms.at(ra, te) - final[a]) - band[a]
         o = ge > 0
-        bt, bi = _best_per_row(a[o], te[o], rows.size)
-        later = np.isfinite(bt) & ~(bt <= out_t)
-        out_t = np.where(later, bt, out_t)
-        jn = np.where(later, j[o][np.maximum(bi, 0)] + 1 if bi.size else jn, jn)
+        if o.any():
+            bt, bi = _best_per_row(a[o], te[o], rows.size)
+            later = np.isfinite(bt) & ~(bt <= out_t)
+            out_t = np.where(later, bt, out_t)
+            jn = np.where(later, j[o][np.maximum(bi, 0)] + 1, jn)
     value[rows] = 0.0
     sel = np.flatnonzero(np.isfinite(out_t))
     if sel.size:
