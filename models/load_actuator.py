@@ -13,6 +13,18 @@ Eliminating Y_P, x_A and P_L, with Z(s) = M_L s^2 + c s + K_EFF and C_t = V_t/(4
     F/Q_L = A K_RL Z / (A^2 s (Z + K_RL) + K_RL Z (C_t s + C_l))
 
 and the plant seen by the controller is P(s) = F/u = K_sv * (Q_L/i)(s) * (F/Q_L)(s).
+
+Load-actuator displacement per volt (the model check of Fig. 5), in in/V.  Boundary condition
+assumed: the rig as coupled for the force tests -- the load actuator's rod (stiffness K_RL) on the
+surface mass M_L, held by the DDV actuator with its spool still (K_EFF of Eq. 8), no force loop
+closed (the servo amplifier is driven directly by the test voltage).  The piston displacement is
+Y_P = F/K_RL + x_A = F (Z + K_RL)/(K_RL Z), so the factor Z cancels:
+
+    Y_P/Q_L = A (Z + K_RL) / (A^2 s (Z + K_RL) + K_RL Z (C_t s + C_l))
+    Y_P/u   = K_sv * (Q_L/i)(s) * (Y_P/Q_L)(s)
+
+With a free rod (Z -> 0: no mass, damping or stiffness behind it) Y_P/Q_L -> 1/(A s), the
+unloaded actuator's integrator.
 """
 from __future__ import annotations
 
@@ -23,7 +35,8 @@ import numpy as np
 from .servo_valve import as_samples, valve_freqresp, valve_num_den
 from .tf import polymul_batch
 
-__all__ = ["LoadActuator", "effective_stiffness", "plant_num_den", "plant_freqresp", "plant_control"]
+__all__ = ["LoadActuator", "effective_stiffness", "plant_num_den", "plant_freqresp", "plant_control",
+           "displacement_num_den", "displacement_freqresp"]
 
 
 def effective_stiffness(k_b: float, k_act1: float, k_act2: float, k_rd: float) -> float:
@@ -87,6 +100,21 @@ class LoadActuator:
         z = self.surface_mass * s**2 + self.surface_damping * s + self.effective_stiffness
         return a * krl * z / (a**2 * s * (z + krl) + krl * z * (ct * s + cl))
 
+    def displacement_per_flow_num_den(self) -> tuple[np.ndarray, np.ndarray]:
+        """Y_P/Q_L (in per in^3/s) as (num, den), descending powers of s (module docstring)."""
+        a, krl, ct, cl = self.piston_area, self.rod_stiffness, self.oil_compliance, self.leakage
+        z = np.array([self.surface_mass, self.surface_damping, self.effective_stiffness])
+        zk = z + np.array([0.0, 0.0, krl])
+        den = a**2 * np.polymul(zk, [1.0, 0.0]) + krl * np.polymul(z, [ct, cl])
+        return a * zk, den
+
+    def displacement_per_flow_freqresp(self, omega_rad_s) -> np.ndarray:
+        """Y_P/Q_L at j omega (any array shape), in/(in^3/s)."""
+        s = 1j * np.asarray(omega_rad_s, dtype=float)
+        a, krl, ct, cl = self.piston_area, self.rod_stiffness, self.oil_compliance, self.leakage
+        z = self.surface_mass * s**2 + self.surface_damping * s + self.effective_stiffness
+        return a * (z + krl) / (a**2 * s * (z + krl) + krl * z * (ct * s + cl))
+
 
 def plant_num_den(act: LoadActuator, samples) -> tuple[np.ndarray, np.ndarray]:
     """P(s) = F/u for a batch: num (n, 3), den (n, 6), descending powers of s in rad/s."""
@@ -100,6 +128,19 @@ def plant_num_den(act: LoadActuator, samples) -> tuple[np.ndarray, np.ndarray]:
 def plant_freqresp(act: LoadActuator, samples, omega_rad_s) -> np.ndarray:
     """P(j omega) for every sample and frequency, (n, m) complex, lbf/V. Factor-wise (well conditioned)."""
     return act.amplifier_gain * valve_freqresp(samples, omega_rad_s) * act.force_per_flow_freqresp(omega_rad_s)[None, :]
+
+
+def displacement_num_den(act: LoadActuator, samples) -> tuple[np.ndarray, np.ndarray]:
+    """Y_P/u (in/V, Fig. 5 path) for a batch: num (n, 3), den (n, 6), descending powers of s in rad/s."""
+    vnum, vden = valve_num_den(samples)
+    ynum, yden = act.displacement_per_flow_num_den()
+    return polymul_batch(act.amplifier_gain * vnum, ynum), polymul_batch(vden, yden)
+
+
+def displacement_freqresp(act: LoadActuator, samples, omega_rad_s) -> np.ndarray:
+    """Y_P/u at j omega for every sample and frequency, (n, m) complex, in/V (Fig. 5 path)."""
+    return (act.amplifier_gain * valve_freqresp(samples, omega_rad_s)
+            * act.displacement_per_flow_freqresp(omega_rad_s)[None, :])
 
 
 def plant_control(act: LoadActuator, sample):

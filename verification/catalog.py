@@ -5,13 +5,13 @@ import).  A missing module is an ``ImportError`` here, never a silently smaller 
 """
 from __future__ import annotations
 
-from .checks import frequency, poles, qft, simulation, step
+from .checks import frequency, measured, poles, qft, simulation, step
 from .registry import CheckSpec, registered
 
 __all__ = ["get_check", "all_checks", "BUILTIN_MODULES"]
 
 #: The modules whose checks ship with the suite (imported above for their registrations).
-BUILTIN_MODULES = (poles, frequency, step, simulation, qft)
+BUILTIN_MODULES = (poles, frequency, step, simulation, qft, measured)
 
 
 def get_check(name: str) -> CheckSpec:

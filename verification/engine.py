@@ -142,7 +142,8 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
         spec = get_check(v.check)
         unit = unit or spec.unit
         x, kinds, labels = _draw(rig, scope)
-        metric = spec(rig, x, target=v.of, options=dict(v.options))
+        data = {"data": v.data} if getattr(v, "data", None) is not None else {}
+        metric = spec(rig, x, target=v.of, options=dict(v.options), **data)
         values, valid = metric.values, metric.valid
         if len(values) != len(x):
             raise ValueError(f"check {v.check!r} returned {len(values)} values for {len(x)} samples")
@@ -366,7 +367,9 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     inputs = {}
     if getattr(rig, "file", None):
         inputs[_relpath(rig.file)] = rig.sha256
-    for path, sha in dict(getattr(requirements, "files", {}) or {}).items():
+    # requirement documents and the measured data they name (RequirementSet.input_files)
+    req_files = getattr(requirements, "input_files", None) or getattr(requirements, "files", {}) or {}
+    for path, sha in dict(req_files).items():
         inputs[_relpath(path)] = sha
     for path, sha in dict(extra_inputs or {}).items():
         inputs[_relpath(path)] = sha

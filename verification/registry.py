@@ -11,6 +11,10 @@ A check computes its metric for **all samples at once**::
 ``models.SAMPLE_COLUMNS`` in internal units; ``target`` one of the check's ``targets``;
 ``options`` a dict with every declared option filled in (defaults applied by the loader).
 
+A check registered with ``data=True`` compares the rig with measured data: it is called with a
+further keyword ``data`` (the requirement's resolved ``verification.data``, see
+``verification.measured_data``), and a requirement using it must name its data.
+
 The engine compares ``Metric.values`` with the requirement's criterion.  A sample whose
 ``valid`` is False fails whatever its value (e.g. a frequency-domain metric of an unstable loop).
 """
@@ -26,8 +30,8 @@ __all__ = ["Option", "Metric", "CheckSpec", "register", "registered", "TARGETS",
 
 #: What a check may be applied to (a requirement's ``verification.of``).
 TARGETS = ("closed_loop", "open_loop", "complementary", "sensitivity", "plant", "nominal_loop",
-           "integrated_simulation")
-KINDS = ("poles", "frequency", "time", "design", "simulation")
+           "integrated_simulation", "displacement_per_volt")
+KINDS = ("poles", "frequency", "time", "design", "simulation", "measured")
 
 
 @dataclass(frozen=True)
@@ -66,21 +70,24 @@ class CheckSpec:
     kind: str
     options: dict
     definition: str
+    needs_data: bool = False          # called with ``data=`` (a requirement's verification.data)
 
     @property
     def summary(self) -> str:
         return self.definition.strip().splitlines()[0] if self.definition.strip() else ""
 
-    def __call__(self, rig, samples, *, target: str, options: dict | None = None) -> Metric:
+    def __call__(self, rig, samples, *, target: str, options: dict | None = None, data=None) -> Metric:
         opts = {k: o.default for k, o in self.options.items()}
         opts.update(options or {})
-        return self.func(rig, np.asarray(samples, dtype=float), target=target, options=opts)
+        extra = {"data": data} if self.needs_data else {}
+        return self.func(rig, np.asarray(samples, dtype=float), target=target, options=opts, **extra)
 
 
 _REGISTRY: dict[str, CheckSpec] = {}
 
 
-def register(name: str, *, unit: str, targets: tuple, kind: str, options: dict | None = None):
+def register(name: str, *, unit: str, targets: tuple, kind: str, options: dict | None = None,
+             data: bool = False):
     """Class-free decorator that adds a check to the registry (see module docstring)."""
     bad = [t for t in targets if t not in TARGETS]
     if bad:
@@ -92,7 +99,7 @@ def register(name: str, *, unit: str, targets: tuple, kind: str, options: dict |
         if name in _REGISTRY and _REGISTRY[name].func is not func:
             raise ValueError(f"check {name!r} registered twice")
         _REGISTRY[name] = CheckSpec(name, func, unit, tuple(targets), kind, dict(options or {}),
-                                    inspect.getdoc(func) or "")
+                                    inspect.getdoc(func) or "", bool(data))
         return func
 
     return deco

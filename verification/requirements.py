@@ -34,6 +34,8 @@ from dlsq.models.units import DIMENSIONS
 from dlsq.models.yamlsrc import LineMap, load_yaml
 
 from .catalog import all_checks
+from .checks.measured import requirement_data_issues
+from .measured_data import MeasuredData
 
 __all__ = [
     "Criterion", "Scope", "Verification", "Requirement", "RequirementSet", "load_requirements",
@@ -53,7 +55,7 @@ def default_requirements_dir(cwd: Path | None = None) -> tuple[Path, str]:
         return local.resolve(), "./requirements"
     return SHIPPED_REQUIREMENTS_DIR, "the shipped Nam & Hong (2002) requirement set"
 
-METHODS = ("analysis", "simulation", "inspection", "decomposition")
+METHODS = ("analysis", "simulation", "inspection", "decomposition", "test")
 OPERATORS = ("<", "<=", ">", ">=")
 ID_PATTERN = r"^[A-Z][A-Z0-9]*(-[A-Z0-9]+)+$"
 #: Units a criterion may be stated in (besides the units of the registered checks).
@@ -106,13 +108,16 @@ class Scope(BaseModel):
 
 
 class Verification(BaseModel):
-    """How a requirement is verified.  ``decomposition``: the worst verdict of its children."""
+    """How a requirement is verified.  ``decomposition``: the worst verdict of its children;
+    ``test``: a check against measured rig data named in ``data`` (``verification.measured_data``)."""
 
     model_config = _STRICT
-    method: Literal["analysis", "simulation", "inspection", "decomposition"]
+    method: Literal["analysis", "simulation", "inspection", "decomposition", "test"]
     check: str | None = Field(None, description="a registered check")
     of: str | None = Field(None, description="what the check is applied to (one of the check's targets)")
     criterion: Criterion | None = None
+    data: MeasuredData | None = Field(None, description="measured data of a 'test' (file relative to the "
+                                                        "requirement file; the loader resolves it)")
     scope: Scope = Field(default_factory=Scope)
     options: Annotated[dict[str, Any], Field(strict=False)] = Field(
         default_factory=dict, description="options declared by the check (defaults filled in by the loader)")
@@ -144,6 +149,13 @@ class RequirementSet:
     requirements: tuple                       # tuple[Requirement, ...]
     files: Mapping[str, str]                  # path -> SHA-256 of every requirement file
     locations: Mapping[str, str] = field(default_factory=dict)   # id -> path
+    data_files: Mapping[str, str] = field(default_factory=dict)  # path -> SHA-256 of measured data files
+
+    @property
+    def input_files(self) -> Mapping[str, str]:
+        """Every file the set was read from (requirement documents and measured data): path -> SHA-256.
+        The one hook for anything that identifies a qualification by its inputs."""
+        return MappingProxyType({**dict(self.files), **dict(self.data_files)})
 
     def __iter__(self):
         return iter(self.requirements)
@@ -375,6 +387,7 @@ def load_requirements(folder_or_files, *, external_ids: Iterable[str] = ()) -> R
     paths, issues = _collect_paths(folder_or_files)
     loaded: dict[str, tuple[Requirement, LineMap, Path]] = {}
     hashes: dict[str, str] = {}
+    data_hashes: dict[str, str] = {}
     for path in paths:
         try:
             data, lines = load_yaml(path)
@@ -402,6 +415,10 @@ def load_requirements(folder_or_files, *, external_ids: Iterable[str] = ()) -> R
             continue
         sem, req = _semantic_issues(req, lines, checks)
         issues.extend(sem)
+        if req.verification.method == "test" or req.verification.data is not None:
+            found, req, files = requirement_data_issues(req, checks.get(req.verification.check), lines, path)
+            issues.extend(found)
+            data_hashes.update(files)
         loaded[req.id] = (req, lines, path)
 
     reqs = {i: t[0] for i, t in loaded.items()}
@@ -426,6 +443,7 @@ def load_requirements(folder_or_files, *, external_ids: Iterable[str] = ()) -> R
         requirements=tuple(reqs[i] for i in order),
         files=MappingProxyType(dict(hashes)),
         locations=MappingProxyType({i: str(loaded[i][2]) for i in order}),
+        data_files=MappingProxyType(dict(data_hashes)),
     )
 
 
