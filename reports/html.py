@@ -204,6 +204,7 @@ def _requirement_views(q, figures_present: set) -> list:
     known = set(ids)
     children = {rid: [c for c, r in zip(ids, reqs) if rid in tuple(_g(r, "derived_from", ()) or ())] for rid in ids}
     per_req_ev = (q.evidence or {}).get("requirements", {}) or {}
+    measured_ev = (q.evidence or {}).get("measured", {}) or {}
     out = []
     for rid, r in zip(ids, reqs):
         ver = _g(r, "verification")
@@ -244,7 +245,7 @@ def _requirement_views(q, figures_present: set) -> list:
             "worst_rows": _worst_rows(wc),
             "waiver": _waiver_view(_g(o, "waiver")),
             "figures": fig_keys,
-            "has_scatter": rid in per_req_ev,
+            "has_scatter": rid in per_req_ev and rid not in measured_ev,   # measured: one value for the box
             "pytest_id": pytest_node_id(rid, q.inputs),
             "pytest_path": pytest_node_id(rid, q.inputs).rsplit("::", 1)[0],
             "is_root": not parents,
@@ -271,6 +272,21 @@ def _scatter_svgs(q, plots) -> dict:
         except Exception as exc:  # a plot problem must not lose the report; say so where it belongs
             out[rid] = None
             out[f"{rid}:error"] = f"{type(exc).__name__}: {exc}"
+    return out
+
+
+def _measured_svgs(q) -> dict:
+    """Fig. 5-style figures of the measured-data requirements (``reports.measured_plot``)."""
+    from .measured_plot import measured_figure
+
+    out = {}
+    for rid, data in ((q.evidence or {}).get("measured", {}) or {}).items():
+        try:
+            out[rid] = Markup(measured_figure(rid, data))
+        except Exception as exc:  # a plot problem must not lose the report; say so where it belongs
+            out[rid] = None
+            out[f"{rid}:error"] = f"{type(exc).__name__}: {exc}"
+        out[f"{rid}:data"] = data
     return out
 
 
@@ -405,7 +421,7 @@ def _context(q) -> dict:
         "requirements": views, "figures": [(k, number[k], FIGURES[k][0], FIGURES[k][1], figs[k], used_by[k])
                                            for k in FIGURES if k in figs],
         "figure_number": number, "figure_title": {k: FIGURES[k][0] for k in FIGURES},
-        "scatters": scatters, "trace": _traceability(q, views), "consistency": _consistency(q),
+        "scatters": scatters, "measured": _measured_svgs(q), "trace": _traceability(q, views), "consistency": _consistency(q),
         "configuration": _configuration(q), "inputs": sorted((q.inputs or {}).items()),
         "software": sorted((q.software or {}).items()), "deviations": deviations,
         "random_plan": ev.get("random_samples") or {}, "integrated_rows": _integrated_table(ev),

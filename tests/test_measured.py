@@ -202,18 +202,24 @@ def test_missing_column_exits_2_naming_the_file_and_writes_nothing(tmp_path):
     assert not out.exists()
 
 
-def test_qualify_cli_records_the_data_file_and_the_figure(tmp_path, rig):
-    req = tmp_path / "reqs"
-    req.mkdir()
-    frf_csv(req / "data.csv", rig)
-    measured_req(req)
-    out = tmp_path / "out"
-    with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
-        code = main(["qualify", "--requirements", str(req), "--out", str(out)])
-    assert code == 0
-    res = json.loads((out / "results.json").read_text())
-    sha = hashlib.sha256((req / "data.csv").read_bytes()).hexdigest()
-    assert sha in res["inputs"].values()
+def test_results_inputs_and_report_figure(tmp_path, rig):
+    from dlsq.reports.html import render_html
+    from dlsq.verification.checks.measured import measured_evidence
+    from dlsq.verification.evidence import jsonable
+
+    frf_csv(tmp_path / "data.csv", rig)
+    measured_req(tmp_path)
+    rs = load_requirements(tmp_path)
+
+    def collect(rig, requirements, outcomes):       # only the measured evidence (the rest takes seconds)
+        return jsonable({"measured": {r.id: measured_evidence(rig, r) for r in requirements}, "notes": []})
+
+    q = qualify(rig, rs, collect=collect, analyse=lambda rig, reqs: [])
+    res = q.to_json()
+    sha = hashlib.sha256((tmp_path / "data.csv").read_bytes()).hexdigest()
+    assert res["inputs"][str(tmp_path / "data.csv")] == sha
     assert res["requirements"][0]["verdict"] == "pass"
-    html = (out / "report.html").read_text()
-    assert 'aria-label="measured-DLS-MEA-001"' in html
+    ev = res["evidence"]["measured"]["DLS-MEA-001"]
+    assert ev["excursion_db"] == 0.0 and len(ev["envelope_db_min"]) == len(ev["frequency_hz"])
+    html = render_html(q)
+    assert 'aria-label="measured-DLS-MEA-001"' in html and "against the model's envelope" in html

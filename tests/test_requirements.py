@@ -268,7 +268,7 @@ def test_schema_rejects_unknown_keys_and_lists_checks():
     assert s["additionalProperties"] is False
     ver = s["$defs"]["Verification"]
     assert ver["properties"]["check"]["enum"] == sorted(all_checks())
-    assert ver["properties"]["method"]["enum"] == ["analysis", "simulation", "inspection", "decomposition"]
+    assert ver["properties"]["method"]["enum"] == ["analysis", "simulation", "inspection", "decomposition", "test"]
     assert schema_text().endswith("\n")
 
 

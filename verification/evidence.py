@@ -12,6 +12,8 @@ non-finite numbers become ``None``) with
   (paper Fig. 8; force normalised by the commanded force);
 - ``requirements``: per requirement the metric against each uncertain parameter (from
   ``Outcome.per_sample``), with the limit;
+- ``measured``: per ``method: test`` requirement the measured response, the model envelope over
+  the whole box and the coherence (``verification.checks.measured.measured_evidence``, Fig. 5);
 - ``integrated_simulation`` / ``qft``: whatever ``models.integrated.simulation_evidence(rig)`` and
   ``models.qft.qft_evidence(rig)`` return, when those producers exist.
 
@@ -30,6 +32,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from dlsq.models import qft, simulate
+from dlsq.verification.checks.measured import measured_evidence
 from dlsq.models.servo_valve import SAMPLE_COLUMNS
 
 __all__ = [
@@ -324,6 +327,16 @@ def collect(rig, requirements, outcomes, *, producers: dict | None = None) -> di
         "requirements": _per_requirement(requirements, outcomes),
         "notes": [],
     }
+    measured = {}
+    for req in requirements or ():
+        if getattr(getattr(req, "verification", None), "data", None) is not None:
+            data, err = _optional(f"measured evidence of {req.id}", lambda r, req=req: measured_evidence(r, req), rig)
+            if data is not None:
+                measured[req.id] = data
+            if err:
+                ev["notes"].append(err)
+    if measured:
+        ev["measured"] = measured
     if producers is None:
         producers = default_producers(rig)
     for key, (name, producer) in producers.items():
