@@ -115,7 +115,9 @@ def _selected(session, reqs, folder: Path):
                 stack.append(child.id)
     keep = tuple(r for r in reqs if r.id in wanted)
     files = {p: h for p, h in reqs.files.items() if Path(p).stem in wanted}
-    return RequirementSet(keep, files, {i: reqs.locations[i] for i in wanted if i in reqs.locations})
+    named = {r.verification.data.file for r in keep if getattr(r.verification, "data", None) is not None}
+    data = {p: h for p, h in getattr(reqs, "data_files", {}).items() if p in named}
+    return RequirementSet(keep, files, {i: reqs.locations[i] for i in wanted if i in reqs.locations}, data)
 
 
 def _qualification(config, session, folder: Path):
