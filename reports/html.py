@@ -189,7 +189,8 @@ def _waiver_view(w) -> dict | None:
     status = w.get("status", "applied")
     return {
         "status": status, "note": w.get("note", ""), "requirement": w.get("requirement", ""),
-        "scope": w.get("scope_text") or (w.get("scope") if isinstance(w.get("scope"), str) else _kv_text(w.get("scope"))),
+        "scope": w.get("scope_text") or (w.get("scope") if isinstance(w.get("scope"), str)
+                                         else _kv_text(w.get("scope"))),
         "justification": w.get("justification", ""), "approved_by": w.get("approved_by", ""),
         "date": w.get("date", ""), "expires": w.get("expires", ""), "source": w.get("source", ""),
         "file": w.get("file", ""), "line": w.get("line"),
@@ -237,7 +238,8 @@ def _requirement_views(q, figures_present: set) -> list:
             "options": _kv_text(_g(ver, "options") or {}),
             "verdict": verdict, "verdict_text": _VERDICT_TEXT.get(verdict, verdict.upper()),
             "value": (f"{_num(value)} {unit}".strip() if value is not None else "—"),
-            "limit": limit, "margin": (f"{_num(_g(wc, 'margin'))} {unit}".strip() if _g(wc, "margin") is not None else "—"),
+            "limit": limit,
+            "margin": (f"{_num(_g(wc, 'margin'))} {unit}".strip() if _g(wc, "margin") is not None else "—"),
             "samples_evaluated": _g(o, "samples_evaluated", 0) if o is not None else 0,
             "samples_failed": _g(o, "samples_failed", 0) if o is not None else 0,
             "message": str(_g(o, "message", "") or ""), "error": _g(o, "error"),
@@ -421,12 +423,14 @@ def _context(q) -> dict:
         "requirements": views, "figures": [(k, number[k], FIGURES[k][0], FIGURES[k][1], figs[k], used_by[k])
                                            for k in FIGURES if k in figs],
         "figure_number": number, "figure_title": {k: FIGURES[k][0] for k in FIGURES},
-        "scatters": scatters, "measured": _measured_svgs(q), "trace": _traceability(q, views), "consistency": _consistency(q),
+        "scatters": scatters, "measured": _measured_svgs(q), "trace": _traceability(q, views),
+        "consistency": _consistency(q),
         "configuration": _configuration(q), "inputs": sorted((q.inputs or {}).items()),
         "software": sorted((q.software or {}).items()), "deviations": deviations,
         "random_plan": ev.get("random_samples") or {}, "integrated_rows": _integrated_table(ev),
         "integrated_meta": {k: str(v) for k, v in (ev.get("integrated_simulation") or {}).items()
-                            if k in ("figure", "variant", "command_g", "notes")}, "evidence_notes": list(ev.get("notes") or []) + problems,
+                            if k in ("figure", "variant", "command_g", "notes")},
+        "evidence_notes": list(ev.get("notes") or []) + problems,
         "num": _num,
     }
 

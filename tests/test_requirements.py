@@ -258,7 +258,8 @@ def test_repository_requirements_load():
 
 def test_committed_schema_equals_generated():
     committed = json.loads((REQUIREMENTS_DIR / "schema.json").read_text())
-    assert committed == json_schema(), "regenerate: python -m verification.requirements --schema > requirements/schema.json"
+    assert committed == json_schema(), \
+        "regenerate: python -m dlsq.verification.requirements --schema > requirements/schema.json"
 
 
 def test_schema_rejects_unknown_keys_and_lists_checks():

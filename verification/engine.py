@@ -401,7 +401,8 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
             warnings.append(f"consistency not analysed: {type(exc).__name__}: {exc}")
             consistency = [{"error": warnings[-1]}]
     configuration["warnings"] = warnings
-    configuration["finished_at"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds").replace("+00:00", "Z")
+    finished = _dt.datetime.now(_dt.timezone.utc)
+    configuration["finished_at"] = finished.isoformat(timespec="seconds").replace("+00:00", "Z")
     return Qualification(rig=rig, requirements=reqs, outcomes=ordered, inputs=inputs,
                          software=software_versions(), configuration=configuration,
                          vertices=vertex_records(rig), evidence=evidence, consistency=consistency)
