@@ -30,8 +30,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dlsq.verification.lti import loop_response
-
 __all__ = ["TARGETS", "Envelope", "response", "envelope", "exact_envelope", "search_envelope"]
 
 #: Responses an envelope can be computed for.
@@ -74,14 +72,19 @@ def response(rig, samples, omega_rad_s, target: str) -> np.ndarray:
     """H(j omega) of ``target`` for every sample: omega (m,) shared -> (n, m), or (n, m) per sample.
 
     ``plant`` P = F/u (lbf/V), ``displacement_per_volt`` Y_P/u (in/V, Fig. 5, boundary condition in
-    ``models.load_actuator``), ``closed_loop`` T = F L/(1+L) (lbf/lbf)."""
+    ``models.load_actuator``), ``closed_loop`` T = F L/(1+L) (lbf/lbf) with L = G P.  Evaluated
+    factor-wise (valve, actuator, controller, pre-filter), never from the degree-10 polynomials."""
     x = np.atleast_2d(np.asarray(samples, dtype=float))
     w = np.asarray(omega_rad_s, dtype=float)
     if target in EXACT_TARGETS:
         fixed = _fixed_part(rig, w, target)
         return _valve(x, w) * (fixed if w.ndim == 2 else fixed[None, :])
     if target == "closed_loop":
-        return loop_response(rig, x, w, "closed_loop")
+        wg = w if w.ndim == 2 else w[None, :]
+        p = _valve(x, w) * _fixed_part(rig, wg, "plant")
+        loop = rig.controller.freqresp(wg) * p
+        f = rig.prefilter.freqresp(wg) if rig.prefilter is not None else 1.0
+        return f * loop / (1.0 + loop)
     raise ValueError(f"envelope: unknown target {target!r}; expected one of {TARGETS}")
 
 
