@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from dlsq.models.errors import InputError, Issue
+from dlsq.models.parameters import IssueCollector
 from dlsq.verification.envelope import Envelope, envelope
 from dlsq.verification.measured_data import MeasuredFRF, read_measured
 from dlsq.verification.registry import Metric, Option, register
@@ -124,10 +125,8 @@ def requirement_data_issues(req, spec, lines, requirement_file) -> tuple[list[Is
     folder, {data file: SHA-256}).  Reads and validates the data file itself, so bad data is an
     input error when the requirement set is loaded, before any computation on the rig."""
     v = req.verification
-    issues: list[Issue] = []
-
-    def err(path, message, value=None, expected=None):
-        issues.append(Issue(lines.file, lines.line(path), path, message, value, expected))
+    ctx = IssueCollector(lines)          # the suite's one graded-issue path (file, line, field, value)
+    issues, err = ctx.issues, ctx.err
 
     needs = bool(spec is not None and spec.needs_data)
     if v.method == "test" and v.data is None:
