@@ -143,3 +143,23 @@ def test_exact_envelope_on_boxes_and_actuators_unlike_ours(k0, kr, wn0, wr, z0, 
         np.testing.assert_allclose(b.mag_db_min, a.mag_db_min, atol=1e-6)
         lo, hi = _brute(rig, w, target, n=(3, 41, 21))
         assert np.all(a.mag_db_min <= lo + 1e-9) and np.all(a.mag_db_max >= hi - 1e-9)
+
+
+@settings(max_examples=6, deadline=None)
+@given(st.floats(0.3, 3.0), st.floats(1.0, 3.0), st.floats(10.0, 300.0), st.floats(1.2, 4.0),
+       st.floats(0.1, 1.0), st.floats(1.1, 3.0), st.floats(0.2, 3.0))
+def test_closed_loop_search_on_loops_unlike_ours(k0, kr, wn0, wr, z0, zr, gain):
+    """Any box and controller gain: the searched envelope contains a dense grid and every value is
+    attained at its arg point inside the box."""
+    base = load_rig()
+    g = base.controller
+    box = UncertaintyBox(low=(k0, wn0, z0), high=(k0 * kr, wn0 * wr, z0 * zr))
+    rig = dataclasses.replace(base, box=box, controller=dataclasses.replace(g, num=tuple(gain * c for c in g.num)))
+    w = np.logspace(0.5, 3.3, 9)
+    env = search_envelope(rig, w, "closed_loop")
+    lo, hi = _brute(rig, w, "closed_loop", n=(5, 25, 13))
+    assert np.all(env.mag_db_min <= lo + 1e-9) and np.all(env.mag_db_max >= hi - 1e-9)
+    for arg, val in ((env.argmin_mag, env.mag_db_min), (env.argmax_mag, env.mag_db_max)):
+        assert rig.box.contains(arg).all()
+        got = 20 * np.log10(np.abs(np.diagonal(response(rig, arg, w, "closed_loop"))))
+        np.testing.assert_allclose(got, val, atol=1e-9)
