@@ -6,6 +6,7 @@ whose issues name the file, the line, the field, the value and what was expected
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -69,6 +70,7 @@ class Rig:
     upper_bound: RationalTF           # T_U, Eq. 9
     parameters: tuple = ()            # tuple[Parameter, ...], for provenance tables
     overrides: tuple = ()             # ("path", "value") pairs that were applied
+    override_file_values: tuple = ()  # ("path", value in the file before the override), same order
     aircraft: Any = None              # parsed by models.integrated when present
     sha256: str = ""
 
@@ -143,7 +145,8 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     return parts, value
 
 
-def _apply_override(data: dict, parts: list[str], value, file: str) -> None:
+def _apply_override(data: dict, parts: list[str], value, file: str):
+    """Set the field at ``parts`` to ``value``; returns the value the file gave it."""
     node = data
     text = ".".join(parts)
     for i, p in enumerate(parts[:-1]):
@@ -151,7 +154,8 @@ def _apply_override(data: dict, parts: list[str], value, file: str) -> None:
         try:
             node = node[key]
         except (KeyError, IndexError, TypeError):
-            raise InputError.single("--set", None, text, f"unknown override path (no '{'.'.join(parts[:i+1])}' in {file})",
+            missing = ".".join(parts[:i + 1])
+            raise InputError.single("--set", None, text, f"unknown override path (no '{missing}' in {file})",
                                     text, "a dotted path to an existing field") from None
     last: Any = parts[-1] if parts else ""
     if isinstance(node, list) and str(last).isdigit():
@@ -163,11 +167,12 @@ def _apply_override(data: dict, parts: list[str], value, file: str) -> None:
                                 "a dotted path to an existing field")
     target = node[last]
     if isinstance(target, dict) and "value" in target:
-        target["value"] = value       # section.param=number sets the parameter's value
+        old, target["value"] = target["value"], value   # section.param=number sets the parameter's value
     elif isinstance(target, dict) and "range" in target:
-        target["range"] = value
+        old, target["range"] = target["range"], value
     else:
-        node[last] = value
+        old, node[last] = target, value
+    return copy.deepcopy(old)
 
 
 def available_rigs() -> list[str]:
@@ -195,11 +200,11 @@ def load_rig(name_or_path="nam-hong-2002", overrides=()) -> Rig:
     path = rig_path(name_or_path)
     data, lines = load_yaml(path)
     sha = hashlib.sha256(path.read_bytes()).hexdigest()
-    applied = []
+    applied, file_values = [], []
     if isinstance(data, dict):
         for ov in overrides:
             parts, value = parse_override(ov) if isinstance(ov, str) else ov
-            _apply_override(data, parts, value, str(path))
+            file_values.append((".".join(parts), _apply_override(data, parts, value, str(path))))
             applied.append((".".join(parts), value))
     ctx = IssueCollector(lines)
     if not ctx.keys(data, "", TOP_KEYS | set(OPTIONAL_SECTIONS),
@@ -268,5 +273,5 @@ def load_rig(name_or_path="nam-hong-2002", overrides=()) -> Rig:
         name=name, title=str(data.get("title", name)), description=str(data.get("description", "")),
         file=str(path), nominal_kind=nominal, box=box, actuator=actuator, controller=controller,
         prefilter=prefilter, lower_bound=lower, upper_bound=upper, parameters=tuple(params),
-        overrides=tuple(applied), aircraft=extras.get("aircraft"), sha256=sha,
+        overrides=tuple(applied), override_file_values=tuple(file_values), aircraft=extras.get("aircraft"), sha256=sha,
     )

@@ -1,4 +1,4 @@
-"""Renders a Qualification record (HTML, and helpers for JSON/JUnit). Decides nothing."""
-from .html import configuration_id, render_html
+"""Renders a Qualification record (HTML). Decides nothing; reads only the record."""
+from .html import render_html
 
-__all__ = ["render_html", "configuration_id"]
+__all__ = ["render_html"]

@@ -2,15 +2,18 @@
 
 ``render_html(q)`` turns a :class:`verification.record.Qualification` into HTML.  It decides
 nothing: verdicts, worst cases and margins come from the record, plot data from
-``q.evidence`` (``verification.evidence.collect``).  Jinja2 autoescaping is on, so any text from
-an input file (a requirement title, a waiver justification) is shown as text, never run.
+``q.evidence`` (``verification.evidence.collect``), the traceability matrix, coverage, check
+definitions and verdict words from ``q.traceability`` (``verification.traceability.build``), the
+configuration ID and input version states from the record, the changes since a baseline from
+``q.baseline``.  It imports nothing of ``dlsq.verification`` but the record module (a test
+checks that).  Jinja2 autoescaping is on, so any text from an input file (a requirement title, a
+waiver justification) is shown as text, never run.
 
-Deterministic: the same record gives the same bytes, except the one line holding the run's
-timestamps (``configuration.started_at`` / ``finished_at``).
+Reproducible: the same record gives the same bytes, except the one run-information block
+(``<div id="run-information">``: timestamps, evaluation date, command line, timings).
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import re
@@ -19,7 +22,9 @@ from pathlib import Path
 from jinja2 import Environment, FileSystemLoader, StrictUndefined
 from markupsafe import Markup
 
-__all__ = ["render_html", "configuration_id", "figure_keys_for", "pytest_node_id", "FIGURES"]
+from dlsq.verification.record import VERDICTS
+
+__all__ = ["render_html", "figure_keys_for", "pytest_node_id", "FIGURES", "RUN_INFO_START", "RUN_INFO_END"]
 
 _TEMPLATES = Path(__file__).resolve().parent / "templates"
 _TWO_PI = 2.0 * math.pi
@@ -58,8 +63,11 @@ _BY_TARGET = {"closed_loop": ("bode",), "open_loop": ("nichols",), "complementar
               "sensitivity": ("bode",), "integrated_simulation": ("integrated_simulation",),
               "nominal_loop": ("nichols", "qft")}
 
-_VERDICT_TEXT = {"pass": "PASS", "fail": "FAIL", "waived": "WAIVED", "error": "ERROR"}
-_TIMESTAMP_KEYS = ("started_at", "finished_at")
+#: The run-information block (timestamps, timings, command line): the only part of the report that
+#: differs between two runs of the same configuration.
+RUN_INFO_START = '<div id="run-information">'
+RUN_INFO_END = "</div><!-- run-information -->"
+_RUN_KEYS = ("started_at", "finished_at", "today", "command_line")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -106,40 +114,12 @@ def _kv_text(d) -> str:
     return ", ".join(f"{k}: {json.dumps(v, sort_keys=True, default=str)}" for k, v in d.items())
 
 
-def configuration_id(q) -> str:
-    """12 hex digits of SHA-256 over the inputs' SHA-256 and the software versions."""
-    payload = json.dumps({"inputs": dict(sorted((q.inputs or {}).items())),
-                          "software": dict(sorted((q.software or {}).items()))},
-                         sort_keys=True, default=str)
-    return hashlib.sha256(payload.encode()).hexdigest()[:12]
-
-
 def pytest_node_id(rid: str, inputs: dict) -> str:
     """``requirements/<ID>.yaml::<ID>`` with the path recorded in ``inputs`` when there is one."""
     for path in sorted(inputs or {}):
         if Path(path).name in (f"{rid}.yaml", f"{rid}.yml"):
             return f"{path}::{rid}"
     return f"requirements/{rid}.yaml::{rid}"
-
-
-def _check_spec(name):
-    if not name or name == "decomposition":
-        return None
-    try:
-        from dlsq.verification.catalog import get_check
-
-        return get_check(name)
-    except Exception:          # unknown or broken check: the report still renders, saying so
-        return None
-
-
-def _all_checks() -> dict:
-    try:
-        from dlsq.verification.catalog import all_checks
-
-        return all_checks()
-    except Exception:
-        return {}
 
 
 def figure_keys_for(check: str | None, target: str | None, kind: str | None) -> tuple:
@@ -198,7 +178,16 @@ def _waiver_view(w) -> dict | None:
     }
 
 
+def _words(q) -> dict:
+    """verdict -> word, from the record's traceability block."""
+    return {k: _g(v, "word", k.upper()) for k, v in ((q.traceability or {}).get("verdicts") or {}).items()}
+
+
 def _requirement_views(q, figures_present: set) -> list:
+    trace = q.traceability or {}
+    rows = {r["id"]: r for r in trace.get("rows", ()) or ()}
+    checks = trace.get("checks", {}) or {}
+    words = _words(q)
     reqs = list(q.requirements or ())
     outcomes = {o.requirement_id: o for o in (q.outcomes or ())}
     ids = [str(_g(r, "id")) for r in reqs]
@@ -214,17 +203,18 @@ def _requirement_views(q, figures_present: set) -> list:
         target = _g(ver, "of")
         crit = _plain(_g(ver, "criterion"))
         o = outcomes.get(rid)
-        spec = _check_spec(check)
-        kind = _g(spec, "kind")
+        row = rows.get(rid, {})
+        spec = checks.get(check) if row.get("check_known") else None
+        kind = row.get("kind")
         wc = _g(o, "worst_case")
         ocrit = _g(o, "criterion") or crit or {}
-        unit = _g(ocrit, "unit") or (_g(spec, "unit") if spec else "") or ""
+        unit = _g(ocrit, "unit") or _g(spec, "unit") or ""
         limit = (f"{_g(ocrit, 'op')} {_num(_g(ocrit, 'value'))} {unit}".strip()
                  if _g(ocrit, "op") is not None else ("—" if method == "decomposition" else "informative"))
         value = _g(wc, "value")
         fig_keys = [k for k in figure_keys_for(check, target, kind) if k in figures_present]
         parents = list(_g(r, "derived_from", ()) or ())
-        verdict = _g(o, "verdict", "unverified") if o is not None else "unverified"
+        verdict = _g(o, "verdict") if o is not None else row.get("verdict", "none")
         out.append({
             "id": rid, "anchor": _anchor(rid), "title": str(_g(r, "title", "")),
             "text": str(_g(r, "text", "")), "source": str(_g(r, "source", "")),
@@ -232,18 +222,19 @@ def _requirement_views(q, figures_present: set) -> list:
             "parents": [(p, _anchor(p), p in known) for p in parents],
             "children": [(c, _anchor(c)) for c in children[rid]],
             "method": method, "check": check, "target": target, "kind": kind,
-            "definition": (spec.definition if spec is not None else ""),
-            "check_known": spec is not None,
+            "definition": _g(spec, "definition", "") or "",
+            "check_known": bool(row.get("check_known")),
+            "fingerprint": str(_g(o, "fingerprint", "") or ""),
             "scope": _kv_text(_g(o, "scope") or _g(ver, "scope")),
             "options": _kv_text(_g(ver, "options") or {}),
-            "verdict": verdict, "verdict_text": _VERDICT_TEXT.get(verdict, verdict.upper()),
+            "verdict": verdict, "verdict_text": words.get(verdict, "—" if verdict == "none" else verdict.upper()),
             "value": (f"{_num(value)} {unit}".strip() if value is not None else "—"),
             "limit": limit,
             "margin": (f"{_num(_g(wc, 'margin'))} {unit}".strip() if _g(wc, "margin") is not None else "—"),
             "samples_evaluated": _g(o, "samples_evaluated", 0) if o is not None else 0,
             "samples_failed": _g(o, "samples_failed", 0) if o is not None else 0,
             "message": str(_g(o, "message", "") or ""), "error": _g(o, "error"),
-            "duration": _num(_g(o, "duration_s"), 3),
+            "duration": _num(_g(o, "duration_s"), 3) if o is not None else "—",
             "worst_rows": _worst_rows(wc),
             "waiver": _waiver_view(_g(o, "waiver")),
             "figures": fig_keys,
@@ -327,39 +318,21 @@ def _integrated_table(ev: dict) -> list:
 
 
 def _traceability(q, views: list) -> dict:
-    """One row per requirement in set order (parents first), indented by its depth in the
-    derivation graph (longest path from a system requirement; a DAG, so no row is repeated)."""
+    """The matrix rows (the views, indented by the record's depth) and the record's coverage."""
+    trace = q.traceability or {}
+    depth = {r["id"]: r.get("depth", 0) for r in trace.get("rows", ()) or ()}
     by_id = {v["id"]: v for v in views}
-    depth: dict = {}
-
-    def d(rid, stack=()):
-        if rid in depth:
-            return depth[rid]
-        if rid in stack:                  # a cycle (the loader rejects them): stop, do not recurse
-            return 0
-        parents = [p for p, _, known in by_id[rid]["parents"] if known and p in by_id]
-        depth[rid] = 0 if not parents else 1 + max(d(p, stack + (rid,)) for p in parents)
-        return depth[rid]
-
-    order = [{"depth": min(d(v["id"]), 4), **v} for v in views]
-    used = {v["check"] for v in views if v["check"]}
-    registered = _all_checks()
-    orphans = [(name, spec.summary) for name, spec in registered.items() if name not in used]
-    unverified = []
-    decomposed = []
-    for v in views:
-        if v["method"] == "decomposition":
-            if v["children"]:
-                decomposed.append(v)
-            else:
-                unverified.append((v, "decomposition requirement without children"))
-        elif not v["check"]:
-            unverified.append((v, "no executable check"))
-        elif not v["check_known"]:
-            unverified.append((v, f"check '{v['check']}' is not registered"))
-        elif v["verdict"] == "unverified":
-            unverified.append((v, "no outcome in the record"))
-    return {"rows": order, "orphans": orphans, "unverified": unverified, "decomposed": decomposed}
+    cov = trace.get("coverage") or {}
+    return {
+        "present": bool(trace),
+        "rows": [{"depth": depth.get(v["id"], 0), **v} for v in views],
+        "orphans": [(c["name"], c.get("summary", "")) for c in cov.get("orphan_checks", ())],
+        "unverified": [(by_id[u["id"]], u["reason"]) for u in cov.get("unverified", ()) if u["id"] in by_id],
+        "decomposed": [by_id[d["id"]] for d in cov.get("decomposed", ()) if d["id"] in by_id],
+        "verified": cov.get("verified"), "total": cov.get("requirements"),
+        "legend": [(k, _g(v, "word", k.upper()), _g(v, "meaning", ""))
+                   for k, v in (trace.get("verdicts") or {}).items()],
+    }
 
 
 def _consistency(q) -> list:
@@ -380,31 +353,75 @@ def _consistency(q) -> list:
 
 
 def _counts(q) -> list:
-    counts = {k: 0 for k in ("pass", "fail", "waived", "error")}
+    words = _words(q)
+    counts = {k: 0 for k in VERDICTS}
     for o in q.outcomes or ():
         counts[o.verdict] = counts.get(o.verdict, 0) + 1
-    return [(k, _VERDICT_TEXT.get(k, k.upper()), n) for k, n in counts.items()]
+    return [(k, words.get(k, k.upper()), n) for k, n in counts.items()]
 
 
 def _configuration(q) -> dict:
     conf = dict(q.configuration or {})
-    stamps = {k: conf.pop(k) for k in _TIMESTAMP_KEYS if k in conf}
-    cmd = conf.pop("command_line", None)
+    run = {k: conf.pop(k, None) for k in _RUN_KEYS}
+    cmd = run.pop("command_line")
     git = {k: conf.pop(k) for k in list(conf) if k.startswith("git_")}
     other = [(k, json.dumps(_plain(v), sort_keys=True, default=str)) for k, v in sorted(conf.items())]
     cmd_text = " ".join(str(c) for c in cmd) if isinstance(cmd, (list, tuple)) else (cmd or "—")
-    return {"stamps": stamps, "command_line": cmd_text, "git": git, "other": other}
+    return {"stamps": run, "command_line": cmd_text, "git": git, "other": other}
 
 
-def _rig_view(rig) -> dict:
+def _given(v) -> str:
+    return "[" + ", ".join(_num(x, 6) for x in v) + "]" if isinstance(v, list) else str(v)
+
+
+def _rig_view(q) -> dict:
+    rig = q.rig
     params = []
-    for p in _g(rig, "parameters", ()) or ():
-        given = p.given if not isinstance(p.given, list) else "[" + ", ".join(_num(v, 6) for v in p.given) + "]"
-        params.append((p.name, str(given), p.unit, p.source))
+    for p in q.provenance():
+        params.append({"name": p["name"], "given": _given(p["given"]), "unit": p["unit"], "source": p["source"],
+                       "overridden": p["overridden"], "file_value": _given(p.get("file_value")),
+                       "file_source": p.get("file_source", "")})
     return {"name": str(_g(rig, "name", "")), "title": str(_g(rig, "title", "")),
             "description": str(_g(rig, "description", "")), "file": str(_g(rig, "file", "")),
             "sha256": str(_g(rig, "sha256", "")), "parameters": params,
             "overrides": [f"{k}={v}" for k, v in (_g(rig, "overrides", ()) or ())]}
+
+
+def _inputs(q) -> list:
+    versions = q.input_versions or {}
+    return [(path, sha, _g(versions.get(path), "state", "unknown")) for path, sha in sorted((q.inputs or {}).items())]
+
+
+def _fmt_change(r: dict) -> str:
+    """One changed requirement of the baseline block, in words."""
+    unit = r.get("unit") or ""
+    if r["change"] == "added":
+        return f"added (verdict {r['verdict']['new']})"
+    if r["change"] == "removed":
+        return f"removed (was {r['verdict']['old']})"
+    parts = []
+    if r.get("verdict_change"):
+        parts.append(f"verdict {r['verdict_change']}")
+    for key, label in (("value", "worst value"), ("margin", "margin")):
+        d = r.get(key) or {}
+        if d.get("delta") not in (None, 0, 0.0):
+            parts.append(f"{label} {_num(d.get('old'))} → {_num(d.get('new'))} {unit}".rstrip())
+    if r.get("content_changed"):
+        parts.append("content changed (fingerprint)" + (f": {'; '.join(r['content'])}" if r.get("content") else ""))
+    return "; ".join(parts) or "changed"
+
+
+def _baseline(q) -> dict | None:
+    b = q.baseline
+    if not b:
+        return None
+    rows = [{"id": r["id"], "anchor": _anchor(r["id"]), "worse": bool(r.get("worse")), "how": _fmt_change(r),
+             "in_run": r["change"] != "removed"} for r in b.get("requirements", ()) if r.get("change") != "unchanged"]
+    return {"file": str(b.get("file", "")), "old_id": b.get("old", {}).get("configuration_id") or "—",
+            "id_changed": bool(b.get("configuration_id_changed")), "rows": rows,
+            "regressions": list(b.get("regressions", ())), "parameters": list(b.get("rig_parameters", ())),
+            "overrides": b.get("rig_overrides"), "inputs": b.get("inputs") or {},
+            "software": list(b.get("software", ()))}
 
 
 def _context(q) -> dict:
@@ -419,13 +436,14 @@ def _context(q) -> dict:
     ev = q.evidence or {}
     return {
         "q": q, "overall": q.overall, "overall_class": q.overall.replace(" ", "-"),
-        "rig": _rig_view(q.rig), "counts": _counts(q), "config_id": configuration_id(q),
+        "rig": _rig_view(q), "counts": _counts(q), "config_id": q.configuration_id or "—",
+        "dirty": q.dirty, "baseline": _baseline(q), "run_info": (RUN_INFO_START, RUN_INFO_END),
         "requirements": views, "figures": [(k, number[k], FIGURES[k][0], FIGURES[k][1], figs[k], used_by[k])
                                            for k in FIGURES if k in figs],
         "figure_number": number, "figure_title": {k: FIGURES[k][0] for k in FIGURES},
         "scatters": scatters, "measured": _measured_svgs(q), "trace": _traceability(q, views),
         "consistency": _consistency(q),
-        "configuration": _configuration(q), "inputs": sorted((q.inputs or {}).items()),
+        "configuration": _configuration(q), "inputs": _inputs(q),
         "software": sorted((q.software or {}).items()), "deviations": deviations,
         "random_plan": ev.get("random_samples") or {}, "integrated_rows": _integrated_table(ev),
         "integrated_meta": {k: str(v) for k, v in (ev.get("integrated_simulation") or {}).items()

@@ -13,10 +13,12 @@ import numpy as np
 import pytest
 
 from dlsq import models
-from dlsq.reports import configuration_id, render_html
+from dlsq.reports import render_html
+from dlsq.reports.html import RUN_INFO_END, RUN_INFO_START
 from dlsq.verification import evidence as E
 from dlsq.verification.record import Outcome, Qualification, WorstCase
 from dlsq.verification.catalog import all_checks, get_check
+from dlsq.verification.traceability import build as build_traceability
 from dlsq.verification.waivers import Waiver, apply_waivers
 
 XSS = "<script>alert(1)</script>"
@@ -90,7 +92,11 @@ def _build(rig, started="2026-01-02T03:04:05Z", finished="2026-01-02T03:04:09Z")
                    "replication_rms_error_pct": 1.5} for k, lab in enumerate(rig.box.vertex_labels()[:2])]}
     inputs = {"models/rigs/nam-hong-2002.yaml": rig.sha256,
               **{f"requirements/{r.id}.yaml": f"{i:064x}" for i, r in enumerate(reqs)}}
+    versions = {p: {"state": "tracked-clean", "repository": "/repo", "commit": "abc123"} for p in inputs}
+    versions["requirements/DLS-INS-001.yaml"]["state"] = "untracked"
     return Qualification(
+        configuration_id="c0ffee" + "0" * 58, input_versions=versions,
+        traceability=build_traceability(reqs, outcomes),
         rig=rig, requirements=reqs, outcomes=outcomes, inputs=inputs,
         software={"python": "3.11.7", "numpy": "2.0", "dlsq": "0.1.0"},
         configuration={"command_line": ["dlsq", "qualify", "--seed", "3"], "samples": None, "seed": 3,
@@ -117,15 +123,14 @@ def html(q):
     return render_html(q)
 
 
-def test_summary_counts_and_configuration_id(q, html):
+def test_summary_counts_configuration_id_and_version_state(q, html):
     assert q.overall == "not qualified"
     assert "Overall: <strong>NOT QUALIFIED</strong>" in html
-    cid = configuration_id(q)
-    assert re.fullmatch(r"[0-9a-f]{12}", cid) and cid in html
-    changed = dataclasses.replace(q, inputs={**q.inputs, "models/rigs/nam-hong-2002.yaml": "0" * 64})
-    assert configuration_id(changed) != cid
-    later = dataclasses.replace(q, configuration={**q.configuration, "started_at": "2030-01-01T00:00:00Z"})
-    assert configuration_id(later) == cid                      # timestamps are not configuration
+    summary = html[html.index('id="summary"'):html.index('id="requirements"')]
+    assert q.configuration_id in summary
+    assert "<strong>DIRTY</strong>" in summary                 # one input is untracked
+    conf = html[html.index('id="configuration"'):]
+    assert "<td><strong>untracked</strong></td>" in conf and "<td>tracked-clean</td>" in conf
     # 2 fail (overshoot, tracking: expired waiver) + decomposition fail, 1 waived, 1 pass
     assert re.search(r'v-fail">FAIL</span> 3', html) and re.search(r'v-waived">WAIVED</span> 1', html)
     assert re.search(r'v-pass">PASS</span> 1', html)
@@ -153,12 +158,22 @@ def test_no_external_references(html):
         assert m.group(1).strip("'\" ").startswith("#"), m.group(0)
 
 
-def test_deterministic_apart_from_the_timestamp_line(rig, q, html):
-    other = render_html(_build(rig, started="2031-12-31T23:59:59Z", finished="2032-01-01T00:00:01Z"))
+def _outside_run_info(text: str) -> str:
+    assert text.count(RUN_INFO_START) == 1 and text.count(RUN_INFO_END) == 1
+    return text[:text.index(RUN_INFO_START)] + text[text.index(RUN_INFO_END):]
+
+
+def test_deterministic_apart_from_the_run_information_block(rig, q, html):
+    later = _build(rig, started="2031-12-31T23:59:59Z", finished="2032-01-01T00:00:01Z")
+    slower = tuple(dataclasses.replace(o, duration_s=o.duration_s + 7.0) for o in later.outcomes)
+    later = dataclasses.replace(later, outcomes=slower,
+                                configuration={**later.configuration, "command_line": ["dlsq", "qualify", "-o", "x"]})
+    other = render_html(later)
+    assert other != html
+    assert _outside_run_info(other) == _outside_run_info(html)
     diff = [d for d in difflib.unified_diff(html.splitlines(), other.splitlines(), lineterm="", n=0)
             if d[:1] in "+-" and not d.startswith(("+++", "---"))]
-    assert len(diff) == 2, diff
-    assert "2026-01-02T03:04:05Z" in diff[0] and "2031-12-31T23:59:59Z" in diff[1]
+    assert any("2031-12-31T23:59:59Z" in d for d in diff) and any("7.01 s" in d for d in diff)
 
 
 def test_requirement_section_has_definition_scope_worst_case_and_links(html):
@@ -274,7 +289,8 @@ def test_report_renders_in_headless_chromium(tmp_path, html):
 
 def test_record_without_evidence_or_outcomes_still_renders(rig, q):
     # e.g. an engine run whose evidence step was skipped: no figures, requirements marked unverified
-    bare = dataclasses.replace(q, outcomes=q.outcomes[:2], evidence={}, consistency=[])
+    bare = dataclasses.replace(q, outcomes=q.outcomes[:2], evidence={}, consistency=[],
+                               traceability=build_traceability(q.requirements, q.outcomes[:2]))
     out = render_html(bare)
     assert "No evidence data in the record." in out and "<svg" not in out
     assert "UNVERIFIED" in out and "no outcome in the record" in out

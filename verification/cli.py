@@ -1,17 +1,20 @@
 """``dlsq``: the command line of the qualification suite.
 
     dlsq qualify [--rig NAME|PATH] [--requirements DIR] [--out DIR] [--samples N] [--seed S]
-                 [--set key=value ...] [--waivers FILE ...]
+                 [--set key=value ...] [--waivers FILE ...] [--baseline OLD]
     dlsq list    [--requirements DIR]
     dlsq check   PATH...
+    dlsq diff    OLD NEW [--json] [--margin-tolerance X]
 
 Exit codes (a stable contract): 0 every requirement passes or is waived; 1 at least one fails
 (or its check raised); 2 bad input or usage, with a message on stderr naming file, line and field
-and no traceback.
+and no traceback.  ``dlsq diff``: 0 nothing got worse, 1 a verdict got worse or a requirement
+disappeared (or a margin shrank by more than ``--margin-tolerance``), 2 bad input.
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import json
 import sys
@@ -21,6 +24,7 @@ import dlsq
 from dlsq.models.errors import InputError, Issue
 
 from .requirements import default_requirements_dir
+from .summary import overall_line, summary_line
 
 __all__ = ["main", "build_parser", "DEFAULT_OUT", "DEFAULT_RIG"]
 
@@ -48,6 +52,16 @@ def _nonnegative_int(text: str) -> int:
     return v
 
 
+def _nonnegative_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not v >= 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return v
+
+
 def _requirements_dir(args) -> Path:
     """``--requirements`` when given; else ``./requirements`` or the shipped set (said on stderr)."""
     if args.requirements is not None:
@@ -61,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dlsq", description="Qualification suite for force-control loops of "
                                 "aerodynamic load simulators (Nam & Hong 2002).")
     p.add_argument("--version", action="version", version=f"dlsq {dlsq.__version__}")
-    sub = p.add_subparsers(dest="command", required=True, metavar="{qualify,list,check}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="{qualify,list,check,diff}")
 
     q = sub.add_parser("qualify", help="evaluate every requirement and write results.json, junit.xml, report.html")
     q.add_argument("--rig", default=DEFAULT_RIG, help=f"rig name or YAML path (default {DEFAULT_RIG})")
@@ -78,6 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a rig field, e.g. load_actuator.rod_stiffness=200000 (repeatable)")
     q.add_argument("--waivers", nargs="+", action="extend", default=[], metavar="FILE",
                    help="waiver files (YAML)")
+    q.add_argument("--baseline", default=None, metavar="OLD",
+                   help="results.json (or output folder) of a previous run: record and report what changed since")
     q.set_defaults(func=_cmd_qualify)
 
     ls = sub.add_parser("list", help="print the requirements with IDs, titles, sources and links")
@@ -88,6 +104,14 @@ def build_parser() -> argparse.ArgumentParser:
     ck = sub.add_parser("check", help="validate requirement and rig files only (exit 0 or 2)")
     ck.add_argument("paths", nargs="+", metavar="PATH")
     ck.set_defaults(func=_cmd_check)
+
+    df = sub.add_parser("diff", help="compare two qualification records (exit 1 when a verdict got worse)")
+    df.add_argument("old", metavar="OLD", help="results.json or output folder of the baseline run")
+    df.add_argument("new", metavar="NEW", help="results.json or output folder of the new run")
+    df.add_argument("--json", action="store_true", help="print the comparison as JSON")
+    df.add_argument("--margin-tolerance", type=_nonnegative_float, default=None, metavar="X",
+                    help="also a regression: a margin that shrank by more than X (criterion's unit)")
+    df.set_defaults(func=_cmd_diff)
     return p
 
 
@@ -117,22 +141,6 @@ def _render_html(qualification) -> str:
     return render_html(qualification)
 
 
-def _summary_line(o) -> str:
-    wc = o.worst_case
-    crit = o.criterion
-    if o.check == "decomposition" or o.verdict == "error":
-        detail = o.message.split(": ", 1)[-1]
-    elif wc is None:
-        detail = "no worst case"
-    else:
-        val = "undefined" if wc.value is None else f"{wc.value:.4g} {crit.get('unit') or ''}".rstrip()
-        lim = f"{crit['op']} {crit['value']:g} {crit.get('unit') or ''}".rstrip() if crit.get("op") else "informative"
-        sample = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in wc.sample.items())
-        note = f" [{wc.note}]" if wc.note else ""
-        detail = f"worst {val} (limit {lim}) at {sample}{note}"
-    return f"{o.verdict.upper():<7} {o.requirement_id:<12} {o.title}: {detail}"
-
-
 def _cmd_qualify(args, argv) -> int:
     from dlsq.models import load_rig
 
@@ -159,11 +167,25 @@ def _cmd_qualify(args, argv) -> int:
             waivers = load_waivers(args.waivers, requirement_ids=reqs.ids if reqs is not None else None)
         except InputError as exc:
             issues += exc.issues
+    baseline = None
+    if args.baseline is not None:
+        from .diff import load_results
+
+        try:
+            baseline = load_results(args.baseline)
+        except InputError as exc:
+            issues += [dataclasses.replace(i, field=f"--baseline: {i.field}") for i in exc.issues]
     if issues:
         raise InputError(issues)
     extra = {w: _sha256(w) for w in args.waivers}
     q = qualify(rig, reqs, samples=args.samples, seed=args.seed, waivers=waivers,
                 progress=_progress_printer(), command_line=["dlsq", *argv], extra_inputs=extra)
+    if baseline is not None:
+        from .diff import compare
+
+        block = compare(baseline, q.to_json())
+        block["file"] = str(args.baseline)
+        q = dataclasses.replace(q, baseline=block)
     files: dict[str, bytes] = {}
     junit = junit_xml(q).encode("utf-8")
     files["junit.xml"] = junit
@@ -177,11 +199,15 @@ def _cmd_qualify(args, argv) -> int:
     for w in q.configuration.get("warnings", ()):
         print(f"dlsq qualify: warning: {w}", file=sys.stderr)
     for o in q.outcomes:
-        print(_summary_line(o))
-    c = q.counts()
-    tally = ", ".join(f"{n} {k}" for k, n in c.items() if n)
+        print(summary_line(o))
+    state = "dirty: an input is not tracked-clean" if q.dirty else "all inputs tracked-clean"
+    print(f"Configuration ID: {q.configuration_id} ({state})")
+    if q.baseline is not None:
+        b = q.baseline
+        what = "; ".join(b["regressions"]) if b["regressions"] else "nothing got worse"
+        print(f"Since baseline {args.baseline}: {len(b['changed'])} requirement(s) changed; {what}")
     written = ", ".join(sorted(files))
-    print(f"Overall: {q.overall.upper()} ({tally}); exit {q.exit_code}; wrote {written} to {out}")
+    print(f"{overall_line(q.overall, q.counts(), q.exit_code)}; wrote {written} to {out}")
     return q.exit_code
 
 
@@ -262,6 +288,26 @@ def _cmd_check(args, argv) -> int:
         raise InputError(issues)
     print(f"ok: {n_reqs} requirement(s), {n_rigs} rig file(s) valid")
     return 0
+
+
+def _cmd_diff(args, argv) -> int:
+    from .diff import compare, format_text, load_results
+
+    issues: list[Issue] = []
+    docs = []
+    for given in (args.old, args.new):
+        try:
+            docs.append(load_results(given))
+        except InputError as exc:
+            issues += exc.issues
+    if issues:
+        raise InputError(issues)
+    d = compare(docs[0], docs[1], margin_tolerance=args.margin_tolerance)
+    if args.json:
+        print(json.dumps(d, indent=2, allow_nan=False))
+    else:
+        print(format_text(d, args.old, args.new))
+    return d["exit_code"]
 
 
 def main(argv=None) -> int:

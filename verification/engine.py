@@ -19,9 +19,9 @@ writes files except the version/git probes recorded in ``configuration``.
 """
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import platform
-import subprocess
 import time
 from pathlib import Path
 from typing import Callable, Iterable
@@ -40,8 +40,12 @@ from dlsq.models.servo_valve import SAMPLE_COLUMNS
 
 from . import consistency as _consistency
 from . import evidence as _evidence
+from . import identity as _identity
 from . import sampling as _sampling
+from . import summary as _summary
+from . import traceability as _traceability
 from . import worst_case as _worst_case
+from .identity import git_state
 from .record import Outcome, Qualification, WorstCase
 from .catalog import get_check
 
@@ -112,13 +116,6 @@ def _finite(x) -> float | None:
     return float(x) if x is not None and np.isfinite(x) else None
 
 
-def _fmt_sample(d: dict) -> str:
-    parts = []
-    for k, v in d.items():
-        parts.append(f"{k}={v:.4g}" if isinstance(v, (int, float)) and not isinstance(v, bool) else f"{k}={v}")
-    return ", ".join(parts)
-
-
 def _criterion_dict(req, unit: str | None) -> dict:
     c = req.verification.criterion
     if c is None:
@@ -177,15 +174,9 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
         margin = crit.margin(value) if (crit is not None and value is not None and w_ok) else None
         shown = _display(rig, w_x)
         worst = WorstCase(value=value, margin=_finite(margin), sample=shown, frequency_rad_s=_finite(w_at),
-                          source=str(w_source), note=str(w_reason) if (w_reason and not w_ok) else "")
+                          source=str(w_source), note=str(w_reason) if (w_reason and not w_ok) else "",
+                          label=str(w_label))
         verdict = "pass" if passed else "fail"
-        val_txt = f"{value:.4g} {unit}" if value is not None else "undefined"
-        if not w_ok:
-            val_txt += f" ({w_reason or 'invalid sample'})"
-        limit = f"limit {crit.text()}" if crit is not None else "informative, no limit"
-        where = f" at {w_at:.4g} rad/s" if _finite(w_at) is not None else ""
-        message = (f"{req.id} {verdict.upper()}: {v.check} worst {val_txt}{where}, {limit}; "
-                   f"{n_fail}/{n_eval} samples fail; worst sample {_fmt_sample(shown)} ({w_label})")
         per_sample = {
             "columns": list(SAMPLE_COLUMNS),
             "samples": x.tolist(),
@@ -194,14 +185,15 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
             "passed": [bool(a) for a in ok],
             "at_rad_s": [_finite(a) for a in at] if at is not None else None,
         }
-        return Outcome(**base, verdict=verdict, criterion=_criterion_dict(req, unit), worst_case=worst,
-                       samples_evaluated=n_eval, samples_failed=n_fail, message=message,
-                       per_sample=per_sample, duration_s=time.perf_counter() - t0)
+        out = Outcome(**base, verdict=verdict, criterion=_criterion_dict(req, unit), worst_case=worst,
+                      samples_evaluated=n_eval, samples_failed=n_fail, message="",
+                      per_sample=per_sample, duration_s=time.perf_counter() - t0)
+        return dataclasses.replace(out, message=_summary.message(out))
     except Exception as exc:  # a broken check must not stop the qualification of the others
         text = f"{type(exc).__name__}: {exc}"
         return Outcome(**base, verdict="error", criterion=_criterion_dict(req, unit), worst_case=None,
                        samples_evaluated=0, samples_failed=0,
-                       message=f"{req.id} ERROR: check {v.check!r} raised {text}", error=text,
+                       message=_summary.error_message(req.id, v.check, text), error=text,
                        duration_s=time.perf_counter() - t0)
 
 
@@ -210,17 +202,13 @@ def _decomposition(req, children: list[Outcome]) -> Outcome:
         verdict = "error"
     else:
         verdict = max((o.verdict for o in children), key=VERDICT_RANK.__getitem__)
-    bad = [o.requirement_id for o in children if o.verdict == verdict and verdict != "pass"]
-    detail = f" ({', '.join(bad)})" if bad else ""
-    counts = {k: sum(o.verdict == k for o in children) for k in VERDICT_RANK}
-    tally = ", ".join(f"{n} {k}" for k, n in counts.items() if n)
     return Outcome(
         requirement_id=req.id, title=req.title, verdict=verdict, check="decomposition", target="",
         criterion={"op": None, "value": None, "unit": None}, worst_case=None,
         samples_evaluated=sum(o.samples_evaluated for o in children),
         samples_failed=sum(o.samples_failed for o in children),
         scope={"children": [o.requirement_id for o in children]},
-        message=f"{req.id} {verdict.upper()}: worst of {len(children)} children{detail}; {tally}",
+        message=_summary.decomposition_message(req.id, verdict, children),
     )
 
 
@@ -279,34 +267,16 @@ def _input_folder(rig, requirements) -> Path:
     return Path.cwd()
 
 
-def git_state(folder: Path) -> dict:
-    """Version state of the git work tree holding ``folder``: {'commit', 'dirty', 'state'}.
-
-    ``state`` is "clean", "dirty" or "not under version control" (no git, or not in a work tree);
-    never an error."""
-    def run(*args):
-        return subprocess.run(["git", "-C", str(folder), *args], capture_output=True, text=True, timeout=10)
-
-    outside = {"commit": None, "dirty": None, "state": "not under version control"}
-    try:
-        head = run("rev-parse", "HEAD")
-        if head.returncode != 0:
-            return outside
-        status = run("status", "--porcelain", "--untracked-files=no")
-        dirty = bool(status.stdout.strip()) if status.returncode == 0 else None
-        return {"commit": head.stdout.strip(), "dirty": dirty,
-                "state": "dirty" if dirty else "clean" if dirty is not None else "unknown"}
-    except (OSError, subprocess.SubprocessError):
-        return outside
+_relpath = _identity.relpath
 
 
-def _relpath(p) -> str:
-    """``p`` relative to the working folder when under it, else absolute."""
-    p = Path(p).resolve()
-    try:
-        return str(p.relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(p)
+def _summary_of(o: Outcome) -> Outcome:
+    """The outcome with its final one-line message (after waivers changed verdicts)."""
+    if o.check == "decomposition":
+        return o
+    if o.verdict == "error":
+        return dataclasses.replace(o, message=_summary.error_message(o.requirement_id, o.check, o.error))
+    return dataclasses.replace(o, message=_summary.message(o))
 
 
 def qualify(rig, requirements, *, samples: int | None = None, seed: int | None = None, waivers=(),
@@ -319,7 +289,11 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     ``samples``/``seed`` override every scope's random count and seed; ``waivers`` are passed to
     ``verification.waivers.apply_waivers`` with ``today`` (default: today, UTC);
     ``progress(i, n, requirement_id)`` is called before each requirement (i from 1);
-    ``extra_inputs`` adds path -> SHA-256 entries (e.g. waiver files) to ``inputs``;
+    ``extra_inputs`` adds path -> SHA-256 entries (waiver files, any other file a verdict rests on)
+    to ``inputs``; measured-data files named by the requirements go in ``requirements.data_files``
+    (path -> SHA-256, on the :class:`RequirementSet`).  Every entry of ``inputs`` enters the
+    ``configuration_id`` (:mod:`verification.identity`) with the ``--set`` overrides, ``samples``,
+    ``seed`` and the software versions, and has its version state in ``input_versions``;
     ``collect_evidence=False`` skips the report's plot data and the consistency findings (the
     pytest plugin, which renders no report); they decide no verdict.
     ``search``, ``collect`` and ``analyse`` are the worst-case search, the evidence collector and
@@ -362,27 +336,44 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
         ordered = list(apply_waivers(tuple(ordered), waivers, today))
         outcomes = decompose({o.requirement_id: o for o in ordered})
         ordered = [outcomes[r.id] for r in reqs]
-    ordered = tuple(ordered)
+    prints = {r.id: _identity.fingerprint(r) for r in reqs}
+    ordered = tuple(dataclasses.replace(_summary_of(o), fingerprint=prints.get(o.requirement_id, ""))
+                    for o in ordered)
 
-    inputs = {}
+    inputs, roles = {}, {}
+
+    def add(path, sha, role):
+        inputs[_relpath(path)] = sha
+        roles[_relpath(path)] = role
+
     if getattr(rig, "file", None):
-        inputs[_relpath(rig.file)] = rig.sha256
-    # requirement documents and the measured data they name (RequirementSet.input_files)
-    req_files = getattr(requirements, "input_files", None) or getattr(requirements, "files", {}) or {}
-    for path, sha in dict(req_files).items():
-        inputs[_relpath(path)] = sha
+        add(rig.file, rig.sha256, "rig")
+    for path, sha in dict(getattr(requirements, "files", {}) or {}).items():
+        add(path, sha, "requirement")
+    # measured-data files the requirements read (RequirementSet.data_files: path -> SHA-256)
+    for path, sha in dict(getattr(requirements, "data_files", {}) or {}).items():
+        add(path, sha, "data")
+    waiver_files = {_relpath(w.file) for w in waivers if getattr(w, "file", "")}
     for path, sha in dict(extra_inputs or {}).items():
-        inputs[_relpath(path)] = sha
-
+        add(path, sha, "waiver" if _relpath(path) in waiver_files else "input")
+    software = software_versions()
+    overrides = [[k, v] for k, v in getattr(rig, "overrides", ())]
+    payload = _identity.configuration_payload(inputs=inputs, roles=roles, overrides=overrides, samples=samples,
+                                              seed=seed, software=software)
+    versions = _identity.input_versions(list(inputs))
+    git = git_state(_input_folder(rig, requirements))
     configuration = {
         "command_line": list(command_line) if command_line is not None else None,
         "samples": samples,
         "seed": seed,
-        "rig_overrides": [[k, v] for k, v in getattr(rig, "overrides", ())],
+        "rig_overrides": overrides,
         "waivers": len(tuple(waivers)),
         "today": str(today) if today else None,
         "started_at": started.isoformat(timespec="seconds").replace("+00:00", "Z"),
-        **{f"git_{k}": v for k, v in git_state(_input_folder(rig, requirements)).items()},
+        "git_commit": git["commit"],
+        # the run is dirty when any input file is not tracked-clean (input_versions has the detail)
+        "git_dirty": _identity.run_is_dirty(versions),
+        "git_state": git["state"],
     }
     evidence: dict = {}
     consistency: list = []
@@ -404,5 +395,7 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     finished = _dt.datetime.now(_dt.timezone.utc)
     configuration["finished_at"] = finished.isoformat(timespec="seconds").replace("+00:00", "Z")
     return Qualification(rig=rig, requirements=reqs, outcomes=ordered, inputs=inputs,
-                         software=software_versions(), configuration=configuration,
-                         vertices=vertex_records(rig), evidence=evidence, consistency=consistency)
+                         software=software, configuration=configuration,
+                         vertices=vertex_records(rig), evidence=evidence, consistency=consistency,
+                         configuration_id=_identity.configuration_id(payload), identity=payload,
+                         input_versions=versions, traceability=_traceability.build(reqs, ordered))

@@ -1,6 +1,8 @@
 """junit.xml: one ``<testcase>`` per requirement, so CI dashboards show the qualification.
 
-Each test case carries ``<properties>`` ``id``, ``value`` (worst value), ``limit``, ``op``,
+The suite's ``<properties>`` carry the ``configuration_id`` (verification.identity), whether the
+run is ``dirty`` (an input not tracked-clean), the rig, overall verdict, git commit, seed and
+samples.  Each test case carries ``<properties>`` ``id``, ``value`` (worst value), ``limit``, ``op``,
 ``unit``, ``margin``, ``verdict`` and ``worst_sample``; a ``fail`` is a ``<failure>`` and an
 ``error`` an ``<error>`` whose message is the outcome's one-line message.  A ``waived`` requirement
 is not a failure (the contract: exit code 0) and says so in its properties and ``<system-out>``.
@@ -40,7 +42,8 @@ def junit_xml(qualification) -> str:
                           tests=str(len(q.outcomes)), failures=str(counts["fail"]), errors=str(counts["error"]),
                           skipped="0", time=f"{total_time:.3f}",
                           timestamp=str(q.configuration.get("started_at", "")))
-    _properties(suite, {"rig": rig_name, "overall": q.overall, "git_commit": q.configuration.get("git_commit"),
+    _properties(suite, {"configuration_id": q.configuration_id, "dirty": "yes" if q.dirty else "no",
+                        "rig": rig_name, "overall": q.overall, "git_commit": q.configuration.get("git_commit"),
                         "seed": q.configuration.get("seed"), "samples": q.configuration.get("samples")})
     for o in q.outcomes:
         family = "-".join(o.requirement_id.split("-")[:2])
@@ -59,6 +62,8 @@ def junit_xml(qualification) -> str:
             "worst_sample": None if wc is None else wc.sample,
             "samples_evaluated": o.samples_evaluated,
             "samples_failed": o.samples_failed,
+            "fingerprint": o.fingerprint,
+            "configuration_id": q.configuration_id,
         }
         if o.waiver is not None:
             props["waiver_status"] = o.waiver.get("status")

@@ -184,6 +184,8 @@ class RequirementItem(pytest.Item):
             ("limit", "" if outcome.criterion.get("value") is None else f"{outcome.criterion['value']:g}"),
             ("op", outcome.criterion.get("op") or ""),
             ("unit", outcome.criterion.get("unit") or ""),
+            ("configuration_id", q.configuration_id),
+            ("fingerprint", outcome.fingerprint),
         ]
         if outcome.verdict in ("fail", "error"):
             raise RequirementFailure(outcome)

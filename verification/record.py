@@ -4,7 +4,8 @@
 ``rig``, ``inputs`` (path -> SHA-256), ``software`` (package versions), ``requirements`` (a list of
 ``{id, title, verdict, check, criterion {op, value, unit}, worst_case {value, margin, sample},
 samples_evaluated}``), ``vertices`` (the 8 extreme cases with L and T coefficients), plus
-``evidence``, ``consistency`` and ``configuration``.
+``configuration_id`` (first key), ``input_versions``, ``dirty``, ``identity``, ``traceability``,
+``evidence``, ``consistency``, ``configuration`` and, under ``--baseline``, ``baseline``.
 """
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["VERDICTS", "WorstCase", "Outcome", "Qualification", "json_safe", "RESULTS_SCHEMA_VERSION"]
+__all__ = ["VERDICTS", "OVERRIDE_SOURCE", "WorstCase", "Outcome", "Qualification", "json_safe",
+           "RESULTS_SCHEMA_VERSION"]
 
 #: Bumped when a field of results.json changes meaning (additions keep the version).
 RESULTS_SCHEMA_VERSION = 1
@@ -45,6 +47,16 @@ def json_safe(obj):
     return str(obj)
 
 VERDICTS = ("pass", "fail", "waived", "error")
+#: The provenance of a parameter set on the command line.
+OVERRIDE_SOURCE = "command line `--set`"
+
+
+def _parameter_path(override_path: str) -> str:
+    """``load_actuator.rod_stiffness.value`` and ``load_actuator.rod_stiffness`` name one parameter."""
+    for tail in (".value", ".range"):
+        if override_path.endswith(tail):
+            return override_path[: -len(tail)]
+    return override_path
 
 
 @dataclass(frozen=True)
@@ -56,6 +68,7 @@ class WorstCase:
     frequency_rad_s: float | None = None
     source: str = ""                # "vertices" | "random" | "grid" | "nominal" | "search"
     note: str = ""                  # e.g. "closed loop unstable: rightmost pole +70.3 rad/s"
+    label: str = ""                 # which sample: a vertex label ("Kq-/wn-/z+"), "random #12", ...
 
 
 @dataclass(frozen=True)
@@ -77,6 +90,7 @@ class Outcome:
     waiver: dict | None = None      # the waiver that turned a fail into "waived"
     error: str | None = None        # for verdict "error": what went wrong
     duration_s: float = 0.0
+    fingerprint: str = ""           # SHA-256 of the requirement's normalised content (verification.identity)
 
     def to_json(self, *, per_sample: bool = False) -> dict:
         """The ``requirements`` entry of results.json (per-sample arrays only on request)."""
@@ -91,6 +105,7 @@ class Outcome:
             "worst_case": None if wc is None else {
                 "value": wc.value, "margin": wc.margin, "sample": dict(wc.sample),
                 "frequency_rad_s": wc.frequency_rad_s, "source": wc.source, "note": wc.note,
+                "label": wc.label,
             },
             "samples_evaluated": self.samples_evaluated,
             "samples_failed": self.samples_failed,
@@ -99,6 +114,7 @@ class Outcome:
             "waiver": self.waiver,
             "error": self.error,
             "duration_s": self.duration_s,
+            "fingerprint": self.fingerprint,
         }
         if per_sample:
             out["per_sample"] = self.per_sample
@@ -116,6 +132,21 @@ class Qualification:
     vertices: list                  # [{label, parameters, open_loop {num, den}, closed_loop {num, den}}]
     evidence: dict = field(default_factory=dict)     # plot data (see verification.evidence)
     consistency: list = field(default_factory=list)  # requirement-consistency findings (issue 6)
+    # SHA-256 over everything that decides a verdict (verification.identity.configuration_id) and
+    # the data it was computed from
+    configuration_id: str = ""
+    identity: dict = field(default_factory=dict)
+    # path -> {"state": tracked-clean | modified | untracked | outside any repository, "repository", "commit"}
+    input_versions: dict = field(default_factory=dict)
+    # verification.traceability.build: matrix rows, coverage, check definitions, verdict words
+    traceability: dict = field(default_factory=dict)
+    baseline: dict | None = None    # verification.diff.compare(baseline, this run) under --baseline
+
+    @property
+    def dirty(self) -> bool:
+        """Any input not tracked-clean (unknown version state counts as dirty)."""
+        return any(v.get("state") != "tracked-clean" for v in self.input_versions.values()) \
+            if self.input_versions else True
 
     @property
     def overall(self) -> str:
@@ -134,14 +165,30 @@ class Qualification:
     def counts(self) -> dict:
         return {v: sum(o.verdict == v for o in self.outcomes) for v in VERDICTS}
 
+    def provenance(self) -> list:
+        """The rig's parameters with their provenance, one dict each: ``name, unit, given, source,
+        value, low, high, overridden``; a parameter set by ``--set`` has ``overridden`` True, the
+        overriding value as ``given``, :data:`OVERRIDE_SOURCE` as ``source`` and the file's value
+        and source as ``file_value`` / ``file_source``."""
+        rig = self.rig
+        if rig is None:
+            return []
+        set_to = {_parameter_path(k): v for k, v in getattr(rig, "overrides", ())}
+        in_file = {_parameter_path(k): v for k, v in getattr(rig, "override_file_values", ())}
+        rows = []
+        for p in getattr(rig, "parameters", ()):
+            row = {"name": p.name, "unit": p.unit, "given": p.given, "source": p.source,
+                   "value": p.value, "low": p.low, "high": p.high, "overridden": p.name in set_to}
+            if row["overridden"]:
+                row.update(source=OVERRIDE_SOURCE, file_value=in_file.get(p.name), file_source=p.source)
+            rows.append(row)
+        return rows
+
     def _rig_json(self) -> dict:
         rig = self.rig
         if rig is None:
             return {}
-        params = []
-        for p in getattr(rig, "parameters", ()):
-            params.append({"name": p.name, "unit": p.unit, "given": p.given, "source": p.source,
-                           "value": p.value, "low": p.low, "high": p.high})
+        params = self.provenance()
         out = {"name": getattr(rig, "name", None), "title": getattr(rig, "title", None),
                "file": getattr(rig, "file", None), "sha256": getattr(rig, "sha256", None),
                "nominal": getattr(rig, "nominal_kind", None),
@@ -171,18 +218,25 @@ class Qualification:
                 entry.update(json_safe(self._requirement_json(reqs[o.requirement_id])))
             entries.append(entry)
         out = {
+            "configuration_id": self.configuration_id,
             "schema_version": RESULTS_SCHEMA_VERSION,
             "overall": self.overall,
             "exit_code": self.exit_code,
             "counts": self.counts(),
             "rig": self._rig_json(),
             "inputs": dict(self.inputs),
+            "input_versions": dict(self.input_versions),
+            "dirty": self.dirty,
+            "identity": dict(self.identity),
             "software": dict(self.software),
             "configuration": dict(self.configuration),
             "requirements": entries,
             "vertices": list(self.vertices),
             "consistency": list(self.consistency),
+            "traceability": dict(self.traceability),
             "evidence": dict(self.evidence),
             "outputs": dict(outputs or {}),
         }
+        if self.baseline is not None:
+            out["baseline"] = dict(self.baseline)
         return json_safe(out)

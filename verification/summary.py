@@ -1,0 +1,110 @@
+"""The one-line summary of a requirement's outcome, and the verdict words: one formatter for all.
+
+The engine stores :func:`message` as ``Outcome.message``; the CLI prints :func:`summary_line`;
+the pytest plugin and junit.xml show ``Outcome.message``; the report shows the record's message
+and words.  Nothing else formats a verdict line, so the four views cannot drift apart.
+
+``message(o)``::
+
+    DLS-FRQ-001 FAIL: bandwidth worst 6.5 Hz at 40.8 rad/s, limit >= 35 Hz; 2009/2009 samples fail;
+    worst sample flow_gain_in3_s_mA=1.831, natural_frequency_hz=40, damping=0.5 (Kq-/wn-/z-)
+
+``summary_line(o)``: ``VERDICT ID title: <the part of the message after "ID VERDICT: ">``.
+"""
+from __future__ import annotations
+
+import math
+
+__all__ = ["VERDICT_WORDS", "VERDICT_MEANINGS", "word", "detail", "message", "summary_line",
+           "decomposition_message", "error_message", "overall_line"]
+
+#: The word shown for each verdict ("unverified": a requirement without an outcome in the record).
+VERDICT_WORDS = {"pass": "PASS", "fail": "FAIL", "waived": "WAIVED", "error": "ERROR", "unverified": "UNVERIFIED"}
+#: What each verdict means (the report's legend).
+VERDICT_MEANINGS = {
+    "pass": "every evaluated sample meets the criterion",
+    "fail": "at least one sample does not (or its metric is undefined, e.g. an unstable loop)",
+    "waived": "failed, covered by a recorded deviation; the measured value is still shown",
+    "error": "the check could not be evaluated",
+    "unverified": "no outcome in the record (no executable check, or not evaluated)",
+}
+
+
+def word(verdict: str) -> str:
+    return VERDICT_WORDS.get(verdict, str(verdict).upper())
+
+
+def _num(x) -> str:
+    return f"{x:.4g}"
+
+
+def _sample_text(sample: dict) -> str:
+    return ", ".join(f"{k}={_num(v)}" if isinstance(v, (int, float)) and not isinstance(v, bool) else f"{k}={v}"
+                     for k, v in (sample or {}).items())
+
+
+def _limit_text(crit: dict) -> str:
+    if not crit or crit.get("op") is None:
+        return "informative, no limit"
+    unit = crit.get("unit") or ""
+    return f"limit {crit['op']} {crit['value']:g} {unit}".rstrip()
+
+
+def detail(o) -> str:
+    """The outcome's summary without the leading ``ID VERDICT: ``."""
+    if o.check == "decomposition":
+        head = f"{o.requirement_id} {word(o.verdict)}: "
+        return o.message[len(head):] if o.message.startswith(head) else o.message.partition(": ")[2]
+    if o.verdict == "error":
+        return f"check {o.check!r} raised {o.error}"
+    wc = o.worst_case
+    if wc is None:
+        return "no worst case"
+    unit = (o.criterion or {}).get("unit") or ""
+    val = f"{_num(wc.value)} {unit}".rstrip() if wc.value is not None else "undefined"
+    if wc.note:
+        val += f" ({wc.note})"
+    at = wc.frequency_rad_s
+    where = f" at {_num(at)} rad/s" if at is not None and math.isfinite(at) else ""
+    label = getattr(wc, "label", "") or wc.source
+    text = (f"{o.check} worst {val}{where}, {_limit_text(o.criterion)}; "
+            f"{o.samples_failed}/{o.samples_evaluated} samples fail; "
+            f"worst sample {_sample_text(wc.sample)} ({label})")
+    w = o.waiver or {}
+    if o.verdict == "waived":
+        where = f" ({w['file']}:{w['line']})" if w.get("file") else ""
+        text += f"; waived by a recorded deviation{where}"
+    elif w.get("status"):
+        text += f"; waiver {w['status']}"
+    return text
+
+
+def message(o) -> str:
+    """``ID VERDICT: detail`` (``Outcome.message``)."""
+    return f"{o.requirement_id} {word(o.verdict)}: {detail(o)}"
+
+
+def summary_line(o) -> str:
+    """The CLI's line: verdict, ID and title, then the detail."""
+    return f"{word(o.verdict):<7} {o.requirement_id:<12} {o.title}: {detail(o)}"
+
+
+def decomposition_message(requirement_id: str, verdict: str, children) -> str:
+    """The message of a decomposition: the worst of its children, naming the ones that set it."""
+    kids = list(children)
+    if not kids:
+        return f"{requirement_id} {word(verdict)}: no children to decompose into"
+    bad = [o.requirement_id for o in kids if o.verdict == verdict and verdict != "pass"]
+    named = f" ({', '.join(bad)})" if bad else ""
+    counts = {k: sum(o.verdict == k for o in kids) for k in ("pass", "waived", "fail", "error")}
+    tally = ", ".join(f"{n} {k}" for k, n in counts.items() if n)
+    return f"{requirement_id} {word(verdict)}: worst of {len(kids)} children{named}; {tally}"
+
+
+def error_message(requirement_id: str, check: str, error: str) -> str:
+    return f"{requirement_id} {word('error')}: check {check!r} raised {error}"
+
+
+def overall_line(overall: str, counts: dict, exit_code: int) -> str:
+    tally = ", ".join(f"{n} {k}" for k, n in counts.items() if n)
+    return f"Overall: {overall.upper()} ({tally}); exit {exit_code}"
