@@ -27,6 +27,10 @@ def measured_figure(rid: str, data: dict) -> str:
         ax.plot(f, m, color="#1f77b4", linewidth=0.6, alpha=0.5, label="measured (all bins)")
         ax.plot(f[used], m[used], linestyle="none", marker=".", markersize=3, color="#1f77b4",
                 label="measured (bins judged)")
+        key = "magnitude_db" if meas == "magnitude_db" else "phase_deg"
+        for (label_case, case), style in zip((data.get("extreme_cases") or {}).items(), ("--", "-.")):
+            ax.plot(f, _f(case[key]), color="#d62728", linestyle=style, linewidth=1.0,
+                    label=f"extreme case {label_case}")
         ax.set_xscale("log")
         ax.set_ylabel(label)
         for edge in (lo, hi):

@@ -220,5 +220,10 @@ def test_results_inputs_and_report_figure(tmp_path, rig):
     assert res["requirements"][0]["verdict"] == "pass"
     ev = res["evidence"]["measured"]["DLS-MEA-001"]
     assert ev["excursion_db"] == 0.0 and len(ev["envelope_db_min"]) == len(ev["frequency_hz"])
+    # the paper's two extreme analytic cases (Fig. 5) lie inside the envelope over the whole box
+    lo, hi = np.array(ev["envelope_db_min"]), np.array(ev["envelope_db_max"])
+    for case in ev["extreme_cases"].values():
+        m = np.array(case["magnitude_db"])
+        assert np.all(m >= lo - 1e-9) and np.all(m <= hi + 1e-9)
     html = render_html(q)
     assert 'aria-label="measured-DLS-MEA-001"' in html and "against the model's envelope" in html

@@ -16,7 +16,7 @@ import numpy as np
 
 from dlsq.models.errors import InputError, Issue
 from dlsq.models.parameters import IssueCollector
-from dlsq.verification.envelope import Envelope, envelope
+from dlsq.verification.envelope import Envelope, envelope, response
 from dlsq.verification.measured_data import MeasuredFRF, read_measured
 from dlsq.verification.registry import Metric, Option, register
 
@@ -183,7 +183,9 @@ def requirement_data_issues(req, spec, lines, requirement_file) -> tuple[list[Is
 
 def measured_evidence(rig, req) -> dict:
     """Plot data of one measured-data requirement (Fig. 5 style): the measured response, the
-    envelope and the coherence over the band widened by a factor 2 each side, and the band."""
+    envelope and the coherence over the band widened by a factor 2 each side, the band, and the
+    paper's two extreme analytic cases (largest K_qi and omega_n with the smallest zeta, and the
+    opposite), which the envelope contains."""
     v = req.verification
     opts = dict(v.options)
     band = tuple(float(b) for b in opts["band_hz"])
@@ -191,7 +193,17 @@ def measured_evidence(rig, req) -> dict:
     wide = (band[0] / 2.0, band[1] * 2.0)
     c = compare(rig, rec, v.of, wide, float(opts["coherence_min"]))
     inband = (c.frequency_hz >= band[0]) & (c.frequency_hz <= band[1])
+    lo, hi = rig.box.low_array, rig.box.high_array
+    cases = {"K+/wn+/z-": np.array([hi[0], hi[1], lo[2]]), "K-/wn-/z+": np.array([lo[0], lo[1], hi[2]])}
+    extreme = {}
+    for label, x in cases.items():
+        h = response(rig, x[None, :], _TWO_PI * c.frequency_hz, v.of)[0]
+        ph = np.degrees(np.angle(h))
+        centre = 0.5 * (c.envelope.phase_deg_min + c.envelope.phase_deg_max)
+        extreme[label] = {"magnitude_db": 20.0 * np.log10(np.abs(h)),
+                          "phase_deg": ph - 360.0 * np.round((ph - centre) / 360.0)}
     return {
+        "extreme_cases": extreme,
         "target": v.of, "unit": _UNITS.get(v.of, ""), "band_hz": list(band),
         "coherence_min": float(opts["coherence_min"]),
         "file": Path(rec.file).name, "kind": rec.kind, "estimator": rec.estimator,
