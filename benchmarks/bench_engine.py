@@ -8,6 +8,10 @@
    time per sample and the speed ratio (target >= 100x).
 2. It times one ``--big``-sample evaluation of every frequency-domain and step check (target
    < 10 s in total, peak memory < 2 GB) and prints the peak RSS.
+3. The exact metric API (``dlsq.verification.metrics.evaluate``) on ``--loops`` random loops unlike
+   the rig's (orders 2-10, poles 0.1-1e4 rad/s, light damping, integrators, right-half-plane
+   zeros), as one padded batch and one loop at a time: the largest relative difference (target
+   <= 1e-9) and both times.
 
 Timing: both sides are warmed up on ``WARMUP`` samples first; python-control is timed over one
 pass (it takes ~40 s), the vectorised checks are timed ``REPEATS`` times and the best is
@@ -28,6 +32,7 @@ import numpy as np
 import control
 from dlsq import models
 from dlsq.verification.catalog import get_check
+from dlsq.verification.metrics import evaluate
 
 #: agreement tolerances (python-control is the reference)
 TOL = {
@@ -106,10 +111,11 @@ def main(argv=None) -> int:
     ap.add_argument("--samples", type=int, default=2000, help="samples for the python-control comparison")
     ap.add_argument("--big", type=int, default=10_000, help="samples for the all-checks timing")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--quick", action="store_true", help="200 comparison samples, 2000 for the timing")
+    ap.add_argument("--loops", type=int, default=300, help="random loops for the batch vs one-at-a-time section")
+    ap.add_argument("--quick", action="store_true", help="200 comparison samples, 2000 for the timing, 100 loops")
     args = ap.parse_args(argv)
     if args.quick:
-        args.samples, args.big = 200, 2000
+        args.samples, args.big, args.loops = 200, 2000, 100
     rig = models.load_rig()
     rng = np.random.default_rng(args.seed)
     x = rig.box.to_unit(rng.random((args.samples, 3)))
@@ -164,13 +170,71 @@ def main(argv=None) -> int:
         m = get_check(name)(rig, xb, target=tgt)
         b = _clock()
         tw, tc = tw + b[0] - a[0], tc + b[1] - a[1]
-        print(f"  {name:18s} {b[0] - a[0]:6.2f} s wall {b[1] - a[1]:6.2f} s CPU   valid {int(m.valid.sum())}/{m.valid.size}")
+        print(f"  {name:18s} {b[0] - a[0]:6.2f} s wall {b[1] - a[1]:6.2f} s CPU   "
+              f"valid {int(m.valid.sum())}/{m.valid.size}")
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     print(f"  total {tw:.2f} s wall, {tc:.2f} s CPU (target < 10 s); peak RSS {peak_mb:.0f} MB (target < 2048 MB)")
+    failures += batch_vs_single(args.loops, args.seed)
     if failures:
-        print(f"\nDISAGREEMENT with python-control: {', '.join(failures)}", file=sys.stderr)
+        print(f"\nDISAGREEMENT: {', '.join(failures)}", file=sys.stderr)
         return 1
     return 0
+
+
+def random_loops(n: int, seed: int):
+    """n random loops (num, den) padded into (n, k) arrays: orders 2-10, poles 0.1-1e4 rad/s
+    (real or pairs with damping 0.005-0.7), up to two integrators, zeros of either sign, the gain
+    set for a gain crossing at a random frequency."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for _ in range(n):
+        order = int(rng.integers(2, 11))
+        poles = [0.0] * int(rng.integers(0, min(2, order - 1) + 1))
+        while len(poles) < order:
+            m = 10 ** rng.uniform(-1, 4)
+            if len(poles) + 2 <= order and rng.random() < 0.5:
+                z = float(rng.choice([0.005, 0.02, 0.1, 0.3, 0.7]))
+                poles += [complex(-z * m, m * np.sqrt(1 - z * z)), complex(-z * m, -m * np.sqrt(1 - z * z))]
+            else:
+                poles.append(-m)
+        nz = int(rng.integers(0, order))
+        zeros = [float(rng.choice([-1.0, 1.0])) * 10 ** rng.uniform(-1, 4) for _ in range(nz)]
+        den = np.real(np.poly(poles))
+        num = np.real(np.poly(zeros)) if zeros else np.array([1.0])
+        s = 1j * 10 ** rng.uniform(-1, 4)
+        rows.append((abs(np.polyval(den, s) / np.polyval(num, s)) * 10 ** rng.uniform(-0.5, 0.5) * num, den))
+    k = max(d.size for _, d in rows)
+    num, den = np.zeros((n, k)), np.zeros((n, k))
+    for i, (a, b) in enumerate(rows):
+        num[i, k - a.size:], den[i, k - b.size:] = a, b
+    return num, den, rows
+
+
+def batch_vs_single(n: int, seed: int) -> list:
+    """Section 3 of the module docstring; returns the names of metrics that disagree beyond 1e-9."""
+    num, den, rows = random_loops(n, seed + 2)
+    print(f"\nexact metric API on {n} random loops (orders 2-10, poles 0.1-1e4 rad/s), batch vs one at a time:")
+    bad = []
+    for metric in ("stability", "bandwidth", "steady_state_error", "gain_margin", "phase_margin", "m_circle_peak",
+                   "overshoot", "settling_time"):
+        a = time.process_time()
+        b = evaluate(metric, open_loop=(num, den))
+        t_batch = time.process_time() - a
+        a = time.process_time()
+        ones = [evaluate(metric, open_loop=r) for r in rows]
+        t_one = time.process_time() - a
+        v1 = np.array([o.value[0] for o in ones])
+        ok1 = np.array([o.valid[0] for o in ones])
+        fin = np.isfinite(v1) & np.isfinite(b.value)
+        same_inf = np.array_equal(np.isfinite(v1), np.isfinite(b.value))
+        rel = np.abs(b.value[fin] - v1[fin]) / np.maximum(np.abs(v1[fin]), 1e-300)
+        worst = float(rel.max()) if rel.size else 0.0
+        agree = worst <= 1e-9 and same_inf and np.array_equal(ok1, b.valid)
+        print(f"  {metric:18s} batch {1e3 * t_batch / n:7.3f} ms/loop, one at a time {1e3 * t_one / n:7.3f} ms/loop "
+              f"CPU; max rel diff {worst:.2g}; valid {int(b.valid.sum())}/{n}  {'ok' if agree else 'DISAGREE'}")
+        if not agree:
+            bad.append(metric)
+    return bad
 
 
 if __name__ == "__main__":

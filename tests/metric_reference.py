@@ -1,9 +1,9 @@
-"""Independent high-precision references for the exact metrics (mpmath, 40 digits).
+"""Independent high-precision references for the exact metrics (mpmath, 30 digits).
 
 Frequency metrics: the polynomials in u = w^2 are formed in mpmath arithmetic from the (exactly
 converted) float coefficients and solved with ``mpmath.polyroots``; values at the roots in
 mpmath.  Step metrics: poles and residues in mpmath; the response sampled densely in float on
-the union of per-mode uniform grids (50 points per time constant / radian of every mode, up to
+the union of per-mode uniform grids (20 points per time constant / radian of every mode, up to
 where its bound is 1e-13 of |T(0)|), every candidate refined with ``mpmath.findroot`` (bisection
 on a sign-changing bracket).  No code is shared with ``dlsq.verification.metrics``.
 """
@@ -14,7 +14,7 @@ import math
 import mpmath as mp
 import numpy as np
 
-mp.mp.dps = 40
+mp.mp.dps = 30
 
 
 def _mp(c):
@@ -75,9 +75,9 @@ def _proots(c):
     if len(c) < 2:
         return []
     try:                                  # mpmath >= 1.4 prefers ascending coefficients
-        return mp.polyroots(c[::-1], maxsteps=400, extraprec=400, asc=True)
+        return mp.polyroots(c[::-1], maxsteps=200, extraprec=120, asc=True)
     except TypeError:
-        return mp.polyroots(c, maxsteps=400, extraprec=400)
+        return mp.polyroots(c, maxsteps=200, extraprec=120)
 
 
 def _positive(c):
@@ -207,7 +207,7 @@ class Step:
         t = mp.mpf(t)
         return mp.re(mp.fsum(c * p * mp.exp(p * t) for c, p in zip(self.c, self.p)))
 
-    def grid(self, eps=1e-13, per=50.0):
+    def grid(self, eps=1e-13, per=20.0):
         fa = abs(float(self.final))
         ts = [np.array([0.0])]
         horizon = 0.0

@@ -179,16 +179,14 @@ def test_tracking_envelope_matches_reference():
 
 # ---------------------------------------------------------------------------------- marginal loops
 @pytest.mark.parametrize("loop", [
-    (np.array([400.0]), np.array([1.0, 0.0, 0.0])),                     # poles +/- 20j (Re ~ 0)
-    (np.array([1.0, 400.0]), np.array([1.0, 1.0, 0.0, 0.0]) * [1, 1, 1, 1]),  # s^3+s^2+s+400: see below
+    (np.array([400.0]), np.array([1.0, 0.0, 0.0])),            # L = 400/s^2: char s^2 + 400, poles +/- 20j
+    (np.array([1.0, 1.0, 1.0]), np.array([1.0, 0.0, 0.0, 0.0])),  # char s^3 + s^2 + s + 1 = (s + 1)(s^2 + 1)
+    (np.array([1.0, 0.0]), np.array([1.0, 1.0, 0.0])),         # char s^2 + 2 s: a closed-loop pole at 0
 ])
 def test_marginal_closed_loop_is_not_stable_and_invalidates_every_metric(loop):
     num, den = loop
-    if num.size == 2:                     # L = (s + 400)/(s^2 (s + 1)): char = s^3 + s^2 + s + 400 is
-        num, den = np.array([1.0, 1.0]), np.array([1.0, 0.0, 1.0, -1.0])   # (s^2 + 1)(s + 1) - ... build exactly
-        den = np.polymul([1.0, 0.0, 1.0], [1.0, 1.0]) - np.array([0.0, 0.0, 1.0, 1.0])   # char = (s^2+1)(s+1)
     pole = evaluate("stability", open_loop=(num, den))
-    assert abs(pole.value[0]) <= MARGINAL_TOLERANCE * 25 and not pole.valid[0] and "marginal" in pole.reason[0]
+    assert abs(pole.value[0]) <= MARGINAL_TOLERANCE * 20 and not pole.valid[0] and "marginal" in pole.reason[0]
     lower = upper = (np.array([1.0]), np.array([1.0, 1.0]))
     for metric in METRICS:
         kw = {"lower": lower, "upper": upper} if metric == "tracking_envelope" else {}
@@ -250,3 +248,33 @@ def test_bad_input_is_a_clear_error():
         evaluate("stability", open_loop=([1.0], [1.0, 1.0]), drop_db=3)
     with pytest.raises(ValueError, match="lower"):
         evaluate("tracking_envelope", open_loop=([1.0], [1.0, 1.0]))
+
+
+class _StubRig:
+    """Just what the check adapters use: loops(x) (one fixed loop per sample), prefilter, bounds."""
+
+    prefilter = None
+
+    def __init__(self, num, den):
+        from dlsq.models.tf import RationalTF
+
+        self.num, self.den = np.asarray(num, float), np.asarray(den, float)
+        self.lower_bound = self.upper_bound = RationalTF((1.0,), (1.0, 1.0))
+
+    def loops(self, x):
+        from dlsq.models.loop import feedback_loops
+
+        n = len(x)
+        return feedback_loops(np.tile(self.num, (n, 1)), np.tile(self.den, (n, 1)))
+
+
+def test_marginal_loops_fail_every_registered_check():
+    from dlsq.verification.catalog import get_check
+
+    rig = _StubRig([400.0], [1.0, 0.0, 0.0])
+    x = np.ones((2, 3))
+    for metric in METRICS:
+        spec = get_check(metric)
+        m = spec(rig, x, target=spec.targets[0])
+        assert not m.valid.any(), metric
+        assert all("marginal" in r for r in m.reasons), metric

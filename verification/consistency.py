@@ -165,7 +165,8 @@ def envelope_systems(rig, options=None) -> list:
     """Fixed closed loops inside T_L..T_U (see module docstring), each with its envelope excursion."""
     lo, up = rig.lower_bound, rig.upper_bound
     cand = [("T_L", "the lower bound itself (Eq. 9)", lo), ("T_U", "the upper bound itself (Eq. 9)", up),
-            ("-T_L", "T_L with inverted sign: same |T|, T(0) = -0.99", RationalTF(tuple(-c for c in lo.num), lo.den, "-T_L"))]
+            ("-T_L", "T_L with inverted sign: same |T|, T(0) = -0.99",
+             RationalTF(tuple(-c for c in lo.num), lo.den, "-T_L"))]
     # lag from T_U(0) at DC down onto T_L: (k)(s/z + 1)/(s/p + 1), k = T_U(0)/T_L(0), z = k p
     k = up.dc_gain() / lo.dc_gain()
     p = 1.0

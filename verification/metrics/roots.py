@@ -166,7 +166,27 @@ class Crossings(NamedTuple):
 
 #: relative half-width of the first, tight bracket tried around an eigenvalue candidate
 TIGHT_BRACKET = 1e-7
-_REL_WIDTH = 4e-16        # bisection stops when every bracket is this narrow (relative, log scale)
+#: Illinois iterations on a bracket in log w (superlinear: from a factor-1e3 bracket of a simple
+#: root to machine precision in ~12; a bisection step is taken wherever the secant leaves the bracket)
+ILLINOIS_STEPS = 18
+
+
+def _illinois(func, rows, a, b, fa, fb, steps: int = ILLINOIS_STEPS):
+    """Vectorised Illinois regula falsi for a root of func(rows, x) in [a, b] (fa, fb of opposite
+    sign); brackets stay valid; returns the end with the smaller |f| (or the midpoint if equal)."""
+    side = np.zeros(a.shape, dtype=int)
+    for _ in range(steps):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = b - fb * (b - a) / (fb - fa)
+        x = np.where(np.isfinite(x) & (x > a) & (x < b), x, 0.5 * (a + b))
+        fx = func(rows, x)
+        left = np.sign(fx) == np.sign(fa)              # root in [x, b]
+        a, fa = np.where(left, x, a), np.where(left, fx, fa)
+        b, fb = np.where(left, b, x), np.where(left, fb, fx)
+        fb = np.where(left & (side == 1), 0.5 * fb, fb)
+        fa = np.where(~left & (side == -1), 0.5 * fa, fa)
+        side = np.where(left, 1, -1)
+    return np.where(np.abs(fa) < np.abs(fb), a, np.where(np.abs(fb) < np.abs(fa), b, 0.5 * (a + b)))
 
 
 def positive_crossings(poly_u, sign_fn: Callable[[np.ndarray, np.ndarray], np.ndarray], *,
@@ -178,8 +198,8 @@ def positive_crossings(poly_u, sign_fn: Callable[[np.ndarray, np.ndarray], np.nd
     same sign as the polynomial (NaN where undefined); ``upper`` (n,) optional: only roots with
     w < upper.  Each candidate sqrt(Re u_c) (roots with Re u_c > 0 within 30 deg of the real axis) is
     bracketed by its neighbours' geometric midpoints (first/last: a factor 1e3 out); a bracket
-    whose ends differ in sign is refined by geometric bisection on ``sign_fn`` (first on the tight
-    bracket c (1 -/+ 1e-7) when that already changes sign) to 4e-16 relative.
+    whose ends differ in sign is refined on ``sign_fn`` by Illinois regula falsi in log w (first on the
+    tight bracket c (1 -/+ 1e-7) when that already changes sign), superlinear to machine precision.
     """
     u = as_rows(poly_u)
     r = roots_rows(u[:, ::-1])
@@ -216,13 +236,7 @@ def positive_crossings(poly_u, sign_fn: Callable[[np.ndarray, np.ndarray], np.nd
     flo = np.where(tight, ftlo, flo)[use]
     rising = np.where(tight, fthi, fhi)[use] > 0
     if rows.size:
-        width = float(np.max(np.log(hi / lo)))
-        steps = int(np.ceil(np.log2(max(width, _REL_WIDTH) / _REL_WIDTH))) + 1
-        for _ in range(steps):
-            mid = np.sqrt(lo * hi)
-            fm = sign_fn(rows, mid)
-            keep_hi = np.sign(fm) == np.sign(flo)
-            lo = np.where(keep_hi, mid, lo)
-            flo = np.where(keep_hi, fm, flo)
-            hi = np.where(keep_hi, hi, mid)
+        fhi = np.where(tight, fthi, fhi)[use]
+        x = _illinois(lambda r, xx: sign_fn(r, np.exp(xx)), rows, np.log(lo), np.log(hi), flo, fhi)
+        return Crossings(rows, np.exp(x), rising)
     return Crossings(rows, np.sqrt(lo * hi), rising)
