@@ -195,7 +195,8 @@ def modal_step(num, den, poles=None) -> ModalStep:
         o = np.argsort(np.isnan(pr.real), axis=1, kind="stable")
         all_poles = pr[np.arange(n)[:, None], o][:, :dmax]
     amps = np.zeros((n, dmax), dtype=complex)
-    final = num[:, -1] / den[:, -1] if n else np.zeros(0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        final = num[:, -1] / den[:, -1] if n else np.zeros(0)
     lead = den[np.arange(n), k - 1 - dd]
     direct = np.where(dn == dd, num[np.arange(n), k - 1 - dd] / lead, 0.0)
     rem = num - direct[:, None] * den                      # R = num - d den: strictly proper
