@@ -38,6 +38,7 @@ import dlsq
 
 from dlsq.models.servo_valve import SAMPLE_COLUMNS
 
+from . import certify as certification
 from . import consistency as _consistency
 from . import evidence as _evidence
 from . import identity as _identity
@@ -123,11 +124,21 @@ def _criterion_dict(req, unit: str | None) -> dict:
     return {"op": c.op, "value": float(c.value), "unit": c.unit}
 
 
+def _certify(spec, rig, v, crit, value, ok, sample, at):
+    """The requirement's certificate (``verification.certify``), seeded with the sampled worst case."""
+    incumbent = (value, sample, at) if ok and value is not None else None
+    return certification.certify(rig, spec, target=v.of, options=dict(v.options), criterion=crit,
+                                 incumbent=incumbent)
+
+
 def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | None = None,
-                         search: Callable | None = None) -> Outcome:
+                         search: Callable | None = None, certify: bool = True) -> Outcome:
     """Evaluate one (non-decomposition) requirement on ``rig``; never raises for a failing check.
 
-    ``search`` is the worst-case search (default :func:`verification.worst_case.search`)."""
+    ``search`` is the worst-case search (default :func:`verification.worst_case.search`).
+    With ``certify`` a frequency-domain requirement also gets a proved interval for its worst value
+    over the continuous box (``verification.certify``); a requirement whose sampling passes but
+    whose proved worst side does not meet the criterion (or straddles it) fails."""
     search = search or _worst_case.search
     t0 = time.perf_counter()
     v = req.verification
@@ -171,6 +182,9 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
                 w_reason = m2.reasons[0] if m2.reasons is not None else None
         passed = n_fail == 0
         value = _finite(w_val)
+        cert = _certify(spec, rig, v, crit, value, w_ok, w_x, _finite(w_at)) if certify else None
+        if cert is not None and cert.certified and cert.verdict == "fail" and passed:
+            passed = False                  # the proved worst side decides (a straddle fails)
         margin = crit.margin(value) if (crit is not None and value is not None and w_ok) else None
         shown = _display(rig, w_x)
         worst = WorstCase(value=value, margin=_finite(margin), sample=shown, frequency_rad_s=_finite(w_at),
@@ -187,14 +201,22 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
         }
         out = Outcome(**base, verdict=verdict, criterion=_criterion_dict(req, unit), worst_case=worst,
                       samples_evaluated=n_eval, samples_failed=n_fail, message="",
-                      per_sample=per_sample, duration_s=time.perf_counter() - t0)
-        return dataclasses.replace(out, message=_summary.message(out))
+                      per_sample=per_sample, duration_s=time.perf_counter() - t0,
+                      certificate=cert.to_json() if cert is not None else None,
+                      certified=bool(cert is not None and cert.certified),
+                      certificate_partition=_partition(cert))
+        return dataclasses.replace(out, message=_summary.message(out) + _certificate_note(out))
     except Exception as exc:  # a broken check must not stop the qualification of the others
         text = f"{type(exc).__name__}: {exc}"
         return Outcome(**base, verdict="error", criterion=_criterion_dict(req, unit), worst_case=None,
                        samples_evaluated=0, samples_failed=0,
                        message=_summary.error_message(req.id, v.check, text), error=text,
                        duration_s=time.perf_counter() - t0)
+
+
+def _partition(cert) -> tuple:
+    p = getattr(cert, "partition", None)
+    return tuple(tuple(float(v) for v in c.reshape(-1)) for c in p) if p is not None and len(p) else ()
 
 
 def _decomposition(req, children: list[Outcome]) -> Outcome:
@@ -276,14 +298,30 @@ def _summary_of(o: Outcome) -> Outcome:
         return o
     if o.verdict == "error":
         return dataclasses.replace(o, message=_summary.error_message(o.requirement_id, o.check, o.error))
-    return dataclasses.replace(o, message=_summary.message(o))
+    return dataclasses.replace(o, message=_summary.message(o) + _certificate_note(o))
+
+
+def _certificate_note(o: Outcome) -> str:
+    """``; certified worst in [lo, hi] unit (n cells)`` or why not, for the one-line message."""
+    c = o.certificate
+    if not c:
+        return ""
+    unit = (o.criterion or {}).get("unit") or ""
+    if c.get("lower") is None:
+        return f"; not certified: {c.get('reason', '')}"
+    text = (f"; {'certified' if o.certified else 'NOT certified'} worst in [{c['lower']:.6g}, {c['upper']:.6g}] "
+            f"{unit} ({c.get('cells', 0)} cells)")
+    if o.certified and c.get("verdict") == "fail":
+        text += f": {c.get('reason', '')}"
+    return text
 
 
 def qualify(rig, requirements, *, samples: int | None = None, seed: int | None = None, waivers=(),
             today=None, progress: Callable[[int, int, str], None] | None = None,
             command_line: Iterable[str] | None = None, extra_inputs: dict | None = None,
             collect_evidence: bool = True, search: Callable | None = None,
-            collect: Callable | None = None, analyse: Callable | None = None) -> Qualification:
+            collect: Callable | None = None, analyse: Callable | None = None,
+            certify: bool = True) -> Qualification:
     """Qualify ``rig`` against ``requirements`` (a :class:`RequirementSet` or requirements in order).
 
     ``samples``/``seed`` override every scope's random count and seed; ``waivers`` are passed to
@@ -299,6 +337,8 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     ``search``, ``collect`` and ``analyse`` are the worst-case search, the evidence collector and
     the consistency analysis (defaults: :func:`verification.worst_case.search`,
     :func:`verification.evidence.collect`, :func:`verification.consistency.analyse`).
+    ``certify=False`` skips the certificates (``verification.certify``): verdicts then rest on
+    sampling and search alone.
     """
     search = search or _worst_case.search
     collect = collect or _evidence.collect
@@ -311,7 +351,8 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
         if progress is not None:
             progress(k + 1, n, req.id)
         if req.verification.method != "decomposition":
-            outcomes[req.id] = evaluate_requirement(rig, req, samples=samples, seed=seed, search=search)
+            outcomes[req.id] = evaluate_requirement(rig, req, samples=samples, seed=seed, search=search,
+                                                    certify=certify)
 
     def children(rid):
         return [r for r in reqs if rid in r.derived_from]
@@ -368,6 +409,7 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
         "seed": seed,
         "rig_overrides": overrides,
         "waivers": len(tuple(waivers)),
+        "certificates": bool(certify),
         "today": str(today) if today else None,
         "started_at": started.isoformat(timespec="seconds").replace("+00:00", "Z"),
         "git_commit": git["commit"],

@@ -91,6 +91,13 @@ class Outcome:
     error: str | None = None        # for verdict "error": what went wrong
     duration_s: float = 0.0
     fingerprint: str = ""           # SHA-256 of the requirement's normalised content (verification.identity)
+    # verification.certify: {method, lower, upper, tolerance, cells, nodes, band_rad_s, verdict,
+    #  reason, worst_sample} or None (not attempted); certified: the interval is proved and within
+    #  its tolerance.  The partition (cells as (K_qi lo, hi, w_n lo, hi, zeta lo, hi), internal
+    #  units) is kept for the report only, not written to results.json.
+    certificate: dict | None = None
+    certified: bool = False
+    certificate_partition: tuple = field(default=(), repr=False, compare=False)
 
     def to_json(self, *, per_sample: bool = False) -> dict:
         """The ``requirements`` entry of results.json (per-sample arrays only on request)."""
@@ -115,6 +122,8 @@ class Outcome:
             "error": self.error,
             "duration_s": self.duration_s,
             "fingerprint": self.fingerprint,
+            "certificate": self.certificate,
+            "certified": self.certified,
         }
         if per_sample:
             out["per_sample"] = self.per_sample

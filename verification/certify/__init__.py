@@ -1,0 +1,217 @@
+"""Certified worst cases over the continuous valve box: a proved interval [lower, upper] per metric.
+
+For a frequency-domain requirement, :func:`certify` returns a :class:`Certificate`: an interval
+that provably contains the worst value of the metric over the CONTINUOUS box of Eq. 7 (every
+K_qi, omega_n, zeta in range) and every frequency of the check's band, at most ``tolerance``
+wide, and the verdict it decides (the side of the interval that matters must meet the criterion;
+an interval straddling the limit fails, with the reason).
+
+    stability            zero exclusion on the line Re s = sigma (``stability``)
+    m_circle_peak        \\
+    tracking_envelope     | value sets of z = 1/L on parameter cells x frequency segments,
+    gain_margin           | branch and bound (``bnb``, ``frequency``)
+    phase_margin         /
+    steady_state_error   exact: T(0) depends on K_qi only, monotonically
+
+``lower`` (``upper`` for the margins) is a value the metric attains at an evaluated point of the
+box; the other end is the proof.  Anything the machinery cannot cover -- a rig whose loop does not
+factor as ``structure`` requires, a loop the box destabilises, a node budget spent before the
+tolerance is met, a time-domain metric -- gives ``certified: false`` with the reason, never a
+bound it has not proved.  Proofs are exact in real arithmetic; floating-point evaluation is
+covered by a relative widening of every radius (``bnb.ROUNDING``) and roots of the fixed
+polynomials from LAPACK.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dlsq.verification.certify import bnb, frequency, stability
+from dlsq.verification.certify.structure import NotCertifiable, loop_structure
+from dlsq.verification.certify.valueset import centre_of, hull_distance, z_at
+
+__all__ = ["Certificate", "certify", "CERTIFIABLE", "DEFAULT_TOLERANCE", "MAX_NODES", "NotCertifiable"]
+
+#: Default width of a certified interval, in the metric's unit.
+DEFAULT_TOLERANCE = 0.05
+#: Node budget of one branch and bound (cells x frequency segments).
+MAX_NODES = 300_000
+#: Checks that can be certified.
+CERTIFIABLE = ("stability", "m_circle_peak", "tracking_envelope", "gain_margin", "phase_margin",
+               "steady_state_error")
+
+_METHOD = {
+    "stability": "zero exclusion of 1 + 1/L on Re s = sigma over value-set polygons of parameter cells",
+    "m_circle_peak": "value-set polygons of 1/L on parameter cells x frequency segments, branch and bound",
+    "tracking_envelope": "value-set polygons of 1/L on parameter cells x frequency segments, branch and bound",
+    "gain_margin": "value-set polygons of 1/L meeting the negative real axis, branch and bound",
+    "phase_margin": "value-set polygons of 1/L meeting the unit circle, branch and bound",
+    "steady_state_error": "exact: T(0) is monotone in K_qi (endpoints of its range)",
+}
+
+
+@dataclass(frozen=True)
+class Certificate:
+    certified: bool
+    method: str
+    lower: float | None = None
+    upper: float | None = None
+    tolerance: float = DEFAULT_TOLERANCE
+    cells: int = 0                    # parameter cells of the final partition
+    nodes: int = 0                    # cell x frequency-segment nodes bounded
+    band_rad_s: tuple | None = None
+    verdict: str | None = None        # "pass" | "fail" decided by the proved worst side
+    reason: str = ""
+    worst_sample: tuple | None = None  # internal units, where the attained end was found
+    partition: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 2)), repr=False, compare=False)
+
+    def to_json(self) -> dict:
+        """The ``certificate`` entry of results.json (without the partition itself)."""
+        return {"method": self.method, "lower": self.lower, "upper": self.upper,
+                "tolerance": self.tolerance, "cells": self.cells, "nodes": self.nodes,
+                "band_rad_s": list(self.band_rad_s) if self.band_rad_s else None,
+                "verdict": self.verdict, "reason": self.reason,
+                "worst_sample": list(self.worst_sample) if self.worst_sample is not None else None}
+
+
+def _refuse(method: str, reason: str, tol: float) -> Certificate:
+    return Certificate(False, method, tolerance=tol, reason=reason)
+
+
+def _decide(lower, upper, criterion, sense) -> tuple[str, str]:
+    """Verdict from the proved interval: the worst side must meet the criterion."""
+    if criterion is None:
+        return "pass", "informative requirement: no limit"
+    worst, best = (upper, lower) if sense == "max" else (lower, upper)
+    if bool(criterion.holds([worst])[0]):
+        return "pass", f"the proved worst side {worst:.6g} meets {criterion.text()}"
+    if not bool(criterion.holds([best])[0]):
+        return "fail", f"every value in the proved interval violates {criterion.text()}"
+    return "fail", (f"the proved interval [{lower:.6g}, {upper:.6g}] straddles the limit {criterion.text()}: "
+                    "the worst case may violate it")
+
+
+def _band(spec, name: str, options: dict) -> tuple[float, float]:
+    opts = {k: o.default for k, o in spec.options.items()}
+    opts.update(options or {})
+    lo = float(opts["grid_min_rad_s"])
+    hi = 2 * np.pi * float(opts["band_hz"]) if name == "tracking_envelope" else float(opts["grid_max_rad_s"])
+    if not (0 < lo < hi):
+        raise NotCertifiable(f"band [{lo}, {hi}] rad/s is empty")
+    return lo, hi
+
+
+def _min_abs_z(st, box, w0: float, need: float, max_nodes: int = 4000) -> bool:
+    """Prove |z(j w0)| > need for the whole box (parameter cells only, w0 fixed)."""
+    nodes = bnb.initial_nodes(box.low_array, box.high_array, w0, w0 * (1 + 1e-12), per_decade=1)
+    total = 0
+    while len(nodes) and total < max_nodes:
+        pts, r, sm, gm = bnb.node_geometry(st, nodes)
+        ok = hull_distance(pts, 0.0) - r > need
+        total += len(nodes)
+        if ok.all():
+            return True
+        c = centre_of(nodes.cells[~ok])
+        if np.any(np.abs(z_at(c, sm[~ok], gm[~ok])) <= need):
+            return False
+        nodes = nodes.take(~ok)
+        axes = bnb.split_axes(st, nodes, np.zeros(len(nodes)), sm[~ok], gm[~ok])
+        nodes = bnb.split(nodes, np.where(axes == bnb.FREQ_AXIS, int(np.argmax(np.ptp(box_cells(box), axis=1))), axes))
+    return False
+
+
+def box_cells(box) -> np.ndarray:
+    return np.stack([box.low_array, box.high_array], axis=1)
+
+
+def _stability(st, rig, tol, max_nodes, incumbent):
+    res = stability.spectral_abscissa(st, rig, tol=tol, max_nodes=max_nodes, incumbent=incumbent)
+    return res
+
+
+def _steady_state(st, rig, tol):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g0 = complex(st.g(np.array([0j]))[0])
+        f0 = complex(st.prefilter(np.array([0j]))[0]) if st.prefilter is not None else 1.0
+    if not (np.isfinite(g0) and np.isfinite(f0)):
+        raise NotCertifiable("K(0) or F(0) is singular")
+    ks = np.array([rig.box.low_array[0], rig.box.high_array[0]])
+    vals = 100.0 * np.abs(1.0 - f0 / (1.0 + g0 / ks))
+    k = int(np.argmax(vals))
+    x = rig.box.low_array.copy()
+    x[0] = ks[k]
+    return float(vals[k]), float(vals[k]), x
+
+
+def certify(rig, spec, *, target: str, options: dict | None = None, criterion=None,
+            tolerance: float = DEFAULT_TOLERANCE, max_nodes: int = MAX_NODES, incumbent=None) -> Certificate:
+    """Certificate of the check ``spec`` (a registry CheckSpec) on ``rig``; never raises.
+
+    ``incumbent`` = (value, sample (3,), frequency or None): an attained worst value known
+    beforehand (the engine's sampled/searched worst case), used as the starting best value."""
+    name = spec.name
+    method = _METHOD.get(name, "")
+    if name not in CERTIFIABLE:
+        kind = getattr(spec, "kind", "")
+        why = ("time-domain metric: no frequency-wise value set; sampling and search evidence only"
+               if kind in ("time", "simulation") else f"no certificate procedure for the check {name!r}")
+        return _refuse("none", why, tolerance)
+    try:
+        st = loop_structure(rig)
+        stab = _stability(st, rig, tolerance, max_nodes, incumbent if name == "stability" else None)
+        if name == "stability":
+            verdict, why = _decide(stab.lower, stab.upper, criterion, "max")
+            return Certificate(True, method, stab.lower, stab.upper, tolerance, len(stab.leaves), stab.nodes,
+                               None, verdict, why + f"; zero exclusion proved on Re s = {stab.line:.6g} rad/s",
+                               tuple(stab.best_x), stab.leaves)
+        if stab.upper >= 0:
+            return _refuse(method, f"closed-loop stability over the box not proved (spectral abscissa up to "
+                                   f"{stab.upper:.4g} rad/s): the metric is undefined where the loop is unstable",
+                           tolerance)
+        if name == "steady_state_error":
+            lo, hi, x = _steady_state(st, rig, tolerance)
+            verdict, why = _decide(lo, hi, criterion, "max")
+            return Certificate(True, method, lo, hi, tolerance, 1, 2, (0.0, 0.0), verdict, why, tuple(x),
+                               box_cells(rig.box)[None])
+        return _frequency(st, rig, spec, name, options, criterion, tolerance, max_nodes, incumbent)
+    except NotCertifiable as exc:
+        return _refuse(method, str(exc), tolerance)
+    except Exception as exc:  # a proof that crashes proves nothing: say so, keep the qualification going
+        return _refuse(method, f"certificate not computed: {type(exc).__name__}: {exc}", tolerance)
+
+
+def _frequency(st, rig, spec, name, options, criterion, tol, max_nodes, incumbent) -> Certificate:
+    sense, _ = frequency.METRICS[name]
+    method = _METHOD[name]
+    lo_w, hi_w = _band(spec, name, options)
+    if name == "tracking_envelope" and (st.lower_bound is None or st.upper_bound is None):
+        raise NotCertifiable("the rig has no tracking bounds")
+    sign = 1.0 if sense == "max" else -1.0
+    inc = None
+    if incumbent is not None and sense == "max" and incumbent[0] is not None and np.isfinite(incumbent[0]):
+        inc = (sign * float(incumbent[0]), np.asarray(incumbent[1], float), incumbent[2])
+    nodes = bnb.initial_nodes(rig.box.low_array, rig.box.high_array, lo_w, hi_w)
+    res = bnb.maximise(frequency.evaluator(st, name), nodes, tol=tol, max_nodes=max_nodes, incumbent=inc)
+    if not np.isfinite(res.upper) and res.upper > 0:
+        raise NotCertifiable(f"the bound is infinite on part of the box and band after {res.nodes} nodes "
+                             "(the cover reaches the critical point)")
+    if res.upper == -np.inf:
+        if name == "phase_margin" and _min_abs_z(st, rig.box, hi_w, 1.0):
+            return Certificate(True, method, 180.0, 180.0, tol, len(res.leaves), res.nodes, (lo_w, hi_w),
+                               *_decide(180.0, 180.0, criterion, "min"), None, res.leaves)
+        raise NotCertifiable("no crossing anywhere in the box and band: the check's fallback value is not certified")
+    lower, upper = (res.lower, res.upper) if sense == "max" else (-res.upper, -res.lower)
+    if not res.complete:
+        return Certificate(False, method, lower, upper, tol, len(res.leaves), res.nodes, (lo_w, hi_w), None,
+                           f"node budget ({max_nodes}) spent before the interval reached the tolerance: "
+                           f"[{lower:.6g}, {upper:.6g}] is proved but {upper - lower:.3g} wide", None, res.leaves)
+    if name == "gain_margin" and not _min_abs_z(st, rig.box, hi_w, 10 ** (lower / 20.0)):
+        raise NotCertifiable(f"|L(j{hi_w:g})| may exceed the margin bound: the check's no-crossing fallback "
+                             "value could be smaller")
+    if name == "phase_margin" and not _min_abs_z(st, rig.box, hi_w, 1.0):
+        raise NotCertifiable(f"|L(j{hi_w:g})| >= 1 not excluded: the phase margin could be undefined")
+    verdict, why = _decide(lower, upper, criterion, sense)
+    x = tuple(res.best_x) if res.best_x is not None else None
+    return Certificate(True, method, lower, upper, tol, len(res.leaves), res.nodes, (lo_w, hi_w), verdict,
+                       why, x, res.leaves)
