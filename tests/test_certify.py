@@ -17,7 +17,7 @@ from dlsq import models
 from dlsq.models.loop import Loops
 from dlsq.verification import engine, worst_case
 from dlsq.verification.certify import DEFAULT_TOLERANCE, certify
-from dlsq.verification.registry import get_check
+from dlsq.verification.catalog import get_check
 from dlsq.verification.requirements import Criterion
 
 WIDE = ["servo_valve.natural_frequency=[40, 110]"]     # interior worst case (tests/test_worst_case.py)
