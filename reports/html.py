@@ -163,6 +163,33 @@ def _worst_rows(wc) -> list:
     return rows
 
 
+def _certificate_view(o, unit: str) -> dict | None:
+    """The requirement's certificate (``verification.certify``) for the report, or None."""
+    c = _g(o, "certificate")
+    if not c:
+        return None
+    lo, hi = c.get("lower"), c.get("upper")
+    interval = f"[{_num(lo, 6)}, {_num(hi, 6)}] {unit}".strip() if lo is not None and hi is not None else "—"
+    return {"certified": bool(_g(o, "certified")), "interval": interval, "method": c.get("method", ""),
+            "cells": c.get("cells", 0), "nodes": c.get("nodes", 0), "tolerance": _num(c.get("tolerance")),
+            "reason": c.get("reason", "")}
+
+
+def _partition_svg(q):
+    """(requirement id, SVG) of the certified requirement with the most partition cells, or None."""
+    best = max((o for o in (q.outcomes or ()) if _g(o, "certified") and _g(o, "certificate_partition")),
+               key=lambda o: len(o.certificate_partition), default=None)
+    if best is None:
+        return None
+    from .certificate_plot import partition_figure
+
+    try:
+        return best.requirement_id, Markup(partition_figure(best.requirement_id, best.certificate_partition,
+                                                            best.certificate.get("worst_sample")))
+    except Exception as exc:  # a plot problem must not lose the report
+        return best.requirement_id, Markup(f'<p class="warning">Partition not drawn: {type(exc).__name__}</p>')
+
+
 def _waiver_view(w) -> dict | None:
     if not w:
         return None
@@ -236,6 +263,7 @@ def _requirement_views(q, figures_present: set) -> list:
             "message": str(_g(o, "message", "") or ""), "error": _g(o, "error"),
             "duration": _num(_g(o, "duration_s"), 3) if o is not None else "—",
             "worst_rows": _worst_rows(wc),
+            "certificate": _certificate_view(o, unit),
             "waiver": _waiver_view(_g(o, "waiver")),
             "figures": fig_keys,
             "has_scatter": rid in per_req_ev and rid not in measured_ev,   # measured: one value for the box
@@ -449,7 +477,7 @@ def _context(q) -> dict:
         "integrated_meta": {k: str(v) for k, v in (ev.get("integrated_simulation") or {}).items()
                             if k in ("figure", "variant", "command_g", "notes")},
         "evidence_notes": list(ev.get("notes") or []) + problems,
-        "num": _num,
+        "num": _num, "partition": _partition_svg(q),
     }
 
 

@@ -90,8 +90,18 @@ def test_verdict_is_decided_by_the_proved_side():
     check = get_check("m_circle_peak")
     cert = certify(rig, check, target="complementary")
     mid = 0.5 * (cert.lower + cert.upper)
-    straddle = certify(rig, check, target="complementary", criterion=Criterion(op="<=", value=mid, unit="dB"))
+    # a limit inside the interval: refined once (5x finer), then still straddling -> fail
+    crit = Criterion(op="<=", value=mid, unit="dB")
+    straddle = certify(rig, check, target="complementary", criterion=crit, refine=0)
     assert straddle.certified and straddle.verdict == "fail" and "straddles" in straddle.reason
+    refined = certify(rig, check, target="complementary", criterion=crit)
+    assert refined.tolerance == pytest.approx(DEFAULT_TOLERANCE / 5)
+    assert refined.upper - refined.lower <= DEFAULT_TOLERANCE / 5 + 1e-12
+    assert refined.lower <= cert.upper and refined.upper >= cert.lower      # both contain the worst value
+    if refined.lower <= mid < refined.upper:
+        assert refined.verdict == "fail" and "straddles" in refined.reason
+    else:                                            # refinement resolved the side
+        assert refined.verdict == ("fail" if refined.lower > mid else "pass")
     above = certify(rig, check, target="complementary",
                     criterion=Criterion(op="<=", value=cert.upper + 0.01, unit="dB"))
     assert above.verdict == "pass"
@@ -103,10 +113,8 @@ def test_engine_fails_a_requirement_whose_samples_pass_but_whose_certificate_str
 
     reqs = {r.id: r for r in load_requirements(default_requirements_dir()[0])}
     base = reqs["DLS-FRQ-005"]
-    cert = certify(rig, get_check("m_circle_peak"), target="complementary")
     sampled = engine.evaluate_requirement(rig, base, samples=100, certify=False).worst_case.value
-    limit = 0.5 * (sampled + cert.upper)            # above every sample, below the proved bound
-    assert sampled < limit < cert.upper
+    limit = sampled + 1e-6      # above every sample, closer to the worst than any proof resolves
     crit = Criterion(op="<=", value=limit, unit="dB")
     req = base.model_copy(update={"verification": base.verification.model_copy(update={"criterion": crit})})
     plain = engine.evaluate_requirement(rig, req, samples=100, certify=False)

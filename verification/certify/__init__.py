@@ -145,11 +145,28 @@ def _steady_state(st, rig, tol):
 
 
 def certify(rig, spec, *, target: str, options: dict | None = None, criterion=None,
-            tolerance: float = DEFAULT_TOLERANCE, max_nodes: int = MAX_NODES, incumbent=None) -> Certificate:
+            tolerance: float = DEFAULT_TOLERANCE, max_nodes: int = MAX_NODES, incumbent=None,
+            refine: int = 1) -> Certificate:
     """Certificate of the check ``spec`` (a registry CheckSpec) on ``rig``; never raises.
 
     ``incumbent`` = (value, sample (3,), frequency or None): an attained worst value known
-    beforehand (the engine's sampled/searched worst case), used as the starting best value."""
+    beforehand (the engine's sampled/searched worst case), used as the starting best value.
+    An interval that straddles the limit is refined ``refine`` times with a 5x smaller tolerance;
+    if it still straddles, the certificate's verdict is "fail" with that reason."""
+    cert = _certify(rig, spec, target=target, options=options, criterion=criterion, tolerance=tolerance,
+                    max_nodes=max_nodes, incumbent=incumbent)
+    for _ in range(refine):
+        if not (cert.certified and "straddles" in cert.reason):
+            break
+        finer = _certify(rig, spec, target=target, options=options, criterion=criterion,
+                         tolerance=cert.tolerance / 5.0, max_nodes=max_nodes, incumbent=incumbent)
+        if not finer.certified:
+            break
+        cert = finer
+    return cert
+
+
+def _certify(rig, spec, *, target, options, criterion, tolerance, max_nodes, incumbent) -> Certificate:
     name = spec.name
     method = _METHOD.get(name, "")
     if name not in CERTIFIABLE:
