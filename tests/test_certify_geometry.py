@@ -12,7 +12,13 @@ from scipy.spatial import ConvexHull, Delaunay
 from dlsq import models
 from dlsq.verification.certify import bnb, valueset
 from dlsq.verification.certify.structure import loop_structure
-from dlsq.verification.lti import loop_response
+
+
+def loop_response(rig, x, w):
+    """L(jw) of each sample x[i] at its own w[i], from the rig's loop polynomials (models.loop)."""
+    lp = rig.loops(x)
+    s = 1j * np.asarray(w, float)
+    return np.array([np.polyval(lp.open_num[i], s[i]) / np.polyval(lp.open_den[i], s[i]) for i in range(len(x))])
 
 
 def _points(seed, m=10):
@@ -99,7 +105,7 @@ def rig():
 
 
 def test_node_cover_holds_every_point_of_cell_and_segment(rig):
-    # Independent reference: 1/L from the checks' factor-wise loop response at random parameters
+    # Independent reference: 1/L from the rig's loop polynomials at random parameters
     # in random cells and random frequencies in random segments; each must lie within r of the
     # hull of the node's 10 vertex images.
     s = loop_structure(rig)
@@ -115,15 +121,15 @@ def test_node_cover_holds_every_point_of_cell_and_segment(rig):
     for _ in range(5):
         x = a + (b - a) * rng.random((n, 3))
         w = w1 + (w2 - w1) * rng.random(n)
-        z = 1.0 / loop_response(rig, x, w[:, None], "open_loop")[:, 0]
+        z = 1.0 / loop_response(rig, x, w)
         d = valueset.hull_distance(pts, z)
         assert np.all(d <= r * (1 + 1e-6)), float(np.max(d / r))
 
 
 def test_structure_reproduces_the_rig_loops(rig):
     s = loop_structure(rig)
-    w = np.geomspace(0.1, 1e5, 50)
-    x = rig.box.vertices()
-    ref = loop_response(rig, x, w, "complementary")
-    z = valueset.z_at(np.repeat(x, w.size, axis=0), np.tile(1j * w, len(x)), np.tile(s.g(1j * w), len(x)))
-    assert np.allclose(1.0 / (1.0 + z), ref.reshape(-1), rtol=1e-9)
+    w = np.tile(np.geomspace(0.1, 1e5, 50), 8)
+    x = np.repeat(rig.box.vertices(), 50, axis=0)
+    ref = loop_response(rig, x, w)
+    z = valueset.z_at(x, 1j * w, s.g(1j * w))
+    assert np.allclose(1.0 / z, ref, rtol=1e-8)

@@ -28,8 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dlsq.verification.certify import bnb, frequency, stability
-from dlsq.verification.certify.structure import NotCertifiable, loop_structure
-from dlsq.verification.certify.valueset import centre_of, hull_distance, z_at
+from dlsq.verification.certify.structure import NotCertifiable, loop_structure, tail_bound
 
 __all__ = ["Certificate", "certify", "CERTIFIABLE", "DEFAULT_TOLERANCE", "MAX_NODES", "NotCertifiable"]
 
@@ -92,33 +91,30 @@ def _decide(lower, upper, criterion, sense) -> tuple[str, str]:
                     "the worst case may violate it")
 
 
-def _band(spec, name: str, options: dict) -> tuple[float, float]:
-    opts = {k: o.default for k, o in spec.options.items()}
-    opts.update(options or {})
-    lo = float(opts["grid_min_rad_s"])
-    hi = 2 * np.pi * float(opts["band_hz"]) if name == "tracking_envelope" else float(opts["grid_max_rad_s"])
-    if not (0 < lo < hi):
-        raise NotCertifiable(f"band [{lo}, {hi}] rad/s is empty")
-    return lo, hi
+#: Tail handling of the unbounded band: |1/L| >= TAIL_Z beyond the last segment (<= -40 dB for the
+#: M-circle quantity, >= 40 dB for the gain margin, no gain crossing).
+TAIL_Z = 100.0
 
 
-def _min_abs_z(st, box, w0: float, need: float, max_nodes: int = 4000) -> bool:
-    """Prove |z(j w0)| > need for the whole box (parameter cells only, w0 fixed)."""
-    nodes = bnb.initial_nodes(box.low_array, box.high_array, w0, w0 * (1 + 1e-12), per_decade=1)
-    total = 0
-    while len(nodes) and total < max_nodes:
-        pts, r, sm, gm = bnb.node_geometry(st, nodes)
-        ok = hull_distance(pts, 0.0) - r > need
-        total += len(nodes)
-        if ok.all():
-            return True
-        c = centre_of(nodes.cells[~ok])
-        if np.any(np.abs(z_at(c, sm[~ok], gm[~ok])) <= need):
-            return False
-        nodes = nodes.take(~ok)
-        axes = bnb.split_axes(st, nodes, np.zeros(len(nodes)), sm[~ok], gm[~ok])
-        nodes = bnb.split(nodes, np.where(axes == bnb.FREQ_AXIS, int(np.argmax(np.ptp(box_cells(box), axis=1))), axes))
-    return False
+def _band(spec, name: str, options: dict, st, box) -> tuple[float, float, float]:
+    """(0, w_end, Z): the band of the metric as segments [0, w_end] and, for the metrics defined
+    over all frequencies, a proved bound |1/L| >= Z beyond w_end (Z = inf for a finite band)."""
+    if name == "tracking_envelope":
+        opts = {k: o.default for k, o in spec.options.items()}
+        opts.update(options or {})
+        hi = 2 * np.pi * float(opts["band_hz"])
+        if not hi > 0:
+            raise NotCertifiable(f"band [0, {hi}] rad/s is empty")
+        return 0.0, hi, np.inf
+    roots = np.abs(st.k.roots)
+    w = max(1e5, 10.0 * float(roots.max()) if roots.size else 0.0, 10.0 * box.high_array[1])
+    for _ in range(6):
+        z = tail_bound(st, box, w)
+        if z >= TAIL_Z:
+            return 0.0, w, z
+        w *= 10.0
+    raise NotCertifiable("no frequency beyond which |1/L| is proved large (L not strictly proper?): "
+                         "the tail of the band is not covered")
 
 
 def box_cells(box) -> np.ndarray:
@@ -201,7 +197,7 @@ def _certify(rig, spec, *, target, options, criterion, tolerance, max_nodes, inc
 def _frequency(st, rig, spec, name, options, criterion, tol, max_nodes, incumbent) -> Certificate:
     sense, _ = frequency.METRICS[name]
     method = _METHOD[name]
-    lo_w, hi_w = _band(spec, name, options)
+    lo_w, hi_w, tail = _band(spec, name, options, st, rig.box)
     if name == "tracking_envelope" and (st.lower_bound is None or st.upper_bound is None):
         raise NotCertifiable("the rig has no tracking bounds")
     sign = 1.0 if sense == "max" else -1.0
@@ -214,21 +210,22 @@ def _frequency(st, rig, spec, name, options, criterion, tol, max_nodes, incumben
         raise NotCertifiable(f"the bound is infinite on part of the box and band after {res.nodes} nodes "
                              "(the cover reaches the critical point)")
     if res.upper == -np.inf:
-        if name == "phase_margin" and _min_abs_z(st, rig.box, hi_w, 1.0):
-            return Certificate(True, method, 180.0, 180.0, tol, len(res.leaves), res.nodes, (lo_w, hi_w),
-                               *_decide(180.0, 180.0, criterion, "min"), None, res.leaves)
-        raise NotCertifiable("no crossing anywhere in the box and band: the check's fallback value is not certified")
+        raise NotCertifiable("no crossing anywhere in the box and band: the metric is +inf (no margin "
+                             "to bound) for every valve")
     lower, upper = (res.lower, res.upper) if sense == "max" else (-res.upper, -res.lower)
-    if not res.complete:
-        return Certificate(False, method, lower, upper, tol, len(res.leaves), res.nodes, (lo_w, hi_w), None,
-                           f"node budget ({max_nodes}) spent before the interval reached the tolerance: "
-                           f"[{lower:.6g}, {upper:.6g}] is proved but {upper - lower:.3g} wide", None, res.leaves)
-    if name == "gain_margin" and not _min_abs_z(st, rig.box, hi_w, 10 ** (lower / 20.0)):
-        raise NotCertifiable(f"|L(j{hi_w:g})| may exceed the margin bound: the check's no-crossing fallback "
-                             "value could be smaller")
-    if name == "phase_margin" and not _min_abs_z(st, rig.box, hi_w, 1.0):
-        raise NotCertifiable(f"|L(j{hi_w:g})| >= 1 not excluded: the phase margin could be undefined")
-    verdict, why = _decide(lower, upper, criterion, sense)
+    # beyond the last segment: |1/L| >= tail
+    if name == "m_circle_peak":
+        upper = max(upper, -20.0 * np.log10(tail - 1.0))
+    elif name == "gain_margin":
+        lower = min(lower, 20.0 * np.log10(tail))
+    band = (lo_w, hi_w if not np.isfinite(tail) else np.inf)
     x = tuple(res.best_x) if res.best_x is not None else None
-    return Certificate(True, method, lower, upper, tol, len(res.leaves), res.nodes, (lo_w, hi_w), verdict,
+    if not res.complete or upper - lower > tol * (1 + 1e-9):
+        why = (f"node budget ({max_nodes}) spent before the interval reached the tolerance"
+               if not res.complete else "the tail bound beyond the last segment is wider than the tolerance")
+        return Certificate(False, method, lower, upper, tol, len(res.leaves), res.nodes, band, None,
+                           f"{why}: [{lower:.6g}, {upper:.6g}] is proved but {upper - lower:.3g} wide", x,
+                           res.leaves)
+    verdict, why = _decide(lower, upper, criterion, sense)
+    return Certificate(True, method, lower, upper, tol, len(res.leaves), res.nodes, band, verdict,
                        why, x, res.leaves)

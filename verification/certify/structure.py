@@ -28,9 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dlsq.verification.lti import loop_response
-
-__all__ = ["NotCertifiable", "Factored", "LoopStructure", "loop_structure", "STRUCTURE_RTOL"]
+__all__ = ["NotCertifiable", "Factored", "LoopStructure", "loop_structure", "tail_bound", "STRUCTURE_RTOL"]
 
 #: Relative agreement the factorisation must reach against the rig's own loops.
 STRUCTURE_RTOL = 1e-9
@@ -168,12 +166,32 @@ def loop_structure(rig, *, seed: int = 0, checks: int = 6) -> LoopStructure:
     if common:
         raise NotCertifiable(f"K(s) has a pole-zero cancellation at {common[0]:.6g} rad/s: zero exclusion "
                              "on 1 + 1/L would not see that closed-loop pole")
-    # the checks evaluate the loops factor-wise (verification.lti.loop_response): same family?
+    # the checks evaluate the metrics on these loop polynomials: same responses?
     w = np.geomspace(1.0, 1e4, 7)
-    lr = loop_response(rig, pts, w, "open_loop")
+    s = 1j * w
+    lr = np.array([np.polyval(loops.open_num[i], s) / np.polyval(loops.open_den[i], s) for i in range(len(pts))])
     mine = kq[:, None] * k(1j * w)[None, :] / (1.0 + 2j * zeta[:, None] * w / wn[:, None]
                                                - (w / wn[:, None]) ** 2)
     if _rel_err(lr, mine) > 1e-8:
-        raise NotCertifiable("the checks' factor-wise loop response differs from K_qi K(s)/D_v(s): the "
+        raise NotCertifiable("the rig's loop response differs from K_qi K(s)/D_v(s): the "
                              "frequency-domain metrics are not functions of the certified family")
     return LoopStructure(k, n_k, d_k, _tf(rig.prefilter), _tf(rig.lower_bound), _tf(rig.upper_bound))
+
+
+def tail_bound(st: LoopStructure, box, w_from: float) -> float:
+    """Z >= 0 with |z(jw)| >= Z for every w >= w_from and every valve of the box (0: no bound).
+
+    |z| = |1 + 2 zeta j w/w_n - w^2/w_n^2| / (K_qi |K(jw)|) >= (w^2/w_n,max^2 - 1) prod(w - |Im p|)
+    / (K_qi,max |k| prod(w + |z|)) over K's zeros z and poles p; for a strictly proper L that
+    lower bound increases with w once w/w_n,max > 1 and w > every |Im p|, so its value at w_from
+    holds for the whole tail."""
+    k = st.k
+    if k.zeros.size > k.poles.size + 1:
+        return 0.0                      # L not strictly proper: z tends to a constant
+    u1 = 1.0 / box.high_array[1]
+    a = np.abs(k.poles.imag)
+    if w_from * u1 <= 1.0 or (a.size and w_from <= a.max()):
+        return 0.0
+    h = (w_from * u1) ** 2 - 1.0
+    h *= np.prod(w_from - a) / np.prod(w_from + np.abs(k.zeros))
+    return float(h / (box.high_array[0] * abs(k.gain)))
