@@ -5,7 +5,8 @@
 1. Every certifiable requirement of the default set: the certificate alone (CPU and wall time,
    nodes, cells, interval), on the rig as given.
 2. The whole default qualification with and without certificates (``qualify(certify=...)``), one
-   run each, CPU and wall time, and the ratio; target: with certificates under 60 s here.
+   run each after a short warm-up run (imports, first-call caches), CPU and wall time, and the
+   difference; target: with certificates under 60 s here.
 
 CPU time is the process's (all threads); on a shared machine the wall time includes waiting for
 the CPU.  Nothing is cached between the runs.
@@ -57,6 +58,7 @@ def main(argv=None) -> int:
     print(f"certificates alone: {total_cpu:.2f} s CPU, {total_wall:.2f} s wall")
     if args.skip_qualify:
         return 0
+    engine.qualify(rig, reqs, samples=20, certify=True)     # warm-up: imports and first-call caches
     runs = {}
     for flag in (False, True):
         q, cpu, wall = _timed(lambda flag=flag: engine.qualify(rig, reqs, certify=flag))
