@@ -279,7 +279,11 @@ def template(rig, omega_rad_s, *, tol_db: float = 0.01, tol_deg: float = 0.05) -
             c = np.array([0.5 * (pmin + pmax)])
             ph_f = [np.full_like(a, c[0]) for a in ph_f]
         else:
-            c = np.linspace(pmin, pmax, 16 * n)   # phase sampling, finer than the face grid: corners
+            # phase sampling finer than the face grid, plus the exact phases of every node on the
+            # faces' edges: the template's corners (box vertices, edge kinks) lie there, and linear
+            # interpolation between two sampled phases would cut such a corner off
+            edge_ph = np.concatenate([np.concatenate([a[0, :], a[-1, :], a[:, 0], a[:, -1]]) for a in ph_f])
+            c = np.unique(np.concatenate([np.linspace(pmin, pmax, 16 * n), edge_ph]))
         upper, lower = _envelopes(ph_f, mg_f, c)
         boundary = np.vstack([np.column_stack([c, upper]), np.column_stack([c[::-1], lower[::-1]])])
         boundary = np.vstack([boundary, boundary[:1]])
