@@ -124,7 +124,7 @@ def _line(pattern):
     (r"^\s+z_w:", "unit: \"1\"", "unit: furlong", "aircraft.short_period.z_w.unit", "unknown unit"),
     (r"^\s+spool_frequency:", "spool_frequency:", "spool_frequncy:", "aircraft.ddv.spool_frequncy", "unknown key"),
     (r"^\s+altitude:", "value: 0,", "value: 20000,", "aircraft.flight_condition.altitude", "ISA"),
-    (r"^\s+paf_pole:", "value: 100,", "value: 10,", "aircraft.pitch_law.paf_pole", "pole above its zero"),
+    (r"^\s+paf_pole:", "value: 60,", "value: 10,", "aircraft.pitch_law.paf_pole", "pole above its zero"),
 ])
 def test_bad_aircraft_section_names_file_line_field(pattern, old, new, field, message):
     ln = _line(pattern)

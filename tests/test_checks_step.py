@@ -15,7 +15,11 @@ from dlsq import models
 from dlsq.verification.catalog import get_check
 from dlsq.verification.metrics import step_response as lti_step
 
-RIG = models.load_rig()
+#: The checks are tested against references on the previous calibration (docs/calibration.md
+#: section 6): its loops have the structures these tests need (a mid-band sag below -3 dB,
+#: non-monotone |L|, a vertex made unstable by G x 2.5). The default rig is covered by
+#: tests/test_checks_speed_equivalence.py and tests/test_calibration.py.
+RIG = models.load_rig("nam-hong-2002-on-bound")
 VERTICES = RIG.box.vertices()
 LABELS = RIG.box.vertex_labels()
 UNIT = st.tuples(*[st.floats(0.0, 1.0)] * 3)

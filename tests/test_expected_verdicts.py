@@ -1,5 +1,7 @@
 """The verdicts the suite gives the paper's designs on our calibrated models — pinned.
 
+Changes of these pins with a new calibration are explained in docs/calibration.md, section 7.
+
 These are not targets: they are what the models give (docs/calibration.md says why several of the
 paper's own specifications are missed).  Pinning them means a change to a model, a check or a
 requirement that flips a verdict shows up here and has to be explained, instead of silently
@@ -22,6 +24,42 @@ EXPECTED = {
     "nam-hong-2002": {
         "DLS-SYS-001": "fail",
         "DLS-STB-001": "pass",
+        "DLS-FRQ-001": "fail",   # -3 dB bandwidth 34.0 Hz at Kq-/wn+/z+ (limit 35 Hz)
+        "DLS-FRQ-002": "pass",
+        "DLS-FRQ-003": "pass",
+        "DLS-FRQ-004": "pass",
+        "DLS-FRQ-005": "fail",   # M-circle peak 2.12 dB at Kq+/wn+/z-, ~1200 rad/s
+        "DLS-FRQ-006": "fail",   # 0.54 dB outside T_L/T_U (the paper: "almost within")
+        "DLS-QFT-001": "fail",   # nominal loop 0.14 dB inside the 1198 rad/s stability bound
+        "DLS-TIM-001": "fail",   # overshoot 9.3 % at Kq+/wn-/z+ (docs/calibration.md section 7)
+        "DLS-TIM-002": "pass",
+        "DLS-SIM-001": "pass",
+        "DLS-SIM-002": "pass",
+        "DLS-SIM-003": "pass",
+        "DLS-SIM-004": "pass",
+        "DLS-SIM-005": "pass",
+    },
+    "nam-hong-2002-lead": {
+        "DLS-SYS-001": "fail",
+        "DLS-STB-001": "pass",
+        "DLS-FRQ-001": "fail",   # 13.9 Hz at Kq-/wn+/z- (87.8 Hz on its mid plant)
+        "DLS-FRQ-002": "pass",   # 0.91 % worst steady-state error
+        "DLS-FRQ-003": "pass",
+        "DLS-FRQ-004": "fail",   # phase margin 28.1 deg at Kq+/wn-/z-
+        "DLS-FRQ-005": "fail",
+        "DLS-FRQ-006": "fail",
+        "DLS-QFT-001": "fail",
+        "DLS-TIM-001": "fail",   # overshoot 17.0 % at Kq+/wn-/z- (Fig. 8: much larger than QFT's)
+        "DLS-TIM-002": "pass",
+        "DLS-SIM-001": "pass",
+        "DLS-SIM-002": "pass",
+        "DLS-SIM-003": "pass",
+        "DLS-SIM-004": "pass",
+        "DLS-SIM-005": "pass",
+    },
+    "nam-hong-2002-on-bound": {   # the previous calibration (docs/calibration.md section 6)
+        "DLS-SYS-001": "fail",
+        "DLS-STB-001": "pass",
         "DLS-FRQ-001": "fail",   # -3 dB bandwidth 6.5 Hz at Kq-/wn+/z- (the loop dips below -3 dB near 40 rad/s)
         "DLS-FRQ-002": "pass",
         "DLS-FRQ-003": "pass",
@@ -37,7 +75,7 @@ EXPECTED = {
         "DLS-SIM-004": "pass",
         "DLS-SIM-005": "pass",
     },
-    "nam-hong-2002-lead": {
+    "nam-hong-2002-on-bound-lead": {
         "DLS-SYS-001": "fail",
         "DLS-STB-001": "pass",
         "DLS-FRQ-001": "fail",   # 2.8 Hz: the lead K of Eq. 12 crosses over far below 35 Hz on this plant

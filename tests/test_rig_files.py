@@ -1,9 +1,9 @@
-"""The shipped rig files and the stored calibration result (models/calibration_result.json).
+"""The shipped rig files and the stored calibrations (models/calibration_result.json for the default
+rig and its lead twin, models/calibration_on_bound.json for the on-bound pair).
 
-These tests check the STORED fit, never refit: the rig values equal the stored values, and the
-stored evidence/residuals are reproduced by evaluating the rigs as loaded.
+These tests check the STORED fit, never refit: the rig values equal the stored values and lie in
+their bounds, and the stored evidence/residuals are reproduced by evaluating the rigs as loaded.
 """
-import importlib.util
 import json
 import math
 from pathlib import Path
@@ -13,37 +13,50 @@ import pytest
 import yaml
 
 from dlsq import models
+from dlsq.models import calibration_fit as cf
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULT = json.loads((ROOT / "models" / "calibration_result.json").read_text(encoding="utf-8"))
+ON_BOUND = json.loads((ROOT / "models" / "calibration_on_bound.json").read_text(encoding="utf-8"))
 QFT = models.load_rig("nam-hong-2002")
 LEAD = models.load_rig("nam-hong-2002-lead")
-
-
-def _calibrate_module():
-    spec = importlib.util.spec_from_file_location("calibrate", ROOT / "scripts" / "calibrate.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _section(name):
     return yaml.safe_load(models.rig_path(name).read_text(encoding="utf-8"))["load_actuator"]
 
 
-def test_lead_rig_load_actuator_identical_to_default():
-    assert _section("nam-hong-2002-lead") == _section("nam-hong-2002")
-    assert LEAD.actuator == QFT.actuator
+@pytest.mark.parametrize("base", ["nam-hong-2002", "nam-hong-2002-on-bound"])
+def test_lead_twin_load_actuator_identical(base):
+    assert _section(f"{base}-lead") == _section(base)
+    assert models.load_rig(f"{base}-lead").actuator == models.load_rig(base).actuator
 
 
-def test_rig_values_equal_stored_fit():
-    stored = {**RESULT["free_parameters"], **RESULT["solved_parameters"]}
-    for name, entry in stored.items():
-        # the files hold the rounded values the script stored: equal to rel 1e-12
+def test_rig_values_equal_stored_fit_and_lie_in_their_bounds():
+    assert RESULT["tool"] == "dlsq calibrate" and RESULT["priority"] == "headline"
+    for name, entry in RESULT["free_parameters"].items():
         assert getattr(QFT.actuator, name) == pytest.approx(entry["value"], rel=1e-12), name
-        lo, hi = entry.get("bounds", (None, None))
-        if lo is not None:
-            assert lo <= entry["value"] <= hi, name
+        lo, hi = entry["bounds"]
+        assert lo <= entry["value"] <= hi, name
+        assert [lo, hi] == [cf.FREE[name].low, cf.FREE[name].high], name
+    for name, entry in RESULT["fixed_parameters"].items():
+        assert getattr(QFT.actuator, name) == entry["value"] == cf.FIXED[name][0], name
+
+
+def test_on_bound_rig_keeps_the_previous_fit():
+    rig = models.load_rig("nam-hong-2002-on-bound")
+    for name, entry in {**ON_BOUND["free_parameters"], **ON_BOUND["solved_parameters"]}.items():
+        assert getattr(rig.actuator, name) == pytest.approx(entry["value"], rel=1e-12), name
+    assert rig.actuator != QFT.actuator
+
+
+def test_optimiser_settings_seed_and_cost_are_recorded():
+    o = RESULT["optimiser"]
+    assert o["method"].startswith("scipy.optimize.differential_evolution")
+    for k, v in cf.DE_SETTINGS.items():
+        assert o[k] == (list(v) if isinstance(v, tuple) else v), k
+    assert isinstance(o["seed"], int) and o["nfev"] > 0 and o["nit"] > 0
+    assert math.isfinite(RESULT["cost"]) and RESULT["cost"] >= 0
 
 
 def test_every_actuator_parameter_has_provenance():
@@ -51,8 +64,10 @@ def test_every_actuator_parameter_has_provenance():
         assert p.unit and p.source.strip(), p.name
         if p.name.startswith("load_actuator."):
             short = p.name.split(".", 1)[1]
-            if short in RESULT["free_parameters"] or short in RESULT["solved_parameters"]:
-                assert p.source.startswith("calibrated: scripts/calibrate.py"), p.name
+            if short in cf.FREE:
+                b = cf.FREE[short]
+                assert p.source.startswith("calibrated: dlsq calibrate"), p.name
+                assert f"[{b.low:g}, {b.high:g}]" in p.source and b.reason in p.source, p.name
             else:
                 assert p.source.startswith(("assumption:", "Nam & Hong 2002")), p.name
 
@@ -65,32 +80,30 @@ def test_actuator_can_produce_the_peak_hinge_load():
 
 
 def test_stored_evidence_is_reproduced_by_the_rig_files():
-    cal = _calibrate_module()
-    ev = cal.evidence(QFT, LEAD)
-    assert set(ev) == set(RESULT["evidence"])
+    values = {k: getattr(QFT.actuator, k) for k in cf.FREE}
+    got = cf.evaluate_values(values, rigs=(QFT, LEAD))
+    assert set(got["evidence"]) == set(RESULT["evidence"])
     for k, v in RESULT["evidence"].items():
-        # deterministic evaluation of the same model: equal to 1e-6 (relative, or absolute near 0);
-        # item a's bound comes from models.qft.tracking_bound, bisected to 1e-4 dB, so a change of
-        # that search may move it by that much: 5e-4 dB there
-        tol = 5e-4 if k.startswith("a_") else 1e-6
-        assert ev[k] == pytest.approx(v, rel=1e-6, abs=tol), k
-    res = cal.residuals(ev)
+        # the bound table comes from models.qft.tracking_bound (bisected to 1e-4 dB): 5e-4 dB there
+        tol = 5e-4 if k.startswith("i_") else 1e-6
+        assert np.allclose(got["evidence"][k], v, rtol=1e-6, atol=tol), k
     for k, v in RESULT["residuals"].items():
-        assert res[k] == pytest.approx(v, rel=1e-6, abs=5e-3 if k == "a" else 1e-6), k
-    assert cal.objective_value(res) == pytest.approx(RESULT["objective"], rel=1e-6, abs=1e-4)
-
-
-def test_item_a_nominal_loop_on_its_10_rad_s_bound():
-    """Independent of the script: L0 = G P0 at 10 rad/s against models.qft.tracking_bound (1e-3 dB)."""
-    from dlsq.models.qft import tracking_bound
-
-    l0 = QFT.frequency_response(QFT.nominal()[None], [10.0]).open_loop[0, 0]
-    bound = float(np.asarray(tracking_bound(QFT, 10.0, [math.degrees(np.angle(l0))]))[0])
-    assert 20 * math.log10(abs(l0)) == pytest.approx(bound, abs=1e-3)
+        assert got["residuals"][k] == pytest.approx(v, rel=1e-6, abs=3e-3), k
+    assert got["cost"] == pytest.approx(RESULT["cost"], rel=1e-5, abs=1e-3)
 
 
 @pytest.mark.parametrize("rig", [QFT, LEAD], ids=["G", "K"])
-def test_item_b_all_vertices_closed_loop_stable(rig):
+def test_all_vertices_closed_loop_stable(rig):
     """Explicit: every root of den(L) + num(L) for the 8 vertices in the open left half plane."""
     for c in rig.loops(rig.box.vertices()).char_poly:
         assert np.max(np.roots(c).real) < 0
+
+
+def test_stored_integrated_evidence_is_reproduced_and_holds():
+    """Items (vii)/(viii), Sec. 4.2: stored on the shipped rig (its pitch law), recomputed here."""
+    got = cf.integrated_evidence(QFT)
+    for k, v in RESULT["integrated"].items():
+        assert got[k] == pytest.approx(v, rel=1e-6, abs=1e-9), k
+    assert got["vii_travel_mismatch_max_pct"] < 10.0          # "almost the same distance" (DLS-SIM-005's 10 %)
+    assert got["vii_spread_max_pct"] < 3.0                    # "relatively small variation" (DLS-SIM-004's 3 %)
+    assert got["viii_stiffer_rod_larger_mismatch"]

@@ -34,8 +34,8 @@ def test_nz_command_settling():
     st = nz_settling_time(simulate(RIG, V), 0.05)
     np.testing.assert_allclose(m.values, st.time_s)
     assert m.valid.all() and np.all(m.extra["nz_min_g"] < 0)           # the NMP dip is reported
-    # a 0.1 % band is not reached within 0.6 s: invalid (not settled), never a pass
-    short = _run("nz_command_settling", band_pct=0.1, duration_s=0.6)
+    # a 0.1 % band is not reached within 0.4 s (5 % settling takes 0.54 s): invalid (not settled), never a pass
+    short = _run("nz_command_settling", band_pct=0.1, duration_s=0.4)
     assert not short.valid.any() and "not inside the band" in short.reasons[0]
     with pytest.raises(ValueError, match="band_pct"):
         _run("nz_command_settling", band_pct=0.0)
@@ -110,10 +110,10 @@ def test_travel_following_error():
 
 @pytest.mark.check("hinge_moment_peak_error")
 def test_unstable_vertex_fails_the_nonlinear_check_without_crashing():
-    # force controller G x 2.5 (+7.96 dB): exceeds the 6.58 dB force-loop gain margin of vertex
-    # Kq+/wn+/z- (index 6) only; the other seven vertices keep >= 8.33 dB
+    # force controller G x 2 (+6.02 dB): exceeds the 5.47 dB force-loop gain margin of vertex
+    # Kq+/wn+/z- (index 6) only; the other seven vertices keep >= 6.56 dB
     g = RIG.controller
-    rig = dataclasses.replace(RIG, controller=dataclasses.replace(g, num=tuple(2.5 * c for c in g.num)))
+    rig = dataclasses.replace(RIG, controller=dataclasses.replace(g, num=tuple(2.0 * c for c in g.num)))
     m = _run("hinge_moment_peak_error", rig=rig, duration_s=1.0)
     assert list(np.flatnonzero(~m.valid)) == [6]
     assert "unstable" in m.reasons[6] and np.all(np.isfinite(m.values))

@@ -68,9 +68,9 @@ def test_force_loop_is_the_closed_loop_T():
 def test_augmented_aircraft_is_stable_for_every_vertex():
     m = integrated_model(RIG, RIG.box.vertices())
     assert np.all(m.poles().real.max(axis=1) < 0)
-    # slowest closed-loop mode stated in docs/integrated-simulation.md: -2.49 +/- 3.99j rad/s
+    # slowest closed-loop mode stated in docs/integrated-simulation.md: -4.30 +/- 4.63j rad/s
     slow = m.poles()[0][np.argmin(np.abs(m.poles()[0]))]
-    assert abs(slow.real + 2.49) < 0.01 and abs(abs(slow.imag) - 3.99) < 0.01
+    assert abs(slow.real + 4.30) < 0.01 and abs(abs(slow.imag) - 4.63) < 0.01
     # independent reference: python-control closes the pitch loop broken at the actuator input
     # (L = -c (sI - A_open)^-1 b, unity negative feedback) and must give the same eigenvalues
     from dlsq.models.integrated import pitch_loop
@@ -108,9 +108,9 @@ def test_pitch_loop_margins_rederived():
     # the design targets (docs/integrated-simulation.md): >= 6 dB both ways, >= 45 deg
     assert mg.upper_gain_margin_db >= 6.0 and mg.lower_gain_margin_db <= -6.0 and mg.phase_margin_deg >= 45.0
     # the documented values
-    assert mg.upper_gain_margin_db == pytest.approx(7.65, abs=0.01)
-    assert mg.lower_gain_margin_db == pytest.approx(-6.80, abs=0.01)
-    assert mg.phase_margin_deg == pytest.approx(57.91, abs=0.01)
+    assert mg.upper_gain_margin_db == pytest.approx(9.49, abs=0.01)
+    assert mg.lower_gain_margin_db == pytest.approx(-9.22, abs=0.01)
+    assert mg.phase_margin_deg == pytest.approx(49.97, abs=0.01)
 
 
 def test_pitch_loop_margins_hold_at_every_vertex():
@@ -134,7 +134,7 @@ def _analytic_surface_gain(rig):
 def test_surface_static_gain_matches_the_spring_formula():
     ks = pitch_design.surface_static_gain(RIG)
     assert ks == pytest.approx(_analytic_surface_gain(RIG), rel=1e-9)       # same physics, two derivations
-    assert ks == pytest.approx(0.592, abs=5e-4)                               # docs/integrated-simulation.md
+    assert ks == pytest.approx(0.802, abs=5e-4)                               # docs/integrated-simulation.md
 
 
 def test_pitch_law_gains_are_the_rounded_lqr_design():
@@ -155,7 +155,7 @@ def test_pitch_law_gains_are_the_rounded_lqr_design():
     np.testing.assert_allclose(pitch_design.lqr_gains(air, ks), raw, rtol=1e-6)   # python-control vs scipy
     law = RIG.aircraft.law
     # stored values = the LQR gains rounded to two significant figures (exactly)
-    assert (law.g_nz, law.g_q, law.g_i) == tuple(pitch_design.round_sig(v, 2) for v in raw) == (1.0, 14.0, 3.2)
+    assert (law.g_nz, law.g_q, law.g_i) == tuple(pitch_design.round_sig(v, 2) for v in raw) == (0.9, 11.0, 3.2)
 
 
 def test_design_procedure_rederives_the_stored_pitch_law():
@@ -166,11 +166,12 @@ def test_design_procedure_rederives_the_stored_pitch_law():
     # the chosen PAF is the one with the largest smaller gain margin among those meeting 6 dB / 45 deg
     ok = [c for c in d.candidates if c.meets_targets]
     best = max(ok, key=lambda c: min(c.upper_gain_margin_db, -c.lower_gain_margin_db))
-    assert (best.paf_zero, best.paf_pole) == (20.0, 100.0)
-    # the old PAF (s/20+1)/(s/40+1) with the old gains no longer meets the targets on the calibrated rig
-    old = pitch_design.with_pitch_law(RIG, g_nz=0.83, g_q=9.8, g_i=3.2, paf_zero=20.0, paf_pole=40.0)
+    assert (best.paf_zero, best.paf_pole) == (30.0, 60.0)
+    # the law designed on the previous calibration (nam-hong-2002-on-bound) misses the targets here:
+    # upper gain margin 4.39 dB < 6 dB, so the re-derivation was needed
+    old = pitch_design.with_pitch_law(RIG, g_nz=1.0, g_q=14.0, g_i=3.2, paf_zero=20.0, paf_pole=100.0)
     mg = pitch_loop_margins(old, RIG.nominal())
-    assert mg.lower_gain_margin_db > -6.0 and mg.phase_margin_deg < 45.0
+    assert mg.upper_gain_margin_db < 6.0
     # the lead rig shares the aircraft section; the procedure on its force loop gives the same law
     if "nam-hong-2002-lead" in models.available_rigs():
         dl = pitch_design.design_pitch_law(models.load_rig("nam-hong-2002-lead"))
@@ -197,16 +198,20 @@ def test_ddv_bandwidth_is_the_documented_one():
     assert abs(surf[0]) == pytest.approx(1.0, abs=1e-3)   # the DDV holds its command at DC
     # the ram (LVDT) loop is in our 10-15 Hz class; the surface behind K_B, K_RD and B_L is not
     assert 10.0 <= _bandwidth_hz(ram, w) <= 15.0
-    assert _bandwidth_hz(ram, w) == pytest.approx(11.95, abs=0.05)      # docs/integrated-simulation.md
-    assert _bandwidth_hz(surf, w) == pytest.approx(4.08, abs=0.05)      # docs/integrated-simulation.md
+    assert _bandwidth_hz(ram, w) == pytest.approx(12.63, abs=0.05)      # docs/integrated-simulation.md
+    assert _bandwidth_hz(surf, w) == pytest.approx(11.31, abs=0.05)     # docs/integrated-simulation.md
 
 
 def test_surface_bandwidth_is_bounded_by_the_mechanics_not_the_ddv_gain():
     # Analytic limit: an ideal ram loop (LVDT = command) and no load force leave the surface on the
     # spring K2 = (1/K_B + 1/K_RD)^-1 against M_L and B_L:  delta/delta_cmd = K2/(M_L s^2 + B_L s + K2)
+    # On the previous calibration (nam-hong-2002-on-bound: M_L 0.17, B_L 908, K_B 45,610) the surface
+    # is mechanics-limited; on the shipped one (M_L 0.031, B_L 52, K_B 139,605) the same limit is
+    # 429 Hz and the surface follows the ram loop (test_ddv_bandwidth_is_the_documented_one).
     from scipy.optimize import brentq
 
-    act = RIG.actuator
+    ob = models.load_rig("nam-hong-2002-on-bound")
+    act = ob.actuator
     k2 = 1.0 / (1.0 / act.backup_stiffness + 1.0 / act.ddv_rod_stiffness)
     def mag(w):
         return abs(k2 / (k2 - act.surface_mass * w * w + 1j * act.surface_damping * w))
@@ -217,13 +222,17 @@ def test_surface_bandwidth_is_bounded_by_the_mechanics_not_the_ddv_gain():
     # an 8x stiffer ram loop (K_out 1000 mA/in, ram bandwidth ~98 Hz) with an ideal force source
     # approaches the limit (5 %: the 80 Hz spool adds a little peaking); with the real load actuator
     # and its force loop on the surface the bandwidth stays below 5 Hz
-    stiff = models.load_rig(overrides=UNLOADED + ["aircraft.ddv.outer_loop_gain=1000"])
+    stiff = models.load_rig("nam-hong-2002-on-bound", overrides=UNLOADED + ["aircraft.ddv.outer_loop_gain=1000"])
     ideal = integrated_model(stiff, stiff.nominal(), load_model="force_source", force_lag_s=1e-6)
     real = integrated_model(stiff, stiff.nominal())
     bw_ideal = _bandwidth_hz(_freqresp(ideal.a_open, ideal.b_v[None, :], ideal.outputs["delta_deg"], w)[0], w)
     bw_real = _bandwidth_hz(_freqresp(real.a_open, real.b_v[None, :], real.outputs["delta_deg"], w)[0], w)
     assert bw_ideal == pytest.approx(bound_hz, rel=0.05)
     assert bw_real < 5.0
+    shipped = RIG.actuator
+    k2s = 1.0 / (1.0 / shipped.backup_stiffness + 1.0 / shipped.ddv_rod_stiffness)
+    mags = lambda w: abs(k2s / (k2s - shipped.surface_mass * w * w + 1j * shipped.surface_damping * w))
+    assert brentq(lambda w: mags(w) - 1 / math.sqrt(2), 1.0, 1e5) / (2 * math.pi) == pytest.approx(428.6, abs=0.1)
 
 
 def test_force_source_model_rejects_bad_lag():

@@ -17,17 +17,17 @@ TWO = V[[0, 7]]                    # the two opposite extreme valve cases
 
 
 def unstable_vertex_rig():
-    """The default rig with the force controller G x 2.5 (+7.96 dB): above the 6.58 dB force-loop
-    gain margin of vertex Kq+/wn+/z- (index 6) and below the 8.33 dB of the next vertex on the
+    """The default rig with the force controller G x 2 (+6.02 dB): above the 5.47 dB force-loop
+    gain margin of vertex Kq+/wn+/z- (index 6) and below the 6.56 dB of the next vertex on the
     calibrated rig, so exactly that vertex's coupled loop is unstable (asserted where used)."""
     import dataclasses
 
     g = RIG.controller
-    return dataclasses.replace(RIG, controller=dataclasses.replace(g, num=tuple(2.5 * c for c in g.num)))
+    return dataclasses.replace(RIG, controller=dataclasses.replace(g, num=tuple(2.0 * c for c in g.num)))
 
 
 def test_nz_shows_the_non_minimum_phase_dip_then_reaches_1g():
-    # 6 s: the slowest closed-loop mode (-2.49 +/- 3.99j rad/s) has decayed to < 1e-6 of its start
+    # 6 s: the slowest closed-loop mode (-4.30 +/- 4.63j rad/s) has decayed to < 1e-6 of its start
     r = simulate(RIG, TWO, duration_s=6.0)
     t = r.time_s
     early = t < 0.3

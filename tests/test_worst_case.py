@@ -55,7 +55,8 @@ def test_on_the_paper_box_the_worst_cases_are_vertices():
 
 @pytest.fixture(scope="module")
 def wide_rig():
-    # On the paper's box every check's worst case is a vertex (test above).  Widened box: the
+    # On the paper's box every check's worst case is a vertex (test above).  The previous calibration
+    # (nam-hong-2002-on-bound, docs/calibration.md section 6) with a widened box: the
     # valve's natural-frequency range 40-110 Hz (a faster valve option; K_qi and zeta keep Eq. 7).
     # Still stable everywhere (smallest vertex gain margin 0.88 dB at Kq+/wn+/z-).  The tracking-
     # envelope worst case then lies INSIDE the omega_n range, at ~93.3 Hz on the edge Kq+/z-: there
@@ -64,7 +65,7 @@ def wide_rig():
     # higher omega_n the resonance leaves the band, at lower omega_n it is smaller.  The worst vertex
     # is Kq-/wn+/z- with 3.47 dB (same mechanism, also at the 200 Hz band edge; Kq+/wn+/z- has
     # 3.25 dB): no vertex sees the interior case.
-    return models.load_rig(overrides=[f"servo_valve.natural_frequency=[{WIDE_WN_HZ[0]:g}, {WIDE_WN_HZ[1]:g}]"])
+    return models.load_rig("nam-hong-2002-on-bound", overrides=[f"servo_valve.natural_frequency=[{WIDE_WN_HZ[0]:g}, {WIDE_WN_HZ[1]:g}]"])
 
 
 @pytest.mark.check("tracking_envelope")

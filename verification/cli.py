@@ -5,6 +5,7 @@
     dlsq list    [--requirements DIR]
     dlsq check   PATH...
     dlsq diff    OLD NEW [--json] [--margin-tolerance X]
+    dlsq calibrate [--priority P] [--seed S] [--write-rigs] | --evaluate RIG   (verification/calibrate.py)
 
 Exit codes (a stable contract): 0 every requirement passes or is waived; 1 at least one fails
 (or its check raised); 2 bad input or usage, with a message on stderr naming file, line and field
@@ -75,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dlsq", description="Qualification suite for force-control loops of "
                                 "aerodynamic load simulators (Nam & Hong 2002).")
     p.add_argument("--version", action="version", version=f"dlsq {dlsq.__version__}")
-    sub = p.add_subparsers(dest="command", required=True, metavar="{qualify,list,check,diff}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="{qualify,list,check,diff,calibrate}")
 
     q = sub.add_parser("qualify", help="evaluate every requirement and write results.json, junit.xml, report.html")
     q.add_argument("--rig", default=DEFAULT_RIG, help=f"rig name or YAML path (default {DEFAULT_RIG})")

@@ -1,6 +1,6 @@
 # Default rig: Nam & Hong (2002) load simulator with the QFT force controller and pre-filter.
 # Every parameter: a value (or, for the servo valve, a range), a unit and a source.
-# Values marked "calibrated" are fitted by scripts/calibrate.py; see docs/calibration.md.
+# Values marked "calibrated" are fitted by `dlsq calibrate` (models/calibration_result.json); see docs/calibration.md.
 rig: nam-hong-2002
 title: "Nam & Hong (2002) DLS force loop, QFT controller G(s) with pre-filter F(s)"
 description: >-
@@ -15,19 +15,19 @@ servo_valve:
 
 load_actuator:
   piston_area: {value: 3.5, unit: in^2, source: "assumption: 3.5 in^2 x 3000 psi = 10,500 lbf stall force covers the 10,000 lbf peak hinge load (Sec. 2.1)"}
-  total_volume: {value: 13.6217, unit: in^3, source: "calibrated: scripts/calibrate.py, objective a-e (docs/calibration.md); both chambers plus manifold"}
-  bulk_modulus: {value: 100000, unit: psi, source: "assumption: effective bulk modulus of MIL-PRF-5606 oil with hoses and entrained air (half the fluid's 200,000 psi)"}
-  internal_leakage: {value: 1.0e-5, unit: in^3/s/psi, source: "assumption: piston-seal cross-port leakage of a servo actuator"}
+  total_volume: {value: 12.7923, unit: in^3, source: "calibrated: dlsq calibrate (priority headline, seed 1; docs/calibration.md), bounds [10, 40] in^3: both chambers of a 3.5 in^2 actuator with a +/-1.25 in to +/-5 in stroke, plus 1-5 in^3 of manifold between valve and ports"}
+  bulk_modulus: {value: 200000, unit: psi, source: "assumption: MIL-PRF-5606 at 3000 psi and 40 C (isothermal secant ~2.2e5 psi), derated 10 % for steel tubing and manifold; no hoses on the load actuator"}
+  internal_leakage: {value: 1.0e-06, unit: in^3/s/psi, source: "assumption: cross-port leakage of low-friction piston seals, 0.18 in^3/min at 3000 psi"}
   external_leakage: {value: 0.0, unit: in^3/s/psi, source: "assumption: no external leakage (sealed rod)"}
-  flow_pressure_coefficient: {value: 1.6705e-04, unit: in^3/s/psi, source: "calibrated: scripts/calibrate.py, objective a-e (docs/calibration.md); K_c at null"}
-  surface_mass: {value: 0.169682, unit: lbf*s^2/in, source: "calibrated: scripts/calibrate.py, objective a-e (docs/calibration.md); M_L = J/R_H^2, flywheel inertia at the horn radius"}
-  surface_damping: {value: 908.326, unit: lbf*s/in, source: "calibrated: scripts/calibrate.py, objective a-e (docs/calibration.md); B_L of Eq. 6 with the held DDV's damping"}
-  backup_stiffness: {value: 45609.9, unit: lbf/in, source: "calibrated: scripts/calibrate.py, objective a-e (docs/calibration.md); backup structure K_B (Eq. 4, 8)"}
+  flow_pressure_coefficient: {value: 0.000211779, unit: in^3/s/psi, source: "calibrated: dlsq calibrate (priority headline, seed 1; docs/calibration.md), bounds [5e-05, 0.001] in^3/s/psi: valve null K_c = K_qi/K_p: K_p from the catalogue minimum null pressure gain (30 % of P_S per 1 % rated current, 2250 psi/mA) to 20x it"}
+  surface_mass: {value: 0.0307765, unit: lbf*s^2/in, source: "calibrated: dlsq calibrate (priority headline, seed 1; docs/calibration.md), bounds [0.03, 5] lbf*s^2/in: moving mass at the actuator junction: from the load actuator's own piston, rod, load cell and rod end (about 12 lb = 0.03 lbf s^2/in) to a fighter taileron's inertia J ~ 10 slug ft^2 at R_H = 5 in (J/R_H^2 ~ 5 lbf s^2/in)"}
+  surface_damping: {value: 52.3384, unit: lbf*s/in, source: "calibrated: dlsq calibrate (priority headline, seed 1; docs/calibration.md), bounds [10, 2000] lbf*s/in: B_L of Eq. 6: bearing and seal friction (tens of lbf s/in) up to the viscous damping of the held DDV actuator"}
+  backup_stiffness: {value: 139605, unit: lbf/in, source: "calibrated: dlsq calibrate (priority headline, seed 1; docs/calibration.md), bounds [20000, 2e+06] lbf/in: backup structure K_B emulating the airframe attachment: from a soft fitting to a steel backup stiffer than the DDV's oil (Eq. 4, 8)"}
   chamber_stiffness_1: {value: 300000, unit: lbf/in, source: "assumption: DDV trapped-oil stiffness, hydraulic system 1 (K_ACT1)"}
   chamber_stiffness_2: {value: 300000, unit: lbf/in, source: "assumption: DDV trapped-oil stiffness, hydraulic system 2 (K_ACT2)"}
   ddv_rod_stiffness: {value: 1000000, unit: lbf/in, source: "assumption: DDV piston-rod stiffness K_RD"}
   rod_stiffness: {value: 100000, unit: lbf/in, source: "Nam & Hong 2002, Sec. 4.2: K_RL = 100,000 lbf/in"}
-  amplifier_gain: {value: 1.96324, unit: mA/V, source: "calibrated: scripts/calibrate.py, solved so that L0(j10) = G P0 sits on its tracking bound (item a, Sec. 3.2)"}
+  amplifier_gain: {value: 4.28271, unit: mA/V, source: "calibrated: dlsq calibrate (priority headline, seed 1; docs/calibration.md), bounds [2, 16] mA/V: servo-amplifier transconductance: the valve's 40 mA rated current is reached with 2.5-20 V of controller output (a +/-10 V output stage reaches it at >= 4 mA/V)"}
   supply_pressure: {value: 3000, unit: psi, source: "Nam & Hong 2002, Sec. 2.2: 3000 psi"}
   rated_current: {value: 40.0, unit: mA, source: "assumption: D761 rated current, the spool-travel limit"}
 
@@ -88,11 +88,11 @@ aircraft:
     ch_delta: {value: 0.0155, unit: "1", source: "assumption: per rad, referred to the wing's S c_bar: taileron C_h_delta = 0.15/rad on its own 54 ft^2 x 6.5 ft, scaled by (54 x 6.5)/(300 x 11.32); puts the 1 g hinge moment near 7,000 lbf in, inside the paper's 100-10,000 range (Sec. 2.1), read as lbf in (DLS-SYS-001 reads lbf; docs/integrated-simulation.md)"}
     horn_radius: {value: 5.0, unit: in, source: "assumption: taileron actuator horn radius R_H (Eq. 6), both actuators act at R_H"}
   pitch_law:
-    g_nz: {value: 1.0, unit: "1", source: "design: deg per g; models.pitch_design.design_pitch_law on the calibrated rig (LQR Q = diag(100, 1, 10), R = 1, input scaled by the surface's static gain k_s = 0.592 under the hinge moment), rounded to 2 significant figures (docs/integrated-simulation.md)"}
-    g_q: {value: 14, unit: "1", source: "design: deg per rad/s; models.pitch_design.design_pitch_law on the calibrated rig (LQR Q = diag(100, 1, 10), R = 1, input scaled by the surface's static gain k_s = 0.592 under the hinge moment), rounded to 2 significant figures (docs/integrated-simulation.md)"}
-    g_i: {value: 3.2, unit: "1", source: "design: deg per (g s); models.pitch_design.design_pitch_law on the calibrated rig (LQR Q = diag(100, 1, 10), R = 1, input scaled by the surface's static gain k_s = 0.592 under the hinge moment), rounded to 2 significant figures (docs/integrated-simulation.md)"}
-    paf_zero: {value: 20, unit: rad/s, source: "design: phase-advance filter zero; models.pitch_design.design_pitch_law picks it from w_z in {10, 20, 30}, w_p in {40, 60, 100} rad/s (largest smaller gain margin with >= 6 dB / 45 deg, docs/integrated-simulation.md)"}
-    paf_pole: {value: 100, unit: rad/s, source: "design: phase-advance filter pole; models.pitch_design.design_pitch_law picks it from w_z in {10, 20, 30}, w_p in {40, 60, 100} rad/s (largest smaller gain margin with >= 6 dB / 45 deg, docs/integrated-simulation.md)"}
+    g_nz: {value: 0.9, unit: "1", source: "design: deg per g; models.pitch_design.design_pitch_law on the calibrated rig (LQR Q = diag(100, 1, 10), R = 1, input scaled by the surface's static gain k_s = 0.802 under the hinge moment), rounded to 2 significant figures (docs/integrated-simulation.md)"}
+    g_q: {value: 11, unit: "1", source: "design: deg per rad/s; models.pitch_design.design_pitch_law on the calibrated rig (LQR Q = diag(100, 1, 10), R = 1, input scaled by the surface's static gain k_s = 0.802 under the hinge moment), rounded to 2 significant figures (docs/integrated-simulation.md)"}
+    g_i: {value: 3.2, unit: "1", source: "design: deg per (g s); models.pitch_design.design_pitch_law on the calibrated rig (LQR Q = diag(100, 1, 10), R = 1, input scaled by the surface's static gain k_s = 0.802 under the hinge moment), rounded to 2 significant figures (docs/integrated-simulation.md)"}
+    paf_zero: {value: 30, unit: rad/s, source: "design: phase-advance filter zero; models.pitch_design.design_pitch_law picks it from w_z in {10, 20, 30}, w_p in {40, 60, 100} rad/s (largest smaller gain margin with >= 6 dB / 45 deg, docs/integrated-simulation.md)"}
+    paf_pole: {value: 60, unit: rad/s, source: "design: phase-advance filter pole; models.pitch_design.design_pitch_law picks it from w_z in {10, 20, 30}, w_p in {40, 60, 100} rad/s (largest smaller gain margin with >= 6 dB / 45 deg, docs/integrated-simulation.md)"}
   ddv:
     piston_area: {value: 2.0, unit: in^2, source: "assumption: tandem DDV, 2 in^2 per hydraulic system (2 x 2 x 3000 psi = 12,000 lbf stall); with K_ACT1 = 300,000 lbf/in it implies V_t/(4 beta) = A^2/K_ACT1 = 1.3e-5 in^3/psi"}
     flow_gain: {value: 1.0, unit: in^3/s/mA, source: "assumption: DDV flow gain per system, spool opening expressed in equivalent mA"}
