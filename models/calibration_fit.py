@@ -23,7 +23,8 @@ from .calibration import RESIDUALS, BoundTable, Candidates, cost, evaluate, resi
 from .rig import RIGS_DIR, load_rig
 
 __all__ = ["Bound", "FREE", "FIXED", "PRIORITIES", "DE_SETTINGS", "fit", "evaluate_values", "summary",
-           "write_rig_values", "RESULT_PATH", "round_value", "integrated_evidence", "dump", "shipped_rig_files", "yaml_number",
+           "write_rig_values", "RESULT_PATH", "round_value", "integrated_evidence", "dump", "shipped_rig_files",
+           "yaml_number",
            "free_bounds"]
 
 RESULT_PATH = Path(__file__).resolve().parent / "calibration_result.json"
@@ -129,7 +130,8 @@ def fit(priority: str = "headline", *, seed: int = 1, maxiter: int | None = None
     rig, lead = rigs or _rigs()
     table = bounds if bounds is not None else BoundTable.build(rig)
     weights = PRIORITIES[priority][1]
-    settings = dict(DE_SETTINGS, **({"maxiter": maxiter} if maxiter else {}), **({"popsize": popsize} if popsize else {}))
+    settings = dict(DE_SETTINGS)
+    settings.update({k: v for k, v in (("maxiter", maxiter), ("popsize", popsize)) if v})
 
     def objective(x):
         x = np.asarray(x, float).reshape(len(FREE), -1)
@@ -240,7 +242,8 @@ def write_rig_values(result: dict, files) -> None:
         text = Path(path).read_text(encoding="utf-8")
         for k, (v, src) in entries.items():
             pat = re.compile(rf'^(  {k}: \{{value: )([^,]+)(, unit: [^,]+, source: )"[^"\n]*"(\}})\s*$', re.M)
-            text, n = pat.subn(lambda m, v=v, src=src: f'{m.group(1)}{yaml_number(v)}{m.group(3)}"{src}"{m.group(4)}', text)
+            text, n = pat.subn(lambda m, v=v, src=src: f'{m.group(1)}{yaml_number(v)}{m.group(3)}"{src}"{m.group(4)}',
+                               text)
             if n != 1:
                 raise ValueError(f"{path}: expected one line for load_actuator.{k}, found {n}")
         Path(path).write_text(text, encoding="utf-8")

@@ -231,7 +231,10 @@ def test_surface_bandwidth_is_bounded_by_the_mechanics_not_the_ddv_gain():
     assert bw_real < 5.0
     shipped = RIG.actuator
     k2s = 1.0 / (1.0 / shipped.backup_stiffness + 1.0 / shipped.ddv_rod_stiffness)
-    mags = lambda w: abs(k2s / (k2s - shipped.surface_mass * w * w + 1j * shipped.surface_damping * w))
+
+    def mags(w):
+        return abs(k2s / (k2s - shipped.surface_mass * w * w + 1j * shipped.surface_damping * w))
+
     assert brentq(lambda w: mags(w) - 1 / math.sqrt(2), 1.0, 1e5) / (2 * math.pi) == pytest.approx(428.6, abs=0.1)
 
 

@@ -65,7 +65,8 @@ def wide_rig():
     # higher omega_n the resonance leaves the band, at lower omega_n it is smaller.  The worst vertex
     # is Kq-/wn+/z- with 3.47 dB (same mechanism, also at the 200 Hz band edge; Kq+/wn+/z- has
     # 3.25 dB): no vertex sees the interior case.
-    return models.load_rig("nam-hong-2002-on-bound", overrides=[f"servo_valve.natural_frequency=[{WIDE_WN_HZ[0]:g}, {WIDE_WN_HZ[1]:g}]"])
+    return models.load_rig("nam-hong-2002-on-bound",
+                           overrides=[f"servo_valve.natural_frequency=[{WIDE_WN_HZ[0]:g}, {WIDE_WN_HZ[1]:g}]"])
 
 
 @pytest.mark.check("tracking_envelope")

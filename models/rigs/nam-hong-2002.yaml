@@ -98,4 +98,4 @@ aircraft:
     flow_gain: {value: 1.0, unit: in^3/s/mA, source: "assumption: DDV flow gain per system, spool opening expressed in equivalent mA"}
     spool_frequency: {value: 80, unit: Hz, source: "assumption: closed spool-position (inner) loop of a DDV, Eq. 2 with K_fv feedback"}
     spool_damping: {value: 0.7, unit: "1", source: "assumption: inner-loop damping"}
-    outer_loop_gain: {value: 126, unit: "1", source: "design: mA per in of ram (LVDT) error (G_OUT) = round(2 pi 10 Hz A / K_qD), models.pitch_design.ddv_outer_loop_gain; velocity constant 63 1/s: the ram loop has an 11.9 Hz bandwidth on the calibrated mechanics, the surface only 4.1 Hz (limited by K_EFF/B_L, not by this gain; docs/integrated-simulation.md)"}
+    outer_loop_gain: {value: 126, unit: "1", source: "design: mA per in of ram (LVDT) error (G_OUT) = round(2 pi 10 Hz A / K_qD), models.pitch_design.ddv_outer_loop_gain; velocity constant 63 1/s: the ram loop has a 12.6 Hz bandwidth on the calibrated mechanics, the surface 11.3 Hz (docs/integrated-simulation.md)"}
