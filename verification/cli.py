@@ -113,6 +113,10 @@ def build_parser() -> argparse.ArgumentParser:
     df.add_argument("--margin-tolerance", type=_nonnegative_float, default=None, metavar="X",
                     help="also a regression: a margin that shrank by more than X (criterion's unit)")
     df.set_defaults(func=_cmd_diff)
+
+    from .calibrate import add_parser as add_calibrate_parser
+
+    add_calibrate_parser(sub, _positive_int, _nonnegative_int)
     return p
 
 
