@@ -205,7 +205,7 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
                       certificate=cert.to_json() if cert is not None else None,
                       certified=bool(cert is not None and cert.certified),
                       certificate_partition=_partition(cert))
-        return dataclasses.replace(out, message=_summary.message(out) + _certificate_note(out))
+        return dataclasses.replace(out, message=_summary.message(out))
     except Exception as exc:  # a broken check must not stop the qualification of the others
         text = f"{type(exc).__name__}: {exc}"
         return Outcome(**base, verdict="error", criterion=_criterion_dict(req, unit), worst_case=None,
@@ -298,22 +298,7 @@ def _summary_of(o: Outcome) -> Outcome:
         return o
     if o.verdict == "error":
         return dataclasses.replace(o, message=_summary.error_message(o.requirement_id, o.check, o.error))
-    return dataclasses.replace(o, message=_summary.message(o) + _certificate_note(o))
-
-
-def _certificate_note(o: Outcome) -> str:
-    """``; certified worst in [lo, hi] unit (n cells)`` or why not, for the one-line message."""
-    c = o.certificate
-    if not c:
-        return ""
-    unit = (o.criterion or {}).get("unit") or ""
-    if c.get("lower") is None:
-        return f"; not certified: {c.get('reason', '')}"
-    text = (f"; {'certified' if o.certified else 'NOT certified'} worst in [{c['lower']:.6g}, {c['upper']:.6g}] "
-            f"{unit} ({c.get('cells', 0)} cells)")
-    if o.certified and c.get("verdict") == "fail":
-        text += f": {c.get('reason', '')}"
-    return text
+    return dataclasses.replace(o, message=_summary.message(o))
 
 
 def qualify(rig, requirements, *, samples: int | None = None, seed: int | None = None, waivers=(),

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["VERDICT_WORDS", "VERDICT_MEANINGS", "word", "detail", "message", "summary_line",
+__all__ = ["certificate_note", "VERDICT_WORDS", "VERDICT_MEANINGS", "word", "detail", "message", "summary_line",
            "decomposition_message", "error_message", "overall_line"]
 
 #: The word shown for each verdict ("unverified": a requirement without an outcome in the record).
@@ -70,6 +70,7 @@ def detail(o) -> str:
     text = (f"{o.check} worst {val}{where}, {_limit_text(o.criterion)}; "
             f"{o.samples_failed}/{o.samples_evaluated} samples fail; "
             f"worst sample {_sample_text(wc.sample)} ({label})")
+    text += certificate_note(o)
     w = o.waiver or {}
     if o.verdict == "waived":
         where = f" ({w['file']}:{w['line']})" if w.get("file") else ""
@@ -108,3 +109,18 @@ def error_message(requirement_id: str, check: str, error: str) -> str:
 def overall_line(overall: str, counts: dict, exit_code: int) -> str:
     tally = ", ".join(f"{n} {k}" for k, n in counts.items() if n)
     return f"Overall: {overall.upper()} ({tally}); exit {exit_code}"
+
+
+def certificate_note(o) -> str:
+    """``; certified worst in [lo, hi] unit (n cells)`` or why not, for the one-line message."""
+    c = getattr(o, "certificate", None)
+    if not c:
+        return ""
+    unit = (o.criterion or {}).get("unit") or ""
+    if c.get("lower") is None:
+        return f"; not certified: {c.get('reason', '')}"
+    text = (f"; {'certified' if o.certified else 'NOT certified'} worst in [{c['lower']:.6g}, {c['upper']:.6g}] "
+            f"{unit} ({c.get('cells', 0)} cells)")
+    if o.certified and c.get("verdict") == "fail":
+        text += f": {c.get('reason', '')}"
+    return text
