@@ -2,6 +2,8 @@
 
     dlsq qualify [--rig NAME|PATH] [--requirements DIR] [--out DIR] [--samples N] [--seed S]
                  [--set key=value ...] [--waivers FILE ...] [--baseline OLD]
+    dlsq sweep   --grid KEY=v1,v2,... [--grid ...] [--executor local|dask|dask://HOST:PORT]
+                 [--workers N] [--out DIR] [qualify's --rig/--requirements/--samples/--seed/--set/--waivers]
     dlsq list    [--requirements DIR]
     dlsq check   PATH...
     dlsq diff    OLD NEW [--json] [--margin-tolerance X]
@@ -31,6 +33,7 @@ __all__ = ["main", "build_parser", "DEFAULT_OUT", "DEFAULT_RIG"]
 
 DEFAULT_RIG = "nam-hong-2002"
 DEFAULT_OUT = "build/qualification"
+DEFAULT_SWEEP_OUT = "build/sweep"
 
 
 def _positive_int(text: str) -> int:
@@ -76,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dlsq", description="Qualification suite for force-control loops of "
                                 "aerodynamic load simulators (Nam & Hong 2002).")
     p.add_argument("--version", action="version", version=f"dlsq {dlsq.__version__}")
-    sub = p.add_subparsers(dest="command", required=True, metavar="{qualify,list,check,diff,calibrate}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="{qualify,sweep,list,check,diff,calibrate}")
 
     q = sub.add_parser("qualify", help="evaluate every requirement and write results.json, junit.xml, report.html")
     q.add_argument("--rig", default=DEFAULT_RIG, help=f"rig name or YAML path (default {DEFAULT_RIG})")
@@ -96,6 +99,25 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--baseline", default=None, metavar="OLD",
                    help="results.json (or output folder) of a previous run: record and report what changed since")
     q.set_defaults(func=_cmd_qualify)
+
+    sw = sub.add_parser("sweep", help="qualify every combination of --grid values (rig variants); write "
+                        "sweep.json, sweep.csv, sweep.html")
+    sw.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
+                    help="a swept rig field and its values, e.g. load_actuator.rod_stiffness=50000,100000 "
+                    "(repeatable: the variants are the Cartesian product)")
+    sw.add_argument("--executor", default="local", metavar="local|dask|dask://HOST:PORT",
+                    help="local process pool (default), a Dask LocalCluster started for the sweep, or an "
+                    "existing Dask scheduler")
+    sw.add_argument("--workers", type=_positive_int, default=None, metavar="N",
+                    help="worker processes (default: all cores)")
+    sw.add_argument("--worker-memory", type=_positive_int, default=4096, metavar="MB",
+                    help="memory bound of one worker in MiB (default 4096)")
+    sw.add_argument("--out", default=DEFAULT_SWEEP_OUT, metavar="DIR",
+                    help=f"output folder (default {DEFAULT_SWEEP_OUT})")
+    for a in q._actions:               # the qualification options, exactly as `dlsq qualify` reads them
+        if a.dest in ("rig", "requirements", "samples", "seed", "set", "waivers"):
+            sw._add_action(a)
+    sw.set_defaults(func=_cmd_sweep)
 
     ls = sub.add_parser("list", help="print the requirements with IDs, titles, sources and links")
     ls.add_argument("--requirements", default=None, metavar="DIR",
@@ -214,6 +236,12 @@ def _cmd_qualify(args, argv) -> int:
     written = ", ".join(sorted(files))
     print(f"{overall_line(q.overall, q.counts(), q.exit_code)}; wrote {written} to {out}")
     return q.exit_code
+
+
+def _cmd_sweep(args, argv) -> int:
+    from .sweep_cli import run_sweep
+
+    return run_sweep(args, _requirements_dir(args))
 
 
 def _cmd_list(args, argv) -> int:

@@ -29,22 +29,22 @@ def _as_bytes(content) -> bytes:
     return content.encode("utf-8") if isinstance(content, str) else bytes(content)
 
 
-def write_output(out_dir, files: dict) -> Path:
+def write_output(out_dir, files: dict, allowed=OUTPUT_FILES) -> Path:
     """Write ``files`` (name -> str or bytes) as the whole content of ``out_dir``, atomically.
 
-    Refuses (``InputError``) to replace an existing folder that holds files other than
-    :data:`OUTPUT_FILES`, so ``--out .`` cannot wipe a source tree.
+    Refuses (``InputError``) to replace an existing folder that holds files other than ``allowed``
+    (default :data:`OUTPUT_FILES`; a sweep passes its own), so ``--out .`` cannot wipe a source tree.
     """
     out = Path(out_dir)
     if out.exists():
         if not out.is_dir():
             raise InputError.single("--out", None, "--out", "output path exists and is not a folder", str(out),
                                     "a folder (created if missing)")
-        foreign = sorted(p.name for p in out.iterdir() if p.name not in OUTPUT_FILES)
+        foreign = sorted(p.name for p in out.iterdir() if p.name not in allowed)
         if foreign:
             raise InputError.single("--out", None, "--out", "output folder holds other files; not replacing it",
                                     f"{out} ({', '.join(foreign[:5])})",
-                                    f"an empty folder or one holding only {', '.join(sorted(OUTPUT_FILES))}")
+                                    f"an empty folder or one holding only {', '.join(sorted(allowed))}")
     parent = out.resolve().parent
     parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=parent))
