@@ -180,7 +180,11 @@ def scatter_figure(rid: str, data: dict, worst: dict | None = None) -> str:
         ax.set_xlabel(f"{p['label']} ({p['unit']})")
     axes[0].set_ylabel(f"{data.get('check') or 'metric'} ({data.get('unit') or ''})")
     axes[0].legend(loc="best")
-    fig.suptitle(f"{rid}: metric against each uncertain parameter", fontsize=9)
+    shown, total = data.get("samples_shown"), data.get("samples_total")
+    subset = ""
+    if shown and total and shown < total:
+        subset = f" ({shown} of {total} samples shown: extremes, failing, even stride)"
+    fig.suptitle(f"{rid}: metric against each uncertain parameter{subset}", fontsize=9)
     return svg(fig, f"scatter-{rid}")
 
 

@@ -38,6 +38,7 @@ import dlsq
 
 from dlsq.models.servo_valve import SAMPLE_COLUMNS
 
+from . import cache as _cache
 from . import certify as certification
 from . import consistency as _consistency
 from . import evidence as _evidence
@@ -332,12 +333,13 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     reqs = tuple(requirements)
     n = len(reqs)
     outcomes: dict[str, Outcome] = {}
-    for k, req in enumerate(reqs):
-        if progress is not None:
-            progress(k + 1, n, req.id)
-        if req.verification.method != "decomposition":
-            outcomes[req.id] = evaluate_requirement(rig, req, samples=samples, seed=seed, search=search,
-                                                    certify=certify)
+    with _cache.run_cache():           # closed-loop poles / step responses shared by the checks
+        for k, req in enumerate(reqs):
+            if progress is not None:
+                progress(k + 1, n, req.id)
+            if req.verification.method != "decomposition":
+                outcomes[req.id] = evaluate_requirement(rig, req, samples=samples, seed=seed, search=search,
+                                                        certify=certify)
 
     def children(rid):
         return [r for r in reqs if rid in r.derived_from]

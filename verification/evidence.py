@@ -11,7 +11,9 @@ non-finite numbers become ``None``) with
 - ``step``: unit-step responses of T for the vertices, the sample envelope, and of T_L, T_U
   (paper Fig. 8; force normalised by the commanded force);
 - ``requirements``: per requirement the metric against each uncertain parameter (from
-  ``Outcome.per_sample``), with the limit;
+  ``Outcome.per_sample``), with the limit; at most ``PLOT_SAMPLES`` samples per requirement
+  (:func:`plot_selection`: the extremes, the failing samples, an even stride through the rest;
+  ``samples_total``/``samples_shown`` say how many);
 - ``measured``: per ``method: test`` requirement the measured response, the model envelope over
   the whole box and the coherence (``verification.checks.measured.measured_evidence``, Fig. 5);
 - ``integrated_simulation`` / ``qft``: whatever ``models.integrated.simulation_evidence(rig)`` and
@@ -37,10 +39,14 @@ from dlsq.models.servo_valve import SAMPLE_COLUMNS
 
 __all__ = [
     "collect", "frequency_grid", "random_samples", "batch_step", "m_circle", "nichols_phase",
-    "DEFAULT_RANDOM_SAMPLES", "DEFAULT_SEED", "M_CIRCLE_DB", "STEP_DURATION_S",
+    "DEFAULT_RANDOM_SAMPLES", "DEFAULT_SEED", "PLOT_SAMPLES", "plot_selection", "M_CIRCLE_DB",
+    "STEP_DURATION_S",
 ]
 
 DEFAULT_RANDOM_SAMPLES = 500
+#: Per-requirement samples kept as plot evidence (results.json, report scatter plots): the record
+#: and the report stay bounded at any --samples (writing and drawing every sample dominated large runs).
+PLOT_SAMPLES = 2500
 DEFAULT_SEED = 0
 #: Sec. 3.1: the margins are taken as met when every loop lies outside the 2 dB M-circle.
 M_CIRCLE_DB = 2.0
@@ -247,6 +253,10 @@ def _per_requirement(requirements, outcomes) -> dict:
         valid = np.asarray(ps.get("valid", [True] * v.size), dtype=bool)
         if x.shape[0] != v.size or valid.size != v.size:
             continue
+        passed = np.asarray(ps.get("passed", valid), dtype=bool)
+        keep = plot_selection(passed if passed.size == v.size else valid, v)
+        total = v.size
+        x, v, valid = x[keep], v[keep], valid[keep]
         crit = getattr(o, "criterion", None) or {}
         req = by_id.get(o.requirement_id)
         out[o.requirement_id] = {
@@ -259,8 +269,37 @@ def _per_requirement(requirements, outcomes) -> dict:
             "metric": v, "valid": valid,
             "op": crit.get("op"), "limit": crit.get("value"), "unit": crit.get("unit", ""),
             "check": o.check, "title": getattr(req, "title", o.title),
+            "samples_total": int(total), "samples_shown": int(keep.size),
         }
     return out
+
+
+def plot_selection(passed, values, limit: int = PLOT_SAMPLES) -> np.ndarray:
+    """Indices (sorted) of at most ``limit`` samples to plot and record as evidence: every sample
+    when there are no more; else the smallest and largest value, then the failing samples (all of
+    them, or an even stride through them when they alone exceed half the budget) and an even stride
+    through the passing ones.  Deterministic; the verdict and worst case use every sample."""
+    passed = np.asarray(passed, dtype=bool)
+    v = np.asarray(values, dtype=float)
+    n = v.size
+    if n <= limit:
+        return np.arange(n)
+
+    def stride(idx, k):
+        if k <= 0 or idx.size == 0:
+            return idx[:0]
+        if idx.size <= k:
+            return idx
+        return idx[np.unique(np.linspace(0, idx.size - 1, k).round().astype(int))]
+
+    finite = np.flatnonzero(np.isfinite(v))
+    ends = np.array([finite[np.argmin(v[finite])], finite[np.argmax(v[finite])]]) if finite.size else np.zeros(0, int)
+    fail, ok = np.flatnonzero(~passed), np.flatnonzero(passed)
+    room = limit - ends.size
+    k_fail = min(fail.size, max(room // 2, room - ok.size))
+    picked = stride(fail, k_fail)
+    picked = np.union1d(picked, stride(ok, room - picked.size))
+    return np.union1d(ends, picked).astype(int)      # <= 2 + room = limit indices
 
 
 def _optional(name: str, producer, rig) -> tuple[Any, str | None]:

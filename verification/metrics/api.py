@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dlsq.models.loop import Loops, feedback_loops
+from dlsq.verification.cache import shared
 from dlsq.verification.metrics import frequency, step_metrics
 from dlsq.verification.metrics.polynomials import as_rows, degrees
 from dlsq.verification.metrics.roots import pole_text, rightmost, roots_rows
@@ -106,7 +107,8 @@ def _pair(x, name):
 
 def _chunk(metric, lp, fd, lower, upper, opts):
     n = lp.char_poly.shape[0]
-    poles = closed_loop_poles(lp, fd)
+    # computed once per loop batch in a qualification run, shared read-only by every metric
+    poles = shared("closed_loop_poles", None, (lp.char_poly, fd), lambda: closed_loop_poles(lp, fd))
     p, stable, marginal, reasons = stability_gate(poles)
     if metric == "stability":
         valid = ~marginal
@@ -118,7 +120,7 @@ def _chunk(metric, lp, fd, lower, upper, opts):
         for i in np.flatnonzero(stable & improper):
             reasons[i] = "T is improper: no step response"
         num = np.where(improper[:, None], 0.0, tn) if tn.shape[1] <= td.shape[1] else tn[:, -td.shape[1]:]
-        ms = modal_step(num, td, poles)
+        ms = shared("modal_step", None, (num, td), lambda: modal_step(num, td, poles))   # overshoot + settling
         zero = ms.final_value == 0
         for i in np.flatnonzero(ok & zero):
             reasons[i] = "T(0) = 0: no final value to measure from"
