@@ -51,7 +51,7 @@ def _qualify_results(tmp: Path, reqs: Path, value: str) -> dict:
                  "--set", f"load_actuator.rod_stiffness={value}", "--out", str(out)])
     res = json.loads((out / "results.json").read_text())
     assert code == res["exit_code"]
-    return {r["id"]: r for r in res["requirements"]}
+    return {r["id"]: r for r in res["requirements"]}, res.get("configuration_id")
 
 
 @pytest.fixture(scope="module")
@@ -70,8 +70,9 @@ def test_dask_sweep_gives_the_verdicts_of_qualify_set(dask_sweep, subset, tmp_pa
     assert doc["executor"]["kind"] == "dask" and "LocalCluster" in doc["executor"]["cluster"]
     assert [v["set"] for v in doc["variants"]] == [{"load_actuator.rod_stiffness": int(s)} for s in STIFFNESS]
     verdicts = set()
+    ref_id = {}
     for v, value in zip(doc["variants"], STIFFNESS):
-        ref = _qualify_results(tmp_path, subset, value)
+        ref, ref_id[value] = _qualify_results(tmp_path, subset, value)
         assert v["error"] is None
         assert set(v["requirements"]) == set(ref) == set(SUBSET)
         for rid, r in v["requirements"].items():
@@ -81,6 +82,8 @@ def test_dask_sweep_gives_the_verdicts_of_qualify_set(dask_sweep, subset, tmp_pa
             assert r["margin"] == (None if wc is None else wc["margin"])
             verdicts.add(r["verdict"])
         assert len(v["configuration_id"]) == 64
+        if ref_id[value]:                          # the record's own ID, as `dlsq qualify --set` reports it
+            assert v["configuration_id"] == ref_id[value]
     assert {"pass", "fail"} <= verdicts            # the grid really changes a verdict
     assert doc["variants"][0]["configuration_id"] != doc["variants"][1]["configuration_id"]
     assert code == doc["exit_code"] == (0 if all(v["exit_code"] == 0 for v in doc["variants"]) else 1)

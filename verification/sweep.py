@@ -169,7 +169,8 @@ def validate_variants(specs, axes) -> None:
 def variant_identity(q) -> str:
     """Configuration identity of a variant's qualification.
 
-    The engine's own ``configuration_id`` when the record carries one; else the SHA-256 of the
+    The record's own ``configuration_id`` (``verification.identity``: the ID ``dlsq qualify --set``
+    reports for the same inputs) when it carries one; else the SHA-256 of the
     canonical JSON of what determines the result: the input files' SHA-256 (rig, requirements,
     waivers), the rig overrides, the sample count and seed, and the software versions."""
     own = getattr(q, "configuration_id", None) or (q.configuration or {}).get("configuration_id")
