@@ -20,7 +20,11 @@ from dlsq.verification.certify import DEFAULT_TOLERANCE, certify
 from dlsq.verification.catalog import get_check
 from dlsq.verification.requirements import Criterion
 
-WIDE = ["servo_valve.natural_frequency=[40, 110]"]     # interior worst case (tests/test_worst_case.py)
+#: The widened box with an interior worst case (tests/test_worst_case.py): on the "on the bound"
+#: calibration, where the whole widened box is stable (on the default calibration omega_n up to
+#: 110 Hz destabilises the loop, which the stability certificate refuses; tested below).
+WIDE = ["servo_valve.natural_frequency=[40, 110]"]
+WIDE_RIG = "nam-hong-2002-on-bound"
 CERTIFIED = [("stability", "closed_loop", "max"), ("gain_margin", "open_loop", "min"),
              ("phase_margin", "open_loop", "min"), ("m_circle_peak", "complementary", "max"),
              ("tracking_envelope", "closed_loop", "max"), ("steady_state_error", "closed_loop", "max")]
@@ -44,7 +48,9 @@ def _reference(rig, name, target, sense, grid=(3, 15, 3)):
 
 @pytest.fixture(scope="module", params=["paper box", "omega_n 40-110 Hz"])
 def rig(request):
-    return models.load_rig(overrides=WIDE if request.param != "paper box" else [])
+    if request.param == "paper box":
+        return models.load_rig()
+    return models.load_rig(WIDE_RIG, overrides=WIDE)
 
 
 @pytest.mark.parametrize("name,target,sense", CERTIFIED)
@@ -70,7 +76,7 @@ def test_certificate_brackets_dense_grid_plus_polish(rig, name, target, sense):
 def test_interior_worst_case_of_the_widened_box_is_bracketed():
     # tests/test_worst_case.py: on omega_n 40-110 Hz the tracking excursion's worst case lies
     # inside the omega_n range (~93 Hz, edge Kq+/z-), >= 1 dB above every vertex.
-    rig = models.load_rig(overrides=WIDE)
+    rig = models.load_rig(WIDE_RIG, overrides=WIDE)
     check = get_check("tracking_envelope")
     cert = certify(rig, check, target="closed_loop")
     vertex_worst = check(rig, rig.box.vertices(), target="closed_loop").values.max()
