@@ -24,6 +24,8 @@ from markupsafe import Markup
 
 from dlsq.verification.record import VERDICTS
 
+from .changes import baseline_view
+
 __all__ = ["render_html", "figure_keys_for", "pytest_node_id", "FIGURES", "RUN_INFO_START", "RUN_INFO_END"]
 
 _TEMPLATES = Path(__file__).resolve().parent / "templates"
@@ -420,38 +422,6 @@ def _inputs(q) -> list:
     return [(path, sha, _g(versions.get(path), "state", "unknown")) for path, sha in sorted((q.inputs or {}).items())]
 
 
-def _fmt_change(r: dict) -> str:
-    """One changed requirement of the baseline block, in words."""
-    unit = r.get("unit") or ""
-    if r["change"] == "added":
-        return f"added (verdict {r['verdict']['new']})"
-    if r["change"] == "removed":
-        return f"removed (was {r['verdict']['old']})"
-    parts = []
-    if r.get("verdict_change"):
-        parts.append(f"verdict {r['verdict_change']}")
-    for key, label in (("value", "worst value"), ("margin", "margin")):
-        d = r.get(key) or {}
-        if d.get("delta") not in (None, 0, 0.0):
-            parts.append(f"{label} {_num(d.get('old'))} → {_num(d.get('new'))} {unit}".rstrip())
-    if r.get("content_changed"):
-        parts.append("content changed (fingerprint)" + (f": {'; '.join(r['content'])}" if r.get("content") else ""))
-    return "; ".join(parts) or "changed"
-
-
-def _baseline(q) -> dict | None:
-    b = q.baseline
-    if not b:
-        return None
-    rows = [{"id": r["id"], "anchor": _anchor(r["id"]), "worse": bool(r.get("worse")), "how": _fmt_change(r),
-             "in_run": r["change"] != "removed"} for r in b.get("requirements", ()) if r.get("change") != "unchanged"]
-    return {"file": str(b.get("file", "")), "old_id": b.get("old", {}).get("configuration_id") or "—",
-            "id_changed": bool(b.get("configuration_id_changed")), "rows": rows,
-            "regressions": list(b.get("regressions", ())), "parameters": list(b.get("rig_parameters", ())),
-            "overrides": b.get("rig_overrides"), "inputs": b.get("inputs") or {},
-            "software": list(b.get("software", ()))}
-
-
 def _context(q) -> dict:
     from . import plots
 
@@ -465,7 +435,7 @@ def _context(q) -> dict:
     return {
         "q": q, "overall": q.overall, "overall_class": q.overall.replace(" ", "-"),
         "rig": _rig_view(q), "counts": _counts(q), "config_id": q.configuration_id or "—",
-        "dirty": q.dirty, "baseline": _baseline(q), "run_info": (RUN_INFO_START, RUN_INFO_END),
+        "dirty": q.dirty, "baseline": baseline_view(q), "run_info": (RUN_INFO_START, RUN_INFO_END),
         "requirements": views, "figures": [(k, number[k], FIGURES[k][0], FIGURES[k][1], figs[k], used_by[k])
                                            for k in FIGURES if k in figs],
         "figure_number": number, "figure_title": {k: FIGURES[k][0] for k in FIGURES},

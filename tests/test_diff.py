@@ -140,3 +140,12 @@ def test_compare_rules():
     d = compare(old, moved)
     assert d["rig_parameters"][0]["old"] == 1 and d["rig_parameters"][0]["new"] == 2 and d["exit_code"] == 0
     assert "a.b: 1 -> 2" in format_text(d)
+
+
+def test_report_words_for_added_removed_and_changed():
+    from dlsq.reports.changes import change_text
+
+    d = compare(_doc(A="pass", B="fail"), _doc(A="fail", C="pass"))
+    how = {r["id"]: change_text(r) for r in d["requirements"]}
+    assert how["A"].startswith("verdict pass -> fail; worst value 6 → 4 dB; margin 1 → -1 dB")
+    assert how["B"] == "removed (was fail)" and how["C"] == "added (verdict pass)"
