@@ -7,7 +7,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-__all__ = ["Issue", "InputError"]
+__all__ = ["Issue", "InputError", "SEVERITIES"]
+
+#: Grades of an :class:`Issue`: an ``error`` stops the run (exit code 2); a ``warning`` is
+#: reported and recorded (results.json ``configuration.input_warnings``) and the input is used.
+SEVERITIES = ("error", "warning")
 
 
 @dataclass(frozen=True)
@@ -21,15 +25,34 @@ class Issue:
     value: object = None
     expected: str | None = None
     severity: str = "error"  # error | warning
+    #: where the value really came from when that is not the file, e.g. the command-line
+    #: override ``--set load_actuator.rod_stiffness=abc`` applied to a rig file
+    origin: str | None = None
 
     def format(self) -> str:
-        where = f"{self.file}:{self.line}" if self.line else f"{self.file}"
-        text = f"{where}: {self.field}: {self.message}"
-        if self.value is not None:
+        if self.origin:
+            text = f"{self.origin}: {self.message}"
+        else:
+            where = f"{self.file}:{self.line}" if self.line else f"{self.file}"
+            text = f"{where}: {self.field}: {self.message}"
+        if self.value is not None and not self.origin:
             text += f" (got {self.value!r})"
         if self.expected:
             text += f"; expected {self.expected}"
+        if self.origin:
+            text += f" (field {self.field} of {self.file})"
+        if self.severity == "warning":
+            text = f"warning: {text}"
         return text
+
+    def to_json(self) -> dict:
+        """A JSON record: file, line, field, message, value (as text when not plain), expected,
+        severity, origin."""
+        v = self.value
+        if not (v is None or isinstance(v, (bool, int, float, str))):
+            v = repr(v)
+        return {"file": self.file, "line": self.line, "field": self.field, "message": self.message,
+                "value": v, "expected": self.expected, "severity": self.severity, "origin": self.origin}
 
 
 @dataclass

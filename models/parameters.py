@@ -1,18 +1,17 @@
 """Parameters with provenance, and the issue collector that validates YAML input against them.
 
-One validation path for every YAML input (rigs, their optional sections, waivers): a
-:class:`IssueCollector` gathers every problem of a file as an :class:`Issue` (file, line, field,
-value, what was expected) and the caller raises them together as one :class:`InputError`.
+Validation goes through :class:`dlsq.models.validation.IssueCollector` (re-exported here), the one
+path every input file takes (requirements, rigs, waivers, measured data): every problem of a file is
+an :class:`Issue` (file, line, field, value, what was expected, error or warning) and the errors are
+raised together as one :class:`InputError`.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
-from .errors import Issue
 from .units import DIMENSIONS, convert
-from .yamlsrc import LineMap
+from .validation import IssueCollector
 
 __all__ = ["Parameter", "IssueCollector", "parameter"]
 
@@ -35,45 +34,6 @@ class Parameter:
         return self.low is not None
 
 
-class IssueCollector:
-    """Collects every problem of one YAML file as :class:`Issue` records (file, line, field, value,
-    expected) so that all of them are reported together."""
-
-    def __init__(self, lines: LineMap):
-        self.lines = lines
-        self.issues: list[Issue] = []
-
-    def err(self, path: str, message: str, value=None, expected=None) -> None:
-        self.issues.append(Issue(self.lines.file, self.lines.line(path), path, message, value, expected))
-
-    def number(self, raw, path: str, positive=False, nonnegative=False):
-        if isinstance(raw, bool) or not isinstance(raw, (int, float)):
-            self.err(path, "must be a number", raw, "a finite number")
-            return None
-        v = float(raw)
-        if not math.isfinite(v):
-            self.err(path, "must be finite", raw, "a finite number (not NaN or infinity)")
-            return None
-        if positive and v <= 0:
-            self.err(path, "must be positive", raw, "a number > 0")
-            return None
-        if nonnegative and v < 0:
-            self.err(path, "must not be negative", raw, "a number >= 0")
-            return None
-        return v
-
-    def keys(self, raw, path: str, allowed: set, required: set = frozenset()) -> bool:
-        if not isinstance(raw, dict):
-            self.err(path, "must be a mapping", raw, f"a mapping with keys {sorted(allowed)}")
-            return False
-        for k in raw:
-            if k not in allowed:
-                self.err(f"{path}.{k}" if path else str(k), "unknown key", k, f"one of {sorted(allowed)}")
-        for k in sorted(required - set(raw)):
-            self.err(path or "<root>", f"missing field '{k}'", None, f"'{k}' to be given")
-        return True
-
-
 def parameter(ctx: IssueCollector, raw, path: str, dimension: str, uncertain: bool,
                signed: bool = False) -> Parameter | None:
     """One ``{value|range, unit, source}`` entry; ``signed`` admits negative values."""
@@ -92,6 +52,9 @@ def parameter(ctx: IssueCollector, raw, path: str, dimension: str, uncertain: bo
         ctx.err(f"{path}.source", "must be a non-empty string", source,
                 "a paper equation, catalogue or 'assumption: why'")
         ok = False
+    elif isinstance(source, str) and source.strip().lower().rstrip(":").strip() == "assumption":
+        ctx.warn(f"{path}.source", "assumption without its reason", source,
+                 "'assumption: why' with the physical reason and bound")
     if vkey not in raw or unit is None or source is None:
         return None
     if uncertain:

@@ -193,8 +193,24 @@ def rig_path(name_or_path) -> Path:
     return cand
 
 
-def load_rig(name_or_path="nam-hong-2002", overrides=()) -> Rig:
-    """Load, validate and convert a rig.  ``overrides`` are ``'path=value'`` strings (CLI ``--set``)."""
+def _blame_overrides(issues: list, applied: list) -> list:
+    """Issues at an overridden field name the override (``--set path=value``), not the file's line."""
+    import dataclasses
+
+    out = []
+    for issue in issues:
+        hit = next((ov for ov in applied if issue.field == ov[0] or issue.field.startswith(ov[0] + ".")), None)
+        if hit is not None:
+            text = hit[2] if len(hit) > 2 else f"{hit[0]}={hit[1]}"
+            issue = dataclasses.replace(issue, line=None, origin=f"--set {text}")
+        out.append(issue)
+    return out
+
+
+def load_rig(name_or_path="nam-hong-2002", overrides=(), *, warnings: list | None = None) -> Rig:
+    """Load, validate and convert a rig.  ``overrides`` are ``'path=value'`` strings (CLI ``--set``);
+    an invalid overridden value is reported as ``--set path=value: ...``.  Warnings (e.g. an
+    assumption without its reason) are appended to ``warnings`` when given."""
     import hashlib
 
     path = rig_path(name_or_path)
@@ -205,11 +221,11 @@ def load_rig(name_or_path="nam-hong-2002", overrides=()) -> Rig:
         for ov in overrides:
             parts, value = parse_override(ov) if isinstance(ov, str) else ov
             file_values.append((".".join(parts), _apply_override(data, parts, value, str(path))))
-            applied.append((".".join(parts), value))
+            applied.append((".".join(parts), value, ov if isinstance(ov, str) else f"{'.'.join(parts)}={value}"))
     ctx = IssueCollector(lines)
     if not ctx.keys(data, "", TOP_KEYS | set(OPTIONAL_SECTIONS),
                     {"rig", "servo_valve", "load_actuator", "controller", "tracking_bounds"}):
-        raise InputError(ctx.issues)
+        raise InputError(ctx.errors)
     params: list[Parameter] = []
     name = data.get("rig")
     if name is not None and not isinstance(name, str):
@@ -259,8 +275,10 @@ def load_rig(name_or_path="nam-hong-2002", overrides=()) -> Rig:
         if sec in data:
             extras[sec] = target(data[sec], ctx, sec)
 
-    if ctx.issues:
-        raise InputError(ctx.issues)
+    ctx.issues = _blame_overrides(ctx.issues, applied)
+    found = ctx.finish()               # raises InputError with every error
+    if warnings is not None:
+        warnings.extend(found)
     box = UncertaintyBox(
         low=tuple(valve[k].low for k in VALVE_PARAMS),
         high=tuple(valve[k].high for k in VALVE_PARAMS),
@@ -273,5 +291,6 @@ def load_rig(name_or_path="nam-hong-2002", overrides=()) -> Rig:
         name=name, title=str(data.get("title", name)), description=str(data.get("description", "")),
         file=str(path), nominal_kind=nominal, box=box, actuator=actuator, controller=controller,
         prefilter=prefilter, lower_bound=lower, upper_bound=upper, parameters=tuple(params),
-        overrides=tuple(applied), override_file_values=tuple(file_values), aircraft=extras.get("aircraft"), sha256=sha,
+        overrides=tuple(a[:2] for a in applied), override_file_values=tuple(file_values),
+        aircraft=extras.get("aircraft"), sha256=sha,
     )

@@ -91,7 +91,7 @@ def bode_figure(ev: dict) -> str:
     cl = ev["closed_loop"]
     fig, (ax,) = _figure(7.2, 4.4, top=0.83, bottom=0.11)
     ax.fill_between(hz, _f(cl["envelope_min_db"]), _f(cl["envelope_max_db"]), color="0.82", hatch="...",
-                    edgecolor="0.6", linewidth=0.0, label=f"envelope of {ev['random_samples']['n']} random samples")
+                    edgecolor="0.6", linewidth=0.0, label=_envelope_label(ev))
     for (c, d), lab, row in zip(VERTEX_STYLES, ev["vertices"]["labels"], cl["vertices_db"]):
         ax.semilogx(hz, _f(row), color=c, linestyle=d, linewidth=1.0, label=lab)
     ax.semilogx(hz, _f(cl["lower_bound_db"]), color="black", linewidth=2.0, linestyle="--", label="T_L (Eq. 9)")
@@ -139,6 +139,12 @@ def nichols_figure(ev: dict) -> str:
     return svg(fig, "nichols")
 
 
+def _envelope_label(ev: dict) -> str:
+    rs = ev["random_samples"]
+    n, total = rs["n"], rs.get("total", rs["n"])
+    return f"envelope of {n} random samples" if total == n else f"envelope of the first {n} of {total} random samples"
+
+
 @_with_rc
 def step_figure(ev: dict) -> str:
     """Unit-step responses of T for the vertices, the sample envelope, and of T_L, T_U (paper Fig. 8)."""
@@ -146,7 +152,7 @@ def step_figure(ev: dict) -> str:
     t_ms = _f(st["time_s"]) * 1e3
     fig, (ax,) = _figure(7.2, 4.0, top=0.93, bottom=0.11)
     ax.fill_between(t_ms, _f(st["envelope_min"]), _f(st["envelope_max"]), color="0.82", hatch="...",
-                    edgecolor="0.6", linewidth=0.0, label=f"envelope of {ev['random_samples']['n']} random samples")
+                    edgecolor="0.6", linewidth=0.0, label=_envelope_label(ev))
     for (c, d), lab, row in zip(VERTEX_STYLES, ev["vertices"]["labels"], st["vertices"]):
         ax.plot(t_ms, _f(row), color=c, linestyle=d, linewidth=1.0, label=lab)
     ax.plot(t_ms, _f(st["lower_bound"]), color="black", linestyle="--", linewidth=2.0, label="step of T_L")

@@ -13,7 +13,13 @@ from pathlib import Path
 import numpy as np
 from dlsq.verification.registry import Metric, Option
 
-__all__ = ["FAKES", "write_req", "good_doc", "FLOW_GAIN_RANGE"]
+__all__ = ["FAKES", "write_req", "good_doc", "FLOW_GAIN_RANGE", "PINNED_REQUIREMENTS"]
+
+#: The tests' own copy of the shipped Nam & Hong (2002) requirement set.  Tests that depend on
+#: particular requirements (IDs, links, pinned verdicts) read this copy, never ``requirements/``,
+#: so a user who adds, changes or removes requirements there (README, "Adding a requirement")
+#: keeps the project's own tests green.  Updating it: README, "Pinned expected verdicts".
+PINNED_REQUIREMENTS = Path(__file__).resolve().parent / "data" / "pinned-requirements"
 
 #: Eq. 7 flow-gain range, in^3/s/mA (the default rig).
 FLOW_GAIN_RANGE = (1.8308, 2.2376)

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from dlsq.models.rig import RIGS_DIR
-from fakes import good_doc, write_req
+from fakes import PINNED_REQUIREMENTS, good_doc, write_req
 from dlsq.verification.cli import main
 from dlsq.verification.output import write_output
 
@@ -213,7 +213,7 @@ def test_write_output_refuses_a_folder_with_other_files(tmp_path, capsys, fake_c
 
 def test_subprocess_bad_input_exit_2_no_traceback(tmp_path):
     folder = tmp_path / "reqs"
-    p = write_req(folder, "DLS-FRQ-001.yaml", (ROOT / "requirements" / "DLS-FRQ-001.yaml").read_text()
+    p = write_req(folder, "DLS-FRQ-001.yaml", (PINNED_REQUIREMENTS / "DLS-FRQ-001.yaml").read_text()
                   .replace("derived_from: [DLS-SYS-001]\n", "").replace("  of: closed_loop", "  off: closed_loop"))
     line = 1 + p.read_text().splitlines().index("  off: closed_loop")
     r = _dlsq("qualify", "--requirements", str(folder), "--out", str(tmp_path / "out"))
@@ -233,7 +233,7 @@ def test_list_and_check_repository_requirements(capsys):
     for rid in ("DLS-SYS-001", "DLS-FRQ-001", "DLS-TIM-002"):
         assert rid in out
     assert "Nam & Hong 2002" in out
-    assert main(["check", str(ROOT / "requirements"), str(RIGS_DIR / "nam-hong-2002.yaml")]) == 0
+    assert main(["check", str(PINNED_REQUIREMENTS), str(RIGS_DIR / "nam-hong-2002.yaml")]) == 0
     assert capsys.readouterr().out.startswith("ok:")
 
 
@@ -243,7 +243,7 @@ def test_console_script_installed():
     exe = shutil.which("dlsq")
     if exe is None:
         pytest.skip("dlsq console script not on PATH (package not installed)")
-    r = subprocess.run([exe, "check", str(ROOT / "requirements" / "DLS-FRQ-001.yaml")], capture_output=True,
+    r = subprocess.run([exe, "check", str(PINNED_REQUIREMENTS / "DLS-FRQ-001.yaml")], capture_output=True,
                        text=True, timeout=60, env=dict(os.environ))
     assert r.returncode == 0 and r.stdout.startswith("ok:"), r.stderr
 
@@ -283,7 +283,7 @@ def test_progress_only_on_a_tty(monkeypatch, capsys):
 def test_check_single_files_of_the_repository_in_their_folder_context(capsys):
     """`dlsq check requirements/DLS-SYS-001.yaml`: a decomposition requirement's children live in
     sibling files, so a single file is judged with its folder, reporting only its own issues."""
-    req = Path(__file__).resolve().parent.parent / "requirements"
+    req = PINNED_REQUIREMENTS
     assert main(["check", str(req / "DLS-SYS-001.yaml")]) == 0
     assert "ok: 1 requirement(s)" in capsys.readouterr().out
     assert main(["check", str(req / "DLS-FRQ-001.yaml"), str(RIGS_DIR / "nam-hong-2002.yaml")]) == 0
@@ -291,7 +291,7 @@ def test_check_single_files_of_the_repository_in_their_folder_context(capsys):
 
 
 def test_check_single_file_with_a_broken_sibling_is_not_judged_alone(tmp_path, capsys):
-    req = Path(__file__).resolve().parent.parent / "requirements"
+    req = PINNED_REQUIREMENTS
     for p in req.glob("*.yaml"):
         (tmp_path / p.name).write_text(p.read_text().replace("check: bandwidth", "check: bandwith"))
     assert main(["check", str(tmp_path / "DLS-FRQ-002.yaml")]) == 2

@@ -22,7 +22,8 @@ def rig():
 
 @pytest.fixture(scope="module")
 def findings(rig):
-    from dlsq.verification.requirements import REQUIREMENTS_DIR, load_requirements
+    from dlsq.verification.requirements import load_requirements
+    from fakes import PINNED_REQUIREMENTS as REQUIREMENTS_DIR
 
     return cons.analyse(rig, load_requirements(REQUIREMENTS_DIR))
 

@@ -18,7 +18,11 @@ from dlsq.models import load_rig
 from dlsq.verification.engine import qualify
 from dlsq.verification.requirements import load_requirements
 
-REQ_DIR = __import__("pathlib").Path(__file__).resolve().parent.parent / "requirements"
+from fakes import PINNED_REQUIREMENTS
+
+#: The tests' own copy of the shipped set (tests/data/pinned-requirements), not requirements/:
+#: adding a requirement there must not break these pins (README, "Pinned expected verdicts").
+REQ_DIR = PINNED_REQUIREMENTS
 
 EXPECTED = {
     "nam-hong-2002": {

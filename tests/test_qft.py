@@ -307,7 +307,8 @@ def test_design_check_unstable_nominal_loop_is_invalid(rig):
 
 
 def test_requirement_document_loads():
-    from dlsq.verification.requirements import REQUIREMENTS_DIR, load_requirements
+    from dlsq.verification.requirements import load_requirements
+    from fakes import PINNED_REQUIREMENTS as REQUIREMENTS_DIR
 
     reqs = load_requirements(REQUIREMENTS_DIR)
     r = reqs.by_id["DLS-QFT-001"]

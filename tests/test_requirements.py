@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from dlsq.models.errors import InputError
-from fakes import good_doc, write_req
+from fakes import PINNED_REQUIREMENTS, good_doc, write_req
 from dlsq.verification.requirements import (REQUIREMENTS_DIR, Requirement, RequirementSet, json_schema,
                                        load_requirements, schema_text)
 
@@ -244,8 +244,9 @@ def test_property_margin_sign_agrees_with_criterion(value, limit, op):
 # the committed documents and schema
 
 
-def test_repository_requirements_load():
-    rs = load_requirements(REQUIREMENTS_DIR)
+def test_shipped_requirements_load():
+    """The shipped set (the tests' pinned copy: a user's edits to requirements/ must not fail this)."""
+    rs = load_requirements(PINNED_REQUIREMENTS)
     for rid in ("DLS-SYS-001", "DLS-STB-001", "DLS-FRQ-001", "DLS-FRQ-002", "DLS-FRQ-003", "DLS-FRQ-004",
                 "DLS-FRQ-005", "DLS-FRQ-006", "DLS-TIM-001", "DLS-TIM-002"):
         assert rid in rs.by_id
@@ -259,7 +260,7 @@ def test_repository_requirements_load():
 def test_committed_schema_equals_generated():
     committed = json.loads((REQUIREMENTS_DIR / "schema.json").read_text())
     assert committed == json_schema(), \
-        "regenerate: python -m dlsq.verification.requirements --schema > requirements/schema.json"
+        "regenerate: python -m dlsq.verification.schema > requirements/schema.json"
 
 
 def test_schema_rejects_unknown_keys_and_lists_checks():
@@ -290,7 +291,7 @@ def test_schema_json_validates_the_documents_editors_see():
     for p in sorted(REQUIREMENTS_DIR.glob("*.yaml")):
         errors = list(validator.iter_errors(yaml.safe_load(p.read_text())))
         assert not errors, f"{p.name}: {errors[0].message}"
-    doc = yaml.safe_load((REQUIREMENTS_DIR / "DLS-FRQ-001.yaml").read_text())
+    doc = yaml.safe_load((PINNED_REQUIREMENTS / "DLS-FRQ-001.yaml").read_text())
     bad = [json.loads(json.dumps(doc)) for _ in range(3)]
     bad[0]["titel"] = bad[0].pop("title")
     bad[1]["verification"]["criterion"]["unit"] = "rad/s"          # not the bandwidth check's unit

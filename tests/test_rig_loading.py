@@ -78,7 +78,9 @@ def test_override_with_bad_value_reports_the_field():
         models.load_rig("nam-hong-2002", overrides=["load_actuator.rod_stiffness=stiff"])
     issue = exc.value.issues[0]
     assert issue.field == "load_actuator.rod_stiffness.value" and issue.message == "must be a number"
-    assert issue.line == _line_of(r"^  rod_stiffness:")
+    # blamed on the override, not on the rig file's line (which holds a good number)
+    assert issue.line is None and issue.origin == "--set load_actuator.rod_stiffness=stiff"
+    assert issue.format().startswith("--set load_actuator.rod_stiffness=stiff: must be a number")
 
 
 AREA = _line_of(r"^  piston_area:")

@@ -26,14 +26,19 @@ from pathlib import Path
 import dlsq
 from dlsq.models.errors import InputError, Issue
 
+from .requirement_model import MAX_RANDOM_SAMPLES
 from .requirements import default_requirements_dir
 from .summary import overall_line, summary_line
 
-__all__ = ["main", "build_parser", "DEFAULT_OUT", "DEFAULT_RIG"]
+__all__ = ["main", "build_parser", "DEFAULT_OUT", "DEFAULT_RIG", "MAX_SAMPLES"]
 
 DEFAULT_RIG = "nam-hong-2002"
 DEFAULT_OUT = "build/qualification"
 DEFAULT_SWEEP_OUT = "build/sweep"
+#: Upper limit of ``--samples`` (the requirement schema's limit on ``scope.random`` too): the
+#: evaluation is chunked (bounded memory), so the limit bounds the run time (about 4 minutes per
+#: analysis requirement at 10^6 samples on one core).
+MAX_SAMPLES = MAX_RANDOM_SAMPLES
 
 
 def _positive_int(text: str) -> int:
@@ -43,6 +48,14 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
     if v <= 0:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return v
+
+
+def _sample_count(text: str) -> int:
+    v = _positive_int(text)
+    if v > MAX_SAMPLES:
+        raise argparse.ArgumentTypeError(f"at most {MAX_SAMPLES} samples per requirement, got {text!r} "
+                                         "(the evaluation time grows linearly with the count)")
     return v
 
 
@@ -87,11 +100,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="folder of requirement documents (default: ./requirements when it exists, "
                    "else the shipped Nam & Hong 2002 set)")
     q.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output folder (default {DEFAULT_OUT})")
-    q.add_argument("--samples", type=_positive_int, default=None, metavar="N",
-                   help="random samples per analysis requirement (overrides the 'random' count of every "
-                        "analysis scope that draws random samples; simulation scopes keep theirs)")
+    q.add_argument("--samples", type=_sample_count, default=None, metavar="N",
+                   help=f"random samples per analysis requirement, 1..{MAX_SAMPLES} (overrides the 'random' "
+                        "count of every analysis scope that draws random samples; simulation and inspection "
+                        "requirements keep theirs)")
     q.add_argument("--seed", type=_nonnegative_int, default=None, metavar="S",
-                   help="seed of the random samples (overrides every scope's 'seed')")
+                   help="seed of the random samples of the same analysis scopes")
     q.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a rig field, e.g. load_actuator.rod_stiffness=200000 (repeatable)")
     q.add_argument("--waivers", nargs="+", action="extend", default=[], metavar="FILE",
@@ -124,8 +138,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="requirement folder (default: ./requirements when it exists, else the shipped set)")
     ls.set_defaults(func=_cmd_list)
 
-    ck = sub.add_parser("check", help="validate requirement and rig files only (exit 0 or 2)")
-    ck.add_argument("paths", nargs="+", metavar="PATH")
+    ck = sub.add_parser("check", help="validate requirement, rig and waiver files or folders (exit 0 or 2)")
+    ck.add_argument("paths", nargs="+", metavar="PATH",
+                    help="files or folders; each YAML file is recognised by its content (rig, requirement, waiver)")
+    ck.add_argument("--requirements", default=None, metavar="DIR",
+                    help="requirement set that single requirement files are checked against (their links, "
+                    "children); default: the file's own folder")
     ck.set_defaults(func=_cmd_check)
 
     df = sub.add_parser("diff", help="compare two qualification records (exit 1 when a verdict got worse)")
@@ -150,16 +168,13 @@ def _sha256(path) -> str:
 
 
 def _progress_printer():
+    """The live per-requirement progress of a terminal (None elsewhere; long runs off a terminal
+    get throttled lines from :class:`verification.progress.Progress`)."""
     if not sys.stderr.isatty():
         return None
+    from .progress import Progress
 
-    def show(i, n, rid):
-        sys.stderr.write(f"\r[{i}/{n}] {rid:<20}")
-        if i == n:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
-
-    return show
+    return Progress(sys.stderr, tty=True).requirement
 
 
 def _render_html(qualification) -> str:
@@ -168,30 +183,46 @@ def _render_html(qualification) -> str:
     return render_html(qualification)
 
 
+def _print_warnings(command: str, warnings) -> None:
+    for w in warnings:
+        text = w.format() if hasattr(w, "format") else str(w)
+        prefix = "" if text.startswith("warning: ") else "warning: "
+        print(f"dlsq {command}: {prefix}{text}", file=sys.stderr)
+
+
 def _cmd_qualify(args, argv) -> int:
     from dlsq.models import load_rig
 
     from .engine import qualify
     from .junit import junit_xml
-    from .output import sha256_bytes, write_output
+    from .output import check_output_dir, sha256_bytes, write_output
+    from .progress import Progress
     from .requirements import load_requirements
 
     issues: list[Issue] = []
+    warnings: list[Issue] = []
+    try:                               # before any computation: a bad --out must not cost a run
+        check_output_dir(args.out)
+    except InputError as exc:
+        issues += exc.issues
     rig = reqs = None
     try:
-        rig = load_rig(args.rig, overrides=tuple(args.set))
+        rig = load_rig(args.rig, overrides=tuple(args.set), warnings=warnings)
     except InputError as exc:
         issues += exc.issues
     try:
-        reqs = load_requirements(_requirements_dir(args))
+        reqs = load_requirements(_requirements_dir(args), warnings=warnings)
     except InputError as exc:
         issues += exc.issues
     waivers: tuple = ()
     if args.waivers:
+        import datetime as _dt
+
         from .waivers import load_waivers
 
         try:
-            waivers = load_waivers(args.waivers, requirement_ids=reqs.ids if reqs is not None else None)
+            waivers = load_waivers(args.waivers, requirement_ids=reqs.ids if reqs is not None else None,
+                                   warnings=warnings, today=_dt.datetime.now(_dt.timezone.utc).date())
         except InputError as exc:
             issues += exc.issues
     baseline = None
@@ -204,9 +235,12 @@ def _cmd_qualify(args, argv) -> int:
             issues += [dataclasses.replace(i, field=f"--baseline: {i.field}") for i in exc.issues]
     if issues:
         raise InputError(issues)
+    _print_warnings("qualify", warnings)
     extra = {w: _sha256(w) for w in args.waivers}
+    progress = Progress()
     q = qualify(rig, reqs, samples=args.samples, seed=args.seed, waivers=waivers,
-                progress=_progress_printer(), command_line=["dlsq", *argv], extra_inputs=extra)
+                progress=progress.requirement, chunk_progress=progress.chunk,
+                command_line=["dlsq", *argv], extra_inputs=extra, input_warnings=warnings)
     if baseline is not None:
         from .diff import compare
 
@@ -221,11 +255,10 @@ def _cmd_qualify(args, argv) -> int:
     outputs["report.html"] = sha256_bytes(files["report.html"])
     results = json.dumps(q.to_json(outputs=outputs), indent=2, allow_nan=False) + "\n"
     files["results.json"] = results.encode("utf-8")
-    out = write_output(args.out, files)
 
     for w in q.configuration.get("warnings", ()):
         print(f"dlsq qualify: warning: {w}", file=sys.stderr)
-    for o in q.outcomes:
+    for o in q.outcomes:               # the verdicts first: a failed write must not lose them
         print(summary_line(o))
     state = "dirty: an input is not tracked-clean" if q.dirty else "all inputs tracked-clean"
     print(f"Configuration ID: {q.configuration_id} ({state})")
@@ -233,6 +266,14 @@ def _cmd_qualify(args, argv) -> int:
         b = q.baseline
         what = "; ".join(b["regressions"]) if b["regressions"] else "nothing got worse"
         print(f"Since baseline {args.baseline}: {len(b['changed'])} requirement(s) changed; {what}")
+    try:
+        out = write_output(args.out, files)
+    except (OSError, InputError) as exc:
+        why = exc.issues[0].message if isinstance(exc, InputError) else (exc.strerror or str(exc))
+        print(f"{overall_line(q.overall, q.counts(), 2)}; NOT SAVED", flush=True)
+        print(f"dlsq qualify: --out {args.out}: could not write the output ({why}); the verdicts above are "
+              "not saved; exit 2", file=sys.stderr)
+        return 2
     written = ", ".join(sorted(files))
     print(f"{overall_line(q.overall, q.counts(), q.exit_code)}; wrote {written} to {out}")
     return q.exit_code
@@ -266,60 +307,118 @@ def _cmd_list(args, argv) -> int:
     return 0
 
 
-def _cmd_check(args, argv) -> int:
-    from dlsq.models import load_rig
+def _kind_of(data) -> str | None:
+    """What a YAML document is, by its content: 'rig', 'requirement', 'waiver' or None."""
+    first = data[0] if isinstance(data, list) and data else data
+    if isinstance(data, dict) and "rig" in data:
+        return "rig"
+    if isinstance(data, dict) and ("verification" in data or ("id" in data and "title" in data)):
+        return "requirement"
+    if isinstance(first, dict) and "requirement" in first and ("justification" in first or "expires" in first):
+        return "waiver"
+    return None
+
+
+def _check_files(raw_paths) -> tuple[dict, list[Issue]]:
+    """Every YAML file named or inside a named folder, sorted by kind (recognised by content)."""
     from dlsq.models.yamlsrc import load_yaml
 
-    from .requirements import load_requirements
-
+    kinds: dict[str, list[Path]] = {"rig": [], "requirement": [], "waiver": []}
     issues: list[Issue] = []
-    req_paths: list[Path] = []
-    n_rigs = 0
-    for raw in args.paths:
+    for raw in raw_paths:
         p = Path(raw)
         if p.is_dir():
-            req_paths.append(p)
-            continue
-        if not p.exists():
+            files = sorted(q for q in p.iterdir() if q.suffix in (".yaml", ".yml") and q.is_file())
+            if not files:
+                issues.append(Issue(str(p), None, "<folder>", "no YAML files in the folder", str(p),
+                                    "a folder of requirement, rig or waiver files"))
+        elif p.exists():
+            files = [p]
+        else:
             issues.append(Issue(str(p), None, "<file>", "file or folder not found", str(p),
-                                "a requirement or rig YAML file, or a requirement folder"))
+                                "a requirement, rig or waiver YAML file, or a folder of them"))
             continue
-        try:
-            data, _ = load_yaml(p)
-        except InputError as exc:
-            issues += exc.issues
-            continue
-        if isinstance(data, dict) and "rig" in data:
+        for f in files:
             try:
-                load_rig(p)
-                n_rigs += 1
+                data, _ = load_yaml(f)
             except InputError as exc:
                 issues += exc.issues
-        else:
-            req_paths.append(p)
-    n_reqs = 0
-    if req_paths:
-        given = {q.resolve() for q in req_paths}
-        # A single file is validated in the context of its folder (its links, and for a
-        # decomposition requirement its children, live in sibling files); only the issues of the
-        # files asked about are reported.
-        siblings = [s for q in req_paths if q.is_file() for s in sorted(q.parent.glob("*.y*ml"))
-                    if s.resolve() not in given and s.name != "schema.json"]
+                continue
+            kind = _kind_of(data)
+            if kind is None:
+                issues.append(Issue(str(f), 1, "<root>", "not a requirement, rig or waiver document",
+                                    type(data).__name__ if data is not None else "an empty file",
+                                    "a requirement (id, title, verification), a rig (rig, servo_valve, ...) "
+                                    "or a waiver (requirement, justification, expires)"))
+            else:
+                kinds[kind].append(f)
+    return kinds, issues
+
+
+def _check_requirements(given: list[Path], context: Path | None) -> tuple[int, list[Issue], tuple]:
+    """Validate requirement files in the context of a requirement set: ``context`` (--requirements)
+    or each file's own folder.  Only the given files' issues are reported; returns (count, issues,
+    IDs known in the set)."""
+    from .requirements import load_requirements
+
+    mine = {q.resolve() for q in given}
+    stems = {q.stem for q in given}
+    folders = [context] if context is not None else sorted({q.parent for q in given})
+    siblings = [s for d in folders for s in sorted(list(d.glob("*.yaml")) + list(d.glob("*.yml")))
+                if s.resolve() not in mine and s.stem not in stems]
+    sib = {s.resolve() for s in siblings}
+    try:
+        loaded = load_requirements([*given, *siblings])
+    except InputError as exc:
+        own = [i for i in exc.issues if Path(i.file).resolve() not in sib]
+        if not own and exc.issues:     # only the context is broken: the given files can't be judged
+            where = context if context is not None else given[0].parent
+            own = [Issue(str(given[0]), None, "<context>", f"sibling requirement files in {where} have errors",
+                         None, f"run dlsq check {where}")]
+        return 0, own, ()
+    n = sum(1 for path in loaded.locations.values() if Path(path).resolve() not in sib)
+    return n, [], loaded.ids
+
+
+def _cmd_check(args, argv) -> int:
+    from dlsq.models import load_rig
+
+    from .waivers import load_waivers
+
+    kinds, issues = _check_files(args.paths)
+    warnings: list[Issue] = []
+    context = Path(args.requirements) if args.requirements else None
+    if context is not None and not context.is_dir():
+        issues.append(Issue(str(context), None, "--requirements", "requirement folder not found", str(context),
+                            "an existing folder of requirement files"))
+        context = None
+    n_rigs = 0
+    for f in kinds["rig"]:
         try:
-            loaded = load_requirements([*req_paths, *siblings])
-            sib = {s.resolve() for s in siblings}
-            n_reqs = sum(1 for path in loaded.locations.values() if Path(path).resolve() not in sib)
+            load_rig(f, warnings=warnings)
+            n_rigs += 1
         except InputError as exc:
-            sib = {s.resolve() for s in siblings}
-            mine = [i for i in exc.issues if Path(i.file).resolve() not in sib]
-            if not mine and exc.issues:   # only siblings are broken: the given files can't be judged alone
-                mine = [Issue(str(req_paths[0]), None, "<context>",
-                              "sibling requirement files in the same folder have errors", None,
-                              f"run dlsq check {req_paths[0].parent}")]
-            issues += mine
+            issues += exc.issues
+    n_reqs, ids = 0, None
+    if kinds["requirement"]:
+        n_reqs, found, ids = _check_requirements(kinds["requirement"], context)
+        issues += found
+    elif context is not None:
+        try:
+            ids = _requirements_set_ids(context)
+        except InputError as exc:
+            issues += exc.issues
+    n_waivers = 0
+    if kinds["waiver"]:
+        try:
+            n_waivers = len(load_waivers(kinds["waiver"], requirement_ids=ids or None, warnings=warnings))
+        except InputError as exc:
+            issues += exc.issues
     if issues:
         raise InputError(issues)
-    print(f"ok: {n_reqs} requirement(s), {n_rigs} rig file(s) valid")
+    _print_warnings("check", warnings)
+    extra = f", {n_waivers} waiver(s)" if kinds["waiver"] else ""
+    print(f"ok: {n_reqs} requirement(s), {n_rigs} rig file(s){extra} valid")
     return 0
 
 
@@ -341,6 +440,12 @@ def _cmd_diff(args, argv) -> int:
     else:
         print(format_text(d, args.old, args.new))
     return d["exit_code"]
+
+
+def _requirements_set_ids(folder: Path) -> tuple:
+    from .requirements import load_requirements
+
+    return load_requirements(folder).ids
 
 
 def main(argv=None) -> int:

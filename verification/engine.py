@@ -52,10 +52,17 @@ from .record import Outcome, Qualification, WorstCase
 from .catalog import get_check
 
 __all__ = ["qualify", "evaluate_requirement", "vertex_records", "software_versions", "git_state",
-           "SEARCH_STARTS", "VERDICT_RANK"]
+           "SEARCH_STARTS", "VERDICT_RANK", "CHUNK_SAMPLES", "PLOT_SAMPLES", "summary_statistics"]
 
 #: How many of the worst samples seed the worst-case search.
 SEARCH_STARTS = 3
+#: Samples per check call: the checks work on (samples x frequencies) arrays, so memory grows
+#: with the chunk, not with the sample count (about 150 MB per chunk for the heaviest check).
+CHUNK_SAMPLES = 5000
+#: Per-sample points kept per requirement for the report's scatter plots (and results.json
+#: evidence): all of them below this count, else this many (every fixed sample -- nominal,
+#: vertices, grid -- the worst one, the rest evenly spread over the random ones), count stated.
+PLOT_SAMPLES = 2000
 #: Severity of verdicts, for "worst of children".
 VERDICT_RANK = {"pass": 0, "waived": 1, "fail": 2, "error": 3}
 
@@ -68,11 +75,12 @@ def _scope_dict(scope, samples: int | None, seed: int | None) -> dict:
     """The scope as a dict with the command-line overrides applied.
 
     ``samples`` replaces the random count only of scopes that already draw random samples: a
-    nominal-only or vertices-only scope stays what its requirement says."""
+    nominal-only or vertices-only scope stays what its requirement says.  Callers pass ``None``
+    for requirements the overrides do not touch (:func:`_overrides_for`)."""
     d = scope.model_dump() if hasattr(scope, "model_dump") else dict(scope)
     if samples is not None and d.get("random"):
         d["random"] = int(samples)
-    if seed is not None:
+    if seed is not None and d.get("random"):
         d["seed"] = int(seed)
     return d
 
@@ -132,18 +140,100 @@ def _certify(spec, rig, v, crit, value, ok, sample, at):
                                  incumbent=incumbent)
 
 
+def _data_kw(v) -> dict:
+    """The measured data a 'test' check takes (``data=``), else nothing."""
+    return {"data": v.data} if getattr(v, "data", None) is not None else {}
+
+
+def _evaluate_chunked(spec, rig, x, v, progress=None):
+    """The check on ``x`` in chunks of :data:`CHUNK_SAMPLES`: (values, valid, at_rad_s or None,
+    {index: reason} of the invalid samples).  Peak memory is that of one chunk."""
+    n = len(x)
+    values = np.empty(n)
+    valid = np.empty(n, dtype=bool)
+    at = None
+    reasons: dict = {}
+    data = _data_kw(v)
+    for a in range(0, max(n, 1), CHUNK_SAMPLES):
+        b = min(a + CHUNK_SAMPLES, n)
+        metric = spec(rig, x[a:b], target=v.of, options=dict(v.options), **data)
+        if len(metric.values) != b - a:
+            raise ValueError(f"check {v.check!r} returned {len(metric.values)} values for {b - a} samples")
+        values[a:b] = metric.values
+        valid[a:b] = metric.valid
+        if metric.at_rad_s is not None:
+            if at is None:
+                at = np.full(n, np.nan)
+            at[a:b] = np.asarray(metric.at_rad_s, dtype=float)
+        if metric.reasons is not None:
+            reasons.update({a + j: r for j, r in enumerate(metric.reasons) if r})
+        if progress is not None and n > CHUNK_SAMPLES:
+            progress(b, n)
+    return values, valid, at, reasons
+
+
+def _plot_subset(x, kinds, values, valid, ok, at, worst: int) -> dict:
+    """Per-sample arrays for the scatter plots, at most :data:`PLOT_SAMPLES` points (see there);
+    ``shown``/``total`` state the count, ``failing_at_rad_s_range`` the extremes of the frequencies
+    of *every* failing sample (waiver band checks need all of them, not the shown ones)."""
+    n = len(x)
+    if n <= PLOT_SAMPLES:
+        keep = np.arange(n)
+    else:
+        fixed = np.flatnonzero(np.asarray([k != "random" for k in kinds]))[:PLOT_SAMPLES // 2]
+        rest = np.setdiff1d(np.arange(n), fixed)
+        room = PLOT_SAMPLES - fixed.size - 1
+        spread = rest[np.linspace(0, rest.size - 1, max(room, 0)).astype(int)] if rest.size and room > 0 else rest[:0]
+        keep = np.unique(np.concatenate([fixed, spread, [worst]]))
+    failing = None
+    if at is not None:
+        fa = at[~ok]
+        fa = fa[np.isfinite(fa)]
+        failing = [float(fa.min()), float(fa.max())] if fa.size else None
+    return {
+        "columns": list(SAMPLE_COLUMNS),
+        "samples": x[keep].tolist(),
+        "values": [_finite(a) for a in values[keep]],
+        "valid": [bool(a) for a in valid[keep]],
+        "passed": [bool(a) for a in ok[keep]],
+        "at_rad_s": [_finite(a) for a in at[keep]] if at is not None else None,
+        "shown": int(keep.size),
+        "total": int(n),
+        "failing_at_rad_s_range": failing,
+    }
+
+
+def summary_statistics(values, valid, ok) -> dict:
+    """Summary of the metric over every evaluated sample (the search point excluded): count,
+    invalid and failing counts, min, max, mean, standard deviation and the 1/50/99 % quantiles of
+    the valid finite values."""
+    v = np.asarray(values, dtype=float)[np.asarray(valid, dtype=bool)]
+    v = v[np.isfinite(v)]
+    out = {"samples": int(np.size(values)), "invalid": int(np.count_nonzero(~np.asarray(valid, dtype=bool))),
+           "failed": int(np.count_nonzero(~np.asarray(ok, dtype=bool)))}
+    if v.size:
+        q = np.quantile(v, [0.01, 0.5, 0.99])
+        out.update({"min": float(v.min()), "max": float(v.max()), "mean": float(v.mean()), "std": float(v.std()),
+                    "p01": float(q[0]), "median": float(q[1]), "p99": float(q[2])})
+    return out
+
+
 def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | None = None,
-                         search: Callable | None = None, certify: bool = True) -> Outcome:
+                         search: Callable | None = None, certify: bool = True,
+                         progress: Callable[[int, int], None] | None = None) -> Outcome:
     """Evaluate one (non-decomposition) requirement on ``rig``; never raises for a failing check.
 
-    ``search`` is the worst-case search (default :func:`verification.worst_case.search`).
+    ``search`` is the worst-case search (default :func:`verification.worst_case.search`);
+    ``samples``/``seed`` apply only to analysis requirements (:func:`_overrides_for`);
+    ``progress(done, total)`` is called after each chunk of a long evaluation.
     With ``certify`` a frequency-domain requirement also gets a proved interval for its worst value
     over the continuous box (``verification.certify``); a requirement whose sampling passes but
     whose proved worst side does not meet the criterion (or straddles it) fails."""
     search = search or _worst_case.search
     t0 = time.perf_counter()
     v = req.verification
-    scope = _scope_dict(v.scope, _samples_for(v, samples), seed)
+    samples, seed = _overrides_for(v, samples, seed)
+    scope = _scope_dict(v.scope, samples, seed)
     crit = v.criterion
     unit = crit.unit if crit is not None else None
     base = dict(requirement_id=req.id, title=req.title, check=v.check, target=v.of, scope=scope)
@@ -151,19 +241,13 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
         spec = get_check(v.check)
         unit = unit or spec.unit
         x, kinds, labels = _draw(rig, scope)
-        data = {"data": v.data} if getattr(v, "data", None) is not None else {}
-        metric = spec(rig, x, target=v.of, options=dict(v.options), **data)
-        values, valid = metric.values, metric.valid
-        if len(values) != len(x):
-            raise ValueError(f"check {v.check!r} returned {len(values)} values for {len(x)} samples")
-        at = metric.at_rad_s
-        reasons = metric.reasons
+        values, valid, at, reasons = _evaluate_chunked(spec, rig, x, v, progress)
         sense = crit.sense if crit is not None else "max"
         ok = valid & crit.holds(values) if crit is not None else valid.copy()
         i = _worst_index(values, valid, sense)
         w_x, w_val, w_ok = x[i], values[i], bool(valid[i])
         w_at = at[i] if at is not None else None
-        w_reason = reasons[i] if reasons is not None else None
+        w_reason = reasons.get(i) if reasons else None
         w_source, w_label = kinds[i], labels[i]
         n_eval, n_fail = len(x), int(np.count_nonzero(~ok))
         if v.scope.worst_case_search and w_ok:
@@ -192,17 +276,11 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
                           source=str(w_source), note=str(w_reason) if (w_reason and not w_ok) else "",
                           label=str(w_label))
         verdict = "pass" if passed else "fail"
-        per_sample = {
-            "columns": list(SAMPLE_COLUMNS),
-            "samples": x.tolist(),
-            "values": [_finite(a) for a in values],
-            "valid": [bool(a) for a in valid],
-            "passed": [bool(a) for a in ok],
-            "at_rad_s": [_finite(a) for a in at] if at is not None else None,
-        }
+        per_sample = _plot_subset(x, kinds, values, valid, ok, at, i)
+        stats = summary_statistics(values, valid, ok)
         out = Outcome(**base, verdict=verdict, criterion=_criterion_dict(req, unit), worst_case=worst,
                       samples_evaluated=n_eval, samples_failed=n_fail, message="",
-                      per_sample=per_sample, duration_s=time.perf_counter() - t0,
+                      per_sample=per_sample, statistics=stats, duration_s=time.perf_counter() - t0,
                       certificate=cert.to_json() if cert is not None else None,
                       certified=bool(cert is not None and cert.certified),
                       certificate_partition=_partition(cert))
@@ -243,15 +321,20 @@ def _effective(req, samples: int | None, seed: int | None):
     """``req`` with the run's random-count/seed overrides applied to its scope (same rule as
     :func:`evaluate_requirement`)."""
     v = req.verification
+    samples, seed = _overrides_for(v, samples, seed)
     if v.method == "decomposition" or (samples is None and seed is None):
         return req
-    d = _scope_dict(v.scope, _samples_for(v, samples), seed)
+    d = _scope_dict(v.scope, samples, seed)
     return req.model_copy(update={"verification": v.model_copy(update={"scope": v.scope.model_copy(update=d)})})
 
 
-def _samples_for(v, samples: int | None) -> int | None:
-    # --samples sizes the analysis scopes; a simulation keeps its own (costlier) sample count
-    return samples if v.method != "simulation" else None
+def _overrides_for(v, samples: int | None, seed: int | None) -> tuple:
+    """(samples, seed) as they apply to a requirement's verification: ``--samples``/``--seed``
+    resize/reseed the random part of *analysis* scopes only; simulation (costlier) and inspection
+    requirements keep the scope their document states."""
+    if v.method != "analysis":
+        return None, None
+    return samples, seed
 
 
 def vertex_records(rig) -> list[dict]:
@@ -307,12 +390,18 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
             command_line: Iterable[str] | None = None, extra_inputs: dict | None = None,
             collect_evidence: bool = True, search: Callable | None = None,
             collect: Callable | None = None, analyse: Callable | None = None,
-            certify: bool = True) -> Qualification:
+            certify: bool = True,
+            chunk_progress: Callable[[str, int, int], None] | None = None,
+            input_warnings: Iterable = ()) -> Qualification:
     """Qualify ``rig`` against ``requirements`` (a :class:`RequirementSet` or requirements in order).
 
     ``samples``/``seed`` override every scope's random count and seed; ``waivers`` are passed to
     ``verification.waivers.apply_waivers`` with ``today`` (default: today, UTC);
     ``progress(i, n, requirement_id)`` is called before each requirement (i from 1);
+    ``chunk_progress(requirement_id, done, total)`` is called after each chunk of samples of a
+    long evaluation (more than :data:`CHUNK_SAMPLES` samples);
+    ``input_warnings`` (``Issue`` records from the loaders) are recorded in
+    ``configuration.input_warnings``;
     ``extra_inputs`` adds path -> SHA-256 entries (waiver files, any other file a verdict rests on)
     to ``inputs``; measured-data files named by the requirements go in ``requirements.data_files``
     (path -> SHA-256, on the :class:`RequirementSet`).  Every entry of ``inputs`` enters the
@@ -338,8 +427,9 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
             if progress is not None:
                 progress(k + 1, n, req.id)
             if req.verification.method != "decomposition":
+                step = None if chunk_progress is None else (lambda d, t, rid=req.id: chunk_progress(rid, d, t))
                 outcomes[req.id] = evaluate_requirement(rig, req, samples=samples, seed=seed, search=search,
-                                                        certify=certify)
+                                                        certify=certify, progress=step)
 
     def children(rid):
         return [r for r in reqs if rid in r.derived_from]
@@ -421,6 +511,7 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
             warnings.append(f"consistency not analysed: {type(exc).__name__}: {exc}")
             consistency = [{"error": warnings[-1]}]
     configuration["warnings"] = warnings
+    configuration["input_warnings"] = [i.to_json() if hasattr(i, "to_json") else dict(i) for i in input_warnings]
     finished = _dt.datetime.now(_dt.timezone.utc)
     configuration["finished_at"] = finished.isoformat(timespec="seconds").replace("+00:00", "Z")
     return Qualification(rig=rig, requirements=reqs, outcomes=ordered, inputs=inputs,

@@ -40,13 +40,17 @@ from dlsq.models.servo_valve import SAMPLE_COLUMNS
 __all__ = [
     "collect", "frequency_grid", "random_samples", "batch_step", "m_circle", "nichols_phase",
     "DEFAULT_RANDOM_SAMPLES", "DEFAULT_SEED", "PLOT_SAMPLES", "plot_selection", "M_CIRCLE_DB",
-    "STEP_DURATION_S",
+    "STEP_DURATION_S", "MAX_ENVELOPE_SAMPLES", "step_duration_s",
 ]
 
 DEFAULT_RANDOM_SAMPLES = 500
 #: Per-requirement samples kept as plot evidence (results.json, report scatter plots): the record
 #: and the report stay bounded at any --samples (writing and drawing every sample dominated large runs).
 PLOT_SAMPLES = 2500
+#: At most this many random samples draw the envelopes of the figures (memory and report size
+#: stay bounded at any --samples): the first ones of the largest random scope's seeded draw
+#: (numpy's generator yields the same leading rows for any n), the count stated in the figure.
+MAX_ENVELOPE_SAMPLES = 2000
 DEFAULT_SEED = 0
 #: Sec. 3.1: the margins are taken as met when every loop lies outside the 2 dB M-circle.
 M_CIRCLE_DB = 2.0
@@ -174,7 +178,8 @@ def _random_plan(requirements, outcomes) -> dict:
     if best[0] == 0:
         return {"n": DEFAULT_RANDOM_SAMPLES, "seed": DEFAULT_SEED, "from": "default",
                 "method": "numpy.random.default_rng(seed).random((n, 3)) mapped onto the box"}
-    return {"n": best[0], "seed": DEFAULT_SEED if best[1] is None else best[1],
+    return {"n": min(best[0], MAX_ENVELOPE_SAMPLES), "total": best[0],
+            "seed": DEFAULT_SEED if best[1] is None else best[1],
             "from": f"largest random scope ({best[2]})",
             "method": "numpy.random.default_rng(seed).random((n, 3)) mapped onto the box"}
 
@@ -222,8 +227,21 @@ def _nichols(rig, w, vertices) -> dict:
     }
 
 
-def _steps(rig, vertices, rand) -> dict:
-    t = np.linspace(0.0, STEP_DURATION_S, STEP_POINTS)
+def step_duration_s(outcomes) -> float:
+    """Length of the step figure: Fig. 8's 0.1 s, or longer so that it spans the longest settling
+    time (worst case of a ``settling_time`` requirement, s) it is evidence for, plus 20 %."""
+    longest = 0.0
+    for o in outcomes or ():
+        wc = getattr(o, "worst_case", None)
+        value = getattr(wc, "value", None)
+        unit = (getattr(o, "criterion", None) or {}).get("unit") or "s"
+        if getattr(o, "check", None) == "settling_time" and value is not None and math.isfinite(value):
+            longest = max(longest, float(value) * (1e-3 if unit == "ms" else 1.0))
+    return max(STEP_DURATION_S, 1.2 * longest)
+
+
+def _steps(rig, vertices, rand, duration_s: float = STEP_DURATION_S) -> dict:
+    t = np.linspace(0.0, duration_s, STEP_POINTS)
     lv = rig.loops(vertices)
     lr = rig.loops(rand)
     yv = batch_step(lv.closed_num, lv.closed_den, t)
@@ -255,11 +273,12 @@ def _per_requirement(requirements, outcomes) -> dict:
             continue
         passed = np.asarray(ps.get("passed", valid), dtype=bool)
         keep = plot_selection(passed if passed.size == v.size else valid, v)
-        total = v.size
+        total = int(ps.get("total", v.size))      # the engine may already keep a subset (it says so)
         x, v, valid = x[keep], v[keep], valid[keep]
         crit = getattr(o, "criterion", None) or {}
         req = by_id.get(o.requirement_id)
         out[o.requirement_id] = {
+            "shown": int(keep.size), "total": total,
             "parameters": [
                 {"name": "flow_gain", "label": "flow gain K_qi", "unit": "in^3/s/mA", "values": x[:, 0]},
                 {"name": "natural_frequency_hz", "label": "natural frequency ω_n", "unit": "Hz",
@@ -362,7 +381,7 @@ def collect(rig, requirements, outcomes, *, producers: dict | None = None) -> di
         "random_samples": plan,
         "closed_loop": _closed_loop(rig, w, vertices, rand),
         "nichols": _nichols(rig, w, vertices),
-        "step": _steps(rig, vertices, rand),
+        "step": _steps(rig, vertices, rand, step_duration_s(outcomes)),
         "requirements": _per_requirement(requirements, outcomes),
         "notes": [],
     }

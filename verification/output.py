@@ -15,7 +15,7 @@ from pathlib import Path
 
 from dlsq.models.errors import InputError
 
-__all__ = ["write_output", "sha256_bytes", "OUTPUT_FILES"]
+__all__ = ["write_output", "check_output_dir", "sha256_bytes", "OUTPUT_FILES"]
 
 #: The files a qualification writes; a target folder holding anything else is not replaced.
 OUTPUT_FILES = frozenset({"results.json", "junit.xml", "report.html"})
@@ -27,6 +27,42 @@ def sha256_bytes(data: bytes) -> str:
 
 def _as_bytes(content) -> bytes:
     return content.encode("utf-8") if isinstance(content, str) else bytes(content)
+
+
+def _bad(message: str, value, expected: str = "a folder (created if missing) in a writable place") -> InputError:
+    return InputError.single("--out", None, "--out", message, str(value), expected)
+
+
+def check_output_dir(out_dir, allowed=OUTPUT_FILES) -> Path:
+    """Refuse, before any computation, an ``--out`` that :func:`write_output` could not fill.
+
+    The target must be a folder or creatable: not an existing file, not below a file, its nearest
+    existing ancestor a folder where a folder can really be created (probed with a temporary
+    folder, removed again: this catches read-only mounts, ``/proc`` and permissions even for
+    root), and an existing target must hold only :data:`OUTPUT_FILES`.  Raises ``InputError``."""
+    out = Path(out_dir)
+    if not str(out_dir).strip():
+        raise _bad("empty output path", out_dir)
+    if out.exists() and not out.is_dir():
+        raise _bad("output path exists and is not a folder", out)
+    anc = out.absolute()
+    while not anc.exists():
+        anc = anc.parent
+    if not anc.is_dir():
+        raise _bad(f"output path is inside a file ({anc} is not a folder)", out)
+    if out.exists():
+        foreign = sorted(p.name for p in out.iterdir() if p.name not in allowed)
+        if foreign:
+            raise InputError.single("--out", None, "--out", "output folder holds other files; not replacing it",
+                                    f"{out} ({', '.join(foreign[:5])})",
+                                    f"an empty folder or one holding only {', '.join(sorted(allowed))}")
+        anc = out.absolute().parent       # the swap renames the target inside its parent
+    try:
+        probe = tempfile.mkdtemp(prefix=".dlsq-probe-", dir=anc)
+        os.rmdir(probe)
+    except OSError as exc:
+        raise _bad(f"cannot create the output folder in {anc}: {exc.strerror or exc}", out) from None
+    return out
 
 
 def write_output(out_dir, files: dict, allowed=OUTPUT_FILES) -> Path:

@@ -98,6 +98,8 @@ class Outcome:
     certificate: dict | None = None
     certified: bool = False
     certificate_partition: tuple = field(default=(), repr=False, compare=False)
+    #: summary of the metric over every evaluated sample (engine.summary_statistics)
+    statistics: dict = field(default_factory=dict)
 
     def to_json(self, *, per_sample: bool = False) -> dict:
         """The ``requirements`` entry of results.json (per-sample arrays only on request)."""
@@ -124,6 +126,7 @@ class Outcome:
             "fingerprint": self.fingerprint,
             "certificate": self.certificate,
             "certified": self.certified,
+            "statistics": dict(self.statistics),
         }
         if per_sample:
             out["per_sample"] = self.per_sample

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from dlsq.models.errors import InputError, Issue
-from dlsq.models.yamlsrc import LineMap, load_yaml
+from dlsq.models.validation import IssueCollector, open_input
 
 __all__ = ["Waiver", "load_waivers", "apply_waivers", "WAIVER_KEYS", "SCOPE_KEYS", "STATUSES"]
 
@@ -86,126 +86,100 @@ class Waiver:
         }
 
 
-def _date(value, path: str, lines: LineMap, issues: list) -> _dt.date | None:
-    if isinstance(value, _dt.datetime):
-        return value.date()
-    if isinstance(value, _dt.date):
-        return value
+def _scope(ctx: IssueCollector, value, path: str):
     if isinstance(value, str):
-        try:
-            return _dt.date.fromisoformat(value.strip())
-        except ValueError:
-            pass
-    issues.append(Issue(lines.file, lines.line(path), path, "invalid date", value, "an ISO date YYYY-MM-DD"))
-    return None
-
-
-def _text(value, path: str, lines: LineMap, issues: list) -> str | None:
-    if not isinstance(value, str) or not value.strip():
-        issues.append(Issue(lines.file, lines.line(path), path, "must be a non-empty string", value, "text"))
-        return None
-    return value.strip()
-
-
-def _band(value, path: str, lines: LineMap, issues: list):
-    ok = (isinstance(value, list) and len(value) == 2
-          and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
-          and 0 <= value[0] <= value[1])
-    if not ok:
-        issues.append(Issue(lines.file, lines.line(path), path, "invalid frequency band", value,
-                            "[low, high] with 0 <= low <= high"))
-        return None
-    return (float(value[0]), float(value[1]))
-
-
-def _scope(value, path: str, lines: LineMap, issues: list):
-    if isinstance(value, str):
-        return _text(value, path, lines, issues)
+        return ctx.text(value, path)
     if not isinstance(value, dict) or not value:
-        issues.append(Issue(lines.file, lines.line(path), path, "invalid scope", value,
-                            f"free text or a mapping with keys from {list(SCOPE_KEYS)}"))
+        ctx.err(path, "invalid scope", value, f"free text or a mapping with keys from {list(SCOPE_KEYS)}")
         return None
-    out, n0 = {}, len(issues)
+    out, n0 = {}, len(ctx.errors)
     for k, v in value.items():
         p = f"{path}.{k}"
         if k not in SCOPE_KEYS:
-            issues.append(Issue(lines.file, lines.line(p), p, "unknown key", k, f"one of {list(SCOPE_KEYS)}"))
+            ctx.err(p, "unknown key", k, f"one of {list(SCOPE_KEYS)}")
         elif k == "description":
-            out[k] = _text(v, p, lines, issues)
+            out[k] = ctx.text(v, p)
         elif k in ("frequency_rad_s", "frequency_hz"):
-            out[k] = _band(v, p, lines, issues)
+            out[k] = ctx.band(v, p)
         elif k == "max_exceedance":
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                issues.append(Issue(lines.file, lines.line(p), p, "invalid value", v, "a finite number >= 0"))
+                ctx.err(p, "invalid value", v, "a finite number >= 0")
             else:
                 out[k] = float(v)
-    return out if len(issues) == n0 else None
+    return out if len(ctx.errors) == n0 else None
 
 
-def _one(raw, prefix: str, lines: LineMap, issues: list, known_ids) -> Waiver | None:
+def _one(ctx: IssueCollector, raw, prefix: str, known_ids, today: _dt.date | None) -> Waiver | None:
     def at(k):
         return f"{prefix}.{k}" if prefix else k
 
     if not isinstance(raw, dict):
-        issues.append(Issue(lines.file, lines.line(prefix), prefix or "<root>", "a waiver must be a mapping", raw,
-                            f"a mapping with keys {list(WAIVER_KEYS)}"))
+        ctx.err(prefix or "<root>", "a waiver must be a mapping", raw, f"a mapping with keys {list(WAIVER_KEYS)}")
         return None
-    n0 = len(issues)
+    n0 = len(ctx.errors)
     for k in raw:
         if k not in WAIVER_KEYS:
-            issues.append(Issue(lines.file, lines.line(at(k)), at(k), "unknown key", k, f"one of {list(WAIVER_KEYS)}"))
+            ctx.err(at(k), "unknown key", k, f"one of {list(WAIVER_KEYS)}")
     for k in REQUIRED_KEYS:
         if k not in raw:
-            issues.append(Issue(lines.file, lines.line(prefix), prefix or "<root>", f"missing field '{k}'", None,
-                                f"'{k}' to be given"))
+            ctx.err(prefix or "<root>", f"missing field '{k}'", None, f"'{k}' to be given", line=ctx.lines.line(prefix))
     vals = {}
     for k in ("requirement", "justification", "approved_by"):
         if k in raw:
-            vals[k] = _text(raw[k], at(k), lines, issues)
+            vals[k] = ctx.text(raw[k], at(k))
     if "source" in raw:
-        vals["source"] = _text(raw["source"], at("source"), lines, issues)
+        vals["source"] = ctx.text(raw["source"], at("source"))
     if "scope" in raw:
-        vals["scope"] = _scope(raw["scope"], at("scope"), lines, issues)
+        vals["scope"] = _scope(ctx, raw["scope"], at("scope"))
     for k in ("date", "expires"):
         if k in raw:
-            vals[k] = _date(raw[k], at(k), lines, issues)
+            vals[k] = ctx.date(raw[k], at(k))
     if vals.get("date") and vals.get("expires") and vals["expires"] < vals["date"]:
-        issues.append(Issue(lines.file, lines.line(at("expires")), at("expires"), "expires before the approval date",
-                            vals["expires"].isoformat(), f"a date on or after {vals['date'].isoformat()}"))
+        ctx.err(at("expires"), "expires before the approval date", vals["expires"].isoformat(),
+                f"a date on or after {vals['date'].isoformat()}")
     if known_ids is not None and vals.get("requirement") and vals["requirement"] not in known_ids:
-        issues.append(Issue(lines.file, lines.line(at("requirement")), at("requirement"), "unknown requirement ID",
-                            vals["requirement"], f"one of {sorted(known_ids)}"))
-    if len(issues) != n0:
+        ctx.err(at("requirement"), "unknown requirement ID", vals["requirement"], f"one of {sorted(known_ids)}")
+    if len(ctx.errors) != n0:
         return None
+    if today is not None and vals["expires"] < today:
+        ctx.warn(at("expires"), "waiver has expired: it will not turn a failure into 'waived'",
+                 vals["expires"].isoformat(), f"an expiry on or after today ({today.isoformat()}), or renew it")
     return Waiver(vals["requirement"], vals["scope"], vals["justification"], vals["approved_by"],
-                  vals["date"], vals["expires"], vals.get("source", ""), lines.file, lines.line(prefix) or 1)
+                  vals["date"], vals["expires"], vals.get("source", ""), ctx.file, ctx.lines.line(prefix) or 1)
 
 
-def load_waivers(paths, requirement_ids=None) -> tuple[Waiver, ...]:
+def load_waivers(paths, requirement_ids=None, *, warnings: list | None = None,
+                 today: _dt.date | None = None) -> tuple[Waiver, ...]:
     """Read and validate waiver files; every problem of every file is raised as one
     :class:`models.InputError` (file, line, field, value, expected).  With ``requirement_ids``,
-    a waiver naming an unknown requirement is an error."""
+    a waiver naming an unknown requirement is an error.  Warnings (a waiver already expired on
+    ``today``) are appended to ``warnings`` when given."""
     if isinstance(paths, (str, Path)):
         paths = [paths]
     known = None if requirement_ids is None else set(requirement_ids)
     issues: list[Issue] = []
+    found: list[Issue] = []
     out: list[Waiver] = []
     for p in paths:
         try:
-            data, lines = load_yaml(p)
+            data, ctx = open_input(p)
         except InputError as exc:
             issues.extend(exc.issues)
             continue
         if data is None:
-            issues.append(Issue(str(p), 1, "<root>", "empty waiver file", None, "a waiver mapping or a list of them"))
-            continue
-        items = data if isinstance(data, list) else [data]
-        for i, raw in enumerate(items):
-            w = _one(raw, str(i) if isinstance(data, list) else "", lines, issues, known)
-            if w is not None:
-                out.append(w)
+            ctx.err("<root>", "empty waiver file", None, "a waiver mapping or a list of them", line=1)
+        else:
+            items = data if isinstance(data, list) else [data]
+            for i, raw in enumerate(items):
+                w = _one(ctx, raw, str(i) if isinstance(data, list) else "", known, today)
+                if w is not None:
+                    out.append(w)
+        issues.extend(ctx.errors)
+        found.extend(ctx.warnings)
     if issues:
         raise InputError(issues)
+    if warnings is not None:
+        warnings.extend(found)
     return tuple(out)
 
 
@@ -215,6 +189,8 @@ _OPS = {"<": lambda v, l: v < l, "<=": lambda v, l: v <= l, ">": lambda v, l: v 
 def _failing_frequencies(outcome) -> list:
     """Frequencies (rad/s) of every failing sample, when the outcome records them per sample."""
     ps = outcome.per_sample or {}
+    if ps.get("failing_at_rad_s_range"):      # the engine's extremes over every failing sample
+        return [float(f) for f in ps["failing_at_rad_s_range"]]
     at, values, valid = ps.get("at_rad_s"), ps.get("values"), ps.get("valid")
     crit = outcome.criterion or {}
     op = _OPS.get(crit.get("op"))
