@@ -30,8 +30,8 @@ def run(samples: int, rig: str) -> dict:
         proc = subprocess.run(cmd, capture_output=True, text=True)
         wall = time.perf_counter() - t0
         peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss     # Linux: kilobytes
-        if proc.returncode not in (0, 1):
-            raise SystemExit(f"dlsq qualify exited {proc.returncode}:\n{proc.stderr}")
+        if proc.returncode not in (0, 1) or not (out / "results.json").exists():
+            raise SystemExit(f"dlsq qualify exited {proc.returncode} without its outputs:\n{proc.stderr[-4000:]}")
         return {"samples": samples, "exit_code": proc.returncode, "wall_s": wall, "peak_rss_mb": peak_kb / 1024.0,
                 "results_json_mb": (out / "results.json").stat().st_size / 2**20,
                 "report_html_mb": (out / "report.html").stat().st_size / 2**20,

@@ -46,9 +46,9 @@ __all__ = [
 #: section -> {parameter: (dimension, rule)}; rule: "signed", "positive", "nonnegative"
 SECTION_PARAMS = {
     "flight_condition": {"mach": ("dimensionless", "positive"), "altitude": ("length", "nonnegative")},
-    "short_period": {"z_w": ("dimensionless", "signed"), "m_alpha": ("dimensionless", "signed"),
-                     "m_q": ("dimensionless", "signed"), "z_delta_over_v": ("dimensionless", "signed"),
-                     "m_delta": ("dimensionless", "signed")},
+    "short_period": {"z_w": ("rate", "signed"), "m_alpha": ("rate_squared", "signed"),
+                     "m_q": ("rate", "signed"), "z_delta_over_v": ("rate_per_deflection", "signed"),
+                     "m_delta": ("acceleration_per_deflection", "signed")},
     "hinge_moment": {"wing_area": ("area", "positive"), "mean_chord": ("length", "positive"),
                      "ch_alpha": ("dimensionless", "signed"), "ch_delta": ("dimensionless", "signed"),
                      "horn_radius": ("length", "positive")},

@@ -34,6 +34,12 @@ DIMENSIONS: dict[str, dict[str, float]] = {
     "inertia": {"lbf*in*s^2": 1.0, "slug*ft^2": 12.0, "kg*m^2": 8.850745791},
     "bulk_modulus": {"psi": 1.0, "Pa": 1.0 / 6894.757293168, "MPa": 1e6 / 6894.757293168,
                      "bar": 1e5 / 6894.757293168},
+    # aircraft stability and control derivatives (Eq. 13), internal per second and per degree of
+    # surface deflection as the paper states them; x per rad is x pi/180 per deg
+    "rate": {"1/s": 1.0},
+    "rate_squared": {"1/s^2": 1.0},
+    "rate_per_deflection": {"(rad/s)/deg": 1.0, "(rad/s)/rad": math.pi / 180.0},
+    "acceleration_per_deflection": {"(rad/s^2)/deg": 1.0, "(rad/s^2)/rad": math.pi / 180.0},
 }
 
 

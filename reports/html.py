@@ -372,6 +372,8 @@ def _consistency(q) -> list:
         implied = _g(f, "implied")
         rows.append({
             "derived": str(_g(f, "derived", "")), "parent": str(_g(f, "parent", "")),
+            # "encodes": the other requirement is a sibling the derived one stands for, not its parent
+            "relation_text": "its parent" if _g(f, "relation") == "derived_from" else "a sibling it encodes",
             "implied": implied, "status": ("implies" if implied is True else
                                            "does not imply" if implied is False else "undetermined"),
             "system": str(_g(ev, "system", "") or ""), "metric": str(_g(ev, "metric", "") or ""),

@@ -69,16 +69,17 @@ def test_explicit_requirements_path_collects(pytester, req_folder, fake_checks, 
     import dlsq.verification.engine as engine
 
     seen = []
-    real = engine.qualify
-    monkeypatch.setattr(engine, "qualify", lambda rig, reqs, **k: seen.append(tuple(reqs.ids)) or real(rig, reqs, **k))
+    real = engine.evaluate_requirement
+    monkeypatch.setattr(engine, "evaluate_requirement",
+                        lambda rig, req, **k: seen.append(req.id) or real(rig, req, **k))
     res = pytester.runpytest(str(req_folder / "DLS-TST-001.yaml"), "-p", "no:cacheprovider", "-v")
     res.assert_outcomes(passed=1)
     assert "DLS-TST-001" in res.stdout.str()
-    assert seen == [("DLS-TST-001",)]          # only what was collected is evaluated
+    assert seen == ["DLS-TST-001"]             # only what was collected is evaluated
     seen.clear()
     res = pytester.runpytest(str(req_folder / "DLS-SYS-001.yaml"), "-p", "no:cacheprovider")
     res.assert_outcomes(failed=1)              # a decomposition pulls in its children
-    assert seen == [("DLS-SYS-001", "DLS-TST-001", "DLS-TST-002")]
+    assert seen == ["DLS-TST-001", "DLS-TST-002"]
 
 
 def test_bad_requirement_is_a_collection_error_with_file_line(pytester, req_folder, fake_checks, stub_slow):
@@ -89,11 +90,48 @@ def test_bad_requirement_is_a_collection_error_with_file_line(pytester, req_fold
     assert f"{p}:10: verification.criterion.op" in text and "Traceback" not in text
 
 
-def test_engine_runs_once_per_session(pytester, req_folder, fake_checks, stub_slow, monkeypatch):
+def test_each_requirement_evaluated_once_per_session(pytester, req_folder, fake_checks, stub_slow, monkeypatch):
     import dlsq.verification.engine as engine
 
     calls = []
-    real = engine.qualify
-    monkeypatch.setattr(engine, "qualify", lambda *a, **k: calls.append(1) or real(*a, **k))
+    real = engine.evaluate_requirement
+    monkeypatch.setattr(engine, "evaluate_requirement",
+                        lambda rig, req, **k: calls.append(req.id) or real(rig, req, **k))
     pytester.runpytest("--qualify", f"--qualify-requirements={req_folder}", "-p", "no:cacheprovider")
-    assert len(calls) == 1
+    assert sorted(calls) == ["DLS-TST-001", "DLS-TST-002"]
+
+
+def test_one_broken_file_fails_alone(pytester, req_folder, fake_checks, stub_slow):
+    """A broken document is its own collection error; its siblings are still collected and run."""
+    p = write_req(req_folder, "DLS-TST-003.yaml", good_doc("DLS-TST-003", derived="[DLS-SYS-001]", op="=>"))
+    res = pytester.runpytest("--qualify", f"--qualify-requirements={req_folder}", "-p", "no:cacheprovider",
+                             "--continue-on-collection-errors")
+    res.assert_outcomes(passed=1, failed=2, errors=1)
+    text = res.stdout.str()
+    assert f"ERROR collecting requirements/{p.name}" in text or f"{p.name}" in text
+    assert f"{p}:10: verification.criterion.op" in text
+
+
+def test_junit_properties_and_real_times(pytester, req_folder, fake_checks, stub_slow, monkeypatch):
+    import time as _time
+
+    import dlsq.verification.engine as engine
+
+    real = engine.evaluate_requirement
+
+    def slow(rig, req, **k):
+        _time.sleep(0.2)
+        return real(rig, req, **k)
+
+    monkeypatch.setattr(engine, "evaluate_requirement", slow)
+    pytester.runpytest("--qualify", f"--qualify-requirements={req_folder}", "--junitxml=junit.xml",
+                       "-p", "no:cacheprovider")
+    cases = {c.get("name"): c for c in ET.parse(pytester.path / "junit.xml").getroot().iter("testcase")}
+    for rid in ("DLS-TST-001", "DLS-TST-002"):
+        assert float(cases[rid].get("time")) >= 0.2, rid            # each item timed its own evaluation
+        props = {q.get("name"): q.get("value") for q in cases[rid].iter("property")}
+        assert {"id", "value", "limit", "unit", "margin", "worst_sample"} <= set(props)
+        assert "flow_gain_in3_s_mA=" in props["worst_sample"]
+    assert float(cases["DLS-SYS-001"].get("time")) < 0.2            # combines its children's outcomes
+    props = {q.get("name"): q.get("value") for q in cases["DLS-TST-002"].iter("property")}
+    assert float(props["margin"]) == pytest.approx(18.308 - 20)

@@ -165,7 +165,7 @@ def envelope_systems(rig, options=None) -> list:
     """Fixed closed loops inside T_L..T_U (see module docstring), each with its envelope excursion."""
     lo, up = rig.lower_bound, rig.upper_bound
     cand = [("T_L", "the lower bound itself (Eq. 9)", lo), ("T_U", "the upper bound itself (Eq. 9)", up),
-            ("-T_L", "T_L with inverted sign: same |T|, T(0) = -0.99",
+            ("-T_L", f"T_L with inverted sign: same |T|, T(0) = {-lo.dc_gain():.4g}",
              RationalTF(tuple(-c for c in lo.num), lo.den, "-T_L"))]
     # lag from T_U(0) at DC down onto T_L: (k)(s/z + 1)/(s/p + 1), k = T_U(0)/T_L(0), z = k p
     k = up.dc_gain() / lo.dc_gain()
@@ -277,11 +277,17 @@ def _envelope_finding(rig, derived, parent, systems) -> dict:
         extra["positive_dc_bound"] = {
             "metric": "steady_state_error", "value": bound, "unit": "%",
             "basis": f"T(0) real in [{lo:g}, {up:g}] if T(0) > 0: error <= {bound:.6g} % (attained by the bounds)"}
+    if check == "steady_state_error":
+        b = extra["positive_dc_bound"]["value"]
+        note += (f"; the envelope bounds |T| only, so a sign-inverted loop is admissible (its error is "
+                 f"meaningful only as that); with T(0) > 0 the error is at most {b:.4g} %")
     return {
         "derived": _get(derived, "id"), "parent": _get(parent, "id"), "relation": "encodes",
         "implied": bool(implied), "basis": "admissible systems",
         "criterion": crit,
-        "evidence": {"system": worst["system"], "metric": check, "value": worst["value"], "unit": crit["unit"]},
+        # the system named with what it is ("-T_L: T_L with inverted sign ..."), never a bare label
+        "evidence": {"system": f"{worst['system']}: {worst['description']}", "metric": check,
+                     "value": worst["value"], "unit": crit["unit"]},
         "worst_minimum_phase": ({"system": mp[0]["system"], "metric": check, "value": mp[0]["value"],
                                  "unit": crit["unit"], "holds": mp[0]["holds"]} if mp else None),
         "systems": rows, "note": note, **extra,

@@ -52,7 +52,8 @@ from .record import Outcome, Qualification, WorstCase
 from .catalog import get_check
 
 __all__ = ["qualify", "evaluate_requirement", "vertex_records", "software_versions", "git_state",
-           "SEARCH_STARTS", "VERDICT_RANK", "CHUNK_SAMPLES", "PLOT_SAMPLES", "summary_statistics"]
+           "SEARCH_STARTS", "VERDICT_RANK", "CHUNK_SAMPLES", "PLOT_SAMPLES", "summary_statistics",
+           "decomposition_outcome", "independent_parameters", "INDEPENDENCE_RTOL"]
 
 #: How many of the worst samples seed the worst-case search.
 SEARCH_STARTS = 3
@@ -203,6 +204,38 @@ def _plot_subset(x, kinds, values, valid, ok, at, worst: int) -> dict:
     }
 
 
+#: Relative tolerance of "the metric has the same value" in :func:`independent_parameters`.
+INDEPENDENCE_RTOL = 1e-9
+
+
+def independent_parameters(spec, rig, v, worst_x, worst_value) -> tuple:
+    """Sample keys (``display_sample`` names) the metric does not depend on near the worst case:
+    moving that parameter alone to either end of the box leaves the value unchanged (relative
+    ``INDEPENDENCE_RTOL``).  E.g. the steady-state error 100 |1 - T(0)| involves the valve only
+    through K_qi (at s = 0 the valve's omega_n and zeta drop out).  Simulation checks are not
+    probed (each evaluation is a simulation)."""
+    if spec.kind == "simulation" or worst_value is None or not np.isfinite(worst_value):
+        return ()
+    lo, hi = np.asarray(rig.box.low, dtype=float), np.asarray(rig.box.high, dtype=float)
+    base = np.asarray(worst_x, dtype=float).reshape(-1)
+    pts = []
+    for j in range(base.size):
+        for end in (lo[j], hi[j]):
+            p = base.copy()
+            p[j] = end
+            pts.append(p)
+    try:
+        m = spec(rig, np.asarray(pts), target=v.of, options=dict(v.options))
+    except Exception:  # a probe that cannot be evaluated claims nothing
+        return ()
+    vals = np.asarray(m.values, dtype=float).reshape(base.size, 2)
+    ok = np.asarray(m.valid, dtype=bool).reshape(base.size, 2)
+    tol = INDEPENDENCE_RTOL * max(1.0, abs(float(worst_value)))
+    keys = list(_sampling.display_sample(base))
+    return tuple(keys[j] for j in range(base.size)
+                 if lo[j] < hi[j] and ok[j].all() and np.all(np.abs(vals[j] - worst_value) <= tol))
+
+
 def summary_statistics(values, valid, ok) -> dict:
     """Summary of the metric over every evaluated sample (the search point excluded): count,
     invalid and failing counts, min, max, mean, standard deviation and the 1/50/99 % quantiles of
@@ -272,9 +305,10 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
             passed = False                  # the proved worst side decides (a straddle fails)
         margin = crit.margin(value) if (crit is not None and value is not None and w_ok) else None
         shown = _display(rig, w_x)
+        indep = independent_parameters(spec, rig, v, w_x, w_val) if w_ok else ()
         worst = WorstCase(value=value, margin=_finite(margin), sample=shown, frequency_rad_s=_finite(w_at),
                           source=str(w_source), note=str(w_reason) if (w_reason and not w_ok) else "",
-                          label=str(w_label))
+                          label=str(w_label), independent_of=indep)
         verdict = "pass" if passed else "fail"
         per_sample = _plot_subset(x, kinds, values, valid, ok, at, i)
         stats = summary_statistics(values, valid, ok)
@@ -311,6 +345,12 @@ def _decomposition(req, children: list[Outcome]) -> Outcome:
         scope={"children": [o.requirement_id for o in children]},
         message=_summary.decomposition_message(req.id, verdict, children),
     )
+
+
+def decomposition_outcome(req, children: list) -> Outcome:
+    """A decomposition requirement's outcome: the worst verdict of its children's outcomes
+    (error > fail > waived > pass; no children: error)."""
+    return _decomposition(req, children)
 
 
 # ---------------------------------------------------------------------------------------------

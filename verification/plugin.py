@@ -3,8 +3,15 @@
 Tavern-style: ``pytest_collect_file`` -> :class:`RequirementFile` ``.collect()`` ->
 :class:`RequirementItem` ``.runtest()``.  A failing requirement is a failing test whose report is
 the domain message (ID, worst value, limit, worst sample), not a traceback of the suite's
-internals; ``user_properties`` carry ``id``, ``value``, ``limit``, ``unit`` and ``verdict`` so
-pytest's own ``--junitxml`` records them as ``<properties>``.
+internals; ``user_properties`` carry ``id``, ``verdict``, ``value``, ``limit``, ``op``, ``unit``,
+``margin``, ``worst_sample`` and ``samples_evaluated`` so pytest's own ``--junitxml`` records
+them as ``<properties>``.
+
+Each file is its own collector: a broken document is a collection error of that file alone (its
+folder's other documents are still collected and run; links to the broken one are not blamed
+on them).  Each item evaluates its own requirement when it runs
+(``verification.engine.evaluate_requirement``), so the JUnit times are real per-requirement
+times; decomposition items run after their descendants and take the worst of their verdicts.
 
 Requirement items are collected only when asked, so a plain ``pytest`` stays the project's own
 test suite:
@@ -14,7 +21,7 @@ test suite:
   ``--qualify-samples`` / ``--qualify-seed`` choose the rig and the random samples;
 - ``pytest requirements/`` (or a file in it) given explicitly collects those documents.
 
-The engine runs once per session and folder (cached); each item looks its outcome up.
+Each requirement is evaluated once per session (cached by folder and ID).
 """
 from __future__ import annotations
 
@@ -23,6 +30,8 @@ from pathlib import Path
 import pytest
 
 from dlsq.models.errors import InputError
+
+from . import identity as _identity
 
 __all__ = ["RequirementFile", "RequirementItem", "RequirementFailure"]
 
@@ -85,62 +94,105 @@ def pytest_collect_file(file_path: Path, parent):
     return None
 
 
-def _requirement_set(config, folder: Path):
+def _load_tolerant(folder: Path):
+    """(RequirementSet of the sound documents, {resolved path: [issues]} of the broken ones).
+
+    Broken files are set aside and the rest reloaded with the broken files' IDs admitted as
+    link targets, until no new file breaks."""
     from .requirements import load_requirements
 
+    files = sorted(list(folder.glob("*.yaml")) + list(folder.glob("*.yml")))
+    broken: dict[Path, list] = {}
+    while True:
+        keep = [f for f in files if f.resolve() not in broken]
+        try:
+            return load_requirements(keep, external_ids=[f.stem for f in broken]), broken
+        except InputError as exc:
+            by_file: dict[Path, list] = {}
+            for issue in exc.issues:
+                by_file.setdefault(Path(issue.file).resolve(), []).append(issue)
+            new = {f: i for f, i in by_file.items() if f in {k.resolve() for k in keep}}
+            if not new or not keep:    # issues not tied to a file: every file shares them
+                for f in keep:
+                    broken[f.resolve()] = list(exc.issues)
+                from .requirements import RequirementSet
+
+                return RequirementSet((), {}, {}), broken
+            broken.update(new)
+
+
+def _requirement_set(config, folder: Path):
     cache = config.stash[_CACHE]
     key = ("requirements", folder)
     if key not in cache:
-        try:
-            cache[key] = load_requirements(folder)
-        except InputError as exc:
-            cache[key] = exc
-    if isinstance(cache[key], InputError):
-        raise cache[key]
+        cache[key] = _load_tolerant(folder)
     return cache[key]
 
 
-def _selected(session, reqs, folder: Path):
-    """The collected requirements of ``folder`` plus every descendant of a collected
-    decomposition (its verdict needs them), as a RequirementSet in the set's order."""
-    from .requirements import RequirementSet
-
-    wanted = {it.requirement.id for it in session.items
-              if isinstance(it, RequirementItem) and it.path.resolve().parent == folder}
-    stack = list(wanted)
-    while stack:
-        for child in reqs.children(stack.pop()):
-            if child.id not in wanted:
-                wanted.add(child.id)
-                stack.append(child.id)
-    keep = tuple(r for r in reqs if r.id in wanted)
-    files = {p: h for p, h in reqs.files.items() if Path(p).stem in wanted}
-    named = {r.verification.data.file for r in keep if getattr(r.verification, "data", None) is not None}
-    data = {p: h for p, h in getattr(reqs, "data_files", {}).items() if p in named}
-    return RequirementSet(keep, files, {i: reqs.locations[i] for i in wanted if i in reqs.locations}, data)
-
-
-def _qualification(config, session, folder: Path):
-    """Run the engine once per session and folder; the same result (or input error) for every item."""
+def _rig(config):
     from dlsq.models import load_rig
 
-    from .engine import qualify
+    cache = config.stash[_CACHE]
+    if "rig" not in cache:
+        try:
+            cache["rig"] = load_rig(config.getoption("qualify_rig"))
+        except InputError as exc:
+            cache["rig"] = exc
+    if isinstance(cache["rig"], InputError):
+        raise cache["rig"]
+    return cache["rig"]
+
+
+def _outcome(config, folder: Path, rid: str):
+    """The outcome of requirement ``rid`` of ``folder``, evaluated once per session (a
+    decomposition: the worst verdict of its children's outcomes, evaluating any not yet run)."""
+    from .engine import decomposition_outcome, evaluate_requirement
 
     cache = config.stash[_CACHE]
-    key = ("qualification", folder)
+    key = ("outcome", folder, rid)
     if key not in cache:
-        try:
-            reqs = _selected(session, _requirement_set(config, folder), folder)
-            rig = load_rig(config.getoption("qualify_rig"))
-            cache[key] = qualify(rig, reqs, samples=config.getoption("qualify_samples"),
-                                 seed=config.getoption("qualify_seed"),
-                                 command_line=["pytest", *config.invocation_params.args],
-                                 collect_evidence=False)
-        except InputError as exc:
-            cache[key] = exc
-    if isinstance(cache[key], InputError):
-        raise cache[key]
+        reqs, _ = _requirement_set(config, folder)
+        req = reqs.by_id[rid]
+        if req.verification.method == "decomposition":
+            kids = [_outcome(config, folder, c.id) for c in reqs.children(rid)]
+            cache[key] = decomposition_outcome(req, kids)
+        else:
+            cache[key] = evaluate_requirement(_rig(config), req, samples=config.getoption("qualify_samples"),
+                                              seed=config.getoption("qualify_seed"))
     return cache[key]
+
+
+def _configuration_id(config, folder: Path) -> str:
+    """The configuration ID (:mod:`verification.identity`) of this session's qualification of
+    ``folder``: the rig file, the folder's sound requirement files and their measured data,
+    ``--qualify-samples``/``--qualify-seed`` and the software versions."""
+    from .engine import software_versions
+
+    cache = config.stash[_CACHE]
+    key = ("configuration_id", folder)
+    if key not in cache:
+        rig = _rig(config)
+        reqs, _ = _requirement_set(config, folder)
+        inputs, roles = {}, {}
+        for path, sha, role in ([(rig.file, rig.sha256, "rig")] if getattr(rig, "file", None) else []) + \
+                [(p, h, "requirement") for p, h in reqs.files.items()] + \
+                [(p, h, "data") for p, h in getattr(reqs, "data_files", {}).items()]:
+            inputs[_identity.relpath(path)] = sha
+            roles[_identity.relpath(path)] = role
+        payload = _identity.configuration_payload(
+            inputs=inputs, roles=roles, overrides=[], samples=config.getoption("qualify_samples"),
+            seed=config.getoption("qualify_seed"), software=software_versions())
+        cache[key] = _identity.configuration_id(payload)
+    return cache[key]
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Decomposition items after every other requirement item, so that each item's time is its
+    own evaluation (a decomposition only combines its children's outcomes)."""
+    def is_decomposition(it):
+        return isinstance(it, RequirementItem) and it.requirement.verification.method == "decomposition"
+
+    items[:] = [it for it in items if not is_decomposition(it)] + [it for it in items if is_decomposition(it)]
 
 
 class RequirementFailure(Exception):
@@ -152,10 +204,13 @@ class RequirementFailure(Exception):
 
 
 class RequirementFile(pytest.File):
-    """One requirement document; validated together with its folder (links need the others)."""
+    """One requirement document; validated with its folder (links need the others), failing alone."""
 
     def collect(self):
-        reqs = _requirement_set(self.config, self.path.resolve().parent)
+        reqs, broken = _requirement_set(self.config, self.path.resolve().parent)
+        mine = broken.get(self.path.resolve())
+        if mine:
+            raise InputError(mine)
         rid = self.path.stem
         if rid in reqs.by_id:
             yield RequirementItem.from_parent(self, name=rid, requirement=reqs.by_id[rid])
@@ -173,10 +228,11 @@ class RequirementItem(pytest.Item):
         self.outcome = None
 
     def runtest(self):
-        q = _qualification(self.config, self.session, self.path.resolve().parent)
-        outcome = next(o for o in q.outcomes if o.requirement_id == self.requirement.id)
+        outcome = _outcome(self.config, self.path.resolve().parent, self.requirement.id)
         self.outcome = outcome
         wc = outcome.worst_case
+        sample = "" if wc is None else ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}"
+                                                 for k, v in wc.sample.items())
         self.user_properties += [
             ("id", outcome.requirement_id),
             ("verdict", outcome.verdict),
@@ -184,8 +240,11 @@ class RequirementItem(pytest.Item):
             ("limit", "" if outcome.criterion.get("value") is None else f"{outcome.criterion['value']:g}"),
             ("op", outcome.criterion.get("op") or ""),
             ("unit", outcome.criterion.get("unit") or ""),
-            ("configuration_id", q.configuration_id),
-            ("fingerprint", outcome.fingerprint),
+            ("margin", "" if wc is None or wc.margin is None else f"{wc.margin:.6g}"),
+            ("worst_sample", sample),
+            ("samples_evaluated", str(outcome.samples_evaluated)),
+            ("configuration_id", _configuration_id(self.config, self.path.resolve().parent)),
+            ("fingerprint", _identity.fingerprint(self.requirement)),
         ]
         if outcome.verdict in ("fail", "error"):
             raise RequirementFailure(outcome)

@@ -69,6 +69,9 @@ class WorstCase:
     source: str = ""                # "vertices" | "random" | "grid" | "nominal" | "search"
     note: str = ""                  # e.g. "closed loop unstable: rightmost pole +70.3 rad/s"
     label: str = ""                 # which sample: a vertex label ("Kq-/wn-/z+"), "random #12", ...
+    #: sample keys the metric does not depend on (same value with that parameter at either end of
+    #: the box, engine.independent_parameters): their values in ``sample`` are incidental
+    independent_of: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -115,6 +118,7 @@ class Outcome:
                 "value": wc.value, "margin": wc.margin, "sample": dict(wc.sample),
                 "frequency_rad_s": wc.frequency_rad_s, "source": wc.source, "note": wc.note,
                 "label": wc.label,
+                "independent_of": list(wc.independent_of),
             },
             "samples_evaluated": self.samples_evaluated,
             "samples_failed": self.samples_failed,

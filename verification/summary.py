@@ -70,6 +70,9 @@ def detail(o) -> str:
     text = (f"{o.check} worst {val}{where}, {_limit_text(o.criterion)}; "
             f"{o.samples_failed}/{o.samples_evaluated} samples fail; "
             f"worst sample {_sample_text(wc.sample)} ({label})")
+    indep = tuple(getattr(wc, "independent_of", ()) or ())
+    if indep:
+        text += f"; the metric does not depend on {', '.join(indep)}"
     text += certificate_note(o)
     w = o.waiver or {}
     if o.verdict == "waived":
