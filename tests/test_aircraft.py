@@ -121,7 +121,7 @@ def _line(pattern):
 @pytest.mark.parametrize("pattern, old, new, field, message", [
     (r"^\s+horn_radius:", "value: 5.0", "value: 0", "aircraft.hinge_moment.horn_radius.value", "must be positive"),
     (r"^\s+mach:", "value: 0.9", "value: fast", "aircraft.flight_condition.mach.value", "must be a number"),
-    (r"^\s+z_w:", "unit: \"1\"", "unit: furlong", "aircraft.short_period.z_w.unit", "unknown unit"),
+    (r"^\s+z_w:", "unit: \"1/s\"", "unit: furlong", "aircraft.short_period.z_w.unit", "unknown unit"),
     (r"^\s+spool_frequency:", "spool_frequency:", "spool_frequncy:", "aircraft.ddv.spool_frequncy", "unknown key"),
     (r"^\s+altitude:", "value: 0,", "value: 20000,", "aircraft.flight_condition.altitude", "ISA"),
     (r"^\s+paf_pole:", "value: 60,", "value: 10,", "aircraft.pitch_law.paf_pole", "pole above its zero"),
@@ -148,3 +148,20 @@ def test_rig_without_aircraft_section_loads_and_simulate_says_so():
     assert rig.aircraft is None
     with pytest.raises(InputError, match="aircraft"):
         simulate(rig, rig.box.vertices()[:1])
+
+
+@pytest.mark.parametrize("rig_name", ["nam-hong-2002", "nam-hong-2002-lead"])
+def test_aircraft_derivatives_carry_their_source_units(rig_name):
+    """Eq. 13's derivatives in the units their sources state, values unchanged by the conversion."""
+    import yaml
+
+    from dlsq.models import load_rig
+    from dlsq.models.rig import RIGS_DIR
+
+    expected = {"z_w": "1/s", "m_alpha": "1/s^2", "m_q": "1/s", "z_delta_over_v": "(rad/s)/deg",
+                "m_delta": "(rad/s^2)/deg"}
+    raw = yaml.safe_load((RIGS_DIR / f"{rig_name}.yaml").read_text())["aircraft"]["short_period"]
+    params = {p.name.rsplit(".", 1)[-1]: p for p in load_rig(rig_name).parameters if "short_period" in p.name}
+    for key, unit in expected.items():
+        assert params[key].unit == unit and raw[key]["unit"] == unit
+        assert params[key].value == raw[key]["value"]          # internal unit = the paper's
