@@ -150,7 +150,7 @@ def test_rig_without_aircraft_section_loads_and_simulate_says_so():
         simulate(rig, rig.box.vertices()[:1])
 
 
-@pytest.mark.parametrize("rig_name", ["nam-hong-2002", "nam-hong-2002-lead"])
+@pytest.mark.parametrize("rig_name", sorted(p.stem for p in __import__("dlsq.models.rig", fromlist=["RIGS_DIR"]).RIGS_DIR.glob("*.yaml")))
 def test_aircraft_derivatives_carry_their_source_units(rig_name):
     """Eq. 13's derivatives in the units their sources state, values unchanged by the conversion."""
     import yaml

@@ -67,11 +67,11 @@ aircraft:
     mach: {value: 0.9, unit: "1", source: "Nam & Hong 2002, Sec. 4.2: Mach 0.9"}
     altitude: {value: 0, unit: m, source: "Nam & Hong 2002, Sec. 4.2: sea level (ISA; speed and dynamic pressure computed, not typed)"}
   short_period:
-    z_w: {value: -2.9367, unit: "1", source: "Nam & Hong 2002, Eq. 13, 1/s; sign read negative (docs/paper-readings.md)"}
-    m_alpha: {value: 27.7276, unit: "1", source: "Nam & Hong 2002, Eq. 13, 1/s^2; positive: statically unstable as the paper states"}
-    m_q: {value: -0.5582, unit: "1", source: "Nam & Hong 2002, Eq. 13, 1/s; sign read negative (docs/paper-readings.md)"}
-    z_delta_over_v: {value: -0.0087, unit: "1", source: "Nam & Hong 2002, Eq. 13, (rad/s)/deg; sign read negative (docs/paper-readings.md)"}
-    m_delta: {value: -1.5682, unit: "1", source: "Nam & Hong 2002, Eq. 13, (rad/s^2)/deg; sign read negative: trailing-edge-down deflection pitches nose down (docs/paper-readings.md)"}
+    z_w: {value: -2.9367, unit: "1/s", source: "Nam & Hong 2002, Eq. 13, 1/s; sign read negative (docs/paper-readings.md)"}
+    m_alpha: {value: 27.7276, unit: "1/s^2", source: "Nam & Hong 2002, Eq. 13, 1/s^2; positive: statically unstable as the paper states"}
+    m_q: {value: -0.5582, unit: "1/s", source: "Nam & Hong 2002, Eq. 13, 1/s; sign read negative (docs/paper-readings.md)"}
+    z_delta_over_v: {value: -0.0087, unit: "(rad/s)/deg", source: "Nam & Hong 2002, Eq. 13, (rad/s)/deg; sign read negative (docs/paper-readings.md)"}
+    m_delta: {value: -1.5682, unit: "(rad/s^2)/deg", source: "Nam & Hong 2002, Eq. 13, (rad/s^2)/deg; sign read negative: trailing-edge-down deflection pitches nose down (docs/paper-readings.md)"}
   hinge_moment:
     wing_area: {value: 43200, unit: in^2, source: "assumption: F-16-class main wing, 300 ft^2 (Eq. 1 normalises by the main wing's S)"}
     mean_chord: {value: 135.84, unit: in, source: "assumption: F-16-class mean aerodynamic chord, 11.32 ft"}
