@@ -11,6 +11,7 @@ import pytest
 from dlsq import models
 from dlsq.models import InputError
 from dlsq.models.atmosphere import flight_condition, isa
+from dlsq.models.rig import RIGS_DIR
 
 # Eq. 13 as printed in the paper (signs as read in docs/paper-readings.md), typed here independently of the rig
 A13 = np.array([[-2.9367, 1.0], [27.7276, -0.5582]])
@@ -150,13 +151,12 @@ def test_rig_without_aircraft_section_loads_and_simulate_says_so():
         simulate(rig, rig.box.vertices()[:1])
 
 
-@pytest.mark.parametrize("rig_name", sorted(p.stem for p in __import__("dlsq.models.rig", fromlist=["RIGS_DIR"]).RIGS_DIR.glob("*.yaml")))
+@pytest.mark.parametrize("rig_name", sorted(p.stem for p in RIGS_DIR.glob("*.yaml")))
 def test_aircraft_derivatives_carry_their_source_units(rig_name):
     """Eq. 13's derivatives in the units their sources state, values unchanged by the conversion."""
     import yaml
 
     from dlsq.models import load_rig
-    from dlsq.models.rig import RIGS_DIR
 
     expected = {"z_w": "1/s", "m_alpha": "1/s^2", "m_q": "1/s", "z_delta_over_v": "(rad/s)/deg",
                 "m_delta": "(rad/s^2)/deg"}

@@ -8,10 +8,9 @@ import json
 import math
 
 import control
+import mpmath
 import numpy as np
 import pytest
-import scipy.linalg
-import scipy.signal
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -45,14 +44,29 @@ def test_step_response_is_the_exact_modal_sum(modes, real_poles, zeros_rel):
         num = np.polymul(num, [1.0, (1 + r) * 100.0])
     num = num * den[-1] / num[-1]
     y, dc, _ = cal.step_response(num[None], den[None])
-    # reference: state space and one matrix exponential of the augmented [[A, B], [0, 0]] per time,
-    # whose top-right block is x(t) = int_0^t e^{A tau} B d tau for a unit step (Van Loan)
-    a, b, c, d = scipy.signal.tf2ss(num, den)
-    n = a.shape[0]
-    aug = np.zeros((n + 1, n + 1))
-    aug[:n, :n], aug[:n, n:] = a, b
+    # reference: the exact partial-fraction sum over the poles the test constructed, in 40-digit
+    # arithmetic (mpmath).  A matrix exponential of the companion realisation is not accurate enough
+    # here: for a pole spread of 2 to 4,700 rad/s it is off by 1e-4 of the step (Hypothesis found one).
+    mpmath.mp.dps = 40
+    poles = [complex(-z * w, s_ * w * math.sqrt(1 - z * z)) for w, z in modes for s_ in (1.0, -1.0)]
+    poles += [complex(-1.01 * p, 0.0) for p in real_poles]
+    pk = [mpmath.mpc(p.real, p.imag) for p in poles]
+
+    def n_at(x):
+        return mpmath.polyval([mpmath.mpf(float(v)) for v in num], x)
+
+    k = mpmath.mpf(float(den[0]))
+    res = []
+    for i, p in enumerate(pk):
+        d_prime = k
+        for j, q in enumerate(pk):
+            if j != i:
+                d_prime *= p - q
+        res.append(n_at(p) / (p * d_prime))
+    dc0 = n_at(0) / mpmath.polyval([mpmath.mpf(float(v)) for v in den], 0)
     idx = np.unique(np.linspace(0, cal.STEP_T.size - 1, 40).astype(int))
-    ref = np.array([(c @ scipy.linalg.expm(aug * t)[:n, n:])[0, 0] + d[0, 0] for t in cal.STEP_T[idx]])
+    ref = np.array([float(mpmath.re(dc0 + sum(r * mpmath.exp(p * mpmath.mpf(float(t))) for r, p in zip(res, pk))))
+                    for t in cal.STEP_T[idx]])
     y = y[:, idx]
     assert dc[0] == pytest.approx(1.0)
     scale = max(1.0, np.abs(ref).max())

@@ -182,7 +182,8 @@ def test_record_inputs_software_configuration(tmp_path, rig, fake_checks, stub_s
     path = tmp_path / "DLS-TST-001.yaml"
     assert q.inputs[str(path.resolve())] in ("x", hashlib.sha256(path.read_bytes()).hexdigest())
     assert q.inputs["models/rigs/nam-hong-2002.yaml"] == hashlib.sha256(open(rig.file, "rb").read()).hexdigest()
-    assert set(q.software) >= {"python", "numpy", "scipy", "control", "pydantic", "yaml", "jinja2", "matplotlib", "dlsq"}
+    assert set(q.software) >= {"python", "numpy", "scipy", "control", "pydantic", "yaml", "jinja2", "matplotlib",
+                               "dlsq"}
     c = q.configuration
     assert c["command_line"] == ["dlsq", "qualify"] and c["started_at"].endswith("Z")
     assert "git_commit" in c and "git_dirty" in c
@@ -225,8 +226,10 @@ def test_junit_xml_failures_errors_and_waivers(tmp_path, rig, fake_checks, stub_
     from dlsq.verification.junit import junit_xml
     from dlsq.verification.waivers import Waiver
 
-    docs = {"DLS-TST-001": good_doc(op=">=", value=20), "DLS-TST-002": good_doc("DLS-TST-002", check="t_boom", unit="dB"),
-            "DLS-TST-003": good_doc("DLS-TST-003", op=">=", value=20), "DLS-TST-004": good_doc("DLS-TST-004", op="<", value=25)}
+    docs = {"DLS-TST-001": good_doc(op=">=", value=20),
+            "DLS-TST-002": good_doc("DLS-TST-002", check="t_boom", unit="dB"),
+            "DLS-TST-003": good_doc("DLS-TST-003", op=">=", value=20),
+            "DLS-TST-004": good_doc("DLS-TST-004", op="<", value=25)}
     w = Waiver("DLS-TST-003", "accepted", "because", "someone", dt.date(2020, 1, 1), dt.date(2030, 1, 1))
     q, _ = _run(tmp_path, docs, rig, waivers=(w,), today=dt.date(2026, 1, 1))
     root = ET.fromstring(junit_xml(q).split("\n", 1)[1])

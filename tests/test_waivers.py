@@ -63,7 +63,8 @@ def test_shipped_waiver_is_the_authors_acceptance():
 def test_load_good_file_and_list(tmp_path):
     (w,) = load_waivers(write(tmp_path, GOOD))
     assert (w.date, w.expires, w.scope) == (dt.date(2024, 1, 1), dt.date(2030, 1, 1), "free text scope")
-    lst = "- " + GOOD.replace("\n", "\n  ").rstrip() + "\n- " + GOOD.replace("DLS-FRQ-005", "DLS-FRQ-001").replace("\n", "\n  ").rstrip() + "\n"
+    other = GOOD.replace("DLS-FRQ-005", "DLS-FRQ-001")
+    lst = "- " + GOOD.replace("\n", "\n  ").rstrip() + "\n- " + other.replace("\n", "\n  ").rstrip() + "\n"
     ws = load_waivers([write(tmp_path, lst, "l.yaml")])
     assert [x.requirement for x in ws] == ["DLS-FRQ-005", "DLS-FRQ-001"]
 
