@@ -26,8 +26,8 @@ from pydantic import BaseModel, ValidationError
 
 from dlsq import paper_requirements as _shipped
 from dlsq.models.errors import InputError, Issue
-from dlsq.models.validation import IssueCollector
-from dlsq.models.yamlsrc import LineMap, load_yaml
+from dlsq.models.validation import IssueCollector, open_input
+from dlsq.models.yamlsrc import LineMap
 
 from .catalog import all_checks
 from .checks.measured import requirement_data_issues
@@ -269,11 +269,11 @@ def load_requirements(folder_or_files, *, external_ids: Iterable[str] = (),
     data_hashes: dict[str, str] = {}
     for path in paths:
         try:
-            data, lines = load_yaml(path)
+            data, ctx = open_input(path)
         except InputError as exc:
             issues.extend(exc.issues)
             continue
-        ctx = IssueCollector(lines)
+        lines = ctx.lines
         collectors.append(ctx)
         hashes[str(path)] = hashlib.sha256(path.read_bytes()).hexdigest()
         if not isinstance(data, dict):
