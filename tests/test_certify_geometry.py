@@ -133,3 +133,28 @@ def test_structure_reproduces_the_rig_loops(rig):
     ref = loop_response(rig, x, w)
     z = valueset.z_at(x, 1j * w, s.g(1j * w))
     assert np.allclose(1.0 / z, ref, rtol=1e-8)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-0.4, 0.4), st.floats(0.7, 1.3), st.floats(0.002, 0.1), st.floats(0.0, 0.4),
+       st.integers(0, 10_000))
+def test_max_arg_bounds_every_cover_point_near_the_branch_cut(dphi, rho, spread, r, seed):
+    # Hulls around -1, just below or above the negative real axis, where the cover's disk reaches
+    # across the cut (arg near +pi) while the hull's own arguments are near -pi.
+    # Reference: a fine scan of the unit circle against scipy's hull.
+    rng = np.random.default_rng(seed)
+    p = rho * np.exp(1j * (np.pi + dphi)) + spread * (rng.normal(size=10) + 1j * rng.normal(size=10))
+    bound = valueset.max_arg_in_annulus(p[None, :], np.array([r]))[0]
+    th = np.linspace(-np.pi, np.pi, 40_001)[1:]
+    hits = th[_Hull(p).distance(np.exp(1j * th)) <= r]
+    if hits.size:
+        assert hits.max() <= bound + 1e-12
+
+
+def test_max_arg_a_hull_just_below_the_cut_whose_disk_crosses_it():
+    # The defect of the phase-margin certificate: hull arguments around -173 deg, r = 0.356; the
+    # disk holds unit-circle points just above the negative real axis (arg ~ +180 deg).
+    p = 0.95 * np.exp(1j * np.radians(-173.0 + np.linspace(-1.0, 1.0, 10)))
+    bound = valueset.max_arg_in_annulus(p[None, :], np.array([0.356]))[0]
+    assert bound == np.pi
+    assert np.exp(1j * np.radians(179.0)) - p[5] != 0 and abs(np.exp(1j * np.radians(179.0)) - p[5]) < 0.356

@@ -26,6 +26,7 @@ from pathlib import Path
 import dlsq
 from dlsq.models.errors import InputError, Issue
 
+from . import certify as certification
 from .requirement_model import MAX_RANDOM_SAMPLES
 from .requirements import default_requirements_dir
 from .summary import overall_line, summary_line
@@ -258,6 +259,10 @@ def _cmd_qualify(args, argv) -> int:
 
     for w in q.configuration.get("warnings", ()):
         print(f"dlsq qualify: warning: {w}", file=sys.stderr)
+    for o in q.outcomes:               # a proof contradicted by an evaluated value: never silent
+        reason = (o.certificate or {}).get("reason") or ""
+        if reason.startswith(certification.INCONSISTENT):
+            print(f"dlsq qualify: warning: {o.requirement_id}: {reason}", file=sys.stderr)
     for o in q.outcomes:               # the verdicts first: a failed write must not lose them
         print(summary_line(o))
     state = "dirty: an input is not tracked-clean" if q.dirty else "all inputs tracked-clean"

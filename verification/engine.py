@@ -283,6 +283,7 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
         w_reason = reasons.get(i) if reasons else None
         w_source, w_label = kinds[i], labels[i]
         n_eval, n_fail = len(x), int(np.count_nonzero(~ok))
+        evaluated = [values[valid]]                 # every valid value of the run: a certificate must agree
         if v.scope.worst_case_search and w_ok:
             order = np.argsort(values if sense == "min" else -values, kind="stable")
             starts = x[order[:SEARCH_STARTS]]
@@ -294,6 +295,8 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
             s_pass = s_ok and (bool(crit.holds([s_val])[0]) if crit is not None else True)
             if not s_pass:
                 n_fail += 1
+            if s_ok:
+                evaluated.append(np.array([s_val]))
             if _is_worse(s_val, s_ok, w_val, w_ok, sense):
                 w_x, w_val, w_ok, w_source, w_label = sx, s_val, s_ok, "search", "worst-case search"
                 w_at = m2.at_rad_s[0] if m2.at_rad_s is not None else None
@@ -301,6 +304,26 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
         passed = n_fail == 0
         value = _finite(w_val)
         cert = _certify(spec, rig, v, crit, value, w_ok, w_x, _finite(w_at)) if certify else None
+        if cert is not None and cert.certified:
+            cert = certification.check_consistent(cert, np.concatenate(evaluated), sense)
+        if cert is not None and cert.certified and cert.worst_sample is not None:
+            # the proof's attained end is a point of the box: evaluate the check there; a worse value
+            # becomes the worst case (found by the certificate), and it too must agree with the proof
+            cx = np.asarray(cert.worst_sample, float)
+            m3 = spec(rig, cx[None, :], target=v.of, options=dict(v.options), **_data_kw(v))
+            c_val, c_ok = float(m3.values[0]), bool(m3.valid[0])
+            if c_ok:
+                n_eval += 1
+                cert = certification.check_consistent(cert, [c_val], sense, "the check's value at the certificate's "
+                                                                             "worst point")
+                if crit is not None and not bool(crit.holds([c_val])[0]):
+                    n_fail += 1
+                    passed = False
+            if _is_worse(c_val, c_ok, w_val, w_ok, sense):
+                w_x, w_val, w_ok, w_source, w_label = cx, c_val, c_ok, "certificate", "certificate's worst point"
+                w_at = m3.at_rad_s[0] if m3.at_rad_s is not None else None
+                w_reason = m3.reasons[0] if m3.reasons is not None else None
+                value = _finite(w_val)
         if cert is not None and cert.certified and cert.verdict == "fail" and passed:
             passed = False                  # the proved worst side decides (a straddle fails)
         margin = crit.margin(value) if (crit is not None and value is not None and w_ok) else None

@@ -30,7 +30,8 @@ import numpy as np
 from dlsq.verification.certify import bnb, frequency, stability
 from dlsq.verification.certify.structure import NotCertifiable, loop_structure, tail_bound
 
-__all__ = ["Certificate", "certify", "CERTIFIABLE", "DEFAULT_TOLERANCE", "MAX_NODES", "NotCertifiable"]
+__all__ = ["Certificate", "certify", "check_consistent", "inconsistent", "INCONSISTENT", "CERTIFIABLE",
+           "DEFAULT_TOLERANCE", "MAX_NODES", "NotCertifiable"]
 
 #: Default width of a certified interval, in the metric's unit.
 DEFAULT_TOLERANCE = 0.05
@@ -76,6 +77,40 @@ class Certificate:
 
 def _refuse(method: str, reason: str, tol: float) -> Certificate:
     return Certificate(False, method, tolerance=tol, reason=reason)
+
+
+#: Start of the reason of a certificate refused because something evaluated contradicts it.
+INCONSISTENT = "inconsistent certificate refused"
+
+
+def inconsistent(method: str, why: str, tol: float, nodes: int = 0) -> Certificate:
+    """A refused certificate whose proof is contradicted by an evaluated value (a wrong proof)."""
+    return Certificate(False, method, tolerance=tol, nodes=nodes, reason=f"{INCONSISTENT}: {why}")
+
+
+def check_consistent(cert: Certificate, values, sense: str, what: str = "a sampled value") -> Certificate:
+    """``cert``, or its refusal if any of ``values`` (valid values of the requirement evaluated in
+    the run: samples, the searched point) lies outside the proved interval beyond rounding.
+
+    The worst value w over the box is proved to lie in [lower, upper]; every evaluated value v is
+    a value of the metric at a point of the box, so v <= w <= upper for a supremum ("max") and
+    v >= w >= lower for an infimum ("min").  A value beyond that end means the proof is wrong."""
+    if not cert.certified or cert.lower is None or cert.upper is None:
+        return cert
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if not v.size:
+        return cert
+    if sense == "min":
+        k = int(np.argmin(v))
+        bad = v[k] < cert.lower - 1e-9 * max(1.0, abs(cert.lower))
+    else:
+        k = int(np.argmax(v))
+        bad = v[k] > cert.upper + 1e-9 * max(1.0, abs(cert.upper))
+    if not bad:
+        return cert
+    return inconsistent(cert.method, f"{what} {v[k]:.9g} lies outside the proved interval "
+                                     f"[{cert.lower:.9g}, {cert.upper:.9g}]", cert.tolerance, cert.nodes)
 
 
 def _decide(lower, upper, criterion, sense) -> tuple[str, str]:
@@ -202,14 +237,16 @@ def _frequency(st, rig, spec, name, options, criterion, tol, max_nodes, incumben
         raise NotCertifiable("the rig has no tracking bounds")
     sign = 1.0 if sense == "max" else -1.0
     inc = None
-    if incumbent is not None and sense == "max" and incumbent[0] is not None and np.isfinite(incumbent[0]):
+    if incumbent is not None and incumbent[0] is not None and np.isfinite(incumbent[0]):
         inc = (sign * float(incumbent[0]), np.asarray(incumbent[1], float), incumbent[2])
     nodes = bnb.initial_nodes(rig.box.low_array, rig.box.high_array, lo_w, hi_w)
     res = bnb.maximise(frequency.evaluator(st, name), nodes, tol=tol, max_nodes=max_nodes, incumbent=inc)
+    if res.contradiction:
+        return inconsistent(method, res.contradiction, tol, res.nodes)
     if not np.isfinite(res.upper) and res.upper > 0:
         raise NotCertifiable(f"the bound is infinite on part of the box and band after {res.nodes} nodes "
                              "(the cover reaches the critical point)")
-    if res.upper == -np.inf:
+    if res.upper == -np.inf and not np.isfinite(res.lower):
         raise NotCertifiable("no crossing anywhere in the box and band: the metric is +inf (no margin "
                              "to bound) for every valve")
     lower, upper = (res.lower, res.upper) if sense == "max" else (-res.upper, -res.lower)
@@ -220,6 +257,11 @@ def _frequency(st, rig, spec, name, options, criterion, tol, max_nodes, incumben
         lower = min(lower, 20.0 * np.log10(tail))
     band = (lo_w, hi_w if not np.isfinite(tail) else np.inf)
     x = tuple(res.best_x) if res.best_x is not None else None
+    if lower > upper + 1e-9 * max(1.0, abs(upper)):
+        attained = upper if sense == "min" else lower
+        proved = lower if sense == "min" else upper
+        return inconsistent(method, f"the worst value attained {attained:.9g} (sampled, searched or at a node "
+                                    f"centre) lies beyond the proved bound {proved:.9g}", tol, res.nodes)
     if not res.complete or upper - lower > tol * (1 + 1e-9):
         why = (f"node budget ({max_nodes}) spent before the interval reached the tolerance"
                if not res.complete else "the tail bound beyond the last segment is wider than the tolerance")

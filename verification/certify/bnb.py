@@ -21,6 +21,12 @@ all live nodes at once (an upper bound per node and an achieved value at its cen
 the nodes whose bound is within ``tol`` of the best achieved value, and splits the others, in
 frequency or along the parameter axis that moves z the most.  When no node is left the proved
 interval is [best achieved value, max bound of the discarded nodes], at most ``tol`` wide.
+
+The result keeps the two ends apart: ``lower`` is the best achieved value (incumbent included),
+``upper`` the largest bound of the final partition -- never ``max(upper, lower)``.  An achieved
+value above its own node's bound is reported in ``BnBResult.contradiction``; ``lower > upper`` (or
+any other value evaluated in the run above the proved end) contradicts the proof as well, and the
+caller refuses the certificate instead of widening the interval to absorb it.
 """
 from __future__ import annotations
 
@@ -55,12 +61,15 @@ class Nodes:
 @dataclass
 class BnBResult:
     lower: float                  # best achieved value (a point of the box and band attains it)
-    upper: float                  # proved bound on the supremum
+    upper: float                  # proved bound on the supremum (over the partition's nodes)
     nodes: int                    # nodes bounded in total
     complete: bool                # False: the node budget ran out before the tolerance was met
     best_x: np.ndarray | None     # parameters of the best achieved value
     best_w: float | None
     leaves: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 2)))  # parameter cells of the final partition
+    #: "" when every achieved value lies under the proved bound; else what contradicts it (a wrong
+    #: proof, never absorbed into the interval)
+    contradiction: str = ""
 
 
 def node_geometry(st, nodes: Nodes, sigma: float = 0.0):
@@ -146,10 +155,16 @@ def maximise(evaluate, nodes: Nodes, *, tol: float, max_nodes: int, incumbent=No
     total = 0
     leaves = []
     complete = True
+    contradiction = ""
     while len(nodes):
         ub, val, val_w, axis = evaluate(nodes)
         total += len(nodes)
         ok = np.isfinite(val)
+        over = ok & (val > ub + _slack(ub))
+        if over.any() and not contradiction:
+            k = int(np.flatnonzero(over)[0])
+            contradiction = (f"a value {val[k]:.9g} attained at the centre of a node exceeds that node's proved "
+                             f"bound {ub[k]:.9g} (w in [{nodes.w1[k]:.6g}, {nodes.w2[k]:.6g}] rad/s)")
         if ok.any():
             k = int(np.argmax(np.where(ok, val, -np.inf)))
             if val[k] > best:
@@ -169,4 +184,10 @@ def maximise(evaluate, nodes: Nodes, *, tol: float, max_nodes: int, incumbent=No
         nodes = split(nodes.take(live), axis[live])
     cells = np.concatenate(leaves) if leaves else np.zeros((0, 3, 2))
     cells = np.unique(cells.reshape(len(cells), 6), axis=0).reshape(-1, 3, 2) if len(cells) else cells
-    return BnBResult(best, max(bound_done, best), total, complete, best_x, best_w, cells)
+    return BnBResult(best, bound_done, total, complete, best_x, best_w, cells, contradiction)
+
+
+def _slack(bound):
+    """Rounding allowance when an achieved value is compared with a proved bound."""
+    with np.errstate(invalid="ignore"):
+        return np.where(np.isfinite(bound), 1e-9 * np.maximum(1.0, np.abs(bound)), 0.0)

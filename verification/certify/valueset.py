@@ -129,10 +129,18 @@ def real_axis_range(p: np.ndarray, r: np.ndarray):
 def max_arg_in_annulus(p: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Upper bound of arg(y) (rad, in (-pi, pi]) over y with |y| = 1 and dist(y, hull(P)) <= r.
 
-    -inf where no such y exists; pi where hull(P) may meet the negative real axis in the annulus
-    1 - r <= |q| <= 1 + r (the branch cut).  A y within r of q in hull(P) has |q| in the annulus
-    and |arg y - arg q| <= asin(r / (1 - r)); the extremes of arg q over hull(P) ∩ annulus lie at
-    points of P in the annulus or where segments between points cross the two circles."""
+    -inf where no such y exists; pi where the cover hull(P) ⊕ disk(r) may meet the negative real
+    axis in the annulus 1 - r <= |x| <= 1 + r (the branch cut).  Why that test, and why with the
+    disk: take y with |y| = 1 and q in hull(P) with |y - q| <= r; then |q| is in the annulus, and
+    the segment [q, y] lies in the cover and within r of y, so each of its points x has
+    1 - r <= |x| <= 1 + r.  If no real x <= 0 of the cover lies in that annulus, the segment does
+    not cross the cut (nor pass through 0, since r < 1), arg is continuous along it, and
+    |arg y - arg q| is the angle the segment subtends at 0, at most asin(r / |q|) <= asin(r / (1 - r)).
+    Testing the bare hull is not enough: a hull just below the negative real axis has points of
+    its r-disk just above it, whose argument is near +pi while the hull's is near -pi.
+    The extremes of arg q over hull(P) ∩ annulus lie at points of P in the annulus or where
+    segments between points cross the two circles (arg is monotone along a segment and along an
+    arc that do not cross the cut)."""
     r = np.asarray(r, float)
     n = p.shape[0]
     r_in, r_out = 1.0 - r, 1.0 + r
@@ -158,11 +166,12 @@ def max_arg_in_annulus(p: np.ndarray, r: np.ndarray) -> np.ndarray:
             hit = ok & (t >= 0) & (t <= 1)
             q = a + np.where(hit, t, 0.0) * d
             best = np.maximum(best, np.where(hit, np.angle(q), -np.inf).max(axis=1))
-    # branch cut: hull(P) ∩ R = [xa, xb]; does its negative part meet [-(1 + r), -(1 - r)]?
-    xa, xb = real_axis_range(p, np.zeros(n))
+    # branch cut: (hull(P) ⊕ disk(r)) ∩ R ⊆ [xa, xb]; does its negative part meet [-(1 + r), -(1 - r)]?
+    # (the disk belongs in this test: see the docstring)
+    xa, xb = real_axis_range(p, r)
     with np.errstate(invalid="ignore"):
         cut |= (xa <= -r_in) & (np.minimum(xb, 0.0) >= -r_out)
-    cut |= r_in <= 0.0
+    cut |= ~(r_in > 0.0)          # r >= 1 (or NaN): the segment may pass through 0
     # no point of the cover on the unit circle at all
     far = (hull_distance(p, 0.0) - r > 1.0) | (max_modulus(p) + r < 1.0)
     best = np.where(far, -np.inf, best)
