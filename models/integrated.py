@@ -26,7 +26,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
 from .aircraft import DEG_PER_RAD, HingeMoment, ShortPeriod
 from .atmosphere import FlightCondition, flight_condition
@@ -156,7 +155,9 @@ STATE_NAMES = _FIXED
 
 def _ss(tf) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Controllable-canonical realisation of a RationalTF; (A, B, C, D)."""
-    a, b, c, d = signal.tf2ss(tf.num_array, tf.den_array)
+    from scipy.signal import tf2ss            # here, not at import: scipy.signal costs ~1 s to import
+
+    a, b, c, d = tf2ss(tf.num_array, tf.den_array)
     return a, b[:, 0], c[0], float(d[0, 0])
 
 

@@ -47,10 +47,12 @@ def test_package_code_has_only_static_imports(path):
     text = path.read_text(encoding="utf-8")
     tree = ast.parse(text)
     for node in ast.walk(tree):
+        # importlib.metadata (a package's version without importing it) is the one use allowed
         if isinstance(node, ast.Import):
-            assert not any(a.name.split(".")[0] == "importlib" for a in node.names), path
+            assert not any(a.name.split(".")[0] == "importlib" and a.name != "importlib.metadata"
+                           for a in node.names), path
         elif isinstance(node, ast.ImportFrom) and node.module:
-            assert node.module.split(".")[0] != "importlib", path
+            assert node.module.split(".")[0] != "importlib" or node.module == "importlib.metadata", path
         elif isinstance(node, ast.Name):
             assert node.id != "__import__", path
     # no lazy module attributes (a module-level __getattr__ hides an import circle)

@@ -26,13 +26,9 @@ import time
 from pathlib import Path
 from typing import Callable, Iterable
 
-import control
-import jinja2
-import matplotlib
+import importlib.metadata as metadata
+
 import numpy as np
-import pydantic
-import scipy
-import yaml
 
 import dlsq
 
@@ -139,6 +135,60 @@ def _certify(spec, rig, v, crit, value, ok, sample, at):
     incumbent = (value, sample, at) if ok and value is not None else None
     return certification.certify(rig, spec, target=v.of, options=dict(v.options), criterion=crit,
                                  incumbent=incumbent)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Point:
+    """A point of the box with the check's value there and where it came from."""
+    x: np.ndarray
+    value: float
+    ok: bool
+    at: float | None
+    reason: str | None
+    source: str
+    label: str
+
+    def worse_of(self, other: "_Point", sense: str) -> "_Point":
+        return other if _is_worse(other.value, other.ok, self.value, self.ok, sense) else self
+
+
+def _meets(crit, p: _Point) -> bool:
+    return p.ok and (bool(crit.holds([p.value])[0]) if crit is not None else True)
+
+
+def _evaluate_at(spec, rig, v, x, source: str, label: str) -> _Point:
+    """The check at one point, so that a verdict rests on the check itself."""
+    m = spec(rig, np.asarray(x, float)[None, :], target=v.of, options=dict(v.options), **_data_kw(v))
+    return _Point(np.asarray(x, float), float(m.values[0]), bool(m.valid[0]),
+                  m.at_rad_s[0] if m.at_rad_s is not None else None,
+                  m.reasons[0] if m.reasons is not None else None, source, label)
+
+
+def _search_step(search, spec, rig, v, sense, x, values) -> tuple[_Point, int]:
+    """Worst-case search from the worst samples; the point found, re-evaluated."""
+    order = np.argsort(values if sense == "min" else -values, kind="stable")
+    sx, n_search = _search(search, spec, rig, target=v.of, options=dict(v.options), sense=sense,
+                           starts=x[order[:SEARCH_STARTS]])
+    return _evaluate_at(spec, rig, v, sx, "search", "worst-case search"), n_search
+
+
+def _certificate_step(spec, rig, v, crit, sense, worst: _Point, sampled) -> tuple:
+    """(certificate, the check at its attained end or None).
+
+    The certificate is seeded with the sampled worst case and must agree with every valid sampled
+    value and with the check's value at its own attained end; otherwise it is refused
+    (``certify.check_consistent``)."""
+    cert = _certify(spec, rig, v, crit, _finite(worst.value), worst.ok, worst.x, _finite(worst.at))
+    if not cert.certified:
+        return cert, None
+    cert = certification.check_consistent(cert, sampled, sense)
+    if not cert.certified or cert.worst_sample is None:
+        return cert, None
+    found = _evaluate_at(spec, rig, v, cert.worst_sample, "certificate", "certificate's worst point")
+    if found.ok:
+        cert = certification.check_consistent(cert, [found.value], sense,
+                                              "the check's value at the certificate's worst point")
+    return cert, found
 
 
 def _data_kw(v) -> dict:
@@ -278,54 +328,29 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
         sense = crit.sense if crit is not None else "max"
         ok = valid & crit.holds(values) if crit is not None else valid.copy()
         i = _worst_index(values, valid, sense)
-        w_x, w_val, w_ok = x[i], values[i], bool(valid[i])
-        w_at = at[i] if at is not None else None
-        w_reason = reasons.get(i) if reasons else None
-        w_source, w_label = kinds[i], labels[i]
+        worst = _Point(x[i], values[i], bool(valid[i]), at[i] if at is not None else None,
+                       reasons.get(i) if reasons else None, kinds[i], labels[i])
         n_eval, n_fail = len(x), int(np.count_nonzero(~ok))
-        evaluated = [values[valid]]                 # every valid value of the run: a certificate must agree
-        if v.scope.worst_case_search and w_ok:
-            order = np.argsort(values if sense == "min" else -values, kind="stable")
-            starts = x[order[:SEARCH_STARTS]]
-            sx, n_search = _search(search, spec, rig, target=v.of, options=dict(v.options), sense=sense, starts=starts)
-            # re-evaluate the point found, so the verdict rests on the check itself
-            m2 = spec(rig, sx[None, :], target=v.of, options=dict(v.options))
-            s_val, s_ok = float(m2.values[0]), bool(m2.valid[0])
-            n_eval += max(n_search, 1)
-            s_pass = s_ok and (bool(crit.holds([s_val])[0]) if crit is not None else True)
-            if not s_pass:
-                n_fail += 1
-            if s_ok:
-                evaluated.append(np.array([s_val]))
-            if _is_worse(s_val, s_ok, w_val, w_ok, sense):
-                w_x, w_val, w_ok, w_source, w_label = sx, s_val, s_ok, "search", "worst-case search"
-                w_at = m2.at_rad_s[0] if m2.at_rad_s is not None else None
-                w_reason = m2.reasons[0] if m2.reasons is not None else None
-        passed = n_fail == 0
-        value = _finite(w_val)
-        cert = _certify(spec, rig, v, crit, value, w_ok, w_x, _finite(w_at)) if certify else None
-        if cert is not None and cert.certified:
-            cert = certification.check_consistent(cert, np.concatenate(evaluated), sense)
-        if cert is not None and cert.certified and cert.worst_sample is not None:
-            # the proof's attained end is a point of the box: evaluate the check there; a worse value
-            # becomes the worst case (found by the certificate), and it too must agree with the proof
-            cx = np.asarray(cert.worst_sample, float)
-            m3 = spec(rig, cx[None, :], target=v.of, options=dict(v.options), **_data_kw(v))
-            c_val, c_ok = float(m3.values[0]), bool(m3.valid[0])
-            if c_ok:
+        cert = None
+        if certify:
+            cert, found = _certificate_step(spec, rig, v, crit, sense, worst, values[valid])
+            if found is not None and found.ok:
                 n_eval += 1
-                cert = certification.check_consistent(cert, [c_val], sense, "the check's value at the certificate's "
-                                                                             "worst point")
-                if crit is not None and not bool(crit.holds([c_val])[0]):
-                    n_fail += 1
-                    passed = False
-            if _is_worse(c_val, c_ok, w_val, w_ok, sense):
-                w_x, w_val, w_ok, w_source, w_label = cx, c_val, c_ok, "certificate", "certificate's worst point"
-                w_at = m3.at_rad_s[0] if m3.at_rad_s is not None else None
-                w_reason = m3.reasons[0] if m3.reasons is not None else None
-                value = _finite(w_val)
+                n_fail += int(not _meets(crit, found))
+                worst = worst.worse_of(found, sense)
+        if v.scope.worst_case_search and worst.ok and not (cert is not None and cert.certified):
+            # a certified requirement needs no local search: its proved interval brackets the worst
+            # value and its attained end has just been evaluated
+            found, n_search = _search_step(search, spec, rig, v, sense, x, values)
+            n_eval += max(n_search, 1)
+            n_fail += int(not _meets(crit, found))
+            worst = worst.worse_of(found, sense)
+        passed = n_fail == 0
         if cert is not None and cert.certified and cert.verdict == "fail" and passed:
             passed = False                  # the proved worst side decides (a straddle fails)
+        w_x, w_val, w_ok, w_at, w_reason = worst.x, worst.value, worst.ok, worst.at, worst.reason
+        w_source, w_label = worst.source, worst.label
+        value = _finite(w_val)
         margin = crit.margin(value) if (crit is not None and value is not None and w_ok) else None
         shown = _display(rig, w_x)
         indep = independent_parameters(spec, rig, v, w_x, w_val) if w_ok else ()
@@ -419,11 +444,22 @@ def vertex_records(rig) -> list[dict]:
     return out
 
 
+#: record key -> distribution name of the packages whose versions are recorded
+_DISTRIBUTIONS = {"numpy": "numpy", "scipy": "scipy", "control": "control", "pydantic": "pydantic",
+                  "yaml": "PyYAML", "jinja2": "Jinja2", "matplotlib": "matplotlib"}
+
+
 def software_versions() -> dict:
-    """Versions of Python, the numerical stack and dlsq (each package's own ``__version__``)."""
-    return {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
-            "control": control.__version__, "pydantic": pydantic.__version__, "yaml": yaml.__version__,
-            "jinja2": jinja2.__version__, "matplotlib": matplotlib.__version__, "dlsq": dlsq.__version__}
+    """Versions of Python, the numerical stack and dlsq, from the installed packages' metadata
+    (importing python-control or matplotlib just to read a version string costs seconds)."""
+    out = {"python": platform.python_version()}
+    for key, dist in _DISTRIBUTIONS.items():
+        try:
+            out[key] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[key] = "not installed"
+    out["dlsq"] = dlsq.__version__
+    return out
 
 
 def _input_folder(rig, requirements) -> Path:

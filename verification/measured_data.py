@@ -32,7 +32,6 @@ from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
-from scipy import signal
 
 from dlsq.models.errors import InputError, Issue
 
@@ -92,6 +91,8 @@ def h1_estimate(x, y, sample_rate_hz: float, nperseg: int):
     """(f Hz, H1 = S_xy/S_xx, coherence) by Welch averaging (Hann, 50 % overlap, mean removed)."""
     kw = dict(fs=sample_rate_hz, window="hann", nperseg=nperseg, noverlap=int(nperseg * OVERLAP),
               detrend="constant")
+    from scipy import signal                  # here, not at import: scipy.signal costs ~1 s to import
+
     f, sxx = signal.welch(x, **kw)
     _, syy = signal.welch(y, **kw)
     _, sxy = signal.csd(x, y, **kw)
