@@ -8,8 +8,6 @@ from types import SimpleNamespace
 import control
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 from scipy import signal
 
 from dlsq import models
@@ -141,23 +139,19 @@ def test_metric_against_parameters_in_human_units(rig, ev):
     assert (r1["op"], r1["limit"], r1["unit"]) == (">=", 35.0, "Hz")
 
 
-@settings(max_examples=25, deadline=None)
-@given(wn=st.floats(5.0, 3000.0), zeta=st.floats(0.05, 0.95), k=st.floats(0.1, 10.0))
-def test_batch_step_second_order_analytic(wn, zeta, k):
-    # y(t) = k (1 - e^{-z wn t} (cos wd t + z/sqrt(1-z^2) sin wd t)), wd = wn sqrt(1-z^2)
-    t = np.linspace(0.0, 5.0 / (zeta * wn), 301)
-    y = E.batch_step([[k * wn**2]], [[1.0, 2 * zeta * wn, wn**2]], t)[0]
-    wd = wn * math.sqrt(1 - zeta**2)
-    ref = k * (1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / math.sqrt(1 - zeta**2) * np.sin(wd * t)))
-    np.testing.assert_allclose(y, ref, atol=1e-9 * k)
-
-
-def test_batch_step_feedthrough_and_improper():
-    t = np.linspace(0, 1, 11)
-    y = E.batch_step([[2.0, 1.0]], [[1.0, 1.0]], t)[0]       # (2s+1)/(s+1) = 2 - 1/(s+1)
-    np.testing.assert_allclose(y, 2.0 - (1 - np.exp(-t)), atol=1e-12)
-    with pytest.raises(ValueError, match="improper"):
-        E.batch_step([[1.0, 0.0, 0.0]], [[1.0, 1.0]], t)
+def test_step_evidence_is_the_kernels_exact_response(rig):
+    # the report's step curves are the modal responses the overshoot check uses: at the vertex
+    # with the worst overshoot, the plotted peak cannot exceed the check's exact sup y
+    from dlsq.verification.catalog import get_check
+    ev = E.collect(rig, [], [], producers={})
+    check = get_check("overshoot")(rig, rig.box.vertices(), target="closed_loop")
+    k = int(np.argmax(check.values))
+    y = np.asarray(ev["step"]["vertices"][k], float)
+    lp = rig.loops(rig.box.vertices()[k:k + 1])
+    dc = lp.closed_num[0][-1] / lp.closed_den[0][-1]              # T(0), the overshoot's reference
+    peak_pct = 100.0 * (np.nanmax(y) / dc - 1.0)
+    assert peak_pct <= check.values[k] + 1e-9
+    assert peak_pct >= check.values[k] - 0.5          # the plot's time grid comes close to the peak
 
 
 def test_optional_producers_are_included_and_failures_noted(rig):

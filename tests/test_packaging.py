@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import ast
 import re
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -93,8 +94,12 @@ def test_version_in_one_place_and_cli():
 
 def test_wheel_holds_exactly_one_top_level_package(tmp_path):
     """A non-editable build ships ``dlsq`` (and its data: rigs, templates, requirements, schema) only."""
+    # build from a copy: setuptools writes build/ and *.egg-info next to the sources it builds
+    src = tmp_path / "src"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".git", ".venv", "build", "*.egg-info", "__pycache__",
+                                                              ".hypothesis", ".pytest_cache", ".ruff_cache"))
     r = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q",
-                        "-w", str(tmp_path), str(ROOT)], capture_output=True, text=True)
+                        "-w", str(tmp_path), str(src)], capture_output=True, text=True)
     if r.returncode != 0:
         pytest.skip(f"cannot build a wheel here: {r.stderr.strip()[-300:]}")
     wheel = next(tmp_path.glob("dlsq-*.whl"))

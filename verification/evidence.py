@@ -19,11 +19,9 @@ non-finite numbers become ``None``) with
 - ``integrated_simulation`` / ``qft``: whatever ``models.integrated.simulation_evidence(rig)`` and
   ``models.qft.qft_evidence(rig)`` return, when those producers exist.
 
-Step responses of the plant family are computed as one batch: each T is realised in controllable
-canonical form on the time scale tau = a t (a = ``_TIME_SCALE_RAD_S``, which keeps the companion
-matrix well conditioned for the degree-10 loops), discretised exactly for a step input (zero-order
-hold is exact for a constant input: x[k+1] = e^{A dt} x[k] + int_0^dt e^{A s} ds B) with one batched
-matrix exponential, and stepped forward with batched matrix products.
+Step responses are the metric kernel's exact modal responses
+(``verification.metrics.step_response.step_response_batch``, the same ones the overshoot and
+settling-time checks use), evaluated at the plot's time points.
 """
 from __future__ import annotations
 
@@ -31,14 +29,14 @@ import math
 from typing import Any
 
 import numpy as np
-from scipy.linalg import expm
 
 from dlsq.models import qft, simulate
 from dlsq.verification.checks.measured import measured_evidence
+from dlsq.verification.metrics.step_response import step_response_batch
 from dlsq.models.servo_valve import SAMPLE_COLUMNS
 
 __all__ = [
-    "collect", "frequency_grid", "random_samples", "batch_step", "m_circle", "nichols_phase",
+    "collect", "frequency_grid", "random_samples", "m_circle", "nichols_phase",
     "DEFAULT_RANDOM_SAMPLES", "DEFAULT_SEED", "PLOT_SAMPLES", "plot_selection", "M_CIRCLE_DB",
     "STEP_DURATION_S", "MAX_ENVELOPE_SAMPLES", "step_duration_s",
 ]
@@ -62,7 +60,6 @@ STEP_POINTS = 501
 FREQ_MIN_RAD_S = 1.0
 FREQ_MAX_RAD_S = 1.0e4
 FREQ_POINTS = 400
-_TIME_SCALE_RAD_S = 1000.0
 #: Sec. 3.2: "the template at 904 rad/s slightly penetrates the 2 dB M-circle".
 TEMPLATE_OF_NOTE_RAD_S = 904.0
 _TWO_PI = 2.0 * math.pi
@@ -106,47 +103,6 @@ def m_circle(m_db: float = M_CIRCLE_DB, n: int = 721) -> dict:
     ph = np.where(ph > 0.0, ph - 360.0, ph)
     ok = np.isfinite(ell)
     return {"m_db": m_db, "phase_deg": ph[ok], "magnitude_db": _db(ell[ok])}
-
-
-def batch_step(num, den, t_s) -> np.ndarray:
-    """Unit-step responses of num_i(s)/den_i(s) (rows, descending powers of s in rad/s) at times
-    ``t_s`` (uniform, starting at 0).  Returns (n, len(t_s)).  See the module docstring."""
-    num = np.atleast_2d(np.asarray(num, dtype=float))
-    den = np.atleast_2d(np.asarray(den, dtype=float))
-    t_s = np.asarray(t_s, dtype=float)
-    n = max(num.shape[0], den.shape[0])
-    num = np.broadcast_to(num, (n, num.shape[1]))
-    den = np.broadcast_to(den, (n, den.shape[1]))
-    d = den.shape[1] - 1
-    if num.shape[1] > den.shape[1]:
-        raise ValueError(f"improper transfer function: numerator degree {num.shape[1]-1} > denominator degree {d}")
-    a = _TIME_SCALE_RAD_S
-    # s = a sigma: the coefficient of s^p gets a factor a^p
-    dpow = a ** np.arange(d, -1, -1, dtype=float)
-    npad = np.zeros((n, d + 1))
-    npad[:, d + 1 - num.shape[1]:] = num
-    den_s = den * dpow
-    num_s = npad * dpow
-    lead = den_s[:, :1]
-    den_s = den_s / lead
-    num_s = num_s / lead
-    dfeed = num_s[:, 0]                                  # direct feed-through b0 (monic den)
-    c = num_s[:, 1:] - dfeed[:, None] * den_s[:, 1:]     # C of the controllable canonical form
-    if d == 0:
-        return np.broadcast_to(dfeed[:, None], (n, t_s.size)).copy()
-    dt = (t_s[1] - t_s[0]) * a if t_s.size > 1 else 0.0
-    aug = np.zeros((n, d + 1, d + 1))
-    aug[:, 0, :d] = -den_s[:, 1:]
-    aug[:, 1:d, 0:d - 1] += np.eye(d - 1)[None, :, :]
-    aug[:, 0, d] = 1.0                                   # B = e_1
-    phi = expm(aug * dt)
-    ad, bd = phi[:, :d, :d], phi[:, :d, d]
-    x = np.zeros((n, d))
-    y = np.empty((n, t_s.size))
-    for k in range(t_s.size):                            # loop over time, batched over samples
-        y[:, k] = np.einsum("ij,ij->i", c, x) + dfeed
-        x = np.einsum("nij,nj->ni", ad, x) + bd
-    return y
 
 
 def _scope_random(scope) -> tuple[int | None, int | None]:
@@ -244,14 +200,14 @@ def _steps(rig, vertices, rand, duration_s: float = STEP_DURATION_S) -> dict:
     t = np.linspace(0.0, duration_s, STEP_POINTS)
     lv = rig.loops(vertices)
     lr = rig.loops(rand)
-    yv = batch_step(lv.closed_num, lv.closed_den, t)
-    yr = batch_step(lr.closed_num, lr.closed_den, t)
+    yv = step_response_batch(lv.closed_num, lv.closed_den, t)
+    yr = step_response_batch(lr.closed_num, lr.closed_den, t)
     # the two fixed bounds have different degrees: one call each (never pad a denominator's lead)
-    tl = batch_step(rig.lower_bound.num_array, rig.lower_bound.den_array, t)[0]
-    tu = batch_step(rig.upper_bound.num_array, rig.upper_bound.den_array, t)[0]
+    tl = step_response_batch(rig.lower_bound.num_array, rig.lower_bound.den_array, t)[0]
+    tu = step_response_batch(rig.upper_bound.num_array, rig.upper_bound.den_array, t)[0]
     return {"time_s": t, "vertices": yv, "envelope_min": np.min(yr, axis=0), "envelope_max": np.max(yr, axis=0),
             "lower_bound": tl, "upper_bound": tu,
-            "method": "batched exact ZOH discretisation of the controllable canonical form (step input)"}
+            "method": "exact modal step response (verification.metrics.step_response), sampled at time_s"}
 
 
 def _per_requirement(requirements, outcomes) -> dict:
