@@ -1,4 +1,4 @@
-"""The calibration tool (dlsq.models.calibration, calibration_fit, ``dlsq calibrate``) and the issue's
+"""The calibration tool (dlsq.verification.calibration: evidence, fit, ``dlsq calibrate``) and the issue's
 "done when" figures of the shipped rig, recomputed independently of the tool.
 
 No refit here: the stored result is checked in tests/test_rig_files.py; the tool itself is run only
@@ -8,15 +8,12 @@ import json
 import math
 
 import control
-import mpmath
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from dlsq import models
-from dlsq.models import calibration as cal
-from dlsq.models import calibration_fit as cf
+from dlsq.verification.calibration import evidence as cal
+from dlsq.verification.calibration import fit as cf
 from dlsq.models.qft import tracking_bound
 from dlsq.verification.cli import main
 
@@ -25,66 +22,27 @@ LEAD = models.load_rig("nam-hong-2002-lead")
 
 
 # ------------------------------------------------------------------ the evaluator against references
-@settings(max_examples=25, deadline=None)
-@given(st.lists(st.tuples(st.floats(5.0, 3000.0), st.floats(0.05, 0.95)), min_size=1, max_size=3,
-                unique_by=lambda m: round(math.log(m[0]), 1)),
-       st.lists(st.floats(2.0, 5000.0), min_size=0, max_size=2, unique_by=lambda p: round(math.log(p), 1)),
-       st.lists(st.floats(-0.9, 0.9), min_size=0, max_size=2))
-def test_step_response_is_the_exact_modal_sum(modes, real_poles, zeros_rel):
-    """Random stable loops unlike ours (distinct complex pairs w, zeta; distinct real poles; real zeros)
-    against matrix exponentials.  The modal sum assumes simple poles (a repeated pole of a candidate
-    has measure zero in the search)."""
-    den = np.array([1.0])
-    for w, z in modes:
-        den = np.polymul(den, [1.0, 2 * z * w, w * w])
-    for p in real_poles:
-        den = np.polymul(den, [1.0, 1.01 * p])
-    num = np.array([1.0])
-    for r in zeros_rel:
-        num = np.polymul(num, [1.0, (1 + r) * 100.0])
-    num = num * den[-1] / num[-1]
-    y, dc, _ = cal.step_response(num[None], den[None])
-    # reference: the exact partial-fraction sum over the poles the test constructed, in 40-digit
-    # arithmetic (mpmath).  A matrix exponential of the companion realisation is not accurate enough
-    # here: for a pole spread of 2 to 4,700 rad/s it is off by 1e-4 of the step (Hypothesis found one).
-    mpmath.mp.dps = 40
-    poles = [complex(-z * w, s_ * w * math.sqrt(1 - z * z)) for w, z in modes for s_ in (1.0, -1.0)]
-    poles += [complex(-1.01 * p, 0.0) for p in real_poles]
-    pk = [mpmath.mpc(p.real, p.imag) for p in poles]
+def test_calibration_measures_what_the_checks_qualify_against():
+    """One metric kernel: on the calibrated rig the calibration's step, stability, steady-state and
+    bandwidth evidence equal the registered checks' values at the same loops (bit for bit up to
+    the order of the polynomial products, 1e-12)."""
+    from dlsq.verification.catalog import get_check
+    bounds = cal.BoundTable.build(QFT)
+    ev = cal.evaluate(QFT, LEAD, cal.Candidates.from_rig(QFT, 1), bounds)
+    verts = QFT.box.vertices()
 
-    def n_at(x):
-        return mpmath.polyval([mpmath.mpf(float(v)) for v in num], x)
+    def worst(rig, name, x, **opts):
+        return get_check(name)(rig, x, target="closed_loop", options=opts).values
 
-    k = mpmath.mpf(float(den[0]))
-    res = []
-    for i, p in enumerate(pk):
-        d_prime = k
-        for j, q in enumerate(pk):
-            if j != i:
-                d_prime *= p - q
-        res.append(n_at(p) / (p * d_prime))
-    dc0 = n_at(0) / mpmath.polyval([mpmath.mpf(float(v)) for v in den], 0)
-    idx = np.unique(np.linspace(0, cal.STEP_T.size - 1, 40).astype(int))
-    ref = np.array([float(mpmath.re(dc0 + sum(r * mpmath.exp(p * mpmath.mpf(float(t))) for r, p in zip(res, pk))))
-                    for t in cal.STEP_T[idx]])
-    y = y[:, idx]
-    assert dc[0] == pytest.approx(1.0)
-    scale = max(1.0, np.abs(ref).max())
-    # 1e-4 of the step = 0.01 percentage points of overshoot: the companion roots of a wide pole spread
-    # (2 to 3000 rad/s) and nearby modes' residues cancel in the
-    # modal sum (a few digits lost), the running products accumulate ~1e-13 per step
-    assert np.max(np.abs(y[0] - ref)) <= 1e-4 * scale
-
-
-def test_step_metrics_on_a_second_order_loop():
-    """Overshoot exp(-pi zeta/sqrt(1-zeta^2)) and the 2 % settling of a textbook second-order step."""
-    w, z = 200.0, 0.4
-    y, dc, _ = cal.step_response(np.array([[w * w]]), np.array([[1.0, 2 * z * w, w * w]]))
-    over, settle, settled = cal.step_metrics(y, dc)
-    assert over[0] == pytest.approx(100 * math.exp(-math.pi * z / math.sqrt(1 - z * z)), rel=1e-4)
-    ref = control.step_info(control.tf([w * w], [1, 2 * z * w, w * w]), T=np.linspace(0, 0.4, 40001),
-                            SettlingTimeThreshold=0.02)
-    assert settle[0] == pytest.approx(ref["SettlingTime"], abs=5e-4) and settled[0]
+    assert ev["iv_qft_max_overshoot_pct"][0] == pytest.approx(worst(QFT, "overshoot", verts).max(), rel=1e-12)
+    assert ev["iv_qft_max_settling_s"][0] == pytest.approx(worst(QFT, "settling_time", verts).max(), rel=1e-12)
+    assert ev["iv_lead_max_overshoot_pct"][0] == pytest.approx(worst(LEAD, "overshoot", verts).max(), rel=1e-12)
+    assert ev["v_rightmost_pole_G"][0] == pytest.approx(worst(QFT, "stability", verts).max(), rel=1e-12)
+    assert ev["vi_steady_error_G_pct"][0] == pytest.approx(worst(QFT, "steady_state_error", verts).max(),
+                                                           rel=1e-9)
+    mid = LEAD.nominal()[None]
+    assert ev["iv_lead_mid_bandwidth_hz"][0] == pytest.approx(worst(LEAD, "bandwidth", mid)[0], rel=1e-12)
+    assert ev["iv_lead_mid_overshoot_pct"][0] == pytest.approx(worst(LEAD, "overshoot", mid)[0], rel=1e-12)
 
 
 def test_tracking_bound_depends_on_eq7_only():

@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from dlsq import models
-from dlsq.models import calibration_fit as cf
+from dlsq.verification.calibration import fit as cf
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULT = json.loads((ROOT / "models" / "calibration_result.json").read_text(encoding="utf-8"))

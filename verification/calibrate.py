@@ -5,7 +5,7 @@
     dlsq calibrate --evaluate RIG [--lead RIG]
 
 Without ``--evaluate`` it runs the seeded differential-evolution search of
-``dlsq.models.calibration_fit`` and prints the parameter set, the evidence, every named residual
+``dlsq.verification.calibration.fit`` and prints the parameter set, the evidence, every named residual
 and the cost.  ``--out`` writes the result JSON (atomically); ``--write-rigs`` writes the values
 into the shipped rigs ``nam-hong-2002`` and ``nam-hong-2002-lead`` and the stored result
 ``models/calibration_result.json`` (priority ``headline`` only).  ``--evaluate`` does no search: it
@@ -21,7 +21,7 @@ __all__ = ["add_parser", "cmd_calibrate"]
 
 
 def add_parser(sub, positive_int, nonnegative_int) -> None:
-    from dlsq.models.calibration_fit import PRIORITIES
+    from dlsq.verification.calibration.fit import PRIORITIES
 
     c = sub.add_parser("calibrate", help="fit the load-actuator parameters the paper leaves out (docs/calibration.md)")
     c.add_argument("--priority", default="headline", choices=[*PRIORITIES, "all"],
@@ -46,7 +46,7 @@ def _bad(field, value, expected):
 
 
 def cmd_calibrate(args, argv) -> int:
-    from dlsq.models import calibration_fit as cf
+    from dlsq.verification.calibration import fit as cf
     from dlsq.models import load_rig
 
     if args.write_rigs and (args.priority != "headline" or args.evaluate):

@@ -2,7 +2,7 @@
 
 Free parameters (``FREE``) are searched in log scale inside physical bounds, each with its reason;
 ``FIXED`` are assumptions written into the rig with theirs.  The objective is the weighted sum of
-squares of the named residuals of ``dlsq.models.calibration.RESIDUALS`` (each with its sentence of
+squares of the named residuals of ``dlsq.verification.calibration.evidence.RESIDUALS`` (each with its sentence of
 Nam & Hong 2002 and its scale); a *priority* (``PRIORITIES``) is a set of weights on them.  The
 search is ``scipy.optimize.differential_evolution`` with a fixed seed, ``updating='deferred'`` and
 a vectorised objective (one call evaluates the whole population), so the result is deterministic.
@@ -19,15 +19,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .calibration import RESIDUALS, BoundTable, Candidates, cost, evaluate, residuals
-from .rig import RIGS_DIR, load_rig
+from dlsq.models.rig import RIGS_DIR, load_rig
+from dlsq.verification.calibration.evidence import RESIDUALS, BoundTable, Candidates, cost, evaluate, residuals
 
 __all__ = ["Bound", "FREE", "FIXED", "PRIORITIES", "DE_SETTINGS", "fit", "evaluate_values", "summary",
            "write_rig_values", "RESULT_PATH", "round_value", "integrated_evidence", "dump", "shipped_rig_files",
            "yaml_number",
            "free_bounds"]
 
-RESULT_PATH = Path(__file__).resolve().parent / "calibration_result.json"
+#: the shipped calibration record: rig data, so it lives beside the rig files in models/
+RESULT_PATH = RIGS_DIR.parent / "calibration_result.json"
 
 
 @dataclass(frozen=True)
@@ -193,7 +194,7 @@ def integrated_evidence(rig, stiff_factor: float = 2.0) -> dict:
     moment follows the demand with a small spread over the 8 cases; (viii) 'a stiffer connection than
     K_RL = 100,000 lbf/in is expected to give a larger mismatch' (K_RL x ``stiff_factor``).  Not in
     the search's objective (a simulation per candidate); reported for the chosen sets."""
-    from .simulate import replication_error, replication_spread, simulate, travel_mismatch
+    from dlsq.models.simulate import replication_error, replication_spread, simulate, travel_mismatch
 
     v = rig.box.vertices()
     lin = simulate(rig, v, variant="linear")

@@ -11,10 +11,11 @@ Plant (models/load_actuator.py), candidate k, valve sample v:
     P_kv(s) = K_sv,k * K_qi,v / ((s/w_n,v)^2 + 2 zeta_v s/w_n,v + 1) * F/Q_L,k(s)
     F/Q_L   = A K_RL Z / (A^2 s (Z + K_RL) + K_RL Z (C_t s + C_l)),  Z = M_L s^2 + c s + K_EFF
 
-Step responses are exact modal sums: with the closed loop T = N/D (simple poles p_i, residues
-r_i = N(p_i)/D'(p_i)) the unit step is y(t) = T(0) + sum_i (r_i/p_i) exp(p_i t).  Poles are the
-eigenvalues of the companion matrices of D in the scaled variable s/1000 (batched).  The qualification
-suite's own checks (dlsq.verification.checks) re-derive every shipped figure independently.
+Every metric of a closed loop -- overshoot, settling time, rightmost pole, steady-state error,
+bandwidth -- is the metric kernel's (``verification.metrics.evaluate``), the same definition the
+checks qualify against: the calibration fits exactly what the qualification measures.  The
+tracking-bound margins (i), the envelope excursions by frequency band (ii) and the M-circle at
+the template frequencies (iii) are the paper's own claims at its own frequencies, evaluated there.
 """
 from __future__ import annotations
 
@@ -22,11 +23,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .qft import tracking_bound
-from .servo_valve import valve_freqresp
+from dlsq.models.qft import tracking_bound
+from dlsq.models.servo_valve import valve_freqresp
+from dlsq.models.tf import polyadd_batch, polymul_batch
+from dlsq.verification.metrics import evaluate as metric
 
 __all__ = ["TRACKING_FREQS", "TEMPLATE_FREQS", "PARAMS", "Candidates", "BoundTable", "evaluate",
-           "residuals", "RESIDUALS", "cost", "step_response"]
+           "residuals", "RESIDUALS", "cost", "loop_metrics", "SETTLE_BAND_PERCENT"]
 
 #: Sec. 3.2: tracking-bound frequencies omega_B and template frequencies omega_T (rad/s).
 TRACKING_FREQS = (10.0, 17.5, 30.8, 54.1, 95.1, 293.2, 514.8)
@@ -36,11 +39,7 @@ TEMPLATE_FREQS = (10.0, 17.5, 30.8, 54.1, 95.1, 293.2, 514.8, 904.0, 1198.0, 158
 PARAMS = ("amplifier_gain", "surface_mass", "surface_damping", "total_volume", "bulk_modulus",
           "flow_pressure_coefficient", "internal_leakage", "backup_stiffness", "piston_area")
 
-S_SCALE = 1000.0            # rad/s: polynomial variable s/S_SCALE for the root finding
-#: step-response time grid (s): two uniform segments, 5e-5 s to 50 ms, then 5e-4 s to 0.4 s
-STEP_SEGMENTS = ((0.0, 5e-5, 1000), (0.05, 5e-4, 701))
-STEP_T = np.concatenate([t0 + dt * np.arange(k) for t0, dt, k in STEP_SEGMENTS])
-SETTLE_BAND = 0.02          # DLS-TIM-002: settling to within 2 % of the final value
+SETTLE_BAND_PERCENT = 2.0   # DLS-TIM-002: settling to within 2 % of the final value
 
 
 @dataclass(frozen=True)
@@ -80,86 +79,41 @@ def _fq(rig, cand: Candidates, s):
     return fq, num, den
 
 
-def _polymul(a, b):
-    """Row-wise product of coefficient batches (n, p) x (n, q) or broadcast (p,)."""
-    a, b = np.atleast_2d(a), np.atleast_2d(b)
-    n = max(a.shape[0], b.shape[0])
-    out = np.zeros((n, a.shape[1] + b.shape[1] - 1))
-    for i in range(a.shape[1]):
-        out[:, i:i + b.shape[1]] += a[:, i:i + 1] * b
-    return out
-
-
-def _polyadd(a, b):
-    a, b = np.atleast_2d(a), np.atleast_2d(b)
-    k = max(a.shape[1], b.shape[1])
-    return np.pad(a, ((0, 0), (k - a.shape[1], 0))) + np.pad(b, ((0, 0), (k - b.shape[1], 0)))
-
-
-def _closed_loop(rig, cand, samples):
-    """T = F L/(1+L) coefficient batches, (n*ns, .) candidate-major, descending powers of s."""
+def _open_loop(rig, cand, samples):
+    """L = G P coefficient batches (num, den), (n*ns, .) candidate-major, descending powers of s."""
     _, fnum, fden = _fq(rig, cand, np.zeros(1))
     n, ns = len(cand), samples.shape[0]
     kq, wn, z = samples[:, 0], samples[:, 1], samples[:, 2]
     vnum = (kq * wn**2)[:, None]
     vden = np.stack([np.ones_like(wn), 2 * z * wn, wn**2], axis=1)
     ksv = cand.values["amplifier_gain"][:, None]
-    pnum = _polymul(np.repeat(ksv * fnum, ns, 0), np.tile(vnum, (n, 1)))
-    pden = _polymul(np.repeat(fden, ns, 0), np.tile(vden, (n, 1)))
-    lnum = _polymul(pnum, rig.controller.num_array)
-    lden = _polymul(pden, rig.controller.den_array)
-    char = _polyadd(lden, lnum)
+    pnum = polymul_batch(np.repeat(ksv * fnum, ns, 0), np.tile(vnum, (n, 1)))
+    pden = polymul_batch(np.repeat(fden, ns, 0), np.tile(vden, (n, 1)))
+    return polymul_batch(pnum, rig.controller.num_array), polymul_batch(pden, rig.controller.den_array)
+
+
+def _closed_loop(rig, cand, samples):
+    """T = F L/(1+L) coefficient batches (num, den) and the characteristic polynomial den L + num L."""
+    lnum, lden = _open_loop(rig, cand, samples)
+    char = polyadd_batch(lden, lnum)
     pf = rig.prefilter
-    tnum = _polymul(lnum, pf.num_array) if pf is not None else lnum
-    tden = _polymul(char, pf.den_array) if pf is not None else char
+    tnum = polymul_batch(lnum, pf.num_array) if pf is not None else lnum
+    tden = polymul_batch(char, pf.den_array) if pf is not None else char
     return tnum, tden, char
 
 
-def _scaled_roots(coeffs):
-    """Roots (rad/s) of every row, via batched companion eigenvalues in s/S_SCALE."""
-    deg = coeffs.shape[1] - 1
-    sc = coeffs * S_SCALE ** np.arange(deg, -1, -1)[None, :]
-    sc = sc / sc[:, :1]
-    comp = np.zeros((coeffs.shape[0], deg, deg))
-    comp[:, 0, :] = -sc[:, 1:]
-    comp[:, np.arange(1, deg), np.arange(deg - 1)] = 1.0
-    return np.linalg.eigvals(comp) * S_SCALE
-
-
-def _modal_exp(p):
-    """exp(p t) on STEP_T, (r, d, len(STEP_T)), as running products on each uniform segment."""
-    parts = []
-    for t0, dt, k in STEP_SEGMENTS:
-        z = np.repeat(np.exp(p * dt)[:, :, None], k, axis=2)
-        z[:, :, 0] = np.exp(p * t0)
-        parts.append(np.cumprod(z, axis=2))
-    return np.concatenate(parts, axis=2)
-
-
-def step_response(tnum, tden):
-    """Unit-step responses (rows, len(STEP_T)) and DC gains of T = tnum/tden (exact modal sum)."""
-    p = _scaled_roots(tden)                                          # (r, d)
-    deg = tden.shape[1] - 1
-    # residues r_i = N(p_i)/D'(p_i), evaluated in the scaled variable (well conditioned)
-    sn = tnum * S_SCALE ** np.arange(tnum.shape[1] - 1, -1, -1)[None, :]
-    sd = tden * S_SCALE ** np.arange(deg, -1, -1)[None, :]
-    q = p / S_SCALE
-    nv = sum(sn[:, k:k + 1] * q ** (sn.shape[1] - 1 - k) for k in range(sn.shape[1]))
-    dd = sum((deg - k) * sd[:, k:k + 1] * q ** (deg - 1 - k) for k in range(deg))
-    r = nv / dd * S_SCALE                                            # residues in s
-    dc = tnum[:, -1] / tden[:, -1]
-    y = dc[:, None] + np.real(np.einsum("rd,rdt->rt", r / p, _modal_exp(p)))
-    return y, dc, p
-
-
-def step_metrics(y, dc, t=STEP_T):
-    """Overshoot (% of the final value), settling time (last exit of the 2 % band), settled flag."""
-    rel = y / dc[:, None]
-    over = np.maximum(100.0 * (rel.max(axis=1) - 1.0), 0.0)
-    outside = np.abs(rel - 1.0) > SETTLE_BAND
-    last = outside.shape[1] - 1 - np.argmax(outside[:, ::-1], axis=1)
-    settle = np.where(outside.any(axis=1), t[np.minimum(last + 1, t.size - 1)], 0.0)
-    return over, settle, ~outside[:, -1]
+def loop_metrics(rig, cand, samples, names) -> dict:
+    """The kernel's metrics ``names`` of every candidate x sample loop, (n*ns,) each; NaN where a
+    metric is invalid (an unstable loop), except ``stability`` (its value is the rightmost pole)."""
+    lnum, lden = _open_loop(rig, cand, samples)
+    pf = rig.prefilter
+    pre = (pf.num_array, pf.den_array) if pf is not None else None
+    out = {}
+    for name in names:
+        kw = {"band_percent": SETTLE_BAND_PERCENT} if name == "settling_time" else {}
+        r = metric(name, open_loop=(lnum, lden), prefilter=pre, **kw)
+        out[name] = r.value if name == "stability" else np.where(r.valid, r.value, np.nan)
+    return out
 
 
 _BOUND_CACHE: dict = {}
@@ -197,26 +151,11 @@ def _db(x):
 
 
 W_ENV = 2 * np.pi * np.geomspace(0.1, 800.0, 700)      # rad/s: tracking-envelope grid (0.1-800 Hz)
-W_BW = np.geomspace(1.0, 2e4, 1500)                    # rad/s: bandwidth grid
 
 
 def _box_grid(box, n=5):
     g = np.linspace(0.0, 1.0, n)
     return box.to_unit(np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3))
-
-
-def _bandwidth_hz(t_abs):
-    """First crossing of |T(0)|/sqrt(2) (log-interpolated on W_BW), Hz; inf if none."""
-    lvl = t_abs[:, :1] / np.sqrt(2.0)
-    below = t_abs < lvl
-    i = np.argmax(below, axis=1)
-    has = below.any(axis=1)
-    i0 = np.maximum(i - 1, 0)
-    rows = np.arange(t_abs.shape[0])
-    y0, y1 = _db(t_abs[rows, i0] / lvl[:, 0]), _db(t_abs[rows, i] / lvl[:, 0])
-    fr = np.where(y0 != y1, y0 / np.where(y0 != y1, y0 - y1, 1.0), 0.0)
-    lw = np.log(W_BW[i0]) + fr * (np.log(W_BW[i]) - np.log(W_BW[i0]))
-    return np.where(has, np.exp(lw) / (2 * np.pi), np.inf)
 
 
 def evaluate(rig, lead, cand: Candidates, bounds: BoundTable) -> dict:
@@ -254,27 +193,21 @@ def evaluate(rig, lead, cand: Candidates, bounds: BoundTable) -> dict:
     out["iii_comp_904_db"] = comp[:, i904]
     out["iii_comp_other_db"] = np.delete(comp, i904, axis=1).max(axis=1)
     # (iv)-(vi) step responses, stability, steady state: QFT over 8 vertices, lead over 8 + mid
-    tn, td, ch = _closed_loop(rig, cand, verts)
-    yq, dcq, pq = step_response(tn, td)
-    tnk, tdk, chk = _closed_loop(lead, cand, np.vstack([verts, lead.nominal()[None]]))
-    yk, dck, pk = step_response(tnk, tdk)
-    oq, sq, okq = step_metrics(yq, dcq)
-    ok_, sk, okk = step_metrics(yk, dck)
-    oq, sq, okq, dcq = (x.reshape(n, 8) for x in (oq, sq, okq, dcq))
-    ok_, sk, okk, dck = (x.reshape(n, 9) for x in (ok_, sk, okk, dck))
-    out["v_rightmost_pole_G"] = pq.real.max(axis=1).reshape(n, 8).max(axis=1)
-    out["v_rightmost_pole_K"] = pk.real.max(axis=1).reshape(n, 9).max(axis=1)
-    out["vi_steady_error_G_pct"] = 100 * np.abs(1 - dcq).max(axis=1)
-    out["vi_steady_error_K_pct"] = 100 * np.abs(1 - dck[:, :8]).max(axis=1)
-    out["iv_qft_max_overshoot_pct"] = oq.max(axis=1)
-    out["iv_qft_max_settling_s"] = sq.max(axis=1)
-    out["iv_lead_max_overshoot_pct"] = ok_[:, :8].max(axis=1)
-    out["iv_lead_max_settling_s"] = sk[:, :8].max(axis=1)
-    out["iv_lead_mid_overshoot_pct"] = ok_[:, 8]
-    out["iv_lead_mid_steady_error_pct"] = 100 * np.abs(1 - dck[:, 8])
-    fq, _, _ = _fq(rig, cand, 1j * W_BW)
-    lm = ksv[:, 0] * valve_freqresp(lead.nominal(), W_BW) * fq * lead.controller.freqresp(W_BW)[None, :]
-    out["iv_lead_mid_bandwidth_hz"] = _bandwidth_hz(np.abs(lm / (1 + lm)))
+    names = ("overshoot", "settling_time", "stability", "steady_state_error")
+    q = {k: v.reshape(n, 8) for k, v in loop_metrics(rig, cand, verts, names).items()}
+    k = {k: v.reshape(n, 9) for k, v in loop_metrics(lead, cand, np.vstack([verts, lead.nominal()[None]]),
+                                                   names).items()}
+    out["v_rightmost_pole_G"] = q["stability"].max(axis=1)
+    out["v_rightmost_pole_K"] = k["stability"].max(axis=1)
+    out["vi_steady_error_G_pct"] = q["steady_state_error"].max(axis=1)
+    out["vi_steady_error_K_pct"] = k["steady_state_error"][:, :8].max(axis=1)
+    out["iv_qft_max_overshoot_pct"] = q["overshoot"].max(axis=1)
+    out["iv_qft_max_settling_s"] = q["settling_time"].max(axis=1)
+    out["iv_lead_max_overshoot_pct"] = k["overshoot"][:, :8].max(axis=1)
+    out["iv_lead_max_settling_s"] = k["settling_time"][:, :8].max(axis=1)
+    out["iv_lead_mid_overshoot_pct"] = k["overshoot"][:, 8]
+    out["iv_lead_mid_steady_error_pct"] = k["steady_state_error"][:, 8]
+    out["iv_lead_mid_bandwidth_hz"] = loop_metrics(lead, cand, lead.nominal()[None], ("bandwidth",))["bandwidth"]
     return out
 
 
