@@ -14,7 +14,7 @@ from typing import Any
 import yaml
 
 from .errors import InputError
-from .integrated import parse_aircraft_section
+from .aircraft_section import parse_aircraft_section
 from .load_actuator import LoadActuator
 from .loop import FrequencyResponse, Loops, build_loops, frequency_response
 from .tf import RationalTF, first_order, second_order

@@ -27,7 +27,6 @@ import scipy.linalg
 import scipy.sparse
 from scipy.integrate import solve_ivp
 
-from .aircraft import DEG_PER_RAD
 from .integrated import F, XV, integrated_model
 from .nonlinear import servo_valve_flow, spool_limit
 from .servo_valve import as_samples
@@ -35,8 +34,6 @@ from .servo_valve import as_samples
 __all__ = [
     "VARIANTS", "DEFAULTS", "physics_key", "SimulationResult", "SimulationError", "simulate", "simulate_force_source",
     "clear_cache",
-    "ReplicationError", "replication_error", "replication_spread", "SettlingTime", "nz_settling_time",
-    "travel_mismatch", "simulation_evidence",
 ]
 
 VARIANTS = ("linear", "nonlinear")
@@ -308,101 +305,3 @@ def _linear_states(rig, x, duration_s, dt_s, command_g, model):
         while len(_STATES) > _STATES_SIZE:
             _STATES.popitem(last=False)
     return hit
-
-
-# --- metrics of a simulation (used by verification/checks/simulation.py) ------------------------
-
-@dataclass(frozen=True)
-class ReplicationError:
-    """Hinge-moment replication error per sample, relative to the peak |demanded moment|."""
-
-    peak_pct: np.ndarray          # 100 max_t |M_rep - M_dem| / max_t |M_dem|
-    rms_pct: np.ndarray           # 100 rms_t (M_rep - M_dem) / max_t |M_dem|
-    peak_demand_lbf_in: np.ndarray
-    at_time_s: np.ndarray         # time of the peak error
-
-
-def replication_error(res: SimulationResult) -> ReplicationError:
-    err = res.moment_replicated_lbf_in - res.moment_demand_lbf_in
-    peak = np.abs(res.moment_demand_lbf_in).max(axis=1)
-    k = np.abs(err).argmax(axis=1)
-    return ReplicationError(100.0 * np.abs(err).max(axis=1) / peak, 100.0 * np.sqrt(np.mean(err**2, axis=1)) / peak,
-                            peak, res.time_s[k])
-
-
-def replication_spread(res: SimulationResult, reference: SimulationResult) -> np.ndarray:
-    """100 max_t |M_rep,i - M_rep,ref| / max_t |M_dem,ref| per sample (reference: one sample, same grid)."""
-    if reference.time_s.shape != res.time_s.shape or not np.allclose(reference.time_s, res.time_s):
-        raise ValueError("reference and result must share the time grid")
-    ref = reference.moment_replicated_lbf_in[0]
-    peak = np.abs(reference.moment_demand_lbf_in[0]).max()
-    return 100.0 * np.abs(res.moment_replicated_lbf_in - ref[None, :]).max(axis=1) / peak
-
-
-@dataclass(frozen=True)
-class SettlingTime:
-    time_s: np.ndarray            # last time n_z is outside the band (0 if never); meaningful where settled
-    settled: np.ndarray           # inside the band at the end of the simulation
-    final_error_pct: np.ndarray   # 100 (n_z(end) - command)/command
-
-
-def nz_settling_time(res: SimulationResult, band: float = 0.05) -> SettlingTime:
-    """Settling time of n_z into command_g (1 +/- band); ``band`` relative (0.05 = 5 %)."""
-    if not (0 < band < 1):
-        raise ValueError(f"band must lie in (0, 1). Found: band={band!r}")
-    c = res.command_g
-    if c == 0:
-        raise ValueError("settling time needs a non-zero command_g")
-    out = np.abs(res.nz_g - c) > band * abs(c)
-    settled = ~out[:, -1]
-    last = np.where(out.any(axis=1), out.shape[1] - 1 - np.argmax(out[:, ::-1], axis=1), -1)
-    t = np.where(last >= 0, res.time_s[np.minimum(last + 1, res.time_s.size - 1)], 0.0)
-    return SettlingTime(t, settled, 100.0 * (res.nz_g[:, -1] - c) / c)
-
-
-def travel_mismatch(res: SimulationResult) -> np.ndarray:
-    """100 max_t |Y_P + x_A| / max_t |Y_P|: the load actuator's horn travel x_A (its sign, Fig. 4B)
-    against the DDV ram travel Y_P, relative to the peak DDV travel (the second plot of Fig. 9)."""
-    diff = res.ddv_travel_in + res.load_travel_in
-    return 100.0 * np.abs(diff).max(axis=1) / np.abs(res.ddv_travel_in).max(axis=1)
-
-
-# --- Fig. 9 evidence for the report -----------------------------------------------------------
-
-def simulation_evidence(rig, *, variant: str = "nonlinear", max_points: int = 400, **settings) -> dict:
-    """Fig. 9 time histories for the 8 extreme valve cases, JSON-serialisable, <= max_points per trace."""
-    res = simulate(rig, rig.box.vertices(), variant=variant, **settings)
-    stride = max(1, int(math.ceil(res.time_s.size / max_points)))
-    sel = slice(None, None, stride)
-    rep = replication_error(res)
-    deg = DEG_PER_RAD / res.horn_radius_in
-
-    def tr(a):
-        return [float(v) for v in a[sel]]
-
-    cases = []
-    for i, label in enumerate(rig.box.vertex_labels()):
-        s = res.samples[i]
-        cases.append({
-            "label": label,
-            "sample": {"flow_gain": float(s[0]), "natural_frequency_hz": float(s[1] / (2 * math.pi)),
-                       "damping": float(s[2])},
-            "nz_g": tr(res.nz_g[i]),
-            "ddv_deflection_deg": tr(res.ddv_travel_in[i] * deg),
-            "load_actuator_deflection_deg": tr(-res.load_travel_in[i] * deg),
-            "moment_demand_lbf_in": tr(res.moment_demand_lbf_in[i]),
-            "moment_replicated_lbf_in": tr(res.moment_replicated_lbf_in[i]),
-            "replication_peak_error_pct": float(rep.peak_pct[i]),
-            "replication_rms_error_pct": float(rep.rms_pct[i]),
-        })
-    return {
-        "figure": "Nam & Hong 2002, Fig. 9: 1 g normal-load-factor command",
-        "variant": variant,
-        "command_g": res.command_g,
-        "time_s": tr(res.time_s),
-        "units": {"nz_g": "g", "ddv_deflection_deg": "deg", "load_actuator_deflection_deg": "deg (DDV sign)",
-                  "moment_demand_lbf_in": "lbf*in", "moment_replicated_lbf_in": "lbf*in"},
-        "notes": ("DDV deflection = ram travel Y_P / R_H; load-actuator deflection = -x_A / R_H (its horn travel in "
-                  "the DDV's sign); replicated moment = load-cell force x R_H."),
-        "cases": cases,
-    }

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from dlsq import models
-from dlsq.models.simulate import nz_settling_time, replication_error, replication_spread, simulate, travel_mismatch
+from dlsq.models.simulate import simulate
+from dlsq.models.simulation_metrics import nz_settling_time, replication_error, replication_spread, travel_mismatch
 from dlsq.verification.catalog import get_check
 
 RIG = models.load_rig()

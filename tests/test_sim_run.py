@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from dlsq import models
-from dlsq.models.simulate import (clear_cache, nz_settling_time, replication_error,
-                             replication_spread, simulate, simulate_force_source, simulation_evidence,
-                             travel_mismatch)
+from dlsq.models.simulate import clear_cache, simulate, simulate_force_source
+from dlsq.models.simulation_metrics import (nz_settling_time, replication_error, replication_spread,
+                                            simulation_evidence, travel_mismatch)
 
 RIG = models.load_rig()
 V = RIG.box.vertices()

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from dlsq.models import qft, simulate
+from dlsq.models import qft, simulation_metrics
 from dlsq.verification.checks.measured import measured_evidence
 from dlsq.verification.metrics.step_response import step_response_batch
 from dlsq.models.servo_valve import SAMPLE_COLUMNS
@@ -317,7 +317,8 @@ def default_producers(rig) -> dict:
     """The optional evidence producers for ``rig``: key -> (name, function of the rig)."""
     producers = {"qft": ("models.qft.qft_evidence", qft.qft_evidence)}
     if getattr(rig, "aircraft", None) is not None:
-        producers["integrated_simulation"] = ("models.simulate.simulation_evidence", simulate.simulation_evidence)
+        producers["integrated_simulation"] = ("models.simulation_metrics.simulation_evidence",
+                                            simulation_metrics.simulation_evidence)
     return producers
 
 

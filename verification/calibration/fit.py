@@ -194,7 +194,8 @@ def integrated_evidence(rig, stiff_factor: float = 2.0) -> dict:
     moment follows the demand with a small spread over the 8 cases; (viii) 'a stiffer connection than
     K_RL = 100,000 lbf/in is expected to give a larger mismatch' (K_RL x ``stiff_factor``).  Not in
     the search's objective (a simulation per candidate); reported for the chosen sets."""
-    from dlsq.models.simulate import replication_error, replication_spread, simulate, travel_mismatch
+    from dlsq.models.simulate import simulate
+    from dlsq.models.simulation_metrics import replication_error, replication_spread, travel_mismatch
 
     v = rig.box.vertices()
     lin = simulate(rig, v, variant="linear")

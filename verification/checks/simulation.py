@@ -13,8 +13,8 @@ import numpy as np
 from dlsq.models.servo_valve import as_samples
 from collections import OrderedDict
 
-from dlsq.models.simulate import (DEFAULTS, VARIANTS, SimulationError, nz_settling_time, physics_key,
-                             replication_error, replication_spread, simulate, travel_mismatch)
+from dlsq.models.simulate import DEFAULTS, VARIANTS, SimulationError, physics_key, simulate
+from dlsq.models.simulation_metrics import nz_settling_time, replication_error, replication_spread, travel_mismatch
 from dlsq.verification.registry import Metric, Option, register
 
 __all__ = ["nz_command_settling", "hinge_moment_peak_error", "hinge_moment_rms_error", "hinge_moment_spread",
