@@ -29,35 +29,31 @@ def _python_sources():
             yield from sorted((ROOT / d).rglob("*.py"))
 
 
-@pytest.mark.parametrize("path", list(_python_sources()), ids=lambda p: str(p.relative_to(ROOT)))
-def test_no_bare_project_imports(path):
-    """Everything imports ``dlsq.models`` etc., never a top-level ``models`` that could be another project's."""
-    tree = ast.parse(path.read_text(encoding="utf-8"))
+def test_no_bare_project_imports():
+    """Everything imports ``dlsq.models`` etc., never a top-level ``models`` that could be another project's.
+    (One test over every source file; importlib and the other static-import rules are ruff's TID251.)"""
     bad = []
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            bad += [a.name for a in node.names if a.name.split(".")[0] in BARE]
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            if node.module.split(".")[0] in BARE:
-                bad.append(node.module)
-    assert not bad, f"{path}: bare project imports {bad}"
+    for path in _python_sources():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                bad += [f"{path.relative_to(ROOT)}: {a.name}" for a in node.names if a.name.split(".")[0] in BARE]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                if node.module.split(".")[0] in BARE:
+                    bad.append(f"{path.relative_to(ROOT)}: {node.module}")
+    assert not bad, f"bare project imports: {bad}"
 
 
-@pytest.mark.parametrize("path", list(_package_sources()), ids=lambda p: str(p.relative_to(ROOT)))
-def test_package_code_has_only_static_imports(path):
-    text = path.read_text(encoding="utf-8")
-    tree = ast.parse(text)
-    for node in ast.walk(tree):
-        # importlib.metadata (a package's version without importing it) is the one use allowed
-        if isinstance(node, ast.Import):
-            assert not any(a.name.split(".")[0] == "importlib" and a.name != "importlib.metadata"
-                           for a in node.names), path
-        elif isinstance(node, ast.ImportFrom) and node.module:
-            assert node.module.split(".")[0] != "importlib" or node.module == "importlib.metadata", path
-        elif isinstance(node, ast.Name):
-            assert node.id != "__import__", path
-    # no lazy module attributes (a module-level __getattr__ hides an import circle)
-    assert not any(isinstance(n, ast.FunctionDef) and n.name == "__getattr__" for n in tree.body), path
+def test_package_code_has_no_dynamic_import_or_lazy_attributes():
+    """No ``__import__`` (ruff's banned-api cannot see the builtin) and no module-level ``__getattr__``
+    (a lazy attribute hides an import circle); importlib is banned by ruff (pyproject.toml)."""
+    bad = []
+    for path in _package_sources():
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        rel = path.relative_to(ROOT)
+        bad += [f"{rel}: __import__" for n in ast.walk(tree) if isinstance(n, ast.Name) and n.id == "__import__"]
+        bad += [f"{rel}: module __getattr__" for n in tree.body
+                if isinstance(n, ast.FunctionDef) and n.name == "__getattr__"]
+    assert not bad, bad
 
 
 _OUTSIDE = re.compile(r"paper-facts\.md|STYLE\.md|DESIGN\.md|\.\./shared|/work/|/root/")
