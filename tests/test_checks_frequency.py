@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from dlsq import models
 from dlsq.models.tf import RationalTF, second_order
 from dlsq.verification.catalog import get_check
-from dlsq.verification.metrics import polynomials, roots
+from dlsq.verification.metrics import polynomials
 
 #: The checks are tested against references on the previous calibration (docs/calibration.md
 #: section 6): its loops have the structures these tests need (a mid-band sag below -3 dB,
@@ -135,12 +135,16 @@ def test_bandwidth_is_the_first_crossing_of_the_calibrated_mid_band_sag():
 
 @pytest.mark.check("bandwidth")
 def test_bandwidth_of_a_first_order_response():
-    # Analytic: |1/(s/a + 1)| is 3.0103 dB down at w = a.  Use the helper the check uses.
+    # Analytic: L = a/s closes to T = a/(s + a); |T| = 1/sqrt(1 + (w/a)^2) is drop_db (3 dB by the
+    # check's definition, not 3.0103) down at w = a sqrt(10^(drop/10) - 1).
+    from dlsq.verification.metrics import evaluate
     a = 250.0
-    g = lambda ww: 20 * np.log10(np.abs(1.0 / (1j * ww / a + 1.0)))  # noqa: E731
-    level = -10 * np.log10(2.0)
-    w = roots.bisect_bracket(lambda ww: g(ww) - level, np.array([100.0]), np.array([400.0]))
-    assert w[0] == pytest.approx(a, rel=1e-10)
+    for drop in (3.0, 10 * np.log10(2.0), 6.0):
+        r = evaluate("bandwidth", open_loop=([a], [1.0, 0.0]), drop_db=drop)
+        w = a * np.sqrt(10 ** (drop / 10) - 1)
+        assert r.valid[0]
+        assert r.value[0] == pytest.approx(w / (2 * np.pi), rel=1e-12)
+        assert r.at[0] == pytest.approx(w, rel=1e-12)
 
 
 @pytest.mark.check("bandwidth")

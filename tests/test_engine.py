@@ -180,7 +180,8 @@ def test_record_inputs_software_configuration(tmp_path, rig, fake_checks, stub_s
     q, reqs = _run(tmp_path, {"DLS-TST-001": good_doc()}, rig, command_line=["dlsq", "qualify"],
                    extra_inputs={str(tmp_path / "DLS-TST-001.yaml"): "x"})
     path = tmp_path / "DLS-TST-001.yaml"
-    assert q.inputs[str(path.resolve())] in ("x", hashlib.sha256(path.read_bytes()).hexdigest())
+    # the requirement file was read by the loader: its hash is that of its bytes, not the caller's "x"
+    assert q.inputs[str(path.resolve())] == hashlib.sha256(path.read_bytes()).hexdigest()
     assert q.inputs["models/rigs/nam-hong-2002.yaml"] == hashlib.sha256(open(rig.file, "rb").read()).hexdigest()
     assert set(q.software) >= {"python", "numpy", "scipy", "control", "pydantic", "yaml", "jinja2", "matplotlib",
                                "dlsq"}

@@ -46,8 +46,22 @@ def test_random_is_reproducible_inside_the_box_and_records_its_seed(n, seed):
     assert BOX.contains(a.samples).all() if n else a.samples.shape == (0, 3)
     if n:
         assert a.sources[-1] == f"random#{n - 1}"
-        # reference: the documented generator, uniform in the unit cube mapped into the box
-        np.testing.assert_array_equal(a.samples, BOX.to_unit(np.random.default_rng(seed).random((n, 3))))
+        # another seed draws other points; the same seed is independent of the draw size (a prefix)
+        assert not np.array_equal(sampling.random(RIG, n, seed + 1).samples, a.samples)
+        np.testing.assert_array_equal(sampling.random(RIG, n + 7, seed).samples[:n], a.samples)
+
+
+def test_random_is_uniform_over_the_box():
+    # Kolmogorov-Smirnov against the uniform law on each parameter's range (independent of how the
+    # points are drawn); 4000 points: a uniform draw fails at p < 1e-4 once in 10^4 runs, seed fixed
+    from scipy import stats
+    x = sampling.random(RIG, 4000, 12345).samples
+    for k in range(3):
+        lo, hi = BOX.low_array[k], BOX.high_array[k]
+        assert stats.kstest((x[:, k] - lo) / (hi - lo), "uniform").pvalue > 1e-4, k
+    # and the three coordinates are not correlated
+    c = np.corrcoef(x.T)
+    assert np.all(np.abs(c[np.triu_indices(3, 1)]) < 0.08)
 
 
 def test_scope_defaults_order_and_deduplication():

@@ -95,23 +95,29 @@ def test_halving_the_solver_tolerance_changes_the_metrics_little():
     assert a.solver["method"] == "Radau" and "successfully" in a.solver["message"]
 
 
-def test_metrics_against_direct_formulas():
-    r = simulate(RIG, TWO)
-    err = r.moment_replicated_lbf_in - r.moment_demand_lbf_in
-    peak = np.abs(r.moment_demand_lbf_in).max(axis=1)
-    rep = replication_error(r)
-    np.testing.assert_allclose(rep.peak_pct, 100 * np.abs(err).max(axis=1) / peak)
-    np.testing.assert_allclose(rep.rms_pct, 100 * np.sqrt((err**2).mean(axis=1)) / peak)
-    np.testing.assert_allclose(r.moment_replicated_lbf_in, r.force_lbf * 5.0)    # F R_H, R_H = 5 in
-    # replicated spread of a sample against itself is zero
-    ref = simulate(RIG, TWO[:1])
-    assert replication_spread(ref, ref)[0] == 0.0
-    # the travel difference is the DDV rod's compression F_D / K_RD (Fig. 4B)
-    d = r.ddv_travel_in + r.load_travel_in
-    assert travel_mismatch(r)[0] == pytest.approx(100 * np.abs(d[0]).max() / np.abs(r.ddv_travel_in[0]).max())
-    st = nz_settling_time(r, 0.05)
-    k = np.flatnonzero(np.abs(r.nz_g[0] - 1.0) > 0.05)[-1]
-    assert st.time_s[0] == r.time_s[k + 1] and st.settled[0]
+def test_metrics_on_synthetic_traces_with_known_answers():
+    # Traces built by hand (not by the simulator), so each metric has a closed form:
+    # demand M sin(w t), replicated = demand + e0 cos(w t) (peak error e0, RMS error e0/sqrt(2) over
+    # whole periods), n_z = 1 - exp(-t/tau) (5 % settling at tau ln 20), DDV travel A sin, load
+    # travel -(A - d) sin (mismatch 100 d/A).
+    base = simulate(RIG, TWO[:1])
+    t = np.linspace(0.0, 2.0, 20001)                      # 2 s = 4 whole periods of 2 Hz
+    w, m, e0, tau, a, d = 2 * np.pi * 2.0, 4000.0, 120.0, 0.05, 0.3, 0.012
+    row = lambda v: np.asarray(v, float)[None, :]        # noqa: E731
+    syn = dataclasses.replace(
+        base, time_s=t, moment_demand_lbf_in=row(m * np.sin(w * t)),
+        moment_replicated_lbf_in=row(m * np.sin(w * t) + e0 * np.cos(w * t)),
+        nz_g=row(1.0 - np.exp(-t / tau)), ddv_travel_in=row(a * np.sin(w * t)),
+        load_travel_in=row(-(a - d) * np.sin(w * t)))
+    rep = replication_error(syn)
+    assert rep.peak_pct[0] == pytest.approx(100 * e0 / m, rel=1e-6)
+    assert rep.rms_pct[0] == pytest.approx(100 * e0 / np.sqrt(2) / m, rel=1e-3)
+    assert travel_mismatch(syn)[0] == pytest.approx(100 * d / a, rel=1e-6)
+    st = nz_settling_time(syn, 0.05)
+    assert st.settled[0] and st.time_s[0] == pytest.approx(tau * np.log(20.0), abs=2 * (t[1] - t[0]))
+    assert replication_spread(syn, syn)[0] == 0.0
+    # and on a real run: the replicated moment is the load-cell force times the horn radius (Fig. 4B)
+    np.testing.assert_allclose(base.moment_replicated_lbf_in, base.force_lbf * 5.0)   # R_H = 5 in
 
 
 def test_result_is_frozen_and_cached():

@@ -572,7 +572,8 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
         add(path, sha, "data")
     waiver_files = {_relpath(w.file) for w in waivers if getattr(w, "file", "")}
     for path, sha in dict(extra_inputs or {}).items():
-        add(path, sha, "waiver" if _relpath(path) in waiver_files else "input")
+        if _relpath(path) not in inputs:   # a file the engine read itself keeps the hash of the bytes it read
+            add(path, sha, "waiver" if _relpath(path) in waiver_files else "input")
     software = software_versions()
     overrides = [[k, v] for k, v in getattr(rig, "overrides", ())]
     payload = _identity.configuration_payload(inputs=inputs, roles=roles, overrides=overrides, samples=samples,
