@@ -142,6 +142,21 @@ def test_calibrate_smoke_run_is_deterministic_and_records_its_settings(tmp_path)
         assert cf.FREE[name].low <= e["value"] <= cf.FREE[name].high
 
 
+def test_calibrate_reports_progress_per_generation(capsys):
+    import io
+
+    from dlsq.verification.progress import Progress
+    calls = []
+    cf.fit(maxiter=2, popsize=2, seed=5, progress=lambda g, n: calls.append((g, n)))
+    assert calls == [(1, 2), (2, 2)]
+    tty = io.StringIO()
+    Progress(tty, tty=True).step("calibrate headline: generation", 2, 2)
+    assert "calibrate headline: generation 2/2" in tty.getvalue() and tty.getvalue().endswith("\n")
+    # --quiet: nothing on stderr
+    assert main(["calibrate", "--maxiter", "1", "--popsize", "2", "--quiet"]) == 0
+    assert "generation" not in capsys.readouterr().err
+
+
 def test_calibrate_evaluate_prints_every_residual(capsys):
     assert main(["calibrate", "--evaluate", "nam-hong-2002"]) == 0
     text = capsys.readouterr().out

@@ -32,6 +32,8 @@ def add_parser(sub, positive_int, nonnegative_int) -> None:
     c.add_argument("--bound", action="append", default=[], metavar="NAME=LOW,HIGH",
                    help="sensitivity run: other bounds for a free parameter (repeatable; never with --write-rigs)")
     c.add_argument("--out", default=None, metavar="FILE", help="write the result JSON here")
+    c.add_argument("--quiet", action="store_true", help="no progress on stderr (default: live on a terminal, "
+                   "a line every 5 s after the first 10 s elsewhere)")
     c.add_argument("--write-rigs", action="store_true",
                    help="write the fitted values into nam-hong-2002(-lead).yaml and models/calibration_result.json")
     c.add_argument("--evaluate", default=None, metavar="RIG", help="no search: evaluate this QFT rig (name or path)")
@@ -80,8 +82,13 @@ def cmd_calibrate(args, argv) -> int:
     else:
         names = list(cf.PRIORITIES) if args.priority == "all" else [args.priority]
         results = []
+        from dlsq.verification.progress import Progress
+
         for name in names:
-            r = cf.fit(name, seed=args.seed, maxiter=args.maxiter, popsize=args.popsize, bound_overrides=overrides)
+            bar = None if args.quiet else Progress(sys.stderr)
+            r = cf.fit(name, seed=args.seed, maxiter=args.maxiter, popsize=args.popsize, bound_overrides=overrides,
+                       progress=(lambda g, n, bar=bar, name=name: bar.step(f"calibrate {name}: generation", g, n))
+                       if bar else None)
             print(cf.summary(r), flush=True)
             results.append(r)
     if args.out:

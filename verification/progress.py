@@ -46,6 +46,10 @@ class Progress:
         self.where = (i, n, rid)
         self._emit(f"[{i}/{n}] {rid:<20}", final=self.tty and i == n)
 
+    def step(self, label: str, done: int, total: int) -> None:
+        """A long computation that is not a requirement (e.g. ``calibrate``'s generations)."""
+        self._emit(f"{label} {done}/{total}", final=self.tty and done >= total)
+
     def chunk(self, rid: str, done: int, total: int) -> None:
         i, n, _ = self.where
         self._emit(f"[{i}/{n}] {rid:<20} {done}/{total} samples", final=self.tty and i == n and done == total)

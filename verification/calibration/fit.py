@@ -122,7 +122,9 @@ def free_bounds(overrides: dict | None = None) -> dict:
 
 def fit(priority: str = "headline", *, seed: int = 1, maxiter: int | None = None, popsize: int | None = None,
         rigs=None, bounds: BoundTable | None = None, progress=None, bound_overrides: dict | None = None) -> dict:
-    """Run differential evolution under ``priority``; return the JSON-ready result (rounded values)."""
+    """Run differential evolution under ``priority``; return the JSON-ready result (rounded values).
+
+    ``progress(generation, maxiter)`` is called after each generation."""
     from scipy.optimize import differential_evolution
 
     if priority not in PRIORITIES:
@@ -141,9 +143,14 @@ def fit(priority: str = "headline", *, seed: int = 1, maxiter: int | None = None
 
     box = [(math.log(b.low), math.log(b.high)) for b in free.values()]
     t0 = time.process_time()
+    generation = [0]
+
+    def step(*_a, **_k):
+        generation[0] += 1
+        progress(generation[0], int(settings["maxiter"]))
+
     with np.errstate(over="ignore", invalid="ignore"):    # inf energies of broken candidates in DE's spread test
-        res = differential_evolution(objective, box, seed=seed, **settings,
-                                     callback=(lambda *a, **k: progress()) if progress else None)
+        res = differential_evolution(objective, box, seed=seed, **settings, callback=step if progress else None)
     cpu = time.process_time() - t0
     values = {k: round_value(float(np.exp(v))) for k, v in zip(FREE, res.x)}
     out = evaluate_values(values, priority=priority, rigs=(rig, lead), bounds=table, free=free)
