@@ -57,9 +57,9 @@ SEARCH_STARTS = 3
 #: with the chunk, not with the sample count (about 150 MB per chunk for the heaviest check).
 CHUNK_SAMPLES = 5000
 #: Per-sample points kept per requirement for the report's scatter plots (and results.json
-#: evidence): all of them below this count, else this many (every fixed sample -- nominal,
-#: vertices, grid -- the worst one, the rest evenly spread over the random ones), count stated.
-PLOT_SAMPLES = 2000
+#: evidence, ``evidence.PLOT_SAMPLES``): all of them below this count, else this many (every fixed
+#: sample -- nominal, vertices, grid -- the worst one, the rest evenly spread over the random ones).
+PLOT_SAMPLES = _evidence.PLOT_SAMPLES
 #: Severity of verdicts, for "worst of children".
 VERDICT_RANK = {"pass": 0, "waived": 1, "fail": 2, "error": 3}
 
