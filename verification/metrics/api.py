@@ -20,7 +20,7 @@ from dlsq.models.loop import Loops, feedback_loops
 from dlsq.verification.cache import shared
 from dlsq.verification.metrics import frequency, step_metrics
 from dlsq.verification.metrics.polynomials import as_rows, degrees
-from dlsq.verification.metrics.roots import pole_text, rightmost, roots_rows
+from dlsq.verification.metrics.roots import pole_text, refine_clusters, rightmost, roots_rows
 from dlsq.verification.metrics.step_response import modal_step
 
 __all__ = ["Result", "evaluate", "METRICS", "UNITS", "MARGINAL_TOLERANCE", "CHUNK_ROWS", "closed_loop_poles",
@@ -57,9 +57,9 @@ class Result:
 
 def closed_loop_poles(lp: Loops, pre_den) -> np.ndarray:
     """Poles of T: roots of char = den L + num L and of den F, (n, d) complex (NaN padding)."""
-    roots = roots_rows(lp.char_poly)
+    roots = refine_clusters(lp.char_poly, roots_rows(lp.char_poly))
     if pre_den is not None and degrees(as_rows(pre_den)).max() > 0:
-        fp = roots_rows(as_rows(pre_den))
+        fp = refine_clusters(as_rows(pre_den), roots_rows(as_rows(pre_den)))
         fp = np.broadcast_to(fp, (roots.shape[0], fp.shape[1]))
         roots = np.concatenate([roots, fp], axis=1)
     return roots
@@ -106,13 +106,28 @@ def _pair(x, name):
 
 
 def _chunk(metric, lp, fd, lower, upper, opts):
+    pre_den = fd
     n = lp.char_poly.shape[0]
     # computed once per loop batch in a qualification run, shared read-only by every metric
     poles = shared("closed_loop_poles", None, (lp.char_poly, fd), lambda: closed_loop_poles(lp, fd))
     p, stable, marginal, reasons = stability_gate(poles)
+    expected = np.maximum(degrees(lp.char_poly), 0)
+    if fd is not None:
+        expected = expected + np.maximum(degrees(as_rows(fd)), 0)
+    failed = np.sum(np.isfinite(poles), axis=1) < expected
+    for i in np.flatnonzero(failed):
+        reasons[i] = "closed-loop poles could not be computed (the scaled coefficients overflow)"
+    stable = stable & ~failed
+    marginal = marginal | failed
     if metric == "stability":
         valid = ~marginal
-        return p.real, valid, np.abs(p.imag), reasons if marginal.any() else [None] * n, {"rightmost_pole": p}
+        # a static closed loop has no poles: the max over the empty set, -inf (stable)
+        static = degrees(lp.char_poly) <= 0
+        if pre_den is not None:
+            static &= degrees(as_rows(pre_den)) <= 0
+        value = np.where(static, -np.inf, p.real)
+        at = np.where(static, np.nan, np.abs(p.imag))
+        return value, valid, at, reasons if marginal.any() else [None] * n, {"rightmost_pole": p}
     if metric in ("overshoot", "settling_time"):
         tn, td = lp.closed_num, lp.closed_den
         improper = degrees(tn) > degrees(td)
@@ -128,11 +143,16 @@ def _chunk(metric, lp, fd, lower, upper, opts):
         valid = np.zeros(n, dtype=bool)
         valid[rows] = True
         if metric == "overshoot":
-            value, at, peak = step_metrics.overshoot(ms, rows, reference=opts["reference"])
-            return value, valid, at, reasons, {"peak_value": peak, "final_value": ms.final_value,
-                                               "peak_time_s": at}
-        value = step_metrics.settling_time(ms, rows, band_fraction=float(opts["band_percent"]) / 100.0)
-        return value, valid, value.copy(), reasons, {"final_value": ms.final_value}
+            value, at, peak, refused = step_metrics.overshoot(ms, rows, reference=opts["reference"])
+            extra = {"peak_value": peak, "final_value": ms.final_value, "peak_time_s": at}
+        else:
+            value, refused = step_metrics.settling_time(ms, rows,
+                                                        band_fraction=float(opts["band_percent"]) / 100.0)
+            at, extra = value.copy(), {"final_value": ms.final_value}
+        for i, why in refused.items():
+            valid[i] = False
+            reasons[i] = why
+        return value, valid, at, reasons, extra
     if metric == "tracking_envelope":
         value, at, ok, own, extra = frequency.tracking_envelope(lp, lower, upper, band_hz=float(opts["band_hz"]))
     elif metric == "bandwidth":
@@ -169,11 +189,40 @@ def evaluate(metric: str, *, open_loop, prefilter=None, lower=None, upper=None, 
     den = np.broadcast_to(den, (n, den.shape[1]))
     parts = []
     for a in range(0, n, CHUNK_ROWS):
-        lp = feedback_loops(num[a : a + CHUNK_ROWS], den[a : a + CHUNK_ROWS], fn, fd)
-        parts.append(_chunk(metric, lp, fd, lower, upper, opts))
+        parts.extend(_guarded(metric, num[a : a + CHUNK_ROWS], den[a : a + CHUNK_ROWS], fn, fd, lower, upper, opts))
     value = np.concatenate([np.asarray(p[0], dtype=float) for p in parts]) if parts else np.zeros(0)
     valid = np.concatenate([np.asarray(p[1], dtype=bool) for p in parts]) if parts else np.zeros(0, dtype=bool)
     at = np.concatenate([np.asarray(p[2], dtype=float) for p in parts]) if parts else np.zeros(0)
     reason = tuple(r for p in parts for r in p[3])
-    extra = {k: np.concatenate([np.asarray(p[4][k]) for p in parts]) for k in (parts[0][4] if parts else {})}
+    keys = [k for p in parts if p[4] is not None for k in p[4]]
+    keys = list(dict.fromkeys(keys))
+    extra = {k: np.concatenate([_extra_column(p, k) for p in parts]) for k in keys}
     return Result(metric, UNITS[metric], value, valid, at, reason, extra)
+
+
+#: what a row that the method cannot handle raises (it is then invalid, with the message as reason)
+_ROW_ERRORS = (ValueError, ArithmeticError, np.linalg.LinAlgError, OverflowError)
+
+
+def _extra_column(part, key):
+    if part[4] is not None and key in part[4]:
+        return np.asarray(part[4][key])
+    return np.full(len(part[0]), np.nan)            # a failed row: no evidence
+
+
+def _guarded(metric, num, den, fn, fd, lower, upper, opts):
+    """The chunk's parts; if the chunk raises, every row alone, and a row that still raises is
+    invalid with the error as its reason: one awkward row never aborts the batch."""
+    try:
+        return [_chunk(metric, feedback_loops(num, den, fn, fd), fd, lower, upper, opts)]
+    except _ROW_ERRORS:
+        pass
+    out = []
+    for i in range(num.shape[0]):
+        try:
+            out.append(_chunk(metric, feedback_loops(num[i : i + 1], den[i : i + 1], fn, fd), fd, lower, upper,
+                              opts))
+        except _ROW_ERRORS as e:
+            why = f"{metric} could not be computed for this loop: {type(e).__name__}: {e}"
+            out.append((np.array([np.nan]), np.array([False]), np.array([np.nan]), [why], None))
+    return out

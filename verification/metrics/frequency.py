@@ -21,7 +21,7 @@ import numpy as np
 
 from dlsq.verification.metrics.polynomials import (abs2_u, cross_u, degrees, deriv_s, deriv_u, leading,
                                                    polyadd_rows, polymul_rows, polyval_rows)
-from dlsq.verification.metrics.roots import positive_crossings
+from dlsq.verification.metrics.roots import positive_crossings, reference_frequency, roots_rows
 
 __all__ = ["bandwidth", "steady_state_error", "gain_margin", "phase_margin", "m_circle_peak",
            "tracking_envelope", "dc_gain", "TWO_PI"]
@@ -44,6 +44,68 @@ def _logderiv(p, dp, rows, w):
         return (1j * _at_jw(dp, rows, w) / _at_jw(p, rows, w)).real
 
 
+#: |p(jw)| at most this many unit roundoffs times sum_k |p_k| w^k is a zero of p on the axis to
+#: working precision (the Horner value cannot be told from 0)
+AXIS_ZERO_ULPS = 64.0
+
+
+def _axis_zero(p, rows, w):
+    """True where p(jw) = 0 to working precision (see AXIS_ZERO_ULPS)."""
+    w = np.asarray(w, dtype=float)
+    c = p[rows] if p.shape[0] > 1 else np.broadcast_to(p, (w.shape[0], p.shape[1]))
+    scale = np.zeros(w.shape)
+    for j in range(c.shape[1]):
+        scale = scale * w + np.abs(c[:, j])
+    deg = np.maximum(degrees(c), 0) + 1
+    return np.abs(_at_jw(p, rows, w)) <= AXIS_ZERO_ULPS * deg * np.finfo(float).eps * scale
+
+
+def _balanced(p_desc, w0):
+    """(q, log k) with p(w0 x) = k q(x), max_i |q_i| = 1 per row (descending in x): the polynomials in
+    u = (w / w0)^2 built from q neither over- nor underflow (w0 ~ the row's root magnitudes)."""
+    d = p_desc.shape[1] - 1
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
+        lg = np.log(np.abs(p_desc)) + np.log(w0)[:, None] * np.arange(d, -1, -1)[None, :]
+        top = np.max(np.where(p_desc != 0, lg, -np.inf), axis=1, keepdims=True)
+        top = np.where(np.isfinite(top), top, 0.0)
+        q = np.where(p_desc != 0, np.sign(p_desc) * np.exp(lg - top), 0.0)
+    return q, top[:, 0]
+
+
+def _rows_of(p, n):
+    return np.broadcast_to(p, (n, p.shape[1])) if p.shape[0] == 1 else p
+
+
+def _scale_of(n, *polys):
+    """A per-row reference frequency of a set of polynomials: that of their product."""
+    prod = np.ones((n, 1))
+    for p in polys:
+        prod = polymul_rows(prod, _rows_of(p, n))
+    return reference_frequency(prod)
+
+
+def _modal_points(n, *polys):
+    """Sample frequencies around the axis features of the polynomials' roots z = -sigma + j omega:
+    |z|, and omega + (0, -/+ sigma/2, -/+ sigma, -/+ 2 sigma, -/+ 4 sigma) for lightly damped roots
+    (sigma < omega), where a resonance or notch puts a narrow feature.  (rows, w)."""
+    rows_l, w_l = [], []
+    for p in polys:
+        r = roots_rows(_rows_of(p, n))
+        with np.errstate(invalid="ignore"):
+            ok = np.isfinite(r) & (r.imag >= 0)
+        ri, ci = np.nonzero(ok)
+        z = r[ri, ci]
+        om, sg = np.abs(z.imag), np.abs(z.real)
+        rows_l.append(ri)
+        w_l.append(np.abs(z))
+        light = om > sg
+        rl, oml, sgl = ri[light], om[light], sg[light]
+        for f in (0.0, -0.5, 0.5, -1.0, 1.0, -2.0, 2.0, -4.0, 4.0):
+            rows_l.append(rl)
+            w_l.append(oml + f * sgl)
+    return np.concatenate(rows_l), np.concatenate(w_l)
+
+
 def dc_gain(num, den) -> np.ndarray:
     """num(0)/den(0) per row (inf/NaN where den(0) = 0)."""
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -61,10 +123,16 @@ def _limit_inf(num, den) -> np.ndarray:
 
 def _stationary(a, b, rows_n, upper=None):
     """Real positive stationary points of |a(jw)/b(jw)| (crossings of d/dw log|a/b|)."""
-    aa, bb = abs2_u(a), abs2_u(b)
+    n = rows_n
+    a, b = _rows_of(a, n), _rows_of(b, n)
+    w0 = _scale_of(n, a, b)
+    qa, _ = _balanced(a, w0)
+    qb, _ = _balanced(b, w0)
+    aa, bb = abs2_u(qa), abs2_u(qb)
     poly = polyadd_rows(polymul_rows(deriv_u(aa), bb), -polymul_rows(aa, deriv_u(bb)), ascending=True)
     da, db = deriv_s(a), deriv_s(b)
-    return positive_crossings(poly, lambda r, w: _logderiv(a, da, r, w) - _logderiv(b, db, r, w), upper=upper)
+    return positive_crossings(poly, lambda r, w: _logderiv(a, da, r, w) - _logderiv(b, db, r, w), upper=upper,
+                              scale=w0, extra=_modal_points(n, a, b))
 
 
 def _first_per_row(rows, key, n):
@@ -98,9 +166,15 @@ def bandwidth(lp, *, drop_db: float = 3.0):
     level = np.abs(dc) * 10.0 ** (-drop_db / 20.0)
     ok = np.isfinite(dc) & (dc != 0.0)
     lev = np.where(ok, level, 1.0)
-    poly = polyadd_rows(abs2_u(tn), -(lev ** 2)[:, None] * abs2_u(td), ascending=True)
+    w0 = _scale_of(n, tn, td)
+    qn, kn = _balanced(tn, w0)
+    qd, kd = _balanced(td, w0)
+    with np.errstate(over="ignore", under="ignore"):
+        c2 = np.exp(2.0 * (np.log(lev) + kd - kn))
+    poly = polyadd_rows(abs2_u(qn), -c2[:, None] * abs2_u(qd), ascending=True)
     loglev = np.log(lev)
-    cr = positive_crossings(poly, lambda r, w: _logabs(tn, r, w) - _logabs(td, r, w) - loglev[r])
+    cr = positive_crossings(poly, lambda r, w: _logabs(tn, r, w) - _logabs(td, r, w) - loglev[r], scale=w0,
+                            extra=_modal_points(n, tn, td))
     falling = ~cr.rising
     pick, has = _first_per_row(cr.rows[falling], cr.w[falling], n)
     w_bw = np.full(n, np.inf)
@@ -139,10 +213,15 @@ def gain_margin(lp):
         with np.errstate(divide="ignore", invalid="ignore"):
             return (a * np.conj(b)).imag / (np.abs(a) * np.abs(b))
 
-    cr = positive_crossings(cross_u(num, den), sin_phase)
+    w0 = _scale_of(n, num, den)
+    qn, _ = _balanced(_rows_of(num, n), w0)
+    qd, _ = _balanced(_rows_of(den, n), w0)
+    cr = positive_crossings(cross_u(qn, qd), sin_phase, scale=w0, extra=_modal_points(n, num, den))
     with np.errstate(divide="ignore", invalid="ignore"):
         lc = _at_jw(num, cr.rows, cr.w) / _at_jw(den, cr.rows, cr.w)
-    neg = np.isfinite(lc) & (lc.real < 0) & (lc != 0)
+    # a zero or a pole of L on the axis flips the phase without being a crossing at a finite gain
+    flat = _axis_zero(num, cr.rows, cr.w) | _axis_zero(den, cr.rows, cr.w)
+    neg = np.isfinite(lc) & (lc.real < 0) & (lc != 0) & ~flat
     rows_l.append(cr.rows[neg])
     k_l.append(1.0 / np.abs(lc[neg]))
     w_l.append(cr.w[neg])
@@ -153,9 +232,10 @@ def gain_margin(lp):
     at = np.full(n, np.nan)
     value[has] = 20.0 * np.log10(k[inc][pick[has]])
     at[has] = wk[inc][pick[has]]
-    rpick, rhas = _first_per_row(rows[~inc], -k[~inc], n)
+    dec = k < 1.0                                             # k = 1: the loop itself is marginal there
+    rpick, rhas = _first_per_row(rows[dec], -k[dec], n)
     reduction = np.full(n, np.nan)
-    reduction[rhas] = -20.0 * np.log10(k[~inc][rpick[rhas]])
+    reduction[rhas] = -20.0 * np.log10(k[dec][rpick[rhas]])
     crossings = np.bincount(rows, minlength=n)
     return value, at, np.ones(n, dtype=bool), _none(n), {
         "gain_reduction_margin_db": reduction, "phase_crossings": crossings}
@@ -170,8 +250,14 @@ def phase_margin(lp):
     +inf if there is no gain crossing."""
     num, den = lp.open_num, lp.open_den
     n = num.shape[0]
-    poly = polyadd_rows(abs2_u(num), -abs2_u(den), ascending=True)
-    cr = positive_crossings(poly, lambda r, w: _logabs(num, r, w) - _logabs(den, r, w))
+    w0 = _scale_of(n, num, den)
+    qn, kn = _balanced(_rows_of(num, n), w0)
+    qd, kd = _balanced(_rows_of(den, n), w0)
+    with np.errstate(over="ignore", under="ignore"):
+        c2 = np.exp(2.0 * (kd - kn))
+    poly = polyadd_rows(abs2_u(qn), -c2[:, None] * abs2_u(qd), ascending=True)
+    cr = positive_crossings(poly, lambda r, w: _logabs(num, r, w) - _logabs(den, r, w), scale=w0,
+                            extra=_modal_points(n, num, den))
     lc = _at_jw(num, cr.rows, cr.w) / _at_jw(den, cr.rows, cr.w)
     pm = _wrap_deg(180.0 + np.degrees(np.angle(lc)))
     pick, has = _first_per_row(cr.rows, pm, n)
@@ -193,6 +279,9 @@ def _max_abs_ratio(a, b, rows_n, upper=None):
     with np.errstate(divide="ignore", invalid="ignore"):
         vals = np.abs(_at_jw(a, cr.rows, cr.w) / _at_jw(b, cr.rows, cr.w))
         v0 = np.abs(dc_gain(a, b))
+    # a zero of b on the axis (an ideal notch of T, ...): |a/b| is unbounded there
+    pole = _axis_zero(b, cr.rows, cr.w) & ~_axis_zero(a, cr.rows, cr.w)
+    vals = np.where(pole, np.inf, vals)
     best = np.where(np.isnan(v0), -np.inf, v0)
     at = np.zeros(n)
     if upper is None:

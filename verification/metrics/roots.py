@@ -17,12 +17,13 @@ from __future__ import annotations
 
 from typing import Callable, NamedTuple
 
+import mpmath as mp
 import numpy as np
 
 from dlsq.verification.metrics.polynomials import as_rows, degrees
 
-__all__ = ["reference_frequency", "scaled_roots", "roots_rows", "rightmost", "pole_text", "bisect_bracket",
-           "Peak", "golden_max", "Crossings", "positive_crossings", "TIGHT_BRACKET"]
+__all__ = ["reference_frequency", "scaled_roots", "roots_rows", "refine_clusters", "rightmost", "pole_text",
+           "bisect_bracket", "Peak", "golden_max", "Crossings", "positive_crossings", "TIGHT_BRACKET"]
 
 
 def _trim_leading(poly: np.ndarray) -> np.ndarray:
@@ -35,25 +36,30 @@ def _trim_leading(poly: np.ndarray) -> np.ndarray:
 
 def reference_frequency(poly) -> np.ndarray:
     """Per-row ``w0 = |a_j / a_0|^(1/(d-j))`` (a_j the lowest nonzero coefficient): the geometric mean
-    of the nonzero root magnitudes.  1 rad/s for a row with a single nonzero coefficient."""
+    of the nonzero root magnitudes.  1 rad/s for a row with a single nonzero coefficient.  Computed
+    from logarithms, so coefficients near the ends of the float range neither over- nor underflow."""
     p = _trim_leading(as_rows(poly))
     d = p.shape[1] - 1
     if d == 0:
         return np.ones(p.shape[0])
     nz = p != 0.0
+    lead_i = np.argmax(nz, axis=1)                       # index of the highest nonzero coefficient
     last = d - np.argmax(nz[:, ::-1], axis=1)           # index of the lowest nonzero coefficient
-    span = last.astype(float)                            # d - j in descending-power terms: last - 0
-    lowest = np.abs(p[np.arange(p.shape[0]), last])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        w0 = np.where(span > 0, (lowest / np.abs(p[:, 0])) ** (1.0 / np.maximum(span, 1.0)), 1.0)
+    span = (last - lead_i).astype(float)
+    r = np.arange(p.shape[0])
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        lw = (np.log(np.abs(p[r, last])) - np.log(np.abs(p[r, lead_i]))) / np.maximum(span, 1.0)
+        w0 = np.where(span > 0, np.exp(lw), 1.0)
     return np.where(np.isfinite(w0) & (w0 > 0), w0, 1.0)
 
 
 def _scaled(poly: np.ndarray, w0: np.ndarray) -> np.ndarray:
     """Monic coefficients of q(x) = p(w0 x) / (a_0 w0^d), rows (n, d+1)."""
     d = poly.shape[1] - 1
-    q = poly * w0[:, None] ** np.arange(d, -1, -1)[None, :]
-    return q / q[:, :1]
+    with np.errstate(divide="ignore", over="ignore", under="ignore", invalid="ignore"):
+        lg = np.log(np.abs(poly)) + np.log(w0)[:, None] * np.arange(d, -1, -1)[None, :]
+        q = np.sign(poly) * np.sign(poly[:, :1]) * np.exp(lg - lg[:, :1])
+    return np.where(poly == 0.0, 0.0, q)
 
 
 def scaled_roots(poly) -> np.ndarray:
@@ -72,7 +78,11 @@ def scaled_roots(poly) -> np.ndarray:
     if d > 1:
         idx = np.arange(d - 1)
         comp[:, idx + 1, idx] = 1.0
-    return np.linalg.eigvals(comp) * w0[:, None]
+    fin = np.all(np.isfinite(comp), axis=(1, 2))
+    out = np.full((n, d), np.nan + 0j)
+    if fin.any():       # a row whose scaled coefficients overflow has no float roots (NaN: the caller decides)
+        out[fin] = np.linalg.eigvals(comp[fin]) * w0[fin, None]
+    return out
 
 
 def roots_rows(poly) -> np.ndarray:
@@ -86,6 +96,84 @@ def roots_rows(poly) -> np.ndarray:
             continue
         rows = np.flatnonzero(deg == d)
         out[rows, :d] = scaled_roots(p[rows, k - 1 - d:])
+    return out
+
+
+#: poles closer than this (relative) are linked into one cluster
+CLUSTER_LINK = 0.02
+#: a cluster of m roots spread over a relative distance delta is ill conditioned (companion error
+#: ~ eps / delta^(m-1), ~ eps^(1/m) for a repeated root) when delta^(m-1) < this: its row is re-solved
+CLUSTER_CONDITION = 1e-7
+#: digits of the extended-precision re-solution of an ill-conditioned row
+CLUSTER_DIGITS = 40
+
+
+def _ill_conditioned(r: np.ndarray) -> bool:
+    """True if the roots of one row contain a cluster whose companion eigenvalues are unreliable."""
+    r = r[np.isfinite(r)]
+    m = r.size
+    if m < 2:
+        return False
+    mag = np.maximum(np.abs(r)[:, None], np.abs(r)[None, :])
+    dist = np.abs(r[:, None] - r[None, :])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = np.where(mag > 0, dist / mag, 0.0)
+    link = rel <= CLUSTER_LINK
+    label = np.arange(m)
+    for _ in range(m):                                  # single linkage by label propagation
+        label = np.min(np.where(link, label[None, :], m), axis=1)
+    for c in np.unique(label):
+        members = np.flatnonzero(label == c)
+        if members.size < 2:
+            continue
+        spread = float(rel[np.ix_(members, members)].max())
+        if spread ** (members.size - 1) < CLUSTER_CONDITION:
+            return True
+    return False
+
+
+def _mp_roots(row: np.ndarray) -> np.ndarray | None:
+    """Roots of one descending row (exact float coefficients) in CLUSTER_DIGITS-digit arithmetic."""
+
+    c = [mp.mpf(float(x)) for x in row]
+    while len(c) > 1 and c[0] == 0:
+        c = c[1:]
+    if len(c) < 2:
+        return np.zeros(0, dtype=complex)
+    with mp.workdps(CLUSTER_DIGITS):
+        try:
+            r = mp.polyroots(c, maxsteps=400, extraprec=4 * CLUSTER_DIGITS)
+        except mp.libmp.libhyper.NoConvergence:
+            return None
+    return np.array([complex(x) for x in r])
+
+
+def refine_clusters(poly, roots) -> np.ndarray:
+    """``roots`` (n, d) of the rows of ``poly`` (as from :func:`roots_rows`), with every row that has an
+    ill-conditioned cluster (nearly repeated roots, see CLUSTER_CONDITION) re-solved exactly in
+    extended precision (mpmath); if that does not converge, the cluster's members are replaced by
+    their centroid (well conditioned: -1/m of the sum of the cluster's roots)."""
+    p = as_rows(poly)
+    out = np.array(roots, dtype=complex, copy=True)
+    for i in range(out.shape[0]):
+        r = out[i]
+        if not _ill_conditioned(r):
+            continue
+        exact = _mp_roots(p[i])
+        fin = np.flatnonzero(np.isfinite(r))
+        if exact is not None and exact.size == fin.size:
+            out[i, fin] = exact
+            continue
+        rr = r[fin]
+        rel = np.abs(rr[:, None] - rr[None, :]) / np.maximum(np.abs(rr)[:, None], np.abs(rr)[None, :])
+        link = rel <= CLUSTER_LINK
+        label = np.arange(rr.size)
+        for _ in range(rr.size):
+            label = np.min(np.where(link, label[None, :], rr.size), axis=1)
+        for c in np.unique(label):
+            members = label == c
+            rr[members] = rr[members].mean()
+        out[i, fin] = rr
     return out
 
 
@@ -164,79 +252,164 @@ class Crossings(NamedTuple):
     rising: np.ndarray     # (m,) bool: the sign function goes from negative to positive
 
 
-#: relative half-width of the first, tight bracket tried around an eigenvalue candidate
-TIGHT_BRACKET = 1e-7
-#: Illinois iterations on a bracket in log w (superlinear: from a factor-1e3 bracket of a simple
-#: root to machine precision in ~12; a bisection step is taken wherever the secant leaves the bracket)
+#: relative offsets of the sample ladder placed around every near-real eigenvalue candidate
+LADDER = (1e-9, 1e-7, 1e-5, 1e-3, 3e-2)
+#: log-spaced scan points per decade between the smallest and the largest candidate
+SCAN_PER_DECADE = 6
+#: Illinois iterations on a bracket in log w before the bisection that finishes every bracket
 ILLINOIS_STEPS = 18
+#: a refined bracket is accepted when (hi - lo) <= CONVERGED * hi (or no float lies in between)
+CONVERGED = 4e-16
+#: bisection steps after Illinois; enough to finish any bracket of positive floats (~2100 bits)
+MAX_BISECTIONS = 1100
+# kept for callers of the former tight-bracket scheme (no longer used)
+TIGHT_BRACKET = 1e-7
 
 
-def _illinois(func, rows, a, b, fa, fb, steps: int = ILLINOIS_STEPS):
-    """Vectorised Illinois regula falsi for a root of func(rows, x) in [a, b] (fa, fb of opposite
-    sign); brackets stay valid; returns the end with the smaller |f| (or the midpoint if equal)."""
-    side = np.zeros(a.shape, dtype=int)
-    for _ in range(steps):
+def _refine(func, rows, lo, hi, flo, fhi):
+    """Root of ``func(rows, w)`` in every bracket [lo, hi] (flo, fhi of opposite sign): Illinois
+    regula falsi in log w (superlinear for simple roots), then bisection in w until every bracket
+    is CONVERGED (checked: the returned point lies in a sign-changing bracket that narrow).
+    Returns (w, rising)."""
+    lo, hi = np.array(lo, dtype=float), np.array(hi, dtype=float)
+    fa, fb = np.array(flo, dtype=float), np.array(fhi, dtype=float)
+    sa = np.sign(fa)
+    side = np.zeros(lo.shape, dtype=int)
+    for _ in range(ILLINOIS_STEPS):
+        a, b = np.log(lo), np.log(hi)
         with np.errstate(divide="ignore", invalid="ignore"):
             x = b - fb * (b - a) / (fb - fa)
-        x = np.where(np.isfinite(x) & (x > a) & (x < b), x, 0.5 * (a + b))
-        fx = func(rows, x)
-        left = np.sign(fx) == np.sign(fa)              # root in [x, b]
-        a, fa = np.where(left, x, a), np.where(left, fx, fa)
-        b, fb = np.where(left, b, x), np.where(left, fb, fx)
-        fb = np.where(left & (side == 1), 0.5 * fb, fb)
-        fa = np.where(~left & (side == -1), 0.5 * fa, fa)
-        side = np.where(left, 1, -1)
-    return np.where(np.abs(fa) < np.abs(fb), a, np.where(np.abs(fb) < np.abs(fa), b, 0.5 * (a + b)))
+        wx = np.exp(np.where(np.isfinite(x) & (x > a) & (x < b), x, 0.5 * (a + b)))
+        inside = (wx > lo) & (wx < hi)
+        fx = func(rows, np.where(inside, wx, lo))
+        good = inside & np.isfinite(fx) & (fx != 0)
+        left = np.sign(fx) == sa                       # root in [x, b]
+        upd_lo, upd_hi = good & left, good & ~left
+        lo, fa = np.where(upd_lo, wx, lo), np.where(upd_lo, fx, fa)
+        hi, fb = np.where(upd_hi, wx, hi), np.where(upd_hi, fx, fb)
+        fb = np.where(upd_lo & (side == 1), 0.5 * fb, fb)
+        fa = np.where(upd_hi & (side == -1), 0.5 * fa, fa)
+        side = np.where(upd_lo, 1, np.where(upd_hi, -1, side))
+        if not good.any():
+            break
+    active = np.ones(lo.shape, dtype=bool)
+    for _ in range(MAX_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        active &= ~((hi - lo <= CONVERGED * hi) | (mid <= lo) | (mid >= hi))
+        if not active.any():
+            break
+        idx = np.flatnonzero(active)
+        fm = func(rows[idx], mid[idx])
+        zero = fm == 0
+        go_lo = (np.sign(fm) == sa[idx]) | ~np.isfinite(fm)   # NaN: shrink from below (stays a bracket)
+        lo[idx] = np.where(go_lo | zero, mid[idx], lo[idx])
+        hi[idx] = np.where(~go_lo | zero, mid[idx], hi[idx])
+    return 0.5 * (lo + hi), sa < 0
+
+
+def _candidates(poly_u, scale):
+    """Per-row candidate frequencies from the eigenvalues of the u-polynomials: (rows, w, near_real)."""
+    u = as_rows(poly_u)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        top = np.max(np.abs(u), axis=1, keepdims=True)
+        u = np.where(top > 0, u / np.where(top > 0, top, 1.0), 0.0)
+    r = roots_rows(u[:, ::-1])
+    with np.errstate(invalid="ignore"):
+        fin = np.isfinite(r) & (np.abs(r) > 0)
+        mod = np.sqrt(np.abs(r))
+        near = fin & (r.real > 0) & (np.abs(r.imag) <= 0.58 * r.real)
+        pos = fin & (r.real > 0)
+    sc = np.ones(u.shape[0]) if scale is None else np.asarray(scale, dtype=float)
+    rows_m, cols_m = np.nonzero(fin)
+    rows_p, cols_p = np.nonzero(pos)
+    rows = np.concatenate([rows_m, rows_p])
+    w = np.concatenate([mod[rows_m, cols_m], np.sqrt(r.real[rows_p, cols_p])]) * sc[rows]
+    nr = np.concatenate([near[rows_m, cols_m], near[rows_p, cols_p]])
+    return rows, w, nr
 
 
 def positive_crossings(poly_u, sign_fn: Callable[[np.ndarray, np.ndarray], np.ndarray], *,
-                       upper=None) -> Crossings:
+                       upper=None, scale=None, extra=None) -> Crossings:
     """Every sign change of ``sign_fn`` at a real positive root of the polynomial rows ``poly_u``.
 
-    ``poly_u`` (n, k): ascending coefficients of a polynomial in u = w^2 whose positive roots are the
-    crossings; ``sign_fn(rows (m,), w (m,)) -> (m,)`` a well-conditioned real function of w with the
-    same sign as the polynomial (NaN where undefined); ``upper`` (n,) optional: only roots with
-    w < upper.  Each candidate sqrt(Re u_c) (roots with Re u_c > 0 within 30 deg of the real axis) is
-    bracketed by its neighbours' geometric midpoints (first/last: a factor 1e3 out); a bracket
-    whose ends differ in sign is refined on ``sign_fn`` by Illinois regula falsi in log w (first on the
-    tight bracket c (1 -/+ 1e-7) when that already changes sign), superlinear to machine precision.
+    ``poly_u`` (n, k): ascending coefficients of a polynomial in u = (w / scale)^2 (``scale`` (n,),
+    1 if omitted) whose positive roots are the crossings; ``sign_fn(rows (m,), w (m,)) -> (m,)`` a
+    well-conditioned real function of w with the same sign as the polynomial (NaN where
+    undefined); ``upper`` (n,) optional: only roots with w < upper; ``extra`` optional (rows, w):
+    further sample frequencies (e.g. the modal frequencies of the underlying polynomials).
+
+    The eigenvalues only *seed* a sign-change scan of ``sign_fn`` itself: every eigenvalue u_c
+    gives the samples sqrt|u_c| and sqrt(Re u_c); near-real ones a ladder c (1 -/+ 1e-9 ... 3e-2);
+    the scan adds SCAN_PER_DECADE log-spaced points over [min c / 1e3, max c 1e3] and the geometric
+    midpoints of consecutive samples.  A real root perturbed off the axis or far along it by an
+    ill-conditioned polynomial is therefore still bracketed by the samples around it.  Every sign
+    change between consecutive samples is a certified bracket, refined by Illinois regula falsi in
+    log w and finished by bisection to (hi - lo) <= 4e-16 hi (checked, see :func:`_refine`).
     """
     u = as_rows(poly_u)
-    r = roots_rows(u[:, ::-1])
-    with np.errstate(invalid="ignore"):
-        ok = np.isfinite(r) & (r.real > 0) & (np.abs(r.imag) <= 0.58 * r.real)
-        if upper is not None:
-            ok &= np.sqrt(np.abs(r.real)) < np.asarray(upper, dtype=float)[:, None]
-    rows, cols = np.nonzero(ok)
+    n = u.shape[0]
+    rows, w, near = _candidates(u, scale)
+    lad = np.array(LADDER)
+    factors = np.concatenate([1.0 - lad, 1.0 + lad])
+    rl = np.repeat(rows[near], factors.size)
+    wl = (w[near][:, None] * factors[None, :]).ravel()
+    parts_r, parts_w = [rows, rl], [w, wl]
+    if extra is not None:
+        er, ew = extra
+        er, ew = np.asarray(er, dtype=int), np.asarray(ew, dtype=float)
+        ok = np.isfinite(ew) & (ew > 0)
+        parts_r.append(er[ok])
+        parts_w.append(ew[ok])
+    rows = np.concatenate(parts_r)
+    w = np.concatenate(parts_w)
     if rows.size == 0:
         return Crossings(np.zeros(0, dtype=int), np.zeros(0), np.zeros(0, dtype=bool))
-    c = np.sqrt(r.real[rows, cols])
-    order = np.lexsort((c, rows))
-    rows, c = rows[order], c[order]
-    keep = np.ones(c.size, dtype=bool)                      # drop duplicates (double candidates)
-    keep[1:] = ~((rows[1:] == rows[:-1]) & (c[1:] <= c[:-1] * (1.0 + 1e-12)))
-    rows, c = rows[keep], c[keep]
-    first = np.ones(c.size, dtype=bool)
-    first[1:] = rows[1:] != rows[:-1]
-    last = np.ones(c.size, dtype=bool)
-    last[:-1] = rows[1:] != rows[:-1]
-    lo = np.where(first, c * 1e-3, np.sqrt(np.roll(c, 1) * c))
-    hi = np.where(last, c * 1e3, np.sqrt(np.roll(c, -1) * c))
+    # per-row span: the scan grid and the outer ends
+    lo_r = np.full(n, np.inf)
+    hi_r = np.zeros(n)
+    np.minimum.at(lo_r, rows, w)
+    np.maximum.at(hi_r, rows, w)
+    has = np.isfinite(lo_r) & (hi_r > 0)
+    lo_r = np.where(has, lo_r * 1e-3, 1.0)
+    hi_r = np.where(has, hi_r * 1e3, 1.0)
     if upper is not None:
-        hi = np.minimum(hi, np.asarray(upper, dtype=float)[rows])
-    tlo, thi = c * (1.0 - TIGHT_BRACKET), np.minimum(c * (1.0 + TIGHT_BRACKET), hi)
-    f = sign_fn(np.concatenate([rows] * 4), np.concatenate([lo, hi, tlo, thi]))
-    flo, fhi, ftlo, fthi = np.split(f, 4)
-    tight = (np.sign(ftlo) * np.sign(fthi) < 0) & (tlo > lo)
-    outer = np.sign(flo) * np.sign(fhi) < 0
-    use = tight | outer
-    rows, c = rows[use], c[use]
-    lo = np.where(tight, tlo, lo)[use]
-    hi = np.where(tight, thi, hi)[use]
-    flo = np.where(tight, ftlo, flo)[use]
-    rising = np.where(tight, fthi, fhi)[use] > 0
-    if rows.size:
-        fhi = np.where(tight, fthi, fhi)[use]
-        x = _illinois(lambda r, xx: sign_fn(r, np.exp(xx)), rows, np.log(lo), np.log(hi), flo, fhi)
-        return Crossings(rows, np.exp(x), rising)
-    return Crossings(rows, np.sqrt(lo * hi), rising)
+        up = np.broadcast_to(np.asarray(upper, dtype=float), (n,))
+        hi_r = np.where(has, np.minimum(hi_r, up), hi_r)
+    decades = np.where(has, np.log10(np.maximum(hi_r / lo_r, 1.0)), 0.0)
+    cnt = np.where(has, np.ceil(decades * SCAN_PER_DECADE).astype(np.int64) + 1, 0)
+    sr = np.repeat(np.arange(n), cnt)
+    start = np.cumsum(cnt) - cnt
+    k = np.arange(sr.size) - start[sr]
+    frac = k / np.maximum(cnt[sr] - 1, 1)
+    sw = lo_r[sr] * (hi_r[sr] / lo_r[sr]) ** frac
+    rows = np.concatenate([rows, sr, np.flatnonzero(has), np.flatnonzero(has)])
+    w = np.concatenate([w, sw, lo_r[has], hi_r[has]])
+    keep = np.isfinite(w) & (w > 0) & has[rows]
+    if upper is not None:
+        keep &= w <= up[rows]
+    rows, w = rows[keep], w[keep]
+    order = np.lexsort((w, rows))
+    rows, w = rows[order], w[order]
+    uniq = np.ones(w.size, dtype=bool)
+    uniq[1:] = (rows[1:] != rows[:-1]) | (w[1:] != w[:-1])
+    rows, w = rows[uniq], w[uniq]
+    # geometric midpoints of consecutive samples
+    same = rows[1:] == rows[:-1]
+    mid_r = rows[:-1][same]
+    mid_w = np.sqrt(w[:-1][same] * w[1:][same])
+    rows = np.concatenate([rows, mid_r])
+    w = np.concatenate([w, mid_w])
+    order = np.lexsort((w, rows))
+    rows, w = rows[order], w[order]
+    f = sign_fn(rows, w)
+    ok = np.isfinite(f) & (f != 0)
+    rows, w, f = rows[ok], w[ok], f[ok]
+    change = (rows[1:] == rows[:-1]) & (np.sign(f[1:]) != np.sign(f[:-1]))
+    i = np.flatnonzero(change)
+    if upper is not None:
+        i = i[w[i + 1] < up[rows[i + 1]] * (1.0 + 1e-300)]
+    if i.size == 0:
+        return Crossings(np.zeros(0, dtype=int), np.zeros(0), np.zeros(0, dtype=bool))
+    rr = rows[i]
+    x, rising = _refine(sign_fn, rr, w[i], w[i + 1], f[i], f[i + 1])
+    return Crossings(rr, x, rising)

@@ -29,7 +29,7 @@ __all__ = ["overshoot", "settling_time", "time_grid", "PEAK_EPS", "GRID_STEP", "
 PEAK_EPS = 1e-9
 #: grid step times the largest |p_k| of the live modes (rad)
 GRID_STEP = 0.5
-#: refuse to grid more than this many points for one row (ValueError: such a loop needs a closer look)
+#: refuse to grid more than this many points for one row (that row is invalid, with the reason)
 MAX_POINTS = 5_000_000
 _ILLINOIS = 16      # Illinois iterations: from a grid interval to machine precision for a simple root
 
@@ -69,10 +69,6 @@ def time_grid(ms: ModalStep, rows: np.ndarray, t_end: np.ndarray):
     cnt = np.where((length > 0) & (cnt < 1), 1, cnt).astype(np.int64)
     per_row = cnt.sum(axis=1) + 1
     m = int(per_row.max(initial=1))
-    if m > MAX_POINTS:
-        i = int(np.argmax(per_row))
-        raise ValueError(f"step response of row {int(rows[i])} needs {int(per_row[i])} grid points "
-                         f"(> {MAX_POINTS}): its modes span too many time scales")
     steps = length / np.maximum(cnt, 1)
     runs = np.concatenate([np.ones((rows.size, 1), dtype=np.int64), cnt, (m - per_row)[:, None]], axis=1)
     dt = np.repeat(np.concatenate([np.zeros((rows.size, 1)), steps, np.zeros((rows.size, 1))], axis=1).ravel(),
@@ -120,10 +116,13 @@ def _dense_eval(ms: ModalStep, rows: np.ndarray, t: np.ndarray, runs: np.ndarray
                 dy[live] += add_d
     y[:, 0] = ms.direct[rows]
     fb = np.flatnonzero(ms.fallback[rows])
+    own = m - runs[:, -1]                              # a row's own points; the rest pads with t_end
     for i in fb:
-        rw = np.full(t.shape[1], rows[i])
-        y[i] = ms.at(rw, t[i])
-        dy[i] = ms.at(rw, t[i], derivative=True)
+        k = int(own[i])
+        rw = np.full(k, rows[i])
+        y[i, :k] = ms.at(rw, t[i, :k])
+        dy[i, :k] = ms.at(rw, t[i, :k], derivative=True)
+        y[i, k:], dy[i, k:] = y[i, k - 1], dy[i, k - 1]
     return y, dy
 
 
@@ -183,14 +182,18 @@ def _best_per_row(r, v, n):
 
 def _overshoot_rows(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_value"):
     """100 (sup_t s y - |T(0)|) / |T(0)| (%), s = sign T(0) (sup over t >= 0 including t -> inf);
-    ``reference="command"``: 100 (sup_t y - 1).  Rows ``rows`` only; (value, at, peak) arrays (n,)."""
+    ``reference="command"``: 100 (sup_t y - 1), sup y over t >= 0 including the limit T(0) (s = +1:
+    the command's direction, whatever the sign of T(0)).  ``at`` and ``peak`` describe that same
+    supremum (peak = sup s y times s; at = NaN when the supremum is the limit).  Rows ``rows`` only;
+    (value, at, peak) arrays (n,)."""
     n = len(ms)
     value, at, peak = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
     if rows.size == 0:
         return value, at, peak
     final = ms.final_value[rows]
-    s = np.sign(final)
-    fa = np.abs(final)
+    # the direction the peak is measured in: that of T(0) (final_value), or the command's (+1)
+    s = np.sign(final) if reference != "command" else np.ones(rows.size)
+    fa = s * final                                     # the floor: the limit t -> inf in that direction
     t_end = np.zeros(n)
     t_end[rows] = _horizon(ms, PEAK_EPS * np.abs(ms.final_value))[rows]
     t, runs, steps = time_grid(ms, rows, t_end)
@@ -215,8 +218,7 @@ def _overshoot_rows(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_
         best = np.where(up, bz, best)
         best_t = np.where(up, tp[np.maximum(bi, 0)] if bi.size else best_t, best_t)
     if reference == "command":
-        ysup = np.where(s > 0, best, np.maximum(final, y.max(axis=1)))
-        value[rows] = 100.0 * (ysup - 1.0)
+        value[rows] = 100.0 * (best - 1.0)
     else:
         value[rows] = 100.0 * (best - fa) / fa
     at[rows] = best_t
@@ -272,22 +274,62 @@ def _settling_rows(ms: ModalStep, rows: np.ndarray, *, band_fraction: float = 0.
     return value
 
 
+def _grid_points(ms: ModalStep, rows: np.ndarray, t_end: np.ndarray) -> np.ndarray:
+    """Number of grid points :func:`time_grid` would give each of ``rows``."""
+    if rows.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    tau = ms.alive_until()[rows]
+    mag = np.where(np.isfinite(ms.poles[rows]) & (tau > 0), np.abs(ms.poles[rows]), 0.0)
+    order = np.argsort(tau, axis=1)
+    ri = np.arange(rows.size)[:, None]
+    tau_s, mag_s = tau[ri, order], mag[ri, order]
+    te = t_end[rows][:, None]
+    b = np.minimum(np.concatenate([np.zeros((rows.size, 1)), tau_s], axis=1), te)
+    b[:, -1] = te[:, 0]
+    omega = np.maximum.accumulate(mag_s[:, ::-1], axis=1)[:, ::-1]
+    length = np.diff(b, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        cnt = np.where(length > 0, np.ceil(length * omega / GRID_STEP), 0)
+    cnt = np.where((length > 0) & (cnt < 1), 1, cnt)
+    total = cnt.sum(axis=1) + 1
+    return np.where(np.isfinite(total), np.minimum(total, 2.0 ** 62), 2.0 ** 62).astype(np.int64)
+
+
+def _split_refused(ms: ModalStep, rows: np.ndarray, t_end: np.ndarray):
+    """(rows that fit MAX_POINTS, {row: reason} for those that do not)."""
+    rows = np.asarray(rows, dtype=int)
+    pts = _grid_points(ms, rows, t_end)
+    bad = pts > MAX_POINTS
+    refused = {}
+    for i in np.flatnonzero(bad):
+        r = int(rows[i])
+        p = ms.poles[r]
+        p = p[np.isfinite(p)]
+        slow, fast = float(np.min(np.abs(p.real))), float(np.max(np.abs(p)))
+        refused[r] = (f"step response needs {int(pts[i]):,} grid points (> {MAX_POINTS:,}): its modes span "
+                      f"too many time scales (slowest decay {slow:.3g} 1/s, fastest mode {fast:.3g} rad/s)")
+    return rows[~bad], refused
+
+
 def overshoot(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_value"):
-    """Overshoot of the rows ``rows`` (see :func:`_overshoot_rows`): (value, at, peak) arrays (n,)."""
+    """Overshoot of the rows ``rows`` (see :func:`_overshoot_rows`): (value, at, peak, refused) with
+    arrays (n,) and ``refused`` {row: reason} for rows whose grid would exceed MAX_POINTS (NaN)."""
     n = len(ms)
     value, at, peak = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
     t_end = _horizon(ms, PEAK_EPS * np.abs(ms.final_value))
-    for g in _groups(ms, np.asarray(rows, dtype=int), t_end):
+    rows, refused = _split_refused(ms, rows, t_end)
+    for g in _groups(ms, rows, t_end):
         v, a, p = _overshoot_rows(ms, g, reference=reference)
         value[g], at[g], peak[g] = v[g], a[g], p[g]
-    return value, at, peak
+    return value, at, peak, refused
 
 
 def settling_time(ms: ModalStep, rows: np.ndarray, *, band_fraction: float = 0.02):
-    """Settling time of the rows ``rows`` (see :func:`_settling_rows`), (n,)."""
+    """Settling time of the rows ``rows`` (see :func:`_settling_rows`): (value (n,), refused)."""
     n = len(ms)
     value = np.full(n, np.nan)
     t_end = _horizon(ms, np.maximum(band_fraction * np.abs(ms.final_value), 1e-300))
-    for g in _groups(ms, np.asarray(rows, dtype=int), t_end):
+    rows, refused = _split_refused(ms, rows, t_end)
+    for g in _groups(ms, rows, t_end):
         value[g] = _settling_rows(ms, g, band_fraction=band_fraction)[g]
-    return value
+    return value, refused
