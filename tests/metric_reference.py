@@ -1,4 +1,4 @@
-"""Independent high-precision references for the exact metrics (mpmath, 30 digits).
+"""Independent high-precision references for the exact metrics (mpmath, ``DPS`` = 60 digits).
 
 Frequency metrics: the polynomials in u = w^2 are formed in mpmath arithmetic from the (exactly
 converted) float coefficients and solved with ``mpmath.polyroots``; values at the roots in
@@ -14,7 +14,8 @@ import math
 import mpmath as mp
 import numpy as np
 
-mp.mp.dps = 30
+DPS = 60
+mp.mp.dps = DPS
 
 
 def _mp(c):
@@ -74,10 +75,12 @@ def _proots(c):
         c = c[1:]
     if len(c) < 2:
         return []
+    top = max(abs(x) for x in c)
+    c = [x / top for x in c]
     try:                                  # mpmath >= 1.4 prefers ascending coefficients
-        return mp.polyroots(c[::-1], maxsteps=200, extraprec=120, asc=True)
+        return mp.polyroots(c[::-1], maxsteps=2000, extraprec=4 * DPS, asc=True)
     except TypeError:
-        return mp.polyroots(c, maxsteps=200, extraprec=120)
+        return mp.polyroots(c, maxsteps=2000, extraprec=4 * DPS)
 
 
 def _positive(c):
@@ -85,7 +88,7 @@ def _positive(c):
     out = []
     for r in _proots(c):
         r = mp.mpc(r)
-        if r.real > 0 and abs(r.imag) <= mp.mpf(10) ** -25 * abs(r):
+        if r.real > 0 and abs(r.imag) <= mp.mpf(10) ** -(DPS // 3) * abs(r):
             out.append(mp.sqrt(r.real))
     return sorted(out)
 
@@ -136,12 +139,29 @@ def phase_margin(num, den):
     return min(pm) if pm else math.inf
 
 
+def _axis_roots(c):
+    """w > 0 with c(jw) = 0 exactly (to DPS/2 digits): roots of c on the imaginary axis."""
+    out = []
+    for r in _proots(c):
+        r = mp.mpc(r)
+        if abs(r.imag) > 0 and abs(r.real) <= mp.mpf(10) ** -(DPS // 2) * abs(r):
+            out.append(abs(r.imag))
+    return out
+
+
+def _ratio(a, b, w):
+    num, den = abs(_ev(a, 1j * w)), abs(_ev(b, 1j * w))
+    if den == 0 or den <= mp.mpf(10) ** -(DPS // 2) * sum(abs(x) * w ** i for i, x in enumerate(reversed(b))):
+        return mp.inf if num != 0 else mp.mpf(0)
+    return num / den
+
+
 def _max_ratio(a, b, upper=None):
     """max over 0 <= w (<= upper) of |a(jw)/b(jw)| (descending mp coefficient lists)."""
     aa, bb = _abs2(a), _abs2(b)
     poly = _add(_mul(_deriv(aa), bb), _scale(_mul(aa, _deriv(bb)), -1))
-    cands = [mp.mpf(0)] + [w for w in _positive(poly) if upper is None or w <= upper]
-    vals = [abs(_ev(a, 1j * w) / _ev(b, 1j * w)) for w in cands]
+    cands = [mp.mpf(0)] + [w for w in _positive(poly) + _axis_roots(b) if upper is None or w <= upper]
+    vals = [_ratio(a, b, w) for w in cands]
     if upper is not None:
         vals.append(abs(_ev(a, 1j * upper) / _ev(b, 1j * upper)))
     elif len(a) == len(b):
@@ -184,60 +204,122 @@ def envelope_db(num, den, pre, lower, upper, band_hz):
 
 # ----------------------------------------------------------------------------------- step response
 class Step:
-    """y(t) of T = tn/td (mp coefficient lists, proper, distinct poles)."""
+    """y(t) of T = tn/td (mp coefficient lists, proper).  Modal form with repeated poles: roots of td
+    within 1e-12 relative (DPS/5 digits) are one pole p of multiplicity m at their centroid, and
+    y(t) = T(0) + Re sum_p e^(pt) sum_j h_j t^j with the confluent residues of Y(s) = T(s)/s from the
+    Taylor coefficients of H(s) = (s - p)^m R(s) / (s td(s)) at p (R the strictly proper remainder)."""
 
     def __init__(self, tn, td):
         tn = [mp.mpf(0)] * (len(td) - len(tn)) + list(tn)
         self.d = tn[0] / td[0] if len(tn) == len(td) else mp.mpf(0)
         rem = _add(tn, _scale(td, -self.d))[1:]
         self.final = tn[-1] / td[-1]
-        self.p = [mp.mpc(r) for r in _proots(td)]
-        dd = _deriv(td)
-        self.c = [_ev(rem, p) / _ev(dd, p) / p for p in self.p]
+        roots = [mp.mpc(r) for r in _proots(td)]
+        clusters = []
+        for r in roots:
+            for c in clusters:
+                if abs(r - c[0] / len(c[1])) <= mp.mpf(10) ** -(DPS // 5) * max(abs(r), 1e-300):
+                    c[0] += r
+                    c[1].append(r)
+                    break
+            else:
+                clusters.append([r, [r]])
+        self.modes = []               # (p, [h_0 .. h_{m-1}]): y contains e^(pt) sum_j h_j t^j
+        lead = td[0]
+        for c in clusters:
+            p, m = c[0] / len(c[1]), len(c[1])
+            others = [q for k in clusters if k is not c for q in [k[0] / len(k[1])] * len(k[1])]
+
+            def big_h(s, others=others):
+                out = _ev(rem, s) / (s * lead)
+                for q in others:
+                    out /= (s - q)
+                return out
+
+            tay = mp.taylor(big_h, p, m - 1) if m > 1 else [big_h(p)]
+            # residue of e^(st) H(s)/(s-p)^m at p: sum_k tay_k t^(m-1-k)/(m-1-k)!
+            h = [mp.mpc(0)] * m
+            for k in range(m):
+                j = m - 1 - k
+                h[j] = tay[k] / mp.factorial(j)
+            self.modes.append((p, h))
+        self.p = [p for p, _ in self.modes]
         self.pf = np.array([complex(p) for p in self.p])
-        self.cf = np.array([complex(c) for c in self.c])
+        self.hf = [np.array([complex(x) for x in h]) for _, h in self.modes]
+        self.cf = np.array([complex(h[0]) for _, h in self.modes])
 
     def y_mp(self, t):
         t = mp.mpf(t)
         if t == 0:
             return self.d
-        return self.final + mp.re(mp.fsum(c * mp.exp(p * t) for c, p in zip(self.c, self.p)))
+        return self.final + mp.re(mp.fsum(mp.exp(p * t) * mp.fsum(hj * t ** j for j, hj in enumerate(h))
+                                          for p, h in self.modes))
 
     def dy_mp(self, t):
         t = mp.mpf(t)
-        return mp.re(mp.fsum(c * p * mp.exp(p * t) for c, p in zip(self.c, self.p)))
+        tot = mp.mpc(0)
+        for p, h in self.modes:
+            poly = mp.fsum(hj * t ** j for j, hj in enumerate(h))
+            dpoly = mp.fsum(j * hj * t ** (j - 1) for j, hj in enumerate(h) if j > 0)
+            tot += mp.exp(p * t) * (p * poly + dpoly)
+        return mp.re(tot)
 
     def grid(self, eps=1e-13, per=20.0):
         fa = abs(float(self.final))
         ts = [np.array([0.0])]
         horizon = 0.0
-        for p, c in zip(self.pf, self.cf):
-            life = max(math.log(max(abs(c), 1e-300) * len(self.pf) / (eps * fa)), 0.0) / abs(p.real)
+        for p, h in zip(self.pf, self.hf):
+            amp = max(float(np.abs(h).max()), 1e-300)
+            life = max(math.log(amp * len(self.pf) / (eps * fa)), 0.0) / abs(p.real)
+            if h.size > 1:                        # t^j growth: iterate life = ln(amp life^j ...)/|Re p|
+                for _ in range(5):
+                    life = max(math.log(amp * max(life, 1.0) ** (h.size - 1) * len(self.pf) * h.size
+                                        / (eps * fa)), 0.0) / abs(p.real)
             horizon = max(horizon, life)
             ts.append(np.arange(0.0, life, 1.0 / (per * abs(p))))
         t = np.unique(np.concatenate(ts + [np.array([horizon])]))
         return t
 
     def y(self, t):
-        return float(self.final) + (self.cf[None, :] * np.exp(np.outer(t, self.pf))).real.sum(axis=1)
+        out = np.full(np.shape(t), float(self.final))
+        for p, h in zip(self.pf, self.hf):
+            out += (np.exp(p * t) * np.polyval(h[::-1], t)).real
+        return out
 
     def dy(self, t):
-        return (self.cf[None, :] * self.pf[None, :] * np.exp(np.outer(t, self.pf))).real.sum(axis=1)
+        out = np.zeros(np.shape(t))
+        for p, h in zip(self.pf, self.hf):
+            dh = np.polyder(h[::-1]) if h.size > 1 else np.zeros(1)
+            out += (np.exp(p * t) * (p * np.polyval(h[::-1], t) + np.polyval(dh, t))).real
+        return out
 
 
 def _root(f, a, b):
-    return mp.findroot(f, (mp.mpf(a), mp.mpf(b)), solver="bisect", tol=mp.mpf(10) ** -30, maxsteps=200)
+    """Plain bisection of a sign change of f on [a, b] in mpmath (120 halvings: ~1e-36 of the bracket)."""
+    a, b = mp.mpf(a), mp.mpf(b)
+    fa = f(a)
+    for _ in range(120):
+        m = (a + b) / 2
+        fm = f(m)
+        if fm == 0:
+            return m
+        if (fm > 0) == (fa > 0):
+            a, fa = m, fm
+        else:
+            b = m
+    return (a + b) / 2
 
 
-def overshoot(tn, td, top=4):
-    """(overshoot %, peak time) vs the final value, sup over t >= 0 of sign(T(0)) y."""
+def overshoot(tn, td, top=4, reference="final_value"):
+    """(overshoot %, peak time) vs the final value, sup over t >= 0 of sign(T(0)) y;
+    ``reference="command"``: 100 (sup_t y - 1) (sup over t >= 0 of y, the limit T(0) included)."""
     st = Step(tn, td)
-    s = 1 if st.final > 0 else -1
+    s = 1 if (st.final > 0 or reference == "command") else -1
     t = st.grid()
     y = s * st.y(t)
     y[0] = s * float(st.d)
     dz = s * st.dy(t)
-    best, best_t = abs(st.final), math.nan
+    best, best_t = s * st.final, math.nan
     if s * st.d > best:
         best, best_t = s * st.d, 0.0
     idx = np.flatnonzero((dz[:-1] > 0) & (dz[1:] <= 0))
@@ -247,6 +329,8 @@ def overshoot(tn, td, top=4):
         v = s * st.y_mp(tp)
         if v > best:
             best, best_t = v, float(tp)
+    if reference == "command":
+        return float(100 * (best - 1)), best_t
     return float(100 * (best - abs(st.final)) / abs(st.final)), best_t
 
 

@@ -84,10 +84,14 @@ def _scale_of(n, *polys):
     return reference_frequency(prod)
 
 
+#: sample offsets (in units of sigma) about omega of every lightly damped root -sigma + j omega
+MODAL_OFFSETS = (0.0, -0.5, 0.5, -2.0, 2.0)
+
+
 def _modal_points(n, *polys):
     """Sample frequencies around the axis features of the polynomials' roots z = -sigma + j omega:
-    |z|, and omega + (0, -/+ sigma/2, -/+ sigma, -/+ 2 sigma, -/+ 4 sigma) for lightly damped roots
-    (sigma < omega), where a resonance or notch puts a narrow feature.  (rows, w)."""
+    |z|, and omega + MODAL_OFFSETS sigma for lightly damped roots (sigma < omega), where a
+    resonance or notch puts a narrow feature.  (rows, w)."""
     rows_l, w_l = [], []
     for p in polys:
         r = roots_rows(_rows_of(p, n))
@@ -100,7 +104,7 @@ def _modal_points(n, *polys):
         w_l.append(np.abs(z))
         light = om > sg
         rl, oml, sgl = ri[light], om[light], sg[light]
-        for f in (0.0, -0.5, 0.5, -1.0, 1.0, -2.0, 2.0, -4.0, 4.0):
+        for f in MODAL_OFFSETS:
             rows_l.append(rl)
             w_l.append(oml + f * sgl)
     return np.concatenate(rows_l), np.concatenate(w_l)

@@ -120,10 +120,12 @@ def deriv_s(p_desc: np.ndarray) -> np.ndarray:
 def polyval_rows(p_desc: np.ndarray, rows: np.ndarray, s) -> np.ndarray:
     """p_rows[r](s_r) by Horner: ``rows`` (m,) row indices (into a 1-row batch: all 0), ``s`` (m,)."""
     s = np.asarray(s)
-    c = p_desc[rows] if p_desc.shape[0] > 1 else np.broadcast_to(p_desc, (s.shape[0], p_desc.shape[1]))
     out = np.zeros(s.shape, dtype=np.result_type(s, float))
-    for j in range(c.shape[1]):
-        out = out * s + c[:, j]
+    one = p_desc.shape[0] == 1
+    rows = np.asarray(rows, dtype=np.intp)
+    for j in range(p_desc.shape[1]):        # one column gathered at a time (no (m, k) copy)
+        out *= s
+        out += p_desc[0, j] if one else p_desc[rows, j]
     return out
 
 

@@ -155,7 +155,18 @@ def refine_clusters(poly, roots) -> np.ndarray:
     their centroid (well conditioned: -1/m of the sum of the cluster's roots)."""
     p = as_rows(poly)
     out = np.array(roots, dtype=complex, copy=True)
-    for i in range(out.shape[0]):
+    if out.shape[1] < 2:
+        return out
+    # necessary for an ill-conditioned cluster: two roots closer than CLUSTER_CONDITION (a pair), or
+    # at least two links shorter than CLUSTER_LINK (three or more roots): only those rows are examined
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mag = np.maximum(np.abs(out)[:, :, None], np.abs(out)[:, None, :])
+        rel = np.abs(out[:, :, None] - out[:, None, :]) / mag
+    iu = np.triu_indices(out.shape[1], 1)
+    rel = rel[:, iu[0], iu[1]]
+    rel = np.where(np.isfinite(rel), rel, np.inf)
+    suspect = (rel.min(axis=1) < CLUSTER_CONDITION) | ((rel <= CLUSTER_LINK).sum(axis=1) >= 2)
+    for i in np.flatnonzero(suspect):
         r = out[i]
         if not _ill_conditioned(r):
             continue
@@ -253,9 +264,9 @@ class Crossings(NamedTuple):
 
 
 #: relative offsets of the sample ladder placed around every near-real eigenvalue candidate
-LADDER = (1e-9, 1e-7, 1e-5, 1e-3, 3e-2)
+LADDER = (1e-8, 1e-5, 1e-2)
 #: log-spaced scan points per decade between the smallest and the largest candidate
-SCAN_PER_DECADE = 6
+SCAN_PER_DECADE = 4
 #: Illinois iterations on a bracket in log w before the bisection that finishes every bracket
 ILLINOIS_STEPS = 18
 #: a refined bracket is accepted when (hi - lo) <= CONVERGED * hi (or no float lies in between)
@@ -393,14 +404,6 @@ def positive_crossings(poly_u, sign_fn: Callable[[np.ndarray, np.ndarray], np.nd
     uniq = np.ones(w.size, dtype=bool)
     uniq[1:] = (rows[1:] != rows[:-1]) | (w[1:] != w[:-1])
     rows, w = rows[uniq], w[uniq]
-    # geometric midpoints of consecutive samples
-    same = rows[1:] == rows[:-1]
-    mid_r = rows[:-1][same]
-    mid_w = np.sqrt(w[:-1][same] * w[1:][same])
-    rows = np.concatenate([rows, mid_r])
-    w = np.concatenate([w, mid_w])
-    order = np.lexsort((w, rows))
-    rows, w = rows[order], w[order]
     f = sign_fn(rows, w)
     ok = np.isfinite(f) & (f != 0)
     rows, w, f = rows[ok], w[ok], f[ok]
