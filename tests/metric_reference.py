@@ -119,7 +119,10 @@ def gain_margin(num, den):
     ed, od = _eo(d)
     g = _add(_mul(on, ed), _scale(_mul(en, od), -1))
     for w in _positive(g):
-        lv = _ev(n, 1j * w) / _ev(d, 1j * w)
+        nv = _ev(n, 1j * w)
+        if abs(nv) <= mp.mpf(10) ** -(DPS // 2) * sum(abs(x) * w ** i for i, x in enumerate(reversed(n))):
+            continue                      # a zero of L on the axis: no crossing at a finite gain
+        lv = nv / _ev(d, 1j * w)
         if lv.real < 0:
             ks.append(1 / abs(lv))
     inc = [k for k in ks if k > 1]

@@ -105,8 +105,9 @@ def _pair(x, name):
     return num, den
 
 
-def _chunk(metric, lp, fd, lower, upper, opts):
+def _chunk(metric, lp, fd, lower, upper, opts, fn=None):
     pre_den = fd
+    fn_rows = as_rows(fn) if fn is not None else np.ones((1, 1))
     n = lp.char_poly.shape[0]
     # computed once per loop batch in a qualification run, shared read-only by every metric
     poles = shared("closed_loop_poles", None, (lp.char_poly, fd), lambda: closed_loop_poles(lp, fd))
@@ -154,7 +155,8 @@ def _chunk(metric, lp, fd, lower, upper, opts):
             reasons[i] = why
         return value, valid, at, reasons, extra
     if metric == "tracking_envelope":
-        value, at, ok, own, extra = frequency.tracking_envelope(lp, lower, upper, band_hz=float(opts["band_hz"]))
+        value, at, ok, own, extra = frequency.tracking_envelope(lp, lower, upper, band_hz=float(opts["band_hz"]),
+                                                                prefilter=None if fd is None else (fn_rows, fd))
     elif metric == "bandwidth":
         value, at, ok, own, extra = frequency.bandwidth(lp, drop_db=float(opts["drop_db"]))
     else:
@@ -214,14 +216,14 @@ def _guarded(metric, num, den, fn, fd, lower, upper, opts):
     """The chunk's parts; if the chunk raises, every row alone, and a row that still raises is
     invalid with the error as its reason: one awkward row never aborts the batch."""
     try:
-        return [_chunk(metric, feedback_loops(num, den, fn, fd), fd, lower, upper, opts)]
+        return [_chunk(metric, feedback_loops(num, den, fn, fd), fd, lower, upper, opts, fn)]
     except _ROW_ERRORS:
         pass
     out = []
     for i in range(num.shape[0]):
         try:
             out.append(_chunk(metric, feedback_loops(num[i : i + 1], den[i : i + 1], fn, fd), fd, lower, upper,
-                              opts))
+                              opts, fn))
         except _ROW_ERRORS as e:
             why = f"{metric} could not be computed for this loop: {type(e).__name__}: {e}"
             out.append((np.array([np.nan]), np.array([False]), np.array([np.nan]), [why], None))

@@ -17,6 +17,7 @@ gate (unstable or marginal closed loop: invalid) is applied by ``verification.me
 """
 from __future__ import annotations
 
+import mpmath as mp
 import numpy as np
 
 from dlsq.verification.metrics.polynomials import (abs2_u, cross_u, degrees, deriv_s, deriv_u, leading,
@@ -58,6 +59,106 @@ def _axis_zero(p, rows, w):
         scale = scale * w + np.abs(c[:, j])
     deg = np.maximum(degrees(c), 0) + 1
     return np.abs(_at_jw(p, rows, w)) <= AXIS_ZERO_ULPS * deg * np.finfo(float).eps * scale
+
+
+#: digits of the extended-precision path for a feature within working precision of the axis
+AXIS_DIGITS = 40
+
+
+def _mp_row(p, row):
+    c = [mp.mpf(float(x)) for x in (p[row] if p.shape[0] > 1 else p[0])]
+    while len(c) > 1 and c[0] == 0:
+        c = c[1:]
+    return c
+
+
+def _mp_ev(c, s):
+    out = mp.mpc(0)
+    for a in c:
+        out = out * s + a
+    return out
+
+
+def _mp_axis_root(c, w):
+    """The root z of the polynomial c (mp, descending) nearest j w, by Newton in AXIS_DIGITS digits
+    (None if Newton does not converge)."""
+    dc = [a * (len(c) - 1 - i) for i, a in enumerate(c[:-1])]
+    z = mp.mpc(0, w)
+    for _ in range(200):
+        f, df = _mp_ev(c, z), _mp_ev(dc, z)
+        if f == 0:
+            return z
+        if df == 0:
+            return None
+        step = f / df
+        z -= step
+        if abs(step) <= mp.mpf(10) ** (-AXIS_DIGITS + 3) * abs(z):
+            return z
+    return None
+
+
+def _near_axis_peak(a_factors, b_factors, row, w):
+    """(value, at) of the peak of |a(jw)/b(jw)| (a, b given as lists of factor rows) at a zero
+    z = -sigma + j omega of b within working precision of the axis (found near w), in
+    AXIS_DIGITS-digit arithmetic: +inf if z is on the axis (sigma = 0 to those digits), else |a/b|
+    at omega (the stationary point is omega + O(sigma^2)).  Factor-wise, so a zero of one factor
+    that is exactly on the axis stays there (a float product would move it off by rounding)."""
+    with mp.workdps(AXIS_DIGITS):
+        best = None
+        for f in b_factors:
+            c = _mp_row(f, row)
+            if len(c) < 2:
+                continue
+            z = _mp_axis_root(c, w)
+            if z is not None and (best is None or abs(z - mp.mpc(0, w)) < abs(best - mp.mpc(0, w))):
+                best = z
+        if best is None:
+            return np.inf, w
+        om = abs(best.imag)
+        if abs(best.real) <= mp.mpf(10) ** (-AXIS_DIGITS + 5) * abs(best):
+            return np.inf, float(om)
+        jw = mp.mpc(0, om)
+        num, den = mp.mpf(1), mp.mpf(1)
+        for f in a_factors:
+            num *= abs(_mp_ev(_mp_row(f, row), jw))
+        for f in b_factors:
+            den *= abs(_mp_ev(_mp_row(f, row), jw))
+        return (float(num / den) if den != 0 else np.inf), float(om)
+
+
+def _near_axis_phase_crossing(num, den, row, w):
+    """The phase crossing of L = num/den at a zero of num within working precision of the axis
+    (found near w), in AXIS_DIGITS digits: L(j w_c) (complex) and w_c, or None if the zero is on the
+    axis (L = 0 there: no crossing at a finite gain) or no crossing is bracketed beside it."""
+    with mp.workdps(AXIS_DIGITS):
+        cn, cd = _mp_row(num, row), _mp_row(den, row)
+        z = _mp_axis_root(cn, w)
+        if z is None or abs(z.real) <= mp.mpf(10) ** (-AXIS_DIGITS + 5) * abs(z):
+            return None
+        om, sg = abs(z.imag), abs(z.real)
+
+        def f(x):
+            jx = mp.mpc(0, x)
+            return mp.im(_mp_ev(cn, jx) * mp.conj(_mp_ev(cd, jx)))
+
+        lo, hi = om - 1e6 * sg, om + 1e6 * sg
+        flo, fhi = f(lo), f(hi)
+        if flo == 0 or fhi == 0 or (flo > 0) == (fhi > 0):
+            return None
+        for _ in range(4 * AXIS_DIGITS):
+            mid = (lo + hi) / 2
+            fm = f(mid)
+            if fm == 0:
+                lo = hi = mid
+                break
+            if (fm > 0) == (flo > 0):
+                lo, flo = mid, fm
+            else:
+                hi = mid
+        wc = (lo + hi) / 2
+        jx = mp.mpc(0, wc)
+        lv = _mp_ev(cn, jx) / _mp_ev(cd, jx)
+        return complex(lv), float(wc)
 
 
 def _balanced(p_desc, w0):
@@ -223,8 +324,16 @@ def gain_margin(lp):
     cr = positive_crossings(cross_u(qn, qd), sin_phase, scale=w0, extra=_modal_points(n, num, den))
     with np.errstate(divide="ignore", invalid="ignore"):
         lc = _at_jw(num, cr.rows, cr.w) / _at_jw(den, cr.rows, cr.w)
-    # a zero or a pole of L on the axis flips the phase without being a crossing at a finite gain
+    # a zero of L on the axis flips the phase without a crossing at a finite gain; one within
+    # working precision of it has its crossing beside it, resolved in extended precision
+    wc = cr.w.copy()
     flat = _axis_zero(num, cr.rows, cr.w) | _axis_zero(den, cr.rows, cr.w)
+    for i in np.flatnonzero(_axis_zero(num, cr.rows, cr.w) & ~_axis_zero(den, cr.rows, cr.w)):
+        got = _near_axis_phase_crossing(num, den, int(cr.rows[i]), float(cr.w[i]))
+        if got is not None:
+            lc[i], wc[i] = got
+            flat[i] = False
+    cr = cr._replace(w=wc)
     neg = np.isfinite(lc) & (lc.real < 0) & (lc != 0) & ~flat
     rows_l.append(cr.rows[neg])
     k_l.append(1.0 / np.abs(lc[neg]))
@@ -276,16 +385,22 @@ def phase_margin(lp):
     return value, at, ~zero, reason, {"gain_crossings": np.bincount(cr.rows, minlength=n)}
 
 
-def _max_abs_ratio(a, b, rows_n, upper=None):
-    """max over 0 <= w (< upper) of |a(jw)/b(jw)|: (value, at) from the stationary points and the ends."""
+def _max_abs_ratio(a, b, rows_n, upper=None, factors=None):
+    """max over 0 <= w (< upper) of |a(jw)/b(jw)|: (value, at) from the stationary points and the ends.
+    ``factors`` (a factors, b factors): the factor rows whose products are a and b (default (a,), (b,)),
+    used where b vanishes on the axis to working precision."""
+    af, bf = factors if factors is not None else ((a,), (b,))
     n = rows_n
     cr = _stationary(a, b, n, upper)
     with np.errstate(divide="ignore", invalid="ignore"):
         vals = np.abs(_at_jw(a, cr.rows, cr.w) / _at_jw(b, cr.rows, cr.w))
         v0 = np.abs(dc_gain(a, b))
-    # a zero of b on the axis (an ideal notch of T, ...): |a/b| is unbounded there
-    pole = _axis_zero(b, cr.rows, cr.w) & ~_axis_zero(a, cr.rows, cr.w)
-    vals = np.where(pole, np.inf, vals)
+    # a zero of b on the axis or within working precision of it (an ideal notch of T, ...): the
+    # peak is resolved in extended precision (+inf exactly on the axis)
+    cw = cr.w.copy()
+    for i in np.flatnonzero(_axis_zero(b, cr.rows, cr.w) & ~_axis_zero(a, cr.rows, cr.w)):
+        vals[i], cw[i] = _near_axis_peak(af, bf, int(cr.rows[i]), float(cr.w[i]))
+    cr = cr._replace(w=cw)
     best = np.where(np.isnan(v0), -np.inf, v0)
     at = np.zeros(n)
     if upper is None:
@@ -314,7 +429,7 @@ def m_circle_peak(lp):
         return 20.0 * np.log10(peak), at, np.ones(n, dtype=bool), _none(n), {}
 
 
-def tracking_envelope(lp, lower, upper, *, band_hz: float = 200.0):
+def tracking_envelope(lp, lower, upper, *, band_hz: float = 200.0, prefilter=None):
     """max over 0 <= w <= 2 pi band_hz of e(w) = max(20log|T_L/T|, 20log|T/T_U|) (dB).
 
     The maximum of the larger of two smooth branches lies at a stationary point of the branch
@@ -324,8 +439,12 @@ def tracking_envelope(lp, lower, upper, *, band_hz: float = 200.0):
     tn, td = lp.closed_num, lp.closed_den
     n = tn.shape[0]
     wmax = np.full(n, TWO_PI * float(band_hz))
-    b1, a1 = _max_abs_ratio(polymul_rows(ln, td), polymul_rows(ld, tn), n, wmax)    # |T_L / T|
-    b2, a2 = _max_abs_ratio(polymul_rows(tn, ud), polymul_rows(td, un), n, wmax)    # |T / T_U|
+    fn, fd = prefilter if prefilter is not None else (np.ones((1, 1)), np.ones((1, 1)))
+    tnf, tdf = (fn, lp.open_num), (fd, lp.char_poly)                                # T's factors
+    b1, a1 = _max_abs_ratio(polymul_rows(ln, td), polymul_rows(ld, tn), n, wmax,    # |T_L / T|
+                            factors=((ln, *tdf), (ld, *tnf)))
+    b2, a2 = _max_abs_ratio(polymul_rows(tn, ud), polymul_rows(td, un), n, wmax,    # |T / T_U|
+                            factors=((*tnf, ud), (*tdf, un)))
     with np.errstate(divide="ignore"):
         e1, e2 = 20.0 * np.log10(b1), 20.0 * np.log10(b2)
     below = e1 >= e2
