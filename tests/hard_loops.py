@@ -122,10 +122,12 @@ def repeated_pole_closed_loops(draw):
 
 @st.composite
 def wide_time_scale_closed_loops(draw):
-    """(tn, td): a fast pole (1e2-1e4 rad/s) with a slow, lightly damped pair (decay 1e-6 .. 1e-1)."""
+    """(tn, td): a fast pole (1e2-1e4 rad/s) with a slow pair 0.1-30 rad/s, damped either so lightly
+    (zeta 1e-7 .. 2e-6) that the kernel must refuse its grid, or zeta 3e-4 .. 0.1 (the reference's
+    own dense grid stays feasible)."""
     fast = 10 ** draw(st.floats(2.0, 4.0))
     wslow = 10 ** draw(st.floats(-1.0, 1.5))
-    z = 10 ** draw(st.floats(-7.0, -1.0))
+    z = 10 ** (draw(st.floats(-7.0, -5.7)) if draw(st.booleans()) else draw(st.floats(-3.5, -1.0)))
     td = np.polymul([1.0 / fast, 1.0], pair(wslow, z))
     tn = np.array([draw(st.floats(0.5, 1.0))])
     return tn, td
@@ -212,3 +214,18 @@ def check_step(tn, td, *, pre=None, references=("final_value", "command")):
         if not ok:
             bad.append((metric + str(opts), got, want))
     return bad, refused
+
+
+@st.composite
+def negative_dc_cases(draw):
+    """(open loop, prefilter) with T(0) < 0: a stable second/third-order loop (possibly with a
+    right-half-plane zero) and a pre-filter F = -g / (s/a + 1)."""
+    wn = 10 ** draw(st.floats(0.0, 2.0))
+    z = draw(st.floats(0.1, 0.9))
+    num = np.array([wn * wn])
+    if draw(st.booleans()):
+        num = np.polymul(num, [draw(st.sampled_from([-1.0, 1.0])) / (wn * 10 ** draw(st.floats(-0.3, 0.7))), 1.0])
+    den = np.array([1.0, 2 * z * wn, 0.0])
+    g = draw(st.floats(0.2, 2.0))
+    a = wn * 10 ** draw(st.floats(-0.5, 1.0))
+    return (num, den), (np.array([-g]), np.array([1.0 / a, 1.0]))

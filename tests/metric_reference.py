@@ -10,6 +10,7 @@ on a sign-changing bracket).  No code is shared with ``dlsq.verification.metrics
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 
 import mpmath as mp
 import numpy as np
@@ -69,12 +70,92 @@ def _deriv(c):
     return [c[i] * (d - i) for i in range(d)] or [mp.mpf(0)]
 
 
+def _fr_trim(a):
+    while len(a) > 1 and a[0] == 0:
+        a = a[1:]
+    return a
+
+
+def _fr_rem(a, b):
+    """Remainder of a / b (descending Fraction lists)."""
+    a = list(a)
+    while len(a) >= len(b) and any(a):
+        q = a[0] / b[0]
+        for i in range(len(b)):
+            a[i] -= q * b[i]
+        a = a[1:]
+    return _fr_trim(a) if a else [Fraction(0)]
+
+
+def _fr_div(a, b):
+    """Exact quotient of a / b (descending Fraction lists, b divides a)."""
+    a, out = list(a), []
+    while len(a) >= len(b):
+        q = a[0] / b[0]
+        out.append(q)
+        for i in range(len(b)):
+            a[i] -= q * b[i]
+        a = a[1:]
+    return out or [Fraction(0)]
+
+
+def _fr_gcd(a, b):
+    while len(b) > 1 or b[0] != 0:
+        a, b = b, _fr_rem(a, b)
+    return [x / a[0] for x in a]
+
+
+def _fr(x):
+    """An mpf as the exact Fraction it is."""
+    man, exp = mp.mpf(x).man_exp
+    return Fraction(man) * Fraction(2) ** exp
+
+
+def _squarefree(c):
+    """Yun's square-free factorisation of c (exact: the float coefficients as Fractions):
+    [(factor, multiplicity)]."""
+    f = _fr_trim([_fr(x) for x in c])
+    d = len(f) - 1
+    df = [f[i] * (d - i) for i in range(d)]
+    g = _fr_gcd(f, df)
+    out, k = [], 1
+    b = _fr_div(f, g)
+    cc = _fr_div(df, g)
+    while len(b) > 1:
+        db = [b[i] * (len(b) - 1 - i) for i in range(len(b) - 1)] or [Fraction(0)]
+        dd = [x - y for x, y in zip([Fraction(0)] * (max(len(cc), len(db)) - len(cc)) + cc,
+                                    [Fraction(0)] * (max(len(cc), len(db)) - len(db)) + db)]
+        dd = _fr_trim(dd)
+        a = _fr_gcd(b, dd) if any(dd) else b
+        if len(a) > 1:
+            out.append((a, k))
+        b = _fr_div(b, a)
+        cc = _fr_div(dd, a) if any(dd) else [Fraction(0)]
+        k += 1
+    return out
+
+
 def _proots(c):
+    """Roots of c (descending) to DPS digits; if Durand-Kerner does not converge (it converges only
+    linearly to an exactly repeated root), via the exact square-free factorisation."""
     c = list(c)
     while len(c) > 1 and c[0] == 0:
         c = c[1:]
     if len(c) < 2:
         return []
+    try:
+        return _proots_simple(c)
+    except mp.libmp.libhyper.NoConvergence:
+        parts = _squarefree(c)
+        if sum((len(f) - 1) * k for f, k in parts) != len(c) - 1 or not any(k > 1 for _, k in parts):
+            raise
+    out = []
+    for f, k in parts:
+        out += _proots_simple([mp.mpf(x.numerator) / x.denominator for x in f]) * k
+    return out
+
+
+def _proots_simple(c):
     top = max(abs(x) for x in c)
     c = [x / top for x in c]
     try:                                  # mpmath >= 1.4 prefers ascending coefficients

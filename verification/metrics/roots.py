@@ -132,9 +132,10 @@ def _ill_conditioned(r: np.ndarray) -> bool:
     return False
 
 
-def _mp_roots(row: np.ndarray) -> np.ndarray | None:
-    """Roots of one descending row (exact float coefficients) in CLUSTER_DIGITS-digit arithmetic."""
-
+def _mp_roots(row: np.ndarray, init: np.ndarray) -> np.ndarray | None:
+    """Roots of one descending row (exact float coefficients) in CLUSTER_DIGITS-digit arithmetic
+    (Durand-Kerner from the eigenvalues ``init``); None if that does not converge (an exactly
+    repeated root, where it converges only linearly)."""
     c = [mp.mpf(float(x)) for x in row]
     while len(c) > 1 and c[0] == 0:
         c = c[1:]
@@ -142,7 +143,8 @@ def _mp_roots(row: np.ndarray) -> np.ndarray | None:
         return np.zeros(0, dtype=complex)
     with mp.workdps(CLUSTER_DIGITS):
         try:
-            r = mp.polyroots(c, maxsteps=400, extraprec=4 * CLUSTER_DIGITS)
+            r = mp.polyroots(c[::-1], maxsteps=200, extraprec=CLUSTER_DIGITS, asc=True,
+                             roots_init=[mp.mpc(complex(z)) for z in init])
         except mp.libmp.libhyper.NoConvergence:
             return None
     return np.array([complex(x) for x in r])
@@ -170,8 +172,8 @@ def refine_clusters(poly, roots) -> np.ndarray:
         r = out[i]
         if not _ill_conditioned(r):
             continue
-        exact = _mp_roots(p[i])
         fin = np.flatnonzero(np.isfinite(r))
+        exact = _mp_roots(p[i], r[fin])
         if exact is not None and exact.size == fin.size:
             out[i, fin] = exact
             continue

@@ -1,0 +1,291 @@
+"""Issue 24: exact metrics on hard loops (light damping, high order, repeated poles, notches, wide
+time scales, tiny coefficients) and a batch that one row cannot break.
+
+Every value is compared with ``metric_reference`` (mpmath, 60 digits, shares no code with the
+kernel): 1e-6 relative for the frequency metrics and the stability value, 1e-4 for the step
+metrics, validity equal.  The reproducers are the issue's; the Hypothesis families
+(tests/hard_loops.py) generate each class.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import hard_loops as H
+import metric_reference as ref
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from dlsq.verification.metrics import METRICS, evaluate
+
+LOWER, UPPER = H.LOWER, H.UPPER
+NO_PRE = ((1.0,), (1.0,))
+
+
+def one(metric, loop, **kw):
+    if metric == "tracking_envelope":
+        kw = {"lower": LOWER, "upper": UPPER, **kw}
+    r = evaluate(metric, open_loop=loop, **kw)
+    assert len(r) == 1
+    return r
+
+
+def rel_close(a, b, rel):
+    return H.close(float(a), float(b), rel)
+
+
+# ------------------------------------------------------------------------- 1. refinement converges
+C1 = ([0.0054214063935067915, 0.011423937771193828, 1.477727592356469, 3.092828239374409, 99.19215240568796,
+       206.01234356207866],
+      [6.24495841906627e-07, 2.9297570604873702e-05, 0.0002330330925194654, 0.010852557744784691,
+       0.021641303725051266, 1.0, 0.0])
+C1_TRACK = ([-1.2925226309043245, 576.1874612996463, 1.0],
+            [0.0008934536542543463, 0.16270682841738401, 4.630911089460383, 19.776067265688425, 0.0])
+
+
+def test_m_circle_peak_of_a_closed_loop_damped_to_1e_4():
+    # closed-loop zeta ~ 9e-5: the eigenvalue candidate is 8.5e-7 off the stationary point
+    r = one("m_circle_peak", C1)
+    want = ref.m_circle_peak(*C1)
+    assert r.valid[0] and rel_close(r.value[0], want, 1e-6) and abs(want - 15.8187) < 1e-3
+    assert r.at[0] == pytest.approx(12.3611, abs=1e-4)
+
+
+def test_tracking_envelope_refined_up_to_the_band_edge():
+    r = one("tracking_envelope", C1_TRACK, band_hz=200.0)
+    want = ref.envelope_db(*C1_TRACK, NO_PRE, LOWER, UPPER, 200.0)
+    assert r.valid[0] and rel_close(r.value[0], want, 1e-6) and abs(want - 43.5827) < 1e-3
+
+
+# ---------------------------------------------------------- 2. real roots that come back complex
+@pytest.mark.parametrize("gain", [2.0, 30.0])
+def test_three_resonance_pairs_between_25_and_35_rad_s(gain):
+    # an order-15 loop with three lightly damped anti-resonance / resonance pairs in 25-35 rad/s: the
+    # stationary-point polynomials have clusters of real roots there that the companion eigenvalues
+    # return complex (the former kernel: envelope 48.46 dB at gain 2, 25.35 dB at gain 30)
+    num, den = np.array([1.0]), np.array([1.0, 0.0])
+    for wz, wp, zp, zz in ((26.0, 27.5, 2e-3, 1e-3), (29.5, 31.0, 1e-3, 3e-3), (33.0, 34.5, 5e-3, 1e-3)):
+        num = np.polymul(num, H.pair(wz, zz))
+        den = np.polymul(den, H.pair(wp, zp))
+    for p in (300.0, 900.0, 2500.0, 8000.0, 20000.0, 60000.0, 150000.0, 400000.0):
+        den = np.polymul(den, [1.0 / p, 1.0])
+    loop = (gain * num, den)
+    assert H.reference_stable(*loop)
+    assert H.check_frequency(*loop, metrics=("stability", "tracking_envelope", "gain_margin")) == []
+
+
+# ---------------------------------------------------------------- 3. two close crossings, one pair
+def test_bandwidth_dip_7e_6_below_the_level():
+    loop = ([2.8016990145444273e-10, 1.1926569140445497e-08, 1.900478425111365e-05, 0.000808048429962895,
+             0.40973587788880816, 17.39919107792804, 2841.7070585988527, 120521.13546264663],
+            [1.0225022695420248e-16, 4.9442807445677433e-14, 8.598370450296416e-12, 4.156064026461964e-09,
+             2.3374340273370336e-07, 0.00011293077701316473, 0.002070781256216511, 1.0, 0.0])
+    r = one("bandwidth", loop)
+    want = ref.bandwidth_hz(*loop)
+    assert r.valid[0] and rel_close(r.value[0], want, 1e-6) and abs(want - 20.2712) < 1e-3
+
+
+# -------------------------------------------------------------------- 4. zeros of T on the jw axis
+def test_ideal_notch_in_the_band_makes_the_envelope_unbounded():
+    loop = ([2000 / 600 ** 2, 0.0, 2000.0], np.polymul([1.0, 0.0], np.polymul([1 / 3000, 1.0], [1 / 5000, 1.0])))
+    assert math.isinf(ref.envelope_db(*loop, NO_PRE, LOWER, UPPER, 200.0))
+    r = one("tracking_envelope", loop)
+    assert r.valid[0] and np.isposinf(r.value[0]) and r.at[0] == pytest.approx(600.0, rel=1e-12)
+    # beyond the band the notch does not count
+    r = one("tracking_envelope", loop, band_hz=50.0)
+    want = ref.envelope_db(*loop, NO_PRE, LOWER, UPPER, 50.0)
+    assert np.isfinite(r.value[0]) and rel_close(r.value[0], want, 1e-6)
+
+
+def test_notch_rounded_off_the_axis_has_its_finite_peak():
+    # (s^2/wn^2 + 1)(s/a + 1) expanded in floats: the zeros sit ~1e-16 off the axis, |T_L/T| ~ 1e16
+    num = 20.0 * np.polymul([1 / 40.0 ** 2, 0.0, 1.0], [1 / 7.0, 1.0])
+    loop = (num, np.polymul([1.0, 0.0], [1 / 300.0, 1.0]))
+    want = ref.envelope_db(*loop, NO_PRE, LOWER, UPPER, 200.0)
+    r = one("tracking_envelope", loop)
+    assert r.valid[0] and rel_close(r.value[0], want, 1e-6)
+    gm, want_gm = one("gain_margin", loop), ref.gain_margin(*loop)
+    assert rel_close(gm.value[0], want_gm[0], 1e-6)
+
+
+def test_prefilter_notch_is_on_the_axis_factor_wise():
+    # the zero is in F's numerator: T's numerator F num_L is a float product, the zero stays exact
+    loop = (np.array([50.0]), np.array([1 / 400.0, 1.0, 0.0]))
+    pre = (np.array([1 / 80.0 ** 2, 0.0, 1.0]), np.array([1 / 80.0 ** 2, 2 * 0.5 / 80.0, 1.0]))
+    r = one("tracking_envelope", loop, prefilter=pre)
+    assert r.valid[0] and np.isposinf(r.value[0]) and ref.envelope_db(*loop, pre, LOWER, UPPER, 200.0) == math.inf
+
+
+# ---------------------------------------------------------------------------- 5. repeated poles
+@pytest.mark.parametrize("den,num", [
+    ([1.0, 4.0, 6.0, 4.0, 0.0], [1.0]),                                  # closed loop (s + 1)^4 exactly
+    (np.polysub(np.real(np.poly([-1.3] * 4 + [-5.0, -20.0])), [2.0]), [2.0]),   # (s + 1.3)^4 rounded: split
+    (np.polysub(np.real(np.poly([-2.0] * 3)), [8.0]), [8.0]),              # (s + 2)^3
+])
+def test_stability_of_repeated_closed_loop_poles(den, num):
+    r = one("stability", (np.asarray(num), np.asarray(den)))
+    want = ref.stability(num, den)
+    assert r.valid[0] and rel_close(r.value[0], want, 1e-6)
+
+
+def test_step_metrics_of_a_fourfold_pole():
+    tn, td = [1.0], [1.0, 4.0, 6.0, 4.0, 1.0]
+    bad, refused = H.check_step(tn, td)
+    assert bad == [] and refused == []
+
+
+# ------------------------------------------------------------------- 6. command overshoot, T(0) < 0
+def test_command_overshoot_with_negative_dc_gain_is_sup_y():
+    loop, pre = ([-0.5, 1.0], [0.2, 1.2, 1.0]), ([-1.0], [1.0])
+    r = one("overshoot", loop, prefilter=pre, reference="command")
+    tn, td = ref.closed(*loop, pre=pre)
+    want, tp = ref.overshoot(tn, td, reference="command")
+    assert r.valid[0] and rel_close(r.value[0], want, 1e-4) and abs(want - (-73.728)) < 1e-3
+    # at / peak_value describe the same supremum of y (the early positive bump of the RHP zero)
+    assert r.at[0] == pytest.approx(tp, rel=1e-4)
+    assert r.extra["peak_value"][0] == pytest.approx(1.0 + want / 100.0, rel=1e-4)
+    fv = one("overshoot", loop, prefilter=pre)
+    assert rel_close(fv.value[0], ref.overshoot(tn, td)[0], 1e-4)
+
+
+# ---------------------------------------------------------- 7. rows that cannot be gridded / scaled
+ZETA_1E6 = ([0.9], [2e-4, 0.010000004, 0.0200002, 0.1])       # closed loop: -50 and -1e-5 +/- 10j
+
+
+@pytest.mark.parametrize("metric", ["overshoot", "settling_time"])
+def test_a_zeta_1e_6_mode_is_invalid_with_a_reason_not_an_exception(metric):
+    r = one(metric, ZETA_1E6)
+    assert not r.valid[0] and "grid points" in r.reason[0]
+
+
+def test_degree_20_loop_with_coefficients_down_to_1e_72():
+    poles = 10 ** np.linspace(3.3, 4.3, 19)
+    den = np.array([1.0, 0.0])
+    for p in poles:
+        den = np.polymul(den, [1.0 / p, 1.0])
+    loop = (np.array([300.0]), den)
+    pre = (np.array([1.0]), np.array([1 / 500.0, 1.0]))
+    assert abs(den[0]) < 1e-70
+    r = one("tracking_envelope", loop, prefilter=pre)
+    want = ref.envelope_db(*loop, pre, LOWER, UPPER, 200.0)
+    assert r.valid[0] == H.reference_stable(*loop)
+    if r.valid[0]:
+        assert rel_close(r.value[0], want, 1e-6)
+    for metric in METRICS:
+        assert len(one(metric, loop, prefilter=pre)) == 1
+
+
+# ------------------------------------------------------------------------------ 8. static loops
+def test_static_loop_has_no_poles_and_is_stable():
+    r = one("stability", ([0.5], [1.0]))
+    assert r.valid[0] and np.isneginf(r.value[0]) and np.isnan(r.at[0])
+
+
+def test_no_reduction_margin_at_k_equal_1():
+    # L(inf) = -1 exactly: k = 1 is neither a gain increase nor a reduction
+    loop = ([-1.0, 0.5], [1.0, 1.0])
+    r = one("gain_margin", loop)
+    assert np.isnan(r.extra["gain_reduction_margin_db"][0])
+    assert math.isnan(ref.gain_margin(*loop)[1])
+
+
+# ------------------------------------------------------------------------------------- 9. batches
+def _stack(loops):
+    k = max(max(len(n), len(d)) for n, d in loops)
+    num, den = np.zeros((len(loops), k)), np.zeros((len(loops), k))
+    for i, (n, d) in enumerate(loops):
+        num[i, k - len(n):], den[i, k - len(d):] = n, d
+    return num, den
+
+
+def test_one_awkward_row_never_breaks_the_batch():
+    loops = [C1, ZETA_1E6, (np.array([4.0]), np.array([0.1, 1.0, 0.0])), ([0.5], [1.0]),
+             ([1.0], [1.0, 4.0, 6.0, 4.0, 0.0])]
+    num, den = _stack(loops)
+    for metric in METRICS:
+        kw = {"lower": LOWER, "upper": UPPER} if metric == "tracking_envelope" else {}
+        batch = evaluate(metric, open_loop=(num, den), **kw)
+        for i, loop in enumerate(loops):
+            single = one(metric, loop)
+            assert batch.valid[i] == single.valid[0], (metric, i)
+            assert batch.reason[i] == single.reason[0], (metric, i)
+            np.testing.assert_allclose(batch.value[i], single.value[0], rtol=1e-9, err_msg=f"{metric} {i}")
+
+
+def test_a_matrix_exponential_row_costs_the_same_in_a_batch():
+    # (s+1)^4 needs the matrix exponential; the other row a long grid (poles 0.05 and 2e4 rad/s)
+    loops = [H.as_loop([1.0], [1.0, 4.0, 6.0, 4.0, 1.0]),
+             H.as_loop([1.0], np.polymul([1 / 2e4, 1.0], np.polymul([1 / 0.05, 1.0], [1 / 300.0, 1.0])))]
+    num, den = _stack(loops)
+    for metric in ("overshoot", "settling_time"):
+        for loop in loops:                                   # warm-up (imports, caches)
+            one(metric, loop)
+        t0 = time.perf_counter()
+        singles = [one(metric, loop) for loop in loops]
+        t_single = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        batch = evaluate(metric, open_loop=(num, den))
+        t_batch = time.perf_counter() - t0
+        for i, s in enumerate(singles):
+            np.testing.assert_allclose(batch.value[i], s.value[0], rtol=1e-9)
+        assert t_batch <= 3.0 * t_single + 0.5, (metric, t_batch, t_single)
+
+
+# ----------------------------------------------------------------------------- Hypothesis families
+def family(n):
+    return settings(max_examples=n, deadline=None, suppress_health_check=list(HealthCheck), database=None)
+
+
+@family(15)
+@given(H.resonant_loops())
+def test_family_resonance_and_anti_resonance_pairs(loop):
+    if ref.min_relative_damping(*loop) > 1e-6:
+        assert H.check_frequency(*loop) == []
+
+
+@family(15)
+@given(H.notch_loops())
+def test_family_ideal_notches(loop):
+    if ref.min_relative_damping(*loop) > 1e-6:
+        assert H.check_frequency(*loop) == []
+
+
+@family(4)
+@given(H.high_order_loops(), st.integers(0, 4))
+def test_family_high_order_and_tiny_coefficients(loop, k):
+    # k > 0: the same loop in units of 10^k rad/s (coefficients down to ~1e-60)
+    loop = H.scaled(loop, 10.0 ** k) if k else loop
+    if ref.min_relative_damping(*loop) > 1e-6:
+        assert H.check_frequency(*loop) == []
+
+
+@family(10)
+@given(H.repeated_pole_closed_loops())
+def test_family_repeated_poles(case):
+    tn, td = case
+    bad, refused = H.check_step(tn, td)
+    assert bad == [] and refused == []
+    loop = H.as_loop(tn, td)
+    r = one("stability", loop)
+    assert r.valid[0] and H.close(r.value[0], ref.stability(*loop), 1e-6, 1e-12)
+
+
+@family(10)
+@given(H.negative_dc_cases())
+def test_family_negative_dc_gain(case):
+    loop, pre = case
+    if not H.reference_stable(*loop, pre[1]):
+        return
+    bad, refused = H.check_step(None, None, pre=(loop, pre))
+    assert bad == [] and refused == []
+
+
+@family(10)
+@given(H.wide_time_scale_closed_loops())
+def test_family_very_wide_time_scales(case):
+    tn, td = case
+    bad, refused = H.check_step(tn, td)
+    assert bad == []
+    assert all("grid points" in why for _, why in refused)
