@@ -8,7 +8,11 @@ poles = roots of den + num (unreduced) and of den F.
 Stability gate.  A closed-loop pole p is *marginal* if |Re p| <= ``MARGINAL_TOLERANCE`` |p|, or
 |p| <= ``MARGINAL_TOLERANCE`` max_k |p_k| (a pole at the origin).  A loop with a pole in the open
 right half-plane or a marginal pole is not stable: ``stability`` is then invalid for a marginal
-loop (value max Re p, which may be -3e-16) and every other metric is invalid for both.
+loop (value max Re p, which may be -3e-16) and every other metric is invalid for both.  A static
+closed loop (no poles) is stable with ``stability`` -inf.
+
+A loop whose metric raises (``ValueError``, ``ArithmeticError``, ``LinAlgError``) is invalid with
+the error as its reason: its chunk is re-evaluated one row at a time, the other rows unaffected.
 """
 from __future__ import annotations
 

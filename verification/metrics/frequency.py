@@ -1,8 +1,10 @@
 """Exact frequency-domain metrics over the whole axis 0 <= w < inf (no grid, no band).
 
 Every crossing or extremum is a real positive root of a polynomial in u = w^2
-(``verification.metrics.polynomials``), located by its eigenvalues and refined by bisection on a
-well-conditioned function of the same sign (``verification.metrics.roots.positive_crossings``):
+(``verification.metrics.polynomials``, formed in units of a per-row reference frequency), found by
+a sign-change scan of a well-conditioned function of the same sign seeded by its eigenvalues and
+by the modal frequencies of the polynomials' roots, then refined to a checked 4e-16 bracket
+(``verification.metrics.roots.positive_crossings``):
 
 * gain crossings |L| = 1: |N|^2 - |D|^2 = 0, refined on log|N(jw)| - log|D(jw)|;
 * phase crossings Im L = 0: O_N E_D - E_N O_D = 0, refined on Im(N conj D)/(|N| |D|);
@@ -11,7 +13,9 @@ well-conditioned function of the same sign (``verification.metrics.roots.positiv
   d/dw log|a/b| = Re(j a'/a) - Re(j b'/b) at s = jw.
 
 Values are then evaluated at the refined frequency with Horner's rule (complex), plus the limits
-at w = 0 and w -> inf from the constant and leading coefficients.  Each function takes a
+at w = 0 and w -> inf from the constant and leading coefficients.  A zero of a denominator on the
+axis to working precision (an ideal notch of T) is resolved factor-wise in 40 digits (+inf when it
+is exactly on the axis; docs/metrics.md).  Each function takes a
 ``models.loop.Loops`` batch and returns ``(value, at, ok, reason, extra)`` per row; the stability
 gate (unstable or marginal closed loop: invalid) is applied by ``verification.metrics.evaluate``.
 """

@@ -8,10 +8,16 @@ polynomial has leading and lowest coefficients of modulus 1, and LAPACK's balanc
 (``np.linalg.eigvals``) sees entries of order one.  Rows of one batch may have different degrees
 (leading zeros): rows are grouped by degree, one batched ``eigvals`` call per group.
 
-Crossings (:func:`positive_crossings`).  The eigenvalues only *locate* the real positive roots of
-a polynomial in u; each candidate is bracketed between its neighbours (geometric midpoints) and the
-sign change is refined by bisection on a separate, well-conditioned evaluation of a function with
-the same sign (e.g. log|N(jw)| - log|D(jw)| from Horner's rule instead of the expanded |N|^2 - |D|^2).
+Clusters (:func:`refine_clusters`).  Nearly repeated roots have ill-conditioned companion
+eigenvalues (error ~eps^(1/m) for an m-fold root); a row with such a cluster is re-solved in
+40-digit arithmetic (mpmath), or its cluster replaced by the centroid where that does not converge.
+
+Crossings (:func:`positive_crossings`).  The eigenvalues of a polynomial in u only *seed* a
+sign-change scan of a separate, well-conditioned evaluation of a function with the same sign
+(e.g. log|N(jw)| - log|D(jw)| from Horner's rule instead of the expanded |N|^2 - |D|^2): samples
+at every candidate and a ladder around it, at caller-given modal frequencies, and on a log grid;
+every sign change between consecutive samples is refined (Illinois, then bisection to a checked
+4e-16 bracket).  A real root returned complex by an ill-conditioned polynomial is still bracketed.
 """
 from __future__ import annotations
 

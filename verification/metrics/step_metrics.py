@@ -16,6 +16,9 @@ certified upper bound y(a) + h y'(a)+ + h^2/2 sum_k |c_k||p_k|^2 exp(Re p_k a) c
 value (overshoot) or the band (settling) is refined by bisection on dy/dt to ~1e-15 of its bracket.
 The settling time is the last time |y - T(0)| exceeds the band: the latest grid point or refined
 extremum outside it, then the root of |y - T(0)| - band up to the next grid point, by bisection.
+
+A row whose grid would exceed ``MAX_POINTS`` is not evaluated: it is returned in ``refused`` with
+the reason (the API marks it invalid); the other rows are unaffected.
 """
 from __future__ import annotations
 
