@@ -348,7 +348,25 @@ class Step:
             tot += mp.exp(p * t) * (p * poly + dpoly)
         return mp.re(tot)
 
-    def grid(self, eps=1e-13, per=20.0):
+    def lives(self, eps=1e-13):
+        """Per mode: the time after which its bound is below eps |T(0)| / (number of modes)."""
+        fa = abs(float(self.final))
+        out = []
+        for p, h in zip(self.pf, self.hf):
+            amp = max(float(np.abs(h).max()), 1e-300)
+            out.append(max(math.log(amp * len(self.pf) / (eps * fa)), 0.0) / abs(p.real))
+        return out
+
+    def points(self, per=20.0):
+        """How many points :meth:`grid` would have."""
+        return sum(life * per * abs(p) for life, p in zip(self.lives(), self.pf))
+
+    def grid(self, eps=1e-13, per=20.0, t_max=None):
+        if t_max is not None:                     # a window [0, t_max] only
+            ts = [np.array([0.0, t_max])]
+            for p, life in zip(self.pf, self.lives(eps)):
+                ts.append(np.arange(0.0, min(life, t_max), 1.0 / (per * abs(p))))
+            return np.unique(np.concatenate(ts))
         fa = abs(float(self.final))
         ts = [np.array([0.0])]
         horizon = 0.0
@@ -399,7 +417,17 @@ def overshoot(tn, td, top=4, reference="final_value"):
     ``reference="command"``: 100 (sup_t y - 1) (sup over t >= 0 of y, the limit T(0) included)."""
     st = Step(tn, td)
     s = 1 if (st.final > 0 or reference == "command") else -1
-    t = st.grid()
+    if st.points() > LONG_GRID:
+        # one slow mode outlives the others: after they die (T_f) its excursions only decrease, so
+        # the supremum lies before T_f + 3 half-periods of it
+        lives = st.lives()
+        k = int(np.argmax(lives))
+        slow = st.pf[k]
+        t_f = max([x for i, x in enumerate(lives) if abs(st.pf[i] - slow) > 0 and abs(st.pf[i] - slow.conjugate()) > 0]
+                  or [0.0])
+        t = st.grid(t_max=t_f + (3 * math.pi / abs(slow.imag) if slow.imag != 0 else 0.0) + 1e-300)
+    else:
+        t = st.grid()
     y = s * st.y(t)
     y[0] = s * float(st.d)
     dz = s * st.dy(t)
@@ -418,9 +446,37 @@ def overshoot(tn, td, top=4, reference="final_value"):
     return float(100 * (best - abs(st.final)) / abs(st.final)), best_t
 
 
+#: a dense reference grid longer than this is replaced by a window (overshoot, settling time)
+LONG_GRID = 3e6
+
+
+def _bound_time(st, b):
+    """The time T_b after which sum_k |c_k| e^(Re p_k t) < b (mp bisection; distinct poles)."""
+    def f(t):
+        return mp.fsum(abs(h[0]) * mp.exp(mp.re(p) * t) for p, h in st.modes) - b
+    hi = mp.mpf(1)
+    while f(hi) > 0:
+        hi *= 2
+    return _root(f, 0, hi)
+
+
 def settling_time(tn, td, band=0.02):
     st = Step(tn, td)
     b = band * abs(st.final)
+    if st.points() > LONG_GRID:
+        # the last exit lies before T_b (the modal bound falls below the band there) and, for a slow
+        # lightly damped pair, within its last few periods: a dense window before T_b
+        t_b = float(_bound_time(st, b))
+        slow = st.pf[int(np.argmin(np.abs(st.pf.real)))]
+        width = 6 * math.pi / abs(slow.imag) if slow.imag != 0 else t_b
+        t = np.linspace(max(0.0, t_b - width), t_b, 20001)
+        y = st.y(t)
+        g = np.abs(y - float(st.final)) - float(b)
+        out = np.flatnonzero(g > 0)
+        if out.size == 0 or out[-1] == t.size - 1:
+            raise ValueError("reference: no exit in the window before T_b")
+        j = int(out[-1])
+        return float(_root(lambda tt: abs(st.y_mp(tt) - st.final) - b, t[j], t[j + 1]))
     t = st.grid(eps=1e-13)
     y = st.y(t)
     y[0] = float(st.d)

@@ -152,22 +152,35 @@ def test_command_overshoot_with_negative_dc_gain_is_sup_y():
 
 # ---------------------------------------------------------- 7. rows that cannot be gridded / scaled
 ZETA_1E6 = ([0.9], [2e-4, 0.010000004, 0.0200002, 0.1])       # closed loop: -50 and -1e-5 +/- 10j
+# two slow pairs damped to ~1e-6 (10 and 13 rad/s) beside a fast pole: no single-mode tail
+TWO_SLOW = H.as_loop([1.0], np.polymul(np.polymul([1 / 50.0, 1.0], H.pair(10.0, 1e-6)), H.pair(13.0, 2e-6)))
+
+
+@pytest.mark.parametrize("metric,opts", [("overshoot", {}), ("overshoot", {"reference": "command"}),
+                                         ("settling_time", {})])
+def test_a_zeta_1e_6_mode_is_answered_exactly(metric, opts):
+    # 42.8 million grid points: gridded until the fast pole dies, the single slow pair's tail in
+    # closed form (the reference: a dense window in mpmath, see metric_reference.LONG_GRID)
+    r = one(metric, ZETA_1E6, **opts)
+    tn, td = ref.closed(*ZETA_1E6)
+    want = ref.overshoot(tn, td, **opts)[0] if metric == "overshoot" else ref.settling_time(tn, td)
+    assert r.valid[0] and rel_close(r.value[0], want, 1e-4)
 
 
 @pytest.mark.parametrize("metric", ["overshoot", "settling_time"])
-def test_a_zeta_1e_6_mode_is_invalid_with_a_reason_not_an_exception(metric):
-    r = one(metric, ZETA_1E6)
-    assert not r.valid[0] and "grid points" in r.reason[0]
+def test_two_slow_modes_too_long_to_grid_are_invalid_with_a_reason(metric):
+    r = one(metric, TWO_SLOW)
+    assert not r.valid[0] and "grid points" in r.reason[0] and np.isnan(r.value[0])
 
 
-def test_degree_20_loop_with_coefficients_down_to_1e_72():
-    poles = 10 ** np.linspace(3.3, 4.3, 19)
+def test_degree_16_loop_with_coefficients_down_to_1e_70():
+    poles = 10 ** np.linspace(4.2, 5.2, 15)
     den = np.array([1.0, 0.0])
     for p in poles:
         den = np.polymul(den, [1.0 / p, 1.0])
     loop = (np.array([300.0]), den)
     pre = (np.array([1.0]), np.array([1 / 500.0, 1.0]))
-    assert abs(den[0]) < 1e-70
+    assert abs(den[0]) < 1e-69
     r = one("tracking_envelope", loop, prefilter=pre)
     want = ref.envelope_db(*loop, pre, LOWER, UPPER, 200.0)
     assert r.valid[0] == H.reference_stable(*loop)
@@ -202,7 +215,7 @@ def _stack(loops):
 
 def test_one_awkward_row_never_breaks_the_batch():
     loops = [C1, ZETA_1E6, (np.array([4.0]), np.array([0.1, 1.0, 0.0])), ([0.5], [1.0]),
-             ([1.0], [1.0, 4.0, 6.0, 4.0, 0.0])]
+             ([1.0], [1.0, 4.0, 6.0, 4.0, 0.0]), TWO_SLOW]
     num, den = _stack(loops)
     for metric in METRICS:
         kw = {"lower": LOWER, "upper": UPPER} if metric == "tracking_envelope" else {}
@@ -212,6 +225,8 @@ def test_one_awkward_row_never_breaks_the_batch():
             assert batch.valid[i] == single.valid[0], (metric, i)
             assert batch.reason[i] == single.reason[0], (metric, i)
             np.testing.assert_allclose(batch.value[i], single.value[0], rtol=1e-9, err_msg=f"{metric} {i}")
+        if metric in ("overshoot", "settling_time"):
+            assert not batch.valid[5] and batch.valid[1], metric
 
 
 def test_a_matrix_exponential_row_costs_the_same_in_a_batch():

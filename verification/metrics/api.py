@@ -61,7 +61,7 @@ class Result:
 
 def closed_loop_poles(lp: Loops, pre_den) -> np.ndarray:
     """Poles of T: roots of char = den L + num L and of den F, (n, d) complex (NaN padding)."""
-    roots = refine_clusters(lp.char_poly, roots_rows(lp.char_poly))
+    roots = refine_clusters(lp.char_poly, roots_rows(lp.char_poly), parts=(lp.open_den, lp.open_num))
     if pre_den is not None and degrees(as_rows(pre_den)).max() > 0:
         fp = refine_clusters(as_rows(pre_den), roots_rows(as_rows(pre_den)))
         fp = np.broadcast_to(fp, (roots.shape[0], fp.shape[1]))

@@ -9,8 +9,8 @@ polynomial has leading and lowest coefficients of modulus 1, and LAPACK's balanc
 (leading zeros): rows are grouped by degree, one batched ``eigvals`` call per group.
 
 Clusters (:func:`refine_clusters`).  Nearly repeated roots have ill-conditioned companion
-eigenvalues (error ~eps^(1/m) for an m-fold root); a row with such a cluster is re-solved in
-40-digit arithmetic (mpmath), or its cluster replaced by the centroid where that does not converge.
+eigenvalues (error ~eps^(1/m) for an m-fold root); a row with such a cluster is re-solved to 20
+digits (mpmath, 200 guard bits), or its cluster replaced by the centroid where that fails.
 
 Crossings (:func:`positive_crossings`).  The eigenvalues of a polynomial in u only *seed* a
 sign-change scan of a separate, well-conditioned evaluation of a function with the same sign
@@ -110,8 +110,10 @@ CLUSTER_LINK = 0.02
 #: a cluster of m roots spread over a relative distance delta is ill conditioned (companion error
 #: ~ eps / delta^(m-1), ~ eps^(1/m) for a repeated root) when delta^(m-1) < this: its row is re-solved
 CLUSTER_CONDITION = 1e-7
-#: digits of the extended-precision re-solution of an ill-conditioned row
-CLUSTER_DIGITS = 40
+#: digits of the extended-precision re-solution of an ill-conditioned row (its convergence test is
+#: absolute at this precision), and the guard bits it works with (a cluster loses ~m-fold digits)
+CLUSTER_DIGITS = 20
+CLUSTER_EXTRA_BITS = 200
 
 
 def _ill_conditioned(r: np.ndarray) -> bool:
@@ -138,29 +140,42 @@ def _ill_conditioned(r: np.ndarray) -> bool:
     return False
 
 
-def _mp_roots(row: np.ndarray, init: np.ndarray) -> np.ndarray | None:
-    """Roots of one descending row (exact float coefficients) in CLUSTER_DIGITS-digit arithmetic
+def _mp_coefficients(*rows) -> list:
+    """The exact sum of float coefficient rows (descending, aligned at the constant term) as mpf."""
+    k = max(len(r) for r in rows)
+    out = [mp.mpf(0)] * k
+    with mp.workprec(4000):                 # floats of any exponents add exactly at 4000 bits
+        for r in rows:
+            for i, x in enumerate(r):
+                out[k - len(r) + i] += mp.mpf(float(x))
+    return out
+
+
+def _mp_roots(row, init: np.ndarray) -> np.ndarray | None:
+    """Roots of one descending row (exact float coefficients) to CLUSTER_DIGITS digits
     (Durand-Kerner from the eigenvalues ``init``); None if that does not converge (an exactly
     repeated root, where it converges only linearly)."""
-    c = [mp.mpf(float(x)) for x in row]
+    c = list(row) if isinstance(row, list) else [mp.mpf(float(x)) for x in row]
     while len(c) > 1 and c[0] == 0:
         c = c[1:]
     if len(c) < 2:
         return np.zeros(0, dtype=complex)
     with mp.workdps(CLUSTER_DIGITS):
         try:
-            r = mp.polyroots(c[::-1], maxsteps=200, extraprec=CLUSTER_DIGITS, asc=True,
+            r = mp.polyroots(c[::-1], maxsteps=200, extraprec=CLUSTER_EXTRA_BITS, asc=True,
                              roots_init=[mp.mpc(complex(z)) for z in init])
         except mp.libmp.libhyper.NoConvergence:
             return None
     return np.array([complex(x) for x in r])
 
 
-def refine_clusters(poly, roots) -> np.ndarray:
+def refine_clusters(poly, roots, parts=None) -> np.ndarray:
     """``roots`` (n, d) of the rows of ``poly`` (as from :func:`roots_rows`), with every row that has an
     ill-conditioned cluster (nearly repeated roots, see CLUSTER_CONDITION) re-solved exactly in
     extended precision (mpmath); if that does not converge, the cluster's members are replaced by
-    their centroid (well conditioned: -1/m of the sum of the cluster's roots)."""
+    their centroid (well conditioned: -1/m of the sum of the cluster's roots).  ``parts``: rows whose
+    exact sum is ``poly`` (e.g. den L and num L of char = den L + num L): the re-solution uses that
+    exact sum, not its float rounding (to which a cluster's roots are sensitive)."""
     p = as_rows(poly)
     out = np.array(roots, dtype=complex, copy=True)
     if out.shape[1] < 2:
@@ -179,7 +194,8 @@ def refine_clusters(poly, roots) -> np.ndarray:
         if not _ill_conditioned(r):
             continue
         fin = np.flatnonzero(np.isfinite(r))
-        exact = _mp_roots(p[i], r[fin])
+        src = p[i] if parts is None else _mp_coefficients(*[q[i] if q.shape[0] > 1 else q[0] for q in parts])
+        exact = _mp_roots(src, r[fin])
         if exact is not None and exact.size == fin.size:
             out[i, fin] = exact
             continue

@@ -183,7 +183,7 @@ def _best_per_row(r, v, n):
     return best, idx
 
 
-def _overshoot_rows(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_value"):
+def _overshoot_rows(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_value", horizon=None):
     """100 (sup_t s y - |T(0)|) / |T(0)| (%), s = sign T(0) (sup over t >= 0 including t -> inf);
     ``reference="command"``: 100 (sup_t y - 1), sup y over t >= 0 including the limit T(0) (s = +1:
     the command's direction, whatever the sign of T(0)).  ``at`` and ``peak`` describe that same
@@ -198,7 +198,7 @@ def _overshoot_rows(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_
     s = np.sign(final) if reference != "command" else np.ones(rows.size)
     fa = s * final                                     # the floor: the limit t -> inf in that direction
     t_end = np.zeros(n)
-    t_end[rows] = _horizon(ms, PEAK_EPS * np.abs(ms.final_value))[rows]
+    t_end[rows] = (_horizon(ms, PEAK_EPS * np.abs(ms.final_value)) if horizon is None else horizon)[rows]
     t, runs, steps = time_grid(ms, rows, t_end)
     y, dy = _dense_eval(ms, rows, t, runs, steps)
     z, dz = s[:, None] * y, s[:, None] * dy
@@ -229,7 +229,7 @@ def _overshoot_rows(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_
     return value, at, peak
 
 
-def _settling_rows(ms: ModalStep, rows: np.ndarray, *, band_fraction: float = 0.02):
+def _settling_rows(ms: ModalStep, rows: np.ndarray, *, band_fraction: float = 0.02, horizon=None):
     """Last time |y(t) - T(0)| > band_fraction |T(0)| (s), 0 if never; rows ``rows`` only."""
     n = len(ms)
     value = np.full(n, np.nan)
@@ -238,7 +238,8 @@ def _settling_rows(ms: ModalStep, rows: np.ndarray, *, band_fraction: float = 0.
     final = ms.final_value[rows]
     band = band_fraction * np.abs(final)
     t_end = np.zeros(n)
-    t_end[rows] = _horizon(ms, np.where(band_fraction > 0, band_fraction * np.abs(ms.final_value), 1.0))[rows]
+    t_end[rows] = (_horizon(ms, np.where(band_fraction > 0, band_fraction * np.abs(ms.final_value), 1.0))
+                   if horizon is None else horizon)[rows]
     t, runs, steps = time_grid(ms, rows, t_end)
     y, dy = _dense_eval(ms, rows, t, runs, steps)
     g = np.abs(y - final[:, None]) - band[:, None]
@@ -314,9 +315,94 @@ def _split_refused(ms: ModalStep, rows: np.ndarray, t_end: np.ndarray):
     return rows[~bad], refused
 
 
+def _single_tail(ms: ModalStep, rows: np.ndarray):
+    """For rows whose grid is too long: (rows that have one slow mode outliving all others with a
+    grid up to its predecessors' lifetime within MAX_POINTS, that time t1 (n,), the mode's column)."""
+    n = len(ms)
+    t1 = np.zeros(n)
+    col = np.full(n, -1)
+    ok = []
+    for r in rows:
+        r = int(r)
+        if ms.fallback[r]:
+            continue
+        tau = ms.alive_until()[r]
+        live = np.flatnonzero(np.isfinite(ms.poles[r]) & (np.abs(ms.amplitudes[r]) > 0))
+        if live.size == 0:
+            continue
+        k = int(live[np.argmax(tau[live])])
+        others = tau[live[live != k]]
+        t1[r] = float(others.max()) if others.size else 0.0
+        if t1[r] >= tau[k]:
+            continue
+        if _grid_points(ms, np.array([r]), t1)[0] > MAX_POINTS:
+            continue
+        col[r] = k
+        ok.append(r)
+    return np.array(ok, dtype=int), t1, col
+
+
+def _mode_angles(ms: ModalStep, r: int, k: int):
+    p, c = ms.poles[r, k], ms.amplitudes[r, k]
+    return p, c, float(np.angle(p)), float(np.angle(c))
+
+
+def _tail_overshoot(ms: ModalStep, r: int, t1: float, k: int, s: float) -> tuple[float, float]:
+    """sup over t >= t1 of s y(t) (and where) when only mode k is alive after t1 (the others below
+    NEGLIGIBLE_MODE of |T(0)|): y - T(0) = Re(c e^(pt)) has its extrema at t_j = (pi/2 - arg p -
+    arg c + j pi)/omega with excursions |c| (omega/|p|) e^(Re p t_j), decreasing: the sup is at t1
+    or at one of the first two extrema after it."""
+    p, c, th, ga = _mode_angles(ms, r, k)
+    cand = [t1]
+    if p.imag > 0:
+        j0 = np.ceil((p.imag * t1 + ga + th - np.pi / 2) / np.pi)
+        cand += [(np.pi / 2 - th - ga + j * np.pi) / p.imag for j in (j0, j0 + 1)]
+    t = np.array([x for x in cand if x >= t1])
+    z = s * ms.at(np.full(t.size, r), t)
+    i = int(np.argmax(z))
+    return float(z[i]), float(t[i])
+
+
+def _tail_exit(ms: ModalStep, r: int, t1: float, k: int, band: float) -> float:
+    """The last time after t1 that |y - T(0)| > band when only mode k is alive there; NaN if none."""
+    p, c, th, ga = _mode_angles(ms, r, k)
+    final = ms.final_value[r]
+
+    def g(tt):
+        return np.abs(ms.at(np.full(np.size(tt), r), np.atleast_1d(tt)) - final) - band
+
+    if p.imag <= 0:                                    # a real mode: |c| e^(p t) = band, if after t1
+        with np.errstate(divide="ignore"):
+            te = np.log(np.abs(c) / band) / abs(p.real)
+        if not np.isfinite(te) or te <= t1:
+            return np.nan
+        lo, hi = np.array([t1]), np.array([2.0 * te + 1.0 / abs(p.real)])
+    else:
+        w = p.imag
+        with np.errstate(divide="ignore"):
+            t_star = np.log(np.abs(c) * w / (np.abs(p) * band)) / abs(p.real)
+        if not np.isfinite(t_star):
+            return np.nan
+        big_k = np.floor((w * t_star + ga + th - np.pi / 2) / np.pi)
+        t_k = (np.pi / 2 - th - ga + big_k * np.pi) / w        # the last extremum outside the band
+        t_zero = (np.pi / 2 - ga + big_k * np.pi) / w          # the zero of y - T(0) after it
+        if t_zero <= t1:
+            return np.nan
+        lo, hi = np.array([max(t_k, t1)]), np.array([t_zero])
+    glo = g(lo)
+    if not glo[0] > 0:
+        return np.nan
+    ghi = g(hi)
+    if not ghi[0] <= 0:
+        return np.nan
+    return float(_bisect_linear(g, lo, hi, glo)[0])
+
+
 def overshoot(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_value"):
     """Overshoot of the rows ``rows`` (see :func:`_overshoot_rows`): (value, at, peak, refused) with
-    arrays (n,) and ``refused`` {row: reason} for rows whose grid would exceed MAX_POINTS (NaN)."""
+    arrays (n,) and ``refused`` {row: reason} for rows whose grid would exceed MAX_POINTS (NaN) --
+    except rows where one slow mode outlives all others: they are gridded up to the others'
+    lifetime and the single-mode tail is solved in closed form (:func:`_tail_overshoot`)."""
     n = len(ms)
     value, at, peak = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
     t_end = _horizon(ms, PEAK_EPS * np.abs(ms.final_value))
@@ -324,15 +410,35 @@ def overshoot(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_value"
     for g in _groups(ms, rows, t_end):
         v, a, p = _overshoot_rows(ms, g, reference=reference)
         value[g], at[g], peak[g] = v[g], a[g], p[g]
+    tail, t1, col = _single_tail(ms, np.array(sorted(refused), dtype=int))
+    for r in tail:
+        v, a, p = _overshoot_rows(ms, np.array([r]), reference=reference, horizon=t1)
+        final = ms.final_value[r]
+        s = np.sign(final) if reference != "command" else 1.0
+        best, best_t = s * p[r], a[r]
+        zt, tt = _tail_overshoot(ms, int(r), float(t1[r]), int(col[r]), s)
+        if zt > best:
+            best, best_t = zt, tt
+        value[r] = 100.0 * (best - 1.0) if reference == "command" else 100.0 * (best - s * final) / (s * final)
+        at[r], peak[r] = best_t, s * best
+        del refused[int(r)]
     return value, at, peak, refused
 
 
 def settling_time(ms: ModalStep, rows: np.ndarray, *, band_fraction: float = 0.02):
-    """Settling time of the rows ``rows`` (see :func:`_settling_rows`): (value (n,), refused)."""
+    """Settling time of the rows ``rows`` (see :func:`_settling_rows`): (value (n,), refused); rows
+    with one slow mode outliving all others as for :func:`overshoot` (:func:`_tail_exit`)."""
     n = len(ms)
     value = np.full(n, np.nan)
     t_end = _horizon(ms, np.maximum(band_fraction * np.abs(ms.final_value), 1e-300))
     rows, refused = _split_refused(ms, rows, t_end)
     for g in _groups(ms, rows, t_end):
         value[g] = _settling_rows(ms, g, band_fraction=band_fraction)[g]
+    tail, t1, col = _single_tail(ms, np.array(sorted(refused), dtype=int))
+    for r in tail:
+        band = band_fraction * abs(ms.final_value[r])
+        te = _tail_exit(ms, int(r), float(t1[r]), int(col[r]), band)
+        value[r] = te if np.isfinite(te) else _settling_rows(ms, np.array([r]), band_fraction=band_fraction,
+                                                             horizon=t1)[r]
+        del refused[int(r)]
     return value, refused
