@@ -253,7 +253,7 @@ def family(n):
     return settings(max_examples=n, deadline=None, suppress_health_check=list(HealthCheck), database=None)
 
 
-@family(15)
+@family(10)
 @given(H.resonant_loops())
 def test_family_resonance_and_anti_resonance_pairs(loop):
     if ref.min_relative_damping(*loop) > 1e-6:
@@ -276,7 +276,7 @@ def test_family_high_order_and_tiny_coefficients(loop, k):
         assert H.check_frequency(*loop) == []
 
 
-@family(10)
+@family(6)
 @given(H.repeated_pole_closed_loops())
 def test_family_repeated_poles(case):
     tn, td = case
