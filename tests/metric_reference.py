@@ -362,6 +362,8 @@ class Step:
         return sum(life * per * abs(p) for life, p in zip(self.lives(), self.pf))
 
     def grid(self, eps=1e-13, per=20.0, t_max=None):
+        if self.ill:                              # mpmath-valued grids: ~31 points a period suffice
+            per = 5.0
         if t_max is not None:                     # a window [0, t_max] only
             ts = [np.array([0.0, t_max])]
             for p, life in zip(self.pf, self.lives(eps)):
@@ -382,13 +384,24 @@ class Step:
         t = np.unique(np.concatenate(ts + [np.array([horizon])]))
         return t
 
+    @property
+    def ill(self):
+        """Amplitudes far above the response (a cluster of poles): float sums of the modes cancel, so
+        the grid values come from mpmath too."""
+        scale = max(abs(float(self.final)), abs(float(self.d)), 1e-300)
+        return max(float(np.abs(h).max()) for h in self.hf) > 1e6 * scale
+
     def y(self, t):
+        if self.ill:
+            return np.array([float(self.y_mp(x)) if x > 0 else float(self.d) for x in np.atleast_1d(t)])
         out = np.full(np.shape(t), float(self.final))
         for p, h in zip(self.pf, self.hf):
             out += (np.exp(p * t) * np.polyval(h[::-1], t)).real
         return out
 
     def dy(self, t):
+        if self.ill:
+            return np.array([float(self.dy_mp(x)) for x in np.atleast_1d(t)])
         out = np.zeros(np.shape(t))
         for p, h in zip(self.pf, self.hf):
             dh = np.polyder(h[::-1]) if h.size > 1 else np.zeros(1)

@@ -199,11 +199,14 @@ def _modal_points(n, *polys):
     resonance or notch puts a narrow feature.  (rows, w)."""
     rows_l, w_l = [], []
     for p in polys:
-        r = roots_rows(_rows_of(p, n))
+        r = roots_rows(p)                     # a single row (a bound, the pre-filter) once, for every row
         with np.errstate(invalid="ignore"):
             ok = np.isfinite(r) & (r.imag >= 0)
         ri, ci = np.nonzero(ok)
         z = r[ri, ci]
+        if p.shape[0] == 1 and n > 1:
+            ri = np.repeat(np.arange(n), z.size)
+            z = np.tile(z, n)
         om, sg = np.abs(z.imag), np.abs(z.real)
         rows_l.append(ri)
         w_l.append(np.abs(z))
@@ -230,8 +233,9 @@ def _limit_inf(num, den) -> np.ndarray:
     return np.where(dn == dd, ratio, np.where(dn < dd, 0.0, np.inf))
 
 
-def _stationary(a, b, rows_n, upper=None):
-    """Real positive stationary points of |a(jw)/b(jw)| (crossings of d/dw log|a/b|)."""
+def _stationary(a, b, rows_n, upper=None, modal=None):
+    """Real positive stationary points of |a(jw)/b(jw)| (crossings of d/dw log|a/b|); ``modal``: the
+    sample points of :func:`_modal_points` if already known (else from a and b)."""
     n = rows_n
     a, b = _rows_of(a, n), _rows_of(b, n)
     w0 = _scale_of(n, a, b)
@@ -241,7 +245,7 @@ def _stationary(a, b, rows_n, upper=None):
     poly = polyadd_rows(polymul_rows(deriv_u(aa), bb), -polymul_rows(aa, deriv_u(bb)), ascending=True)
     da, db = deriv_s(a), deriv_s(b)
     return positive_crossings(poly, lambda r, w: _logderiv(a, da, r, w) - _logderiv(b, db, r, w), upper=upper,
-                              scale=w0, extra=_modal_points(n, a, b))
+                              scale=w0, extra=_modal_points(n, a, b) if modal is None else modal)
 
 
 def _first_per_row(rows, key, n):
@@ -389,13 +393,13 @@ def phase_margin(lp):
     return value, at, ~zero, reason, {"gain_crossings": np.bincount(cr.rows, minlength=n)}
 
 
-def _max_abs_ratio(a, b, rows_n, upper=None, factors=None):
+def _max_abs_ratio(a, b, rows_n, upper=None, factors=None, modal=None):
     """max over 0 <= w (< upper) of |a(jw)/b(jw)|: (value, at) from the stationary points and the ends.
     ``factors`` (a factors, b factors): the factor rows whose products are a and b (default (a,), (b,)),
     used where b vanishes on the axis to working precision."""
     af, bf = factors if factors is not None else ((a,), (b,))
     n = rows_n
-    cr = _stationary(a, b, n, upper)
+    cr = _stationary(a, b, n, upper, modal)
     with np.errstate(divide="ignore", invalid="ignore"):
         vals = np.abs(_at_jw(a, cr.rows, cr.w) / _at_jw(b, cr.rows, cr.w))
         v0 = np.abs(dc_gain(a, b))
@@ -445,10 +449,11 @@ def tracking_envelope(lp, lower, upper, *, band_hz: float = 200.0, prefilter=Non
     wmax = np.full(n, TWO_PI * float(band_hz))
     fn, fd = prefilter if prefilter is not None else (np.ones((1, 1)), np.ones((1, 1)))
     tnf, tdf = (fn, lp.open_num), (fd, lp.char_poly)                                # T's factors
+    modal = _modal_points(n, ln, ld, un, ud, *tnf, *tdf)      # both branches: the same factors
     b1, a1 = _max_abs_ratio(polymul_rows(ln, td), polymul_rows(ld, tn), n, wmax,    # |T_L / T|
-                            factors=((ln, *tdf), (ld, *tnf)))
+                            factors=((ln, *tdf), (ld, *tnf)), modal=modal)
     b2, a2 = _max_abs_ratio(polymul_rows(tn, ud), polymul_rows(td, un), n, wmax,    # |T / T_U|
-                            factors=((*tnf, ud), (*tdf, un)))
+                            factors=((*tnf, ud), (*tdf, un)), modal=modal)
     with np.errstate(divide="ignore"):
         e1, e2 = 20.0 * np.log10(b1), 20.0 * np.log10(b2)
     below = e1 >= e2
