@@ -114,7 +114,8 @@ def _chunk(metric, lp, fd, lower, upper, opts, fn=None):
     fn_rows = as_rows(fn) if fn is not None else np.ones((1, 1))
     n = lp.char_poly.shape[0]
     # computed once per loop batch in a qualification run, shared read-only by every metric
-    poles = shared("closed_loop_poles", None, (lp.char_poly, fd), lambda: closed_loop_poles(lp, fd))
+    poles = shared("closed_loop_poles", None, (lp.char_poly, fd, lp.open_den, lp.open_num),
+                   lambda: closed_loop_poles(lp, fd))
     p, stable, marginal, reasons = stability_gate(poles)
     expected = np.maximum(degrees(lp.char_poly), 0)
     if fd is not None:

@@ -432,9 +432,7 @@ def positive_crossings(poly_u, sign_fn: Callable[[np.ndarray, np.ndarray], np.nd
     ok = np.isfinite(f) & (f != 0)
     rows, w, f = rows[ok], w[ok], f[ok]
     change = (rows[1:] == rows[:-1]) & (np.sign(f[1:]) != np.sign(f[:-1]))
-    i = np.flatnonzero(change)
-    if upper is not None:
-        i = i[w[i + 1] < up[rows[i + 1]] * (1.0 + 1e-300)]
+    i = np.flatnonzero(change)                # (samples beyond ``upper`` were dropped above)
     if i.size == 0:
         return Crossings(np.zeros(0, dtype=int), np.zeros(0), np.zeros(0, dtype=bool))
     rr = rows[i]
