@@ -1,8 +1,10 @@
 """Exact frequency-domain metrics over the whole axis 0 <= w < inf (no grid, no band).
 
 Every crossing or extremum is a real positive root of a polynomial in u = w^2
-(``verification.metrics.polynomials``), located by its eigenvalues and refined by bisection on a
-well-conditioned function of the same sign (``verification.metrics.roots.positive_crossings``):
+(``verification.metrics.polynomials``, formed in units of a per-row reference frequency), found by
+a sign-change scan of a well-conditioned function of the same sign seeded by its eigenvalues and
+by the modal frequencies of the polynomials' roots, then refined to a checked 4e-16 bracket
+(``verification.metrics.roots.positive_crossings``):
 
 * gain crossings |L| = 1: |N|^2 - |D|^2 = 0, refined on log|N(jw)| - log|D(jw)|;
 * phase crossings Im L = 0: O_N E_D - E_N O_D = 0, refined on Im(N conj D)/(|N| |D|);
@@ -11,17 +13,20 @@ well-conditioned function of the same sign (``verification.metrics.roots.positiv
   d/dw log|a/b| = Re(j a'/a) - Re(j b'/b) at s = jw.
 
 Values are then evaluated at the refined frequency with Horner's rule (complex), plus the limits
-at w = 0 and w -> inf from the constant and leading coefficients.  Each function takes a
+at w = 0 and w -> inf from the constant and leading coefficients.  A zero of a denominator on the
+axis to working precision (an ideal notch of T) is resolved factor-wise in 40 digits (+inf when it
+is exactly on the axis; docs/metrics.md).  Each function takes a
 ``models.loop.Loops`` batch and returns ``(value, at, ok, reason, extra)`` per row; the stability
 gate (unstable or marginal closed loop: invalid) is applied by ``verification.metrics.evaluate``.
 """
 from __future__ import annotations
 
+import mpmath as mp
 import numpy as np
 
 from dlsq.verification.metrics.polynomials import (abs2_u, cross_u, degrees, deriv_s, deriv_u, leading,
                                                    polyadd_rows, polymul_rows, polyval_rows)
-from dlsq.verification.metrics.roots import positive_crossings
+from dlsq.verification.metrics.roots import positive_crossings, reference_frequency, roots_rows
 
 __all__ = ["bandwidth", "steady_state_error", "gain_margin", "phase_margin", "m_circle_peak",
            "tracking_envelope", "dc_gain", "TWO_PI"]
@@ -44,6 +49,175 @@ def _logderiv(p, dp, rows, w):
         return (1j * _at_jw(dp, rows, w) / _at_jw(p, rows, w)).real
 
 
+#: |p(jw)| at most this many unit roundoffs times sum_k |p_k| w^k is a zero of p on the axis to
+#: working precision (the Horner value cannot be told from 0)
+AXIS_ZERO_ULPS = 64.0
+
+
+def _axis_zero(p, rows, w):
+    """True where p(jw) = 0 to working precision (see AXIS_ZERO_ULPS)."""
+    w = np.asarray(w, dtype=float)
+    c = p[rows] if p.shape[0] > 1 else np.broadcast_to(p, (w.shape[0], p.shape[1]))
+    scale = np.zeros(w.shape)
+    for j in range(c.shape[1]):
+        scale = scale * w + np.abs(c[:, j])
+    deg = np.maximum(degrees(c), 0) + 1
+    return np.abs(_at_jw(p, rows, w)) <= AXIS_ZERO_ULPS * deg * np.finfo(float).eps * scale
+
+
+#: digits of the extended-precision path for a feature within working precision of the axis
+AXIS_DIGITS = 40
+
+
+def _mp_row(p, row):
+    c = [mp.mpf(float(x)) for x in (p[row] if p.shape[0] > 1 else p[0])]
+    while len(c) > 1 and c[0] == 0:
+        c = c[1:]
+    return c
+
+
+def _mp_ev(c, s):
+    out = mp.mpc(0)
+    for a in c:
+        out = out * s + a
+    return out
+
+
+def _mp_axis_root(c, w):
+    """The root z of the polynomial c (mp, descending) nearest j w, by Newton in AXIS_DIGITS digits
+    (None if Newton does not converge)."""
+    dc = [a * (len(c) - 1 - i) for i, a in enumerate(c[:-1])]
+    z = mp.mpc(0, w)
+    for _ in range(200):
+        f, df = _mp_ev(c, z), _mp_ev(dc, z)
+        if f == 0:
+            return z
+        if df == 0:
+            return None
+        step = f / df
+        z -= step
+        if abs(step) <= mp.mpf(10) ** (-AXIS_DIGITS + 3) * abs(z):
+            return z
+    return None
+
+
+def _near_axis_peak(a_factors, b_factors, row, w):
+    """(value, at) of the peak of |a(jw)/b(jw)| (a, b given as lists of factor rows) at a zero
+    z = -sigma + j omega of b within working precision of the axis (found near w), in
+    AXIS_DIGITS-digit arithmetic: +inf if z is on the axis (sigma = 0 to those digits), else |a/b|
+    at omega (the stationary point is omega + O(sigma^2)).  Factor-wise, so a zero of one factor
+    that is exactly on the axis stays there (a float product would move it off by rounding)."""
+    with mp.workdps(AXIS_DIGITS):
+        best = None
+        for f in b_factors:
+            c = _mp_row(f, row)
+            if len(c) < 2:
+                continue
+            z = _mp_axis_root(c, w)
+            if z is not None and (best is None or abs(z - mp.mpc(0, w)) < abs(best - mp.mpc(0, w))):
+                best = z
+        if best is None:
+            return np.inf, w
+        om = abs(best.imag)
+        if abs(best.real) <= mp.mpf(10) ** (-AXIS_DIGITS + 5) * abs(best):
+            return np.inf, float(om)
+        jw = mp.mpc(0, om)
+        num, den = mp.mpf(1), mp.mpf(1)
+        for f in a_factors:
+            num *= abs(_mp_ev(_mp_row(f, row), jw))
+        for f in b_factors:
+            den *= abs(_mp_ev(_mp_row(f, row), jw))
+        return (float(num / den) if den != 0 else np.inf), float(om)
+
+
+def _near_axis_phase_crossing(num, den, row, w):
+    """The phase crossing of L = num/den at a zero of num within working precision of the axis
+    (found near w), in AXIS_DIGITS digits: L(j w_c) (complex) and w_c, or None if the zero is on the
+    axis (L = 0 there: no crossing at a finite gain) or no crossing is bracketed beside it."""
+    with mp.workdps(AXIS_DIGITS):
+        cn, cd = _mp_row(num, row), _mp_row(den, row)
+        z = _mp_axis_root(cn, w)
+        if z is None or abs(z.real) <= mp.mpf(10) ** (-AXIS_DIGITS + 5) * abs(z):
+            return None
+        om, sg = abs(z.imag), abs(z.real)
+
+        def f(x):
+            jx = mp.mpc(0, x)
+            return mp.im(_mp_ev(cn, jx) * mp.conj(_mp_ev(cd, jx)))
+
+        lo, hi = om - 1e6 * sg, om + 1e6 * sg
+        flo, fhi = f(lo), f(hi)
+        if flo == 0 or fhi == 0 or (flo > 0) == (fhi > 0):
+            return None
+        for _ in range(4 * AXIS_DIGITS):
+            mid = (lo + hi) / 2
+            fm = f(mid)
+            if fm == 0:
+                lo = hi = mid
+                break
+            if (fm > 0) == (flo > 0):
+                lo, flo = mid, fm
+            else:
+                hi = mid
+        wc = (lo + hi) / 2
+        jx = mp.mpc(0, wc)
+        lv = _mp_ev(cn, jx) / _mp_ev(cd, jx)
+        return complex(lv), float(wc)
+
+
+def _balanced(p_desc, w0):
+    """(q, log k) with p(w0 x) = k q(x), max_i |q_i| = 1 per row (descending in x): the polynomials in
+    u = (w / w0)^2 built from q neither over- nor underflow (w0 ~ the row's root magnitudes)."""
+    d = p_desc.shape[1] - 1
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
+        lg = np.log(np.abs(p_desc)) + np.log(w0)[:, None] * np.arange(d, -1, -1)[None, :]
+        top = np.max(np.where(p_desc != 0, lg, -np.inf), axis=1, keepdims=True)
+        top = np.where(np.isfinite(top), top, 0.0)
+        q = np.where(p_desc != 0, np.sign(p_desc) * np.exp(lg - top), 0.0)
+    return q, top[:, 0]
+
+
+def _rows_of(p, n):
+    return np.broadcast_to(p, (n, p.shape[1])) if p.shape[0] == 1 else p
+
+
+def _scale_of(n, *polys):
+    """A per-row reference frequency of a set of polynomials: that of their product."""
+    prod = np.ones((n, 1))
+    for p in polys:
+        prod = polymul_rows(prod, _rows_of(p, n))
+    return reference_frequency(prod)
+
+
+#: sample offsets (in units of sigma) about omega of every lightly damped root -sigma + j omega
+MODAL_OFFSETS = (0.0, -0.5, 0.5, -2.0, 2.0)
+
+
+def _modal_points(n, *polys):
+    """Sample frequencies around the axis features of the polynomials' roots z = -sigma + j omega:
+    |z|, and omega + MODAL_OFFSETS sigma for lightly damped roots (sigma < omega), where a
+    resonance or notch puts a narrow feature.  (rows, w)."""
+    rows_l, w_l = [], []
+    for p in polys:
+        r = roots_rows(p)                     # a single row (a bound, the pre-filter) once, for every row
+        with np.errstate(invalid="ignore"):
+            ok = np.isfinite(r) & (r.imag >= 0)
+        ri, ci = np.nonzero(ok)
+        z = r[ri, ci]
+        if p.shape[0] == 1 and n > 1:
+            ri = np.repeat(np.arange(n), z.size)
+            z = np.tile(z, n)
+        om, sg = np.abs(z.imag), np.abs(z.real)
+        rows_l.append(ri)
+        w_l.append(np.abs(z))
+        light = om > sg
+        rl, oml, sgl = ri[light], om[light], sg[light]
+        for f in MODAL_OFFSETS:
+            rows_l.append(rl)
+            w_l.append(oml + f * sgl)
+    return np.concatenate(rows_l), np.concatenate(w_l)
+
+
 def dc_gain(num, den) -> np.ndarray:
     """num(0)/den(0) per row (inf/NaN where den(0) = 0)."""
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -59,12 +233,19 @@ def _limit_inf(num, den) -> np.ndarray:
     return np.where(dn == dd, ratio, np.where(dn < dd, 0.0, np.inf))
 
 
-def _stationary(a, b, rows_n, upper=None):
-    """Real positive stationary points of |a(jw)/b(jw)| (crossings of d/dw log|a/b|)."""
-    aa, bb = abs2_u(a), abs2_u(b)
+def _stationary(a, b, rows_n, upper=None, modal=None):
+    """Real positive stationary points of |a(jw)/b(jw)| (crossings of d/dw log|a/b|); ``modal``: the
+    sample points of :func:`_modal_points` if already known (else from a and b)."""
+    n = rows_n
+    a, b = _rows_of(a, n), _rows_of(b, n)
+    w0 = _scale_of(n, a, b)
+    qa, _ = _balanced(a, w0)
+    qb, _ = _balanced(b, w0)
+    aa, bb = abs2_u(qa), abs2_u(qb)
     poly = polyadd_rows(polymul_rows(deriv_u(aa), bb), -polymul_rows(aa, deriv_u(bb)), ascending=True)
     da, db = deriv_s(a), deriv_s(b)
-    return positive_crossings(poly, lambda r, w: _logderiv(a, da, r, w) - _logderiv(b, db, r, w), upper=upper)
+    return positive_crossings(poly, lambda r, w: _logderiv(a, da, r, w) - _logderiv(b, db, r, w), upper=upper,
+                              scale=w0, extra=_modal_points(n, a, b) if modal is None else modal)
 
 
 def _first_per_row(rows, key, n):
@@ -98,9 +279,15 @@ def bandwidth(lp, *, drop_db: float = 3.0):
     level = np.abs(dc) * 10.0 ** (-drop_db / 20.0)
     ok = np.isfinite(dc) & (dc != 0.0)
     lev = np.where(ok, level, 1.0)
-    poly = polyadd_rows(abs2_u(tn), -(lev ** 2)[:, None] * abs2_u(td), ascending=True)
+    w0 = _scale_of(n, tn, td)
+    qn, kn = _balanced(tn, w0)
+    qd, kd = _balanced(td, w0)
+    with np.errstate(over="ignore", under="ignore"):
+        c2 = np.exp(2.0 * (np.log(lev) + kd - kn))
+    poly = polyadd_rows(abs2_u(qn), -c2[:, None] * abs2_u(qd), ascending=True)
     loglev = np.log(lev)
-    cr = positive_crossings(poly, lambda r, w: _logabs(tn, r, w) - _logabs(td, r, w) - loglev[r])
+    cr = positive_crossings(poly, lambda r, w: _logabs(tn, r, w) - _logabs(td, r, w) - loglev[r], scale=w0,
+                            extra=_modal_points(n, tn, td))
     falling = ~cr.rising
     pick, has = _first_per_row(cr.rows[falling], cr.w[falling], n)
     w_bw = np.full(n, np.inf)
@@ -139,10 +326,23 @@ def gain_margin(lp):
         with np.errstate(divide="ignore", invalid="ignore"):
             return (a * np.conj(b)).imag / (np.abs(a) * np.abs(b))
 
-    cr = positive_crossings(cross_u(num, den), sin_phase)
+    w0 = _scale_of(n, num, den)
+    qn, _ = _balanced(_rows_of(num, n), w0)
+    qd, _ = _balanced(_rows_of(den, n), w0)
+    cr = positive_crossings(cross_u(qn, qd), sin_phase, scale=w0, extra=_modal_points(n, num, den))
     with np.errstate(divide="ignore", invalid="ignore"):
         lc = _at_jw(num, cr.rows, cr.w) / _at_jw(den, cr.rows, cr.w)
-    neg = np.isfinite(lc) & (lc.real < 0) & (lc != 0)
+    # a zero of L on the axis flips the phase without a crossing at a finite gain; one within
+    # working precision of it has its crossing beside it, resolved in extended precision
+    wc = cr.w.copy()
+    flat = _axis_zero(num, cr.rows, cr.w) | _axis_zero(den, cr.rows, cr.w)
+    for i in np.flatnonzero(_axis_zero(num, cr.rows, cr.w) & ~_axis_zero(den, cr.rows, cr.w)):
+        got = _near_axis_phase_crossing(num, den, int(cr.rows[i]), float(cr.w[i]))
+        if got is not None:
+            lc[i], wc[i] = got
+            flat[i] = False
+    cr = cr._replace(w=wc)
+    neg = np.isfinite(lc) & (lc.real < 0) & (lc != 0) & ~flat
     rows_l.append(cr.rows[neg])
     k_l.append(1.0 / np.abs(lc[neg]))
     w_l.append(cr.w[neg])
@@ -153,9 +353,10 @@ def gain_margin(lp):
     at = np.full(n, np.nan)
     value[has] = 20.0 * np.log10(k[inc][pick[has]])
     at[has] = wk[inc][pick[has]]
-    rpick, rhas = _first_per_row(rows[~inc], -k[~inc], n)
+    dec = k < 1.0                                             # k = 1: the loop itself is marginal there
+    rpick, rhas = _first_per_row(rows[dec], -k[dec], n)
     reduction = np.full(n, np.nan)
-    reduction[rhas] = -20.0 * np.log10(k[~inc][rpick[rhas]])
+    reduction[rhas] = -20.0 * np.log10(k[dec][rpick[rhas]])
     crossings = np.bincount(rows, minlength=n)
     return value, at, np.ones(n, dtype=bool), _none(n), {
         "gain_reduction_margin_db": reduction, "phase_crossings": crossings}
@@ -170,8 +371,14 @@ def phase_margin(lp):
     +inf if there is no gain crossing."""
     num, den = lp.open_num, lp.open_den
     n = num.shape[0]
-    poly = polyadd_rows(abs2_u(num), -abs2_u(den), ascending=True)
-    cr = positive_crossings(poly, lambda r, w: _logabs(num, r, w) - _logabs(den, r, w))
+    w0 = _scale_of(n, num, den)
+    qn, kn = _balanced(_rows_of(num, n), w0)
+    qd, kd = _balanced(_rows_of(den, n), w0)
+    with np.errstate(over="ignore", under="ignore"):
+        c2 = np.exp(2.0 * (kd - kn))
+    poly = polyadd_rows(abs2_u(qn), -c2[:, None] * abs2_u(qd), ascending=True)
+    cr = positive_crossings(poly, lambda r, w: _logabs(num, r, w) - _logabs(den, r, w), scale=w0,
+                            extra=_modal_points(n, num, den))
     lc = _at_jw(num, cr.rows, cr.w) / _at_jw(den, cr.rows, cr.w)
     pm = _wrap_deg(180.0 + np.degrees(np.angle(lc)))
     pick, has = _first_per_row(cr.rows, pm, n)
@@ -186,13 +393,22 @@ def phase_margin(lp):
     return value, at, ~zero, reason, {"gain_crossings": np.bincount(cr.rows, minlength=n)}
 
 
-def _max_abs_ratio(a, b, rows_n, upper=None):
-    """max over 0 <= w (< upper) of |a(jw)/b(jw)|: (value, at) from the stationary points and the ends."""
+def _max_abs_ratio(a, b, rows_n, upper=None, factors=None, modal=None):
+    """max over 0 <= w (< upper) of |a(jw)/b(jw)|: (value, at) from the stationary points and the ends.
+    ``factors`` (a factors, b factors): the factor rows whose products are a and b (default (a,), (b,)),
+    used where b vanishes on the axis to working precision."""
+    af, bf = factors if factors is not None else ((a,), (b,))
     n = rows_n
-    cr = _stationary(a, b, n, upper)
+    cr = _stationary(a, b, n, upper, modal)
     with np.errstate(divide="ignore", invalid="ignore"):
         vals = np.abs(_at_jw(a, cr.rows, cr.w) / _at_jw(b, cr.rows, cr.w))
         v0 = np.abs(dc_gain(a, b))
+    # a zero of b on the axis or within working precision of it (an ideal notch of T, ...): the
+    # peak is resolved in extended precision (+inf exactly on the axis)
+    cw = cr.w.copy()
+    for i in np.flatnonzero(_axis_zero(b, cr.rows, cr.w) & ~_axis_zero(a, cr.rows, cr.w)):
+        vals[i], cw[i] = _near_axis_peak(af, bf, int(cr.rows[i]), float(cr.w[i]))
+    cr = cr._replace(w=cw)
     best = np.where(np.isnan(v0), -np.inf, v0)
     at = np.zeros(n)
     if upper is None:
@@ -221,7 +437,7 @@ def m_circle_peak(lp):
         return 20.0 * np.log10(peak), at, np.ones(n, dtype=bool), _none(n), {}
 
 
-def tracking_envelope(lp, lower, upper, *, band_hz: float = 200.0):
+def tracking_envelope(lp, lower, upper, *, band_hz: float = 200.0, prefilter=None):
     """max over 0 <= w <= 2 pi band_hz of e(w) = max(20log|T_L/T|, 20log|T/T_U|) (dB).
 
     The maximum of the larger of two smooth branches lies at a stationary point of the branch
@@ -231,8 +447,13 @@ def tracking_envelope(lp, lower, upper, *, band_hz: float = 200.0):
     tn, td = lp.closed_num, lp.closed_den
     n = tn.shape[0]
     wmax = np.full(n, TWO_PI * float(band_hz))
-    b1, a1 = _max_abs_ratio(polymul_rows(ln, td), polymul_rows(ld, tn), n, wmax)    # |T_L / T|
-    b2, a2 = _max_abs_ratio(polymul_rows(tn, ud), polymul_rows(td, un), n, wmax)    # |T / T_U|
+    fn, fd = prefilter if prefilter is not None else (np.ones((1, 1)), np.ones((1, 1)))
+    tnf, tdf = (fn, lp.open_num), (fd, lp.char_poly)                                # T's factors
+    modal = _modal_points(n, ln, ld, un, ud, *tnf, *tdf)      # both branches: the same factors
+    b1, a1 = _max_abs_ratio(polymul_rows(ln, td), polymul_rows(ld, tn), n, wmax,    # |T_L / T|
+                            factors=((ln, *tdf), (ld, *tnf)), modal=modal)
+    b2, a2 = _max_abs_ratio(polymul_rows(tn, ud), polymul_rows(td, un), n, wmax,    # |T / T_U|
+                            factors=((*tnf, ud), (*tdf, un)), modal=modal)
     with np.errstate(divide="ignore"):
         e1, e2 = 20.0 * np.log10(b1), 20.0 * np.log10(b2)
     below = e1 >= e2

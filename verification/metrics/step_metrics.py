@@ -16,6 +16,9 @@ certified upper bound y(a) + h y'(a)+ + h^2/2 sum_k |c_k||p_k|^2 exp(Re p_k a) c
 value (overshoot) or the band (settling) is refined by bisection on dy/dt to ~1e-15 of its bracket.
 The settling time is the last time |y - T(0)| exceeds the band: the latest grid point or refined
 extremum outside it, then the root of |y - T(0)| - band up to the next grid point, by bisection.
+
+A row whose grid would exceed ``MAX_POINTS`` is not evaluated: it is returned in ``refused`` with
+the reason (the API marks it invalid); the other rows are unaffected.
 """
 from __future__ import annotations
 
@@ -29,7 +32,7 @@ __all__ = ["overshoot", "settling_time", "time_grid", "PEAK_EPS", "GRID_STEP", "
 PEAK_EPS = 1e-9
 #: grid step times the largest |p_k| of the live modes (rad)
 GRID_STEP = 0.5
-#: refuse to grid more than this many points for one row (ValueError: such a loop needs a closer look)
+#: refuse to grid more than this many points for one row (that row is invalid, with the reason)
 MAX_POINTS = 5_000_000
 _ILLINOIS = 16      # Illinois iterations: from a grid interval to machine precision for a simple root
 
@@ -69,10 +72,6 @@ def time_grid(ms: ModalStep, rows: np.ndarray, t_end: np.ndarray):
     cnt = np.where((length > 0) & (cnt < 1), 1, cnt).astype(np.int64)
     per_row = cnt.sum(axis=1) + 1
     m = int(per_row.max(initial=1))
-    if m > MAX_POINTS:
-        i = int(np.argmax(per_row))
-        raise ValueError(f"step response of row {int(rows[i])} needs {int(per_row[i])} grid points "
-                         f"(> {MAX_POINTS}): its modes span too many time scales")
     steps = length / np.maximum(cnt, 1)
     runs = np.concatenate([np.ones((rows.size, 1), dtype=np.int64), cnt, (m - per_row)[:, None]], axis=1)
     dt = np.repeat(np.concatenate([np.zeros((rows.size, 1)), steps, np.zeros((rows.size, 1))], axis=1).ravel(),
@@ -120,10 +119,13 @@ def _dense_eval(ms: ModalStep, rows: np.ndarray, t: np.ndarray, runs: np.ndarray
                 dy[live] += add_d
     y[:, 0] = ms.direct[rows]
     fb = np.flatnonzero(ms.fallback[rows])
+    own = m - runs[:, -1]                              # a row's own points; the rest pads with t_end
     for i in fb:
-        rw = np.full(t.shape[1], rows[i])
-        y[i] = ms.at(rw, t[i])
-        dy[i] = ms.at(rw, t[i], derivative=True)
+        k = int(own[i])
+        rw = np.full(k, rows[i])
+        y[i, :k] = ms.at(rw, t[i, :k])
+        dy[i, :k] = ms.at(rw, t[i, :k], derivative=True)
+        y[i, k:], dy[i, k:] = y[i, k - 1], dy[i, k - 1]
     return y, dy
 
 
@@ -181,18 +183,22 @@ def _best_per_row(r, v, n):
     return best, idx
 
 
-def _overshoot_rows(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_value"):
+def _overshoot_rows(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_value", horizon=None):
     """100 (sup_t s y - |T(0)|) / |T(0)| (%), s = sign T(0) (sup over t >= 0 including t -> inf);
-    ``reference="command"``: 100 (sup_t y - 1).  Rows ``rows`` only; (value, at, peak) arrays (n,)."""
+    ``reference="command"``: 100 (sup_t y - 1), sup y over t >= 0 including the limit T(0) (s = +1:
+    the command's direction, whatever the sign of T(0)).  ``at`` and ``peak`` describe that same
+    supremum (peak = sup s y times s; at = NaN when the supremum is the limit).  Rows ``rows`` only;
+    (value, at, peak) arrays (n,)."""
     n = len(ms)
     value, at, peak = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
     if rows.size == 0:
         return value, at, peak
     final = ms.final_value[rows]
-    s = np.sign(final)
-    fa = np.abs(final)
+    # the direction the peak is measured in: that of T(0) (final_value), or the command's (+1)
+    s = np.sign(final) if reference != "command" else np.ones(rows.size)
+    fa = s * final                                     # the floor: the limit t -> inf in that direction
     t_end = np.zeros(n)
-    t_end[rows] = _horizon(ms, PEAK_EPS * np.abs(ms.final_value))[rows]
+    t_end[rows] = (_horizon(ms, PEAK_EPS * np.abs(ms.final_value)) if horizon is None else horizon)[rows]
     t, runs, steps = time_grid(ms, rows, t_end)
     y, dy = _dense_eval(ms, rows, t, runs, steps)
     z, dz = s[:, None] * y, s[:, None] * dy
@@ -215,8 +221,7 @@ def _overshoot_rows(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_
         best = np.where(up, bz, best)
         best_t = np.where(up, tp[np.maximum(bi, 0)] if bi.size else best_t, best_t)
     if reference == "command":
-        ysup = np.where(s > 0, best, np.maximum(final, y.max(axis=1)))
-        value[rows] = 100.0 * (ysup - 1.0)
+        value[rows] = 100.0 * (best - 1.0)
     else:
         value[rows] = 100.0 * (best - fa) / fa
     at[rows] = best_t
@@ -224,7 +229,7 @@ def _overshoot_rows(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_
     return value, at, peak
 
 
-def _settling_rows(ms: ModalStep, rows: np.ndarray, *, band_fraction: float = 0.02):
+def _settling_rows(ms: ModalStep, rows: np.ndarray, *, band_fraction: float = 0.02, horizon=None):
     """Last time |y(t) - T(0)| > band_fraction |T(0)| (s), 0 if never; rows ``rows`` only."""
     n = len(ms)
     value = np.full(n, np.nan)
@@ -233,7 +238,8 @@ def _settling_rows(ms: ModalStep, rows: np.ndarray, *, band_fraction: float = 0.
     final = ms.final_value[rows]
     band = band_fraction * np.abs(final)
     t_end = np.zeros(n)
-    t_end[rows] = _horizon(ms, np.where(band_fraction > 0, band_fraction * np.abs(ms.final_value), 1.0))[rows]
+    t_end[rows] = (_horizon(ms, np.where(band_fraction > 0, band_fraction * np.abs(ms.final_value), 1.0))
+                   if horizon is None else horizon)[rows]
     t, runs, steps = time_grid(ms, rows, t_end)
     y, dy = _dense_eval(ms, rows, t, runs, steps)
     g = np.abs(y - final[:, None]) - band[:, None]
@@ -272,22 +278,167 @@ def _settling_rows(ms: ModalStep, rows: np.ndarray, *, band_fraction: float = 0.
     return value
 
 
+def _grid_points(ms: ModalStep, rows: np.ndarray, t_end: np.ndarray) -> np.ndarray:
+    """Number of grid points :func:`time_grid` would give each of ``rows``."""
+    if rows.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    tau = ms.alive_until()[rows]
+    mag = np.where(np.isfinite(ms.poles[rows]) & (tau > 0), np.abs(ms.poles[rows]), 0.0)
+    order = np.argsort(tau, axis=1)
+    ri = np.arange(rows.size)[:, None]
+    tau_s, mag_s = tau[ri, order], mag[ri, order]
+    te = t_end[rows][:, None]
+    b = np.minimum(np.concatenate([np.zeros((rows.size, 1)), tau_s], axis=1), te)
+    b[:, -1] = te[:, 0]
+    omega = np.maximum.accumulate(mag_s[:, ::-1], axis=1)[:, ::-1]
+    length = np.diff(b, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        cnt = np.where(length > 0, np.ceil(length * omega / GRID_STEP), 0)
+    cnt = np.where((length > 0) & (cnt < 1), 1, cnt)
+    total = cnt.sum(axis=1) + 1
+    return np.where(np.isfinite(total), np.minimum(total, 2.0 ** 62), 2.0 ** 62).astype(np.int64)
+
+
+def _split_refused(ms: ModalStep, rows: np.ndarray, t_end: np.ndarray):
+    """(rows that fit MAX_POINTS, {row: reason} for those that do not)."""
+    rows = np.asarray(rows, dtype=int)
+    pts = _grid_points(ms, rows, t_end)
+    bad = pts > MAX_POINTS
+    refused = {}
+    for i in np.flatnonzero(bad):
+        r = int(rows[i])
+        p = ms.poles[r]
+        p = p[np.isfinite(p)]
+        slow, fast = float(np.min(np.abs(p.real))), float(np.max(np.abs(p)))
+        refused[r] = (f"step response needs {int(pts[i]):,} grid points (> {MAX_POINTS:,}): its modes span "
+                      f"too many time scales (slowest decay {slow:.3g} 1/s, fastest mode {fast:.3g} rad/s)")
+    return rows[~bad], refused
+
+
+def _single_tail(ms: ModalStep, rows: np.ndarray):
+    """For rows whose grid is too long: (rows that have one slow mode outliving all others with a
+    grid up to its predecessors' lifetime within MAX_POINTS, that time t1 (n,), the mode's column)."""
+    n = len(ms)
+    t1 = np.zeros(n)
+    col = np.full(n, -1)
+    ok = []
+    for r in rows:
+        r = int(r)
+        if ms.fallback[r]:
+            continue
+        tau = ms.alive_until()[r]
+        live = np.flatnonzero(np.isfinite(ms.poles[r]) & (np.abs(ms.amplitudes[r]) > 0))
+        if live.size == 0:
+            continue
+        k = int(live[np.argmax(tau[live])])
+        others = tau[live[live != k]]
+        t1[r] = float(others.max()) if others.size else 0.0
+        if t1[r] >= tau[k]:
+            continue
+        if _grid_points(ms, np.array([r]), t1)[0] > MAX_POINTS:
+            continue
+        col[r] = k
+        ok.append(r)
+    return np.array(ok, dtype=int), t1, col
+
+
+def _mode_angles(ms: ModalStep, r: int, k: int):
+    p, c = ms.poles[r, k], ms.amplitudes[r, k]
+    return p, c, float(np.angle(p)), float(np.angle(c))
+
+
+def _tail_overshoot(ms: ModalStep, r: int, t1: float, k: int, s: float) -> tuple[float, float]:
+    """sup over t >= t1 of s y(t) (and where) when only mode k is alive after t1 (the others below
+    NEGLIGIBLE_MODE of |T(0)|): y - T(0) = Re(c e^(pt)) has its extrema at t_j = (pi/2 - arg p -
+    arg c + j pi)/omega with excursions |c| (omega/|p|) e^(Re p t_j), decreasing: the sup is at t1
+    or at one of the first two extrema after it."""
+    p, c, th, ga = _mode_angles(ms, r, k)
+    cand = [t1]
+    if p.imag > 0:
+        j0 = np.ceil((p.imag * t1 + ga + th - np.pi / 2) / np.pi)
+        cand += [(np.pi / 2 - th - ga + j * np.pi) / p.imag for j in (j0, j0 + 1)]
+    t = np.array([x for x in cand if x >= t1])
+    z = s * ms.at(np.full(t.size, r), t)
+    i = int(np.argmax(z))
+    return float(z[i]), float(t[i])
+
+
+def _tail_exit(ms: ModalStep, r: int, t1: float, k: int, band: float) -> float:
+    """The last time after t1 that |y - T(0)| > band when only mode k is alive there; NaN if none."""
+    p, c, th, ga = _mode_angles(ms, r, k)
+    final = ms.final_value[r]
+
+    def g(tt):
+        return np.abs(ms.at(np.full(np.size(tt), r), np.atleast_1d(tt)) - final) - band
+
+    if p.imag <= 0:                                    # a real mode: |c| e^(p t) = band, if after t1
+        with np.errstate(divide="ignore"):
+            te = np.log(np.abs(c) / band) / abs(p.real)
+        if not np.isfinite(te) or te <= t1:
+            return np.nan
+        lo, hi = np.array([t1]), np.array([2.0 * te + 1.0 / abs(p.real)])
+    else:
+        w = p.imag
+        with np.errstate(divide="ignore"):
+            t_star = np.log(np.abs(c) * w / (np.abs(p) * band)) / abs(p.real)
+        if not np.isfinite(t_star):
+            return np.nan
+        big_k = np.floor((w * t_star + ga + th - np.pi / 2) / np.pi)
+        t_k = (np.pi / 2 - th - ga + big_k * np.pi) / w        # the last extremum outside the band
+        t_zero = (np.pi / 2 - ga + big_k * np.pi) / w          # the zero of y - T(0) after it
+        if t_zero <= t1:
+            return np.nan
+        lo, hi = np.array([max(t_k, t1)]), np.array([t_zero])
+    glo = g(lo)
+    if not glo[0] > 0:
+        return np.nan
+    ghi = g(hi)
+    if not ghi[0] <= 0:
+        return np.nan
+    return float(_bisect_linear(g, lo, hi, glo)[0])
+
+
 def overshoot(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_value"):
-    """Overshoot of the rows ``rows`` (see :func:`_overshoot_rows`): (value, at, peak) arrays (n,)."""
+    """Overshoot of the rows ``rows`` (see :func:`_overshoot_rows`): (value, at, peak, refused) with
+    arrays (n,) and ``refused`` {row: reason} for rows whose grid would exceed MAX_POINTS (NaN) --
+    except rows where one slow mode outlives all others: they are gridded up to the others'
+    lifetime and the single-mode tail is solved in closed form (:func:`_tail_overshoot`)."""
     n = len(ms)
     value, at, peak = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
     t_end = _horizon(ms, PEAK_EPS * np.abs(ms.final_value))
-    for g in _groups(ms, np.asarray(rows, dtype=int), t_end):
+    rows, refused = _split_refused(ms, rows, t_end)
+    for g in _groups(ms, rows, t_end):
         v, a, p = _overshoot_rows(ms, g, reference=reference)
         value[g], at[g], peak[g] = v[g], a[g], p[g]
-    return value, at, peak
+    tail, t1, col = _single_tail(ms, np.array(sorted(refused), dtype=int))
+    for r in tail:
+        v, a, p = _overshoot_rows(ms, np.array([r]), reference=reference, horizon=t1)
+        final = ms.final_value[r]
+        s = np.sign(final) if reference != "command" else 1.0
+        best, best_t = s * p[r], a[r]
+        zt, tt = _tail_overshoot(ms, int(r), float(t1[r]), int(col[r]), s)
+        if zt > best:
+            best, best_t = zt, tt
+        value[r] = 100.0 * (best - 1.0) if reference == "command" else 100.0 * (best - s * final) / (s * final)
+        at[r], peak[r] = best_t, s * best
+        del refused[int(r)]
+    return value, at, peak, refused
 
 
 def settling_time(ms: ModalStep, rows: np.ndarray, *, band_fraction: float = 0.02):
-    """Settling time of the rows ``rows`` (see :func:`_settling_rows`), (n,)."""
+    """Settling time of the rows ``rows`` (see :func:`_settling_rows`): (value (n,), refused); rows
+    with one slow mode outliving all others as for :func:`overshoot` (:func:`_tail_exit`)."""
     n = len(ms)
     value = np.full(n, np.nan)
     t_end = _horizon(ms, np.maximum(band_fraction * np.abs(ms.final_value), 1e-300))
-    for g in _groups(ms, np.asarray(rows, dtype=int), t_end):
+    rows, refused = _split_refused(ms, rows, t_end)
+    for g in _groups(ms, rows, t_end):
         value[g] = _settling_rows(ms, g, band_fraction=band_fraction)[g]
-    return value
+    tail, t1, col = _single_tail(ms, np.array(sorted(refused), dtype=int))
+    for r in tail:
+        band = band_fraction * abs(ms.final_value[r])
+        te = _tail_exit(ms, int(r), float(t1[r]), int(col[r]), band)
+        value[r] = te if np.isfinite(te) else _settling_rows(ms, np.array([r]), band_fraction=band_fraction,
+                                                             horizon=t1)[r]
+        del refused[int(r)]
+    return value, refused
