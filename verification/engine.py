@@ -274,6 +274,8 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
         spec = get_check(v.check)
         unit = unit or spec.unit
         x, kinds, labels = _draw(rig, scope)
+        if len(x) == 0:                 # an empty evaluation domain is an error, never a pass
+            raise ValueError("empty evaluation domain: the scope selects no samples")
         values, valid, at, reasons = _evaluate_chunked(spec, rig, x, v, progress)
         sense = crit.sense if crit is not None else "max"
         ok = valid & crit.holds(values) if crit is not None else valid.copy()

@@ -26,7 +26,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["Option", "Metric", "CheckSpec", "register", "registered", "TARGETS", "KINDS"]
+__all__ = ["Option", "Domain", "Metric", "CheckSpec", "register", "registered", "TARGETS", "KINDS"]
 
 #: What a check may be applied to (a requirement's ``verification.of``).
 TARGETS = ("closed_loop", "open_loop", "complementary", "sensitivity", "plant", "nominal_loop",
@@ -35,11 +35,83 @@ KINDS = ("poles", "frequency", "time", "design", "simulation", "measured")
 
 
 @dataclass(frozen=True)
+class Domain:
+    """The values a numeric option may take, declared with the option (the one declaration the
+    loader, the JSON Schema and the checks' own guard all read).
+
+    Bounds ``gt`` / ``ge`` / ``lt`` / ``le`` on a number; ``nonzero``: the value 0 is excluded;
+    ``band``: the value is a pair ``[low, high]`` with ``low < high`` (a non-empty band), each end
+    within the bounds.  A value outside its domain would make the check judge an empty (or
+    meaningless) evaluation domain, so it is bad input, never a pass."""
+
+    gt: float | None = None
+    ge: float | None = None
+    lt: float | None = None
+    le: float | None = None
+    nonzero: bool = False
+    band: bool = False
+
+    def _bounds_text(self, x: str) -> str:
+        lo = f"{self.gt:g} < " if self.gt is not None else (f"{self.ge:g} <= " if self.ge is not None else "")
+        hi = f" < {self.lt:g}" if self.lt is not None else (f" <= {self.le:g}" if self.le is not None else "")
+        if lo and not hi:               # one-sided: "x > 0" reads better than "0 < x"
+            lo, hi = "", (f" > {self.gt:g}" if self.gt is not None else f" >= {self.ge:g}")
+        text = f"{lo}{x}{hi}"
+        if self.nonzero:
+            text = f"{text} and {x} != 0" if (lo or hi) else f"{x} != 0"
+        return text
+
+    def text(self, name: str = "x") -> str:
+        """The domain in words, e.g. ``0 < band_percent < 100`` or ``[low, high] with 0 < low < high``."""
+        if self.band:
+            lo = f"{self.gt:g} < " if self.gt is not None else (f"{self.ge:g} <= " if self.ge is not None else "")
+            hi = f" < {self.lt:g}" if self.lt is not None else (f" <= {self.le:g}" if self.le is not None else "")
+            return f"{name} = [low, high] with {lo}low < high{hi}"
+        return self._bounds_text(name)
+
+    def _number_problem(self, v: float) -> bool:
+        return ((self.gt is not None and not v > self.gt) or (self.ge is not None and not v >= self.ge)
+                or (self.lt is not None and not v < self.lt) or (self.le is not None and not v <= self.le)
+                or (self.nonzero and v == 0))
+
+    def contains(self, value) -> bool:
+        """Is ``value`` (already of the option's type) inside the domain?"""
+        try:
+            if self.band:
+                lo, hi = (float(v) for v in value)
+                return (not self._number_problem(lo) and not self._number_problem(hi) and lo < hi)
+            return not self._number_problem(float(value))
+        except (TypeError, ValueError):
+            return False
+
+    def json_schema(self) -> dict:
+        """JSON Schema keywords of the domain (a band: a 2-item array of bounded numbers)."""
+        num: dict = {"type": "number"}
+        for key, word in (("gt", "exclusiveMinimum"), ("ge", "minimum"), ("lt", "exclusiveMaximum"),
+                          ("le", "maximum")):
+            if getattr(self, key) is not None:
+                num[word] = getattr(self, key)
+        if self.nonzero:
+            num["not"] = {"const": 0}
+        if self.band:
+            return {"type": "array", "items": num, "minItems": 2, "maxItems": 2}
+        return {k: v for k, v in num.items() if k != "type"}
+
+
+@dataclass(frozen=True)
 class Option:
     type: type
     default: Any
     description: str
     choices: tuple | None = None
+    #: the values the option may take (every numeric option declares one; tests/test_option_domains.py)
+    domain: Domain | None = None
+
+    def problem(self, name: str, value) -> str | None:
+        """None when ``value`` is inside the option's domain, else the domain in words."""
+        if self.domain is not None and not self.domain.contains(value):
+            return self.domain.text(name)
+        return None
 
 
 @dataclass(frozen=True)
@@ -76,9 +148,22 @@ class CheckSpec:
     def summary(self) -> str:
         return self.definition.strip().splitlines()[0] if self.definition.strip() else ""
 
+    def domain_errors(self, options: dict) -> list[str]:
+        """``name=value outside its domain (...)`` for every option value outside its declared domain."""
+        out = []
+        for k, v in options.items():
+            opt = self.options.get(k)
+            why = opt.problem(k, v) if opt is not None else None
+            if why:
+                out.append(f"option {k}={v!r} outside its domain ({why})")
+        return out
+
     def __call__(self, rig, samples, *, target: str, options: dict | None = None, data=None) -> Metric:
         opts = {k: o.default for k, o in self.options.items()}
         opts.update(options or {})
+        bad = self.domain_errors(opts)
+        if bad:   # an empty or meaningless evaluation domain is an error, never a pass
+            raise ValueError(f"check {self.name!r}: " + "; ".join(bad))
         extra = {"data": data} if self.needs_data else {}
         return self.func(rig, np.asarray(samples, dtype=float), target=target, options=opts, **extra)
 

@@ -107,6 +107,11 @@ def _option_value(opt, value):
     return value, None
 
 
+def _option_domain(name: str, opt, value) -> str | None:
+    """The option's declared domain (``registry.Domain``) in words when ``value`` lies outside it."""
+    return opt.problem(name, value)
+
+
 def _semantic_issues(req: Requirement, lines: LineMap, checks: dict) -> tuple[list[Issue], Requirement]:
     """Registry-dependent checks of one document; returns the issues and the document with the
     check's option defaults filled in."""
@@ -161,8 +166,12 @@ def _semantic_issues(req: Requirement, lines: LineMap, checks: dict) -> tuple[li
                 f"one of {sorted(spec.options)}" if spec.options else "no options (the check declares none)")
             continue
         converted, problem = _option_value(spec.options[key], value)
+        outside = None if problem else _option_domain(key, spec.options[key], converted)
         if problem:
             err(f"verification.options.{key}", "invalid option value", value, problem)
+        elif outside:
+            err(f"verification.options.{key}", f"option '{key}' of check '{v.check}' outside its domain",
+                value, outside)
         else:
             opts[key] = converted
     filled = {k: o.default for k, o in spec.options.items()}

@@ -27,6 +27,9 @@ def _option_schema(opt) -> dict:
     out["description"] = opt.description
     if opt.choices is not None:
         out["enum"] = list(opt.choices)
+    if opt.domain is not None:           # the option's declared domain (registry.Domain)
+        out.update(opt.domain.json_schema())
+        out["description"] += f" (domain: {opt.domain.text()})"
     if opt.default is not None:
         out["default"] = list(opt.default) if isinstance(opt.default, tuple) else opt.default
     return out

@@ -10,22 +10,22 @@ formally from the frequency response, for evidence only.
 from __future__ import annotations
 
 from dlsq.verification.checks.adapter import DEPRECATED_GRID_NOTE, rig_metric
-from dlsq.verification.registry import Metric, Option, register
+from dlsq.verification.registry import Domain, Metric, Option, register
 
 __all__ = ["bandwidth", "steady_state_error", "gain_margin", "phase_margin", "m_circle_peak", "tracking_envelope"]
 
 
 def _grid_options(points: int = 2000) -> dict:
     return {
-        "grid_points": Option(int, points, DEPRECATED_GRID_NOTE),
-        "grid_min_rad_s": Option(float, 0.1, DEPRECATED_GRID_NOTE),
-        "grid_max_rad_s": Option(float, 1.0e5, DEPRECATED_GRID_NOTE),
+        "grid_points": Option(int, points, DEPRECATED_GRID_NOTE, domain=Domain(ge=2)),
+        "grid_min_rad_s": Option(float, 0.1, DEPRECATED_GRID_NOTE, domain=Domain(gt=0)),
+        "grid_max_rad_s": Option(float, 1.0e5, DEPRECATED_GRID_NOTE, domain=Domain(gt=0)),
     }
 
 
 # ---------------------------------------------------------------------------------------------
 @register("bandwidth", unit="Hz", targets=("closed_loop",), kind="frequency", options={
-    "drop_db": Option(float, 3.0, "drop below |T(0)| that defines the bandwidth, dB"),
+    "drop_db": Option(float, 3.0, "drop below |T(0)| that defines the bandwidth, dB", domain=Domain(gt=0)),
     **_grid_options()})
 def bandwidth(rig, samples, *, target, options) -> Metric:
     """Closed-loop bandwidth: first frequency where |T(jw)| has dropped drop_db below |T(0)| (Hz).
@@ -104,9 +104,10 @@ def m_circle_peak(rig, samples, *, target, options) -> Metric:
 
 # ---------------------------------------------------------------------------------------------
 @register("tracking_envelope", unit="dB", targets=("closed_loop",), kind="frequency", options={
-    "band_hz": Option(float, 200.0, "upper end of the band where T must lie within T_L..T_U, Hz"),
-    "grid_points": Option(int, 2000, DEPRECATED_GRID_NOTE),
-    "grid_min_rad_s": Option(float, 0.1, DEPRECATED_GRID_NOTE),
+    "band_hz": Option(float, 200.0, "upper end of the band where T must lie within T_L..T_U, Hz",
+                      domain=Domain(gt=0)),
+    "grid_points": Option(int, 2000, DEPRECATED_GRID_NOTE, domain=Domain(ge=2)),
+    "grid_min_rad_s": Option(float, 0.1, DEPRECATED_GRID_NOTE, domain=Domain(gt=0)),
 })
 def tracking_envelope(rig, samples, *, target, options) -> Metric:
     """Worst excursion of |T| outside the tracking bounds T_L..T_U (Eq. 9) over the band (dB).

@@ -18,7 +18,7 @@ from dlsq.models.errors import InputError, Issue
 from dlsq.models.parameters import IssueCollector
 from dlsq.verification.envelope import Envelope, envelope, response
 from dlsq.verification.measured_data import MeasuredFRF, read_measured
-from dlsq.verification.registry import Metric, Option, register
+from dlsq.verification.registry import Domain, Metric, Option, register
 
 __all__ = ["measured_frf", "Comparison", "compare", "read_for", "requirement_data_issues",
            "measured_evidence", "MEASURED_TARGETS"]
@@ -82,11 +82,13 @@ def read_for(data, options) -> MeasuredFRF:
 
 
 @register("measured_frf", unit="dB", targets=MEASURED_TARGETS, kind="measured", data=True, options={
-    "band_hz": Option(tuple, (1.0, 100.0), "frequency band [low, high] of the comparison, Hz (Fig. 5: 1-100 Hz)"),
-    "coherence_min": Option(float, 0.9, "bins with a lower coherence are left out (and counted)"),
-    "segment_s": Option(float, 0.0, "time series: Welch segment length, s (0: 2 / band low)"),
+    "band_hz": Option(tuple, (1.0, 100.0), "frequency band [low, high] of the comparison, Hz (Fig. 5: 1-100 Hz)",
+                      domain=Domain(gt=0, band=True)),
+    "coherence_min": Option(float, 0.9, "bins with a lower coherence are left out (and counted)",
+                            domain=Domain(ge=0, le=1)),
+    "segment_s": Option(float, 0.0, "time series: Welch segment length, s (0: 2 / band low)", domain=Domain(ge=0)),
     "min_averages": Option(int, 3, "time series: least number of 50 %-overlapping Hann segments the record "
-                                   "must hold"),
+                                   "must hold", domain=Domain(ge=1)),
 })
 def measured_frf(rig, samples, *, target, options, data) -> Metric:
     """Largest distance (dB) of the measured magnitude outside the model's envelope over the whole box, in the band.

@@ -9,7 +9,7 @@ from dlsq.models import qft
 from dlsq.models.load_actuator import plant_freqresp
 from dlsq.models.servo_valve import as_samples
 from dlsq.verification.checks.poles import instability_reasons, rightmost_closed_loop_pole
-from dlsq.verification.registry import Metric, Option, register
+from dlsq.verification.registry import Domain, Metric, Option, register
 
 __all__ = ["qft_nominal_design", "design_templates", "renominal"]
 
@@ -32,9 +32,9 @@ def _key(kind: str, w: float) -> str:
 
 
 @register("qft_nominal_design", unit="dB", targets=("nominal_loop",), kind="design", options={
-    "m_db": Option(float, qft.M_CIRCLE_DB, "M-circle level of the stability bounds, dB"),
-    "tol_db": Option(float, 0.01, "template boundary convergence tolerance, dB"),
-    "tol_deg": Option(float, 0.05, "template boundary convergence tolerance, deg"),
+    "m_db": Option(float, qft.M_CIRCLE_DB, "M-circle level of the stability bounds, dB", domain=Domain(gt=0)),
+    "tol_db": Option(float, 0.01, "template boundary convergence tolerance, dB", domain=Domain(gt=0)),
+    "tol_deg": Option(float, 0.05, "template boundary convergence tolerance, deg", domain=Domain(gt=0)),
 })
 def qft_nominal_design(rig, samples, *, target, options) -> Metric:
     """Worst signed distance (dB) of the nominal loop above its tracking bounds and outside its stability bounds.

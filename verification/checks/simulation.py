@@ -15,7 +15,7 @@ from collections import OrderedDict
 
 from dlsq.models.simulate import (DEFAULTS, VARIANTS, SimulationError, nz_settling_time, physics_key,
                              replication_error, replication_spread, simulate, travel_mismatch)
-from dlsq.verification.registry import Metric, Option, register
+from dlsq.verification.registry import Domain, Metric, Option, register
 
 __all__ = ["nz_command_settling", "hinge_moment_peak_error", "hinge_moment_rms_error", "hinge_moment_spread",
            "travel_following_error", "CHUNK_SAMPLES"]
@@ -29,12 +29,16 @@ def _sim_options(variant: str = "nonlinear") -> dict:
     return {
         "variant": Option(str, variant, "load-valve model: Eq. 7 linear flow, or square-root flow at the supply "
                           "pressure with the spool-travel limit (models.nonlinear)", choices=VARIANTS),
-        "duration_s": Option(float, DEFAULTS["duration_s"], "simulated time after the step command, s"),
-        "dt_s": Option(float, DEFAULTS["dt_s"], "output time step, s (the linear variant is exact on it)"),
-        "command_g": Option(float, DEFAULTS["command_g"], "normal-load-factor step command, g (Sec. 4.2: 1 g)"),
-        "rtol": Option(float, DEFAULTS["rtol"], "relative tolerance of the stiff solver (nonlinear variant)"),
+        "duration_s": Option(float, DEFAULTS["duration_s"], "simulated time after the step command, s",
+                             domain=Domain(gt=0)),
+        "dt_s": Option(float, DEFAULTS["dt_s"], "output time step, s (the linear variant is exact on it)",
+                       domain=Domain(gt=0)),
+        "command_g": Option(float, DEFAULTS["command_g"], "normal-load-factor step command, g (Sec. 4.2: 1 g)",
+                            domain=Domain(nonzero=True)),
+        "rtol": Option(float, DEFAULTS["rtol"], "relative tolerance of the stiff solver (nonlinear variant)",
+                       domain=Domain(gt=0, lt=1)),
         "atol": Option(float, DEFAULTS["atol"], "absolute tolerance per state, relative to the state's peak "
-                       "in the linear run (nonlinear variant)"),
+                       "in the linear run (nonlinear variant)", domain=Domain(gt=0)),
     }
 
 
@@ -140,7 +144,8 @@ def _metric(d, key, extra=None, more_invalid=None, more_reason=""):
 
 @register("nz_command_settling", unit="s", targets=TARGETS, kind="simulation", options={
     **_sim_options("linear"),
-    "band_pct": Option(float, 5.0, "settling band around the command, % of the command")})
+    "band_pct": Option(float, 5.0, "settling band around the command, % of the command",
+                       domain=Domain(gt=0, lt=100))})
 def nz_command_settling(rig, samples, *, target, options) -> Metric:
     """Settling time of the normal load factor n_z into command_g +/- band_pct % (Sec. 4.2, Fig. 9).
 

@@ -7,16 +7,16 @@ from __future__ import annotations
 from dlsq.models.servo_valve import as_samples
 from dlsq.verification.checks.adapter import DEPRECATED_GRID_NOTE, rig_metric
 from dlsq.verification.metrics.step_response import ModalStep, modal_step
-from dlsq.verification.registry import Metric, Option, register
+from dlsq.verification.registry import Domain, Metric, Option, register
 
 __all__ = ["overshoot", "settling_time", "closed_loop_step"]
 
 
 def _time_options() -> dict:
     return {
-        "duration_s": Option(float, 0.2, DEPRECATED_GRID_NOTE),
-        "max_duration_s": Option(float, 100.0, DEPRECATED_GRID_NOTE),
-        "time_points": Option(int, 1001, DEPRECATED_GRID_NOTE),
+        "duration_s": Option(float, 0.2, DEPRECATED_GRID_NOTE, domain=Domain(gt=0)),
+        "max_duration_s": Option(float, 100.0, DEPRECATED_GRID_NOTE, domain=Domain(gt=0)),
+        "time_points": Option(int, 1001, DEPRECATED_GRID_NOTE, domain=Domain(ge=2)),
     }
 
 
@@ -48,7 +48,8 @@ def overshoot(rig, samples, *, target, options) -> Metric:
 
 
 @register("settling_time", unit="s", targets=("closed_loop",), kind="time", options={
-    "band_percent": Option(float, 2.0, "settling band about the final value, % of T(0)"),
+    "band_percent": Option(float, 2.0, "settling band about the final value, % of T(0)",
+                           domain=Domain(gt=0, lt=100)),
     **_time_options()})
 def settling_time(rig, samples, *, target, options) -> Metric:
     """Settling time of the unit-step response of T into a +/- band_percent band about T(0) (s).
