@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
 
 from .errors import InputError
 from .integrated import parse_aircraft_section
@@ -133,9 +132,14 @@ def parse_override(text: str) -> tuple[list[str], Any]:
                                 "e.g. load_actuator.rod_stiffness=200000")
     key, _, val = text.partition("=")
     parts = [p for p in key.strip().split(".") if p]
-    try:
-        value = yaml.safe_load(val)
-    except yaml.YAMLError:
+    from .yamlsrc import loads_yaml
+
+    try:                          # the one bounded YAML reader (aliases limited, no recursion)
+        value, _ = loads_yaml(val, f"--set {text}")
+    except InputError as exc:
+        if "alias" in exc.issues[0].message or "nested" in exc.issues[0].message:
+            raise InputError.single("--set", None, key.strip() or text, exc.issues[0].message, val,
+                                    "a plain value, e.g. 200000") from None
         value = val
     if isinstance(value, str):
         try:                      # YAML 1.1 reads '2e-4' (no dot) as a string; a user means the number

@@ -29,7 +29,11 @@ from typing import Iterable
 from .errors import SEVERITIES, InputError, Issue
 from .yamlsrc import LineMap, load_yaml
 
-__all__ = ["IssueCollector", "open_input", "issues_json", "split_issues", "SEVERITIES"]
+__all__ = ["IssueCollector", "open_input", "issues_json", "split_issues", "SEVERITIES", "yaml_files", "real_path",
+           "YAML_SUFFIXES"]
+
+#: What a YAML input file's name ends with.
+YAML_SUFFIXES = (".yaml", ".yml")
 
 
 def split_issues(issues: Iterable[Issue]) -> tuple[list[Issue], list[Issue]]:
@@ -163,3 +167,68 @@ def open_input(path) -> tuple[object, IssueCollector]:
     An unreadable file or malformed YAML raises :class:`InputError` at once (nothing to check)."""
     data, lines = load_yaml(Path(path))
     return data, IssueCollector(lines)
+
+
+def real_path(path) -> Path:
+    """The absolute path with symbolic links resolved as far as they go (never raises on a link loop
+    or a dangling link, unlike ``Path.resolve`` on some Python versions)."""
+    import os
+
+    return Path(os.path.realpath(path))
+
+
+def yaml_files(folder) -> tuple[list[Path], list[Issue]]:
+    """Every ``*.yaml`` / ``*.yml`` file in ``folder`` and, recursively, its subfolders (folders
+    whose name starts with ``.`` and ``__pycache__`` are skipped), sorted by path; and an issue for
+    each entry that cannot be read as one: a dangling symbolic link, a symbolic-link loop (a link
+    to a folder above it, or a link cycle).  Symbolic links to folders are followed once."""
+    import os
+
+    root = Path(folder)
+    files: list[Path] = []
+    issues: list[Issue] = []
+    seen: set = set()
+
+    def walk(d: Path) -> None:
+        try:
+            real = d.resolve(strict=True)
+        except (OSError, RuntimeError):
+            issues.append(Issue(str(d), None, "<folder>", "symbolic-link loop", str(d),
+                                "a folder, or a link to one that does not lead back to itself"))
+            return
+        if real in seen:
+            issues.append(Issue(str(d), None, "<folder>", "symbolic-link loop: the folder is already read through "
+                                "another path", str(real), "each folder reachable once"))
+            return
+        seen.add(real)
+        try:
+            entries = sorted(os.scandir(d), key=lambda e: e.name)
+        except OSError as exc:
+            issues.append(Issue(str(d), None, "<folder>", f"cannot read folder: {exc.strerror or exc}", str(d)))
+            return
+        for e in entries:
+            p = Path(e.path)
+            if e.is_symlink():
+                try:
+                    target = p.resolve(strict=True)
+                except FileNotFoundError:
+                    if p.suffix in YAML_SUFFIXES or not p.suffix:
+                        issues.append(Issue(str(p), None, "<file>", "dangling symbolic link",
+                                            os.readlink(p), "a link to an existing file or folder"))
+                    continue
+                except (OSError, RuntimeError):
+                    issues.append(Issue(str(p), None, "<file>", "symbolic-link loop", os.readlink(p),
+                                        "a link that resolves to a file or folder"))
+                    continue
+                if target.is_dir():
+                    walk(p)
+                elif p.suffix in YAML_SUFFIXES:
+                    files.append(p)
+            elif e.is_dir():
+                if not (e.name.startswith(".") or e.name == "__pycache__"):
+                    walk(p)
+            elif p.suffix in YAML_SUFFIXES and e.is_file():
+                files.append(p)
+
+    walk(root)
+    return sorted(files), issues

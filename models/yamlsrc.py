@@ -2,6 +2,12 @@
 
 ``load_yaml(path)`` returns plain Python data (dict/list/scalars) plus a :class:`LineMap`
 from a dotted field path (``servo_valve.flow_gain.range``) to its 1-based line number.
+
+Hostile input is refused before it costs time or memory (every YAML input of the suite --
+requirement documents with their measured-data descriptors, rigs, waivers -- is read here):
+a file larger than :data:`MAX_YAML_BYTES` is not read at all, and a document whose aliases
+(``*name``) would expand it by more than :data:`MAX_ALIAS_NODES` nodes, or refer to themselves,
+is refused after parsing and before anything is built from it ("billion laughs").
 """
 from __future__ import annotations
 
@@ -12,7 +18,14 @@ import yaml
 
 from .errors import InputError
 
-__all__ = ["LineMap", "load_yaml", "loads_yaml"]
+__all__ = ["LineMap", "load_yaml", "loads_yaml", "MAX_YAML_BYTES", "MAX_ALIAS_NODES"]
+
+#: Largest YAML input file read (bytes): the shipped rig files are about 10 kB, requirement
+#: documents about 1 kB; a larger file is refused unread.
+MAX_YAML_BYTES = 131_072
+#: Most nodes that aliases may add to a document when expanded (anchors and aliases are allowed
+#: for small repetitions; an alias that refers to itself is refused whatever its size).
+MAX_ALIAS_NODES = 10_000
 
 
 @dataclass(frozen=True)
@@ -41,7 +54,7 @@ class _UniqueKeyLoader(yaml.SafeLoader):
     pass
 
 
-def _construct(node, lines: dict, prefix: str, file: str):
+def _construct(node, lines: dict, prefix: str, file: str, loader=None):
     lines.setdefault(prefix, node.start_mark.line + 1)
     if isinstance(node, yaml.MappingNode):
         out = {}
@@ -56,22 +69,67 @@ def _construct(node, lines: dict, prefix: str, file: str):
                                         "duplicate key", key, "each key once")
             sub = f"{prefix}.{key}" if prefix else str(key)
             lines[sub] = knode.start_mark.line + 1
-            out[key] = _construct(vnode, lines, sub, file)
+            out[key] = _construct(vnode, lines, sub, file, loader)
         return out
     if isinstance(node, yaml.SequenceNode):
         out = []
         for i, item in enumerate(node.value):
             sub = f"{prefix}.{i}" if prefix else str(i)
             lines[sub] = item.start_mark.line + 1
-            out.append(_construct(item, lines, sub, file))
+            out.append(_construct(item, lines, sub, file, loader))
         return out
-    loader = _UniqueKeyLoader("")
+    loader = loader or _UniqueKeyLoader("")
     return loader.construct_object(node, deep=True)
+
+
+def _expanded_size(root, file: str) -> int:
+    """Nodes of the document with every alias expanded, counted without expanding (memoised on
+    the shared nodes); a self-referring alias is refused."""
+    sizes: dict[int, int] = {}
+    active: set[int] = set()
+    unique = 0
+    stack = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        key = id(node)
+        if done:
+            children = _children(node)
+            sizes[key] = 1 + sum(sizes[id(c)] for c in children)
+            active.discard(key)
+            continue
+        if key in sizes:
+            continue
+        if key in active:
+            raise InputError.single(file, node.start_mark.line + 1, "<yaml>",
+                                    "recursive YAML alias (an anchor used inside itself)", None,
+                                    "plain data without self-referring anchors")
+        active.add(key)
+        unique += 1
+        stack.append((node, True))
+        for c in _children(node):
+            if id(c) in active:
+                raise InputError.single(file, c.start_mark.line + 1, "<yaml>",
+                                        "recursive YAML alias (an anchor used inside itself)", None,
+                                        "plain data without self-referring anchors")
+            if id(c) not in sizes:
+                stack.append((c, False))
+    return sizes[id(root)] - unique
+
+
+def _children(node) -> list:
+    if isinstance(node, yaml.MappingNode):
+        return [x for pair in node.value for x in pair]
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    return []
 
 
 def loads_yaml(text: str, file: str = "<string>"):
     try:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
+    except RecursionError:
+        raise InputError.single(file, None, "<yaml>", "YAML nested too deeply", None,
+                                "plain data a few levels deep") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark is not None else None
@@ -80,14 +138,36 @@ def loads_yaml(text: str, file: str = "<string>"):
     lines: dict = {}
     if node is None:
         return None, LineMap(file, {"": 1})
-    data = _construct(node, lines, "", file)
+    added = _expanded_size(node, file)
+    if added > MAX_ALIAS_NODES:
+        raise InputError.single(file, None, "<yaml>", f"YAML aliases expand the document by {added} nodes",
+                                None, f"at most {MAX_ALIAS_NODES} nodes added by aliases (no 'billion laughs')")
+    try:
+        data = _construct(node, lines, "", file, _UniqueKeyLoader(""))
+    except RecursionError:
+        raise InputError.single(file, None, "<yaml>", "YAML nested too deeply", None,
+                                "plain data a few levels deep") from None
     return data, LineMap(file, lines)
 
 
 def load_yaml(path) -> tuple[object, LineMap]:
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        size = path.stat().st_size
+    except FileNotFoundError:
+        raise InputError.single(path, None, "<file>", "file not found") from None
+    except OSError as exc:
+        raise InputError.single(path, None, "<file>", f"cannot read file: {exc}") from None
+    if size > MAX_YAML_BYTES:
+        raise InputError.single(path, None, "<file>", "file too large for a YAML input", f"{size} bytes",
+                                f"at most {MAX_YAML_BYTES} bytes (rig, requirement and waiver files are a few kB)")
+    try:
+        with path.open("rb") as fh:        # bounded read: the file may grow after stat()
+            raw = fh.read(MAX_YAML_BYTES + 1)
+        if len(raw) > MAX_YAML_BYTES:
+            raise InputError.single(path, None, "<file>", "file too large for a YAML input",
+                                    f"> {MAX_YAML_BYTES} bytes", f"at most {MAX_YAML_BYTES} bytes")
+        text = raw.decode("utf-8")
     except FileNotFoundError:
         raise InputError.single(path, None, "<file>", "file not found") from None
     except (OSError, UnicodeDecodeError) as exc:

@@ -296,7 +296,10 @@ def test_check_single_file_with_a_broken_sibling_is_not_judged_alone(tmp_path, c
         (tmp_path / p.name).write_text(p.read_text().replace("check: bandwidth", "check: bandwith"))
     assert main(["check", str(tmp_path / "DLS-FRQ-002.yaml")]) == 2
     err = capsys.readouterr().err
-    assert "sibling requirement files" in err and "Traceback" not in err
+    # the broken sibling is named with its own error (said to be context), not the innocent file
+    assert "DLS-FRQ-001.yaml:12: verification.check: unknown check" in err and "Traceback" not in err
+    assert "in a requirement file of the set the given files are checked against" in err
+    assert "DLS-FRQ-002.yaml" not in err and "run dlsq check" not in err
     assert main(["check", str(tmp_path / "DLS-FRQ-001.yaml")]) == 2
     err = capsys.readouterr().err
     assert "DLS-FRQ-001.yaml:12: verification.check: unknown check" in err

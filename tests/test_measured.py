@@ -183,7 +183,8 @@ def test_requirement_shape_errors(tmp_path, rig):
     with pytest.raises(InputError) as exc:
         load_requirements(tmp_path)
     msg = str(exc.value)
-    assert "missing field 'input'" in msg and "missing field 'output'" in msg and "invalid band" in msg
+    assert "missing field 'input'" in msg and "missing field 'output'" in msg
+    assert "verification.options.band_hz: option 'band_hz' of check 'measured_frf' outside its domain" in msg
 
 
 def test_missing_column_exits_2_naming_the_file_and_writes_nothing(tmp_path):

@@ -320,7 +320,9 @@ def _kind_of(data) -> str | None:
 
 
 def _check_files(raw_paths) -> tuple[dict, list[Issue]]:
-    """Every YAML file named or inside a named folder, sorted by kind (recognised by content)."""
+    """Every YAML file named or inside a named folder (recursively, ``models.validation.yaml_files``),
+    sorted by kind (recognised by content); dangling links and link loops are issues."""
+    from dlsq.models.validation import yaml_files
     from dlsq.models.yamlsrc import load_yaml
 
     kinds: dict[str, list[Path]] = {"rig": [], "requirement": [], "waiver": []}
@@ -328,12 +330,17 @@ def _check_files(raw_paths) -> tuple[dict, list[Issue]]:
     for raw in raw_paths:
         p = Path(raw)
         if p.is_dir():
-            files = sorted(q for q in p.iterdir() if q.suffix in (".yaml", ".yml") and q.is_file())
-            if not files:
+            files, unreadable = yaml_files(p)
+            issues += unreadable
+            if not files and not unreadable:
                 issues.append(Issue(str(p), None, "<folder>", "no YAML files in the folder", str(p),
                                     "a folder of requirement, rig or waiver files"))
         elif p.exists():
             files = [p]
+        elif p.is_symlink():
+            issues.append(Issue(str(p), None, "<file>", "dangling symbolic link or symbolic-link loop", str(p),
+                                "a link to an existing requirement, rig or waiver file"))
+            continue
         else:
             issues.append(Issue(str(p), None, "<file>", "file or folder not found", str(p),
                                 "a requirement, rig or waiver YAML file, or a folder of them"))
@@ -355,33 +362,56 @@ def _check_files(raw_paths) -> tuple[dict, list[Issue]]:
     return kinds, issues
 
 
-def _check_requirements(given: list[Path], context: Path | None) -> tuple[int, list[Issue], tuple]:
+def _context_siblings(folders, scanned: set) -> list[Path]:
+    """Requirement documents of the context folders (recursively) that were not checked themselves."""
+    from dlsq.models.validation import real_path, yaml_files
+    from dlsq.models.yamlsrc import load_yaml
+
+    out = []
+    for d in folders:
+        for s in yaml_files(d)[0]:
+            if real_path(s) in scanned:
+                continue
+            try:
+                data, _ = load_yaml(s)
+            except InputError:
+                out.append(s)            # broken: loading it reports it (as context)
+                continue
+            if _kind_of(data) == "requirement":
+                out.append(s)
+    return out
+
+
+def _check_requirements(given: list[Path], context: Path | None,
+                        scanned: set | None = None) -> tuple[int, list[Issue], tuple]:
     """Validate requirement files in the context of a requirement set: ``context`` (--requirements)
-    or each file's own folder.  Only the given files' issues are reported; returns (count, issues,
-    IDs known in the set)."""
+    or each file's own folder (recursively).  Files already checked (``scanned``) are not loaded
+    again as context; an error in a context file is reported at that file, said to be context.
+    Returns (count, issues, IDs known in the set)."""
+    from dlsq.models.validation import real_path
+
     from .requirements import load_requirements
 
-    mine = {q.resolve() for q in given}
+    scanned = set(scanned or ()) | {real_path(q) for q in given}
     stems = {q.stem for q in given}
     folders = [context] if context is not None else sorted({q.parent for q in given})
-    siblings = [s for d in folders for s in sorted(list(d.glob("*.yaml")) + list(d.glob("*.yml")))
-                if s.resolve() not in mine and s.stem not in stems]
-    sib = {s.resolve() for s in siblings}
+    siblings = [s for s in _context_siblings(folders, scanned) if s.stem not in stems]
+    sib = {real_path(s) for s in siblings}
     try:
         loaded = load_requirements([*given, *siblings])
     except InputError as exc:
-        own = [i for i in exc.issues if Path(i.file).resolve() not in sib]
-        if not own and exc.issues:     # only the context is broken: the given files can't be judged
-            where = context if context is not None else given[0].parent
-            own = [Issue(str(given[0]), None, "<context>", f"sibling requirement files in {where} have errors",
-                         None, f"run dlsq check {where}")]
-        return 0, own, ()
-    n = sum(1 for path in loaded.locations.values() if Path(path).resolve() not in sib)
+        own = [i for i in exc.issues if real_path(Path(i.file)) not in sib]
+        ctx = [dataclasses.replace(i, message=f"{i.message} (in a requirement file of the set the given files "
+                                              "are checked against)")
+               for i in exc.issues if real_path(Path(i.file)) in sib]
+        return 0, own + ctx, ()
+    n = sum(1 for path in loaded.locations.values() if real_path(Path(path)) not in sib)
     return n, [], loaded.ids
 
 
 def _cmd_check(args, argv) -> int:
     from dlsq.models import load_rig
+    from dlsq.models.validation import real_path
 
     from .waivers import load_waivers
 
@@ -401,7 +431,8 @@ def _cmd_check(args, argv) -> int:
             issues += exc.issues
     n_reqs, ids = 0, None
     if kinds["requirement"]:
-        n_reqs, found, ids = _check_requirements(kinds["requirement"], context)
+        scanned = {real_path(f) for fs in kinds.values() for f in fs} | {real_path(i.file) for i in issues}
+        n_reqs, found, ids = _check_requirements(kinds["requirement"], context, scanned)
         issues += found
     elif context is not None:
         try:

@@ -21,6 +21,7 @@ The engine compares ``Metric.values`` with the requirement's criterion.  A sampl
 from __future__ import annotations
 
 import inspect
+import math
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -78,9 +79,12 @@ class Domain:
         """Is ``value`` (already of the option's type) inside the domain?"""
         try:
             if self.band:
+                if len(value) != 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                              and math.isfinite(v) for v in value):
+                    return False
                 lo, hi = (float(v) for v in value)
                 return (not self._number_problem(lo) and not self._number_problem(hi) and lo < hi)
-            return not self._number_problem(float(value))
+            return math.isfinite(float(value)) and not self._number_problem(float(value))
         except (TypeError, ValueError):
             return False
 

@@ -26,7 +26,7 @@ from pydantic import BaseModel, ValidationError
 
 from dlsq import paper_requirements as _shipped
 from dlsq.models.errors import InputError, Issue
-from dlsq.models.validation import IssueCollector, open_input
+from dlsq.models.validation import IssueCollector, open_input, yaml_files
 from dlsq.models.yamlsrc import LineMap
 
 from .catalog import all_checks
@@ -189,13 +189,17 @@ def _collect_paths(folder_or_files) -> tuple[list[Path], list[Issue]]:
     issues: list[Issue] = []
     for p in items:
         if p.is_dir():
-            found = sorted(list(p.glob("*.yaml")) + list(p.glob("*.yml")))
-            if not found:
+            found, unreadable = yaml_files(p)     # recursive: a folder is read whole or refused
+            issues.extend(unreadable)
+            if not found and not unreadable:
                 issues.append(Issue(str(p), None, "<folder>", "no requirement files", str(p),
                                     "at least one <ID>.yaml file"))
             paths.extend(found)
         elif p.exists():
             paths.append(p)
+        elif p.is_symlink():
+            issues.append(Issue(str(p), None, "<file>", "dangling symbolic link or symbolic-link loop", str(p),
+                                "a link to an existing requirement file or folder"))
         else:
             issues.append(Issue(str(p), None, "<file>", "file or folder not found", str(p),
                                 "an existing requirement file or folder"))
@@ -264,7 +268,10 @@ def load_requirements(folder_or_files, *, external_ids: Iterable[str] = (),
                       warnings: list | None = None) -> RequirementSet:
     """Read and validate requirement documents.
 
-    ``folder_or_files``: a folder (every ``*.yaml`` in it) or a list of files and folders.
+    ``folder_or_files``: a folder (every ``*.yaml`` / ``*.yml`` in it and, recursively, in its
+    subfolders: ``models.validation.yaml_files``) or a list of files and folders.  Every file read
+    is part of the set (and of its configuration ID); an ID given twice anywhere is an error
+    naming both files.
     ``external_ids``: IDs that ``derived_from`` may name without being loaded (``dlsq check`` on
     single files).  Raises :class:`models.InputError` with every error found; warnings are
     appended to ``warnings`` when given.

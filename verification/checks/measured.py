@@ -155,19 +155,8 @@ def requirement_data_issues(req, spec, lines, requirement_file) -> tuple[list[Is
         for key in ("input", "output"):
             if getattr(d, key) is None:
                 err("verification.data", f"missing field '{key}'", None, f"the CSV column of the {key} signal")
-    band = v.options.get("band_hz")
-    if band is not None:
-        ok = (len(band) == 2 and all(isinstance(b, (int, float)) and not isinstance(b, bool)
-                                     and math.isfinite(b) for b in band) and 0 < band[0] < band[1])
-        if not ok:
-            err("verification.options.band_hz", "invalid band", list(band), "[low, high] in Hz with 0 < low < high")
-    if not 0.0 <= float(v.options.get("coherence_min", 0.0)) <= 1.0:
-        err("verification.options.coherence_min", "invalid coherence threshold", v.options["coherence_min"],
-            "0 <= coherence_min <= 1")
-    if float(v.options.get("segment_s", 0.0)) < 0:
-        err("verification.options.segment_s", "must not be negative", v.options["segment_s"], ">= 0 (0: automatic)")
-    if int(v.options.get("min_averages", 1)) < 1:
-        err("verification.options.min_averages", "must be positive", v.options["min_averages"], ">= 1")
+    # the options' values (band_hz, coherence_min, segment_s, min_averages) are checked by the loader
+    # against the domains declared with them (registry.Domain): one definition
     path = (Path(requirement_file).resolve().parent / d.file).resolve()
     if not path.is_file():
         err("verification.data.file", "data file not found", str(path),

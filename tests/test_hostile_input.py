@@ -1,0 +1,143 @@
+"""Issue 19, items 3, 5, 6 and 8: folders read whole or refused, hostile YAML refused fast, no
+traceback on link loops or dangling links."""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from dlsq.models.errors import InputError
+from dlsq.models.yamlsrc import MAX_ALIAS_NODES, MAX_YAML_BYTES, load_yaml, loads_yaml
+from dlsq.verification.identity import configuration_payload  # noqa: F401  (the ID's inputs come from the set)
+from dlsq.verification.requirements import SHIPPED_REQUIREMENTS_DIR, load_requirements
+
+LAUGHS = "\n".join(
+    ['l0: &l0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
+    + [f"l{k}: &l{k} [" + ", ".join([f"*l{k - 1}"] * 9) + "]" for k in range(1, 9)]
+    + ["id: DLS-LOL-001"]) + "\n"
+
+
+def _dlsq(*args, cwd=None, timeout=60):
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, "-m", "dlsq", *args], capture_output=True, text=True, timeout=timeout,
+                       cwd=cwd)
+    return r, time.monotonic() - t0
+
+
+def _shipped_copy(tmp_path: Path) -> Path:
+    folder = tmp_path / "reqs"
+    shutil.copytree(SHIPPED_REQUIREMENTS_DIR, folder, ignore=shutil.ignore_patterns("*.py", "*.json", "__pycache__"))
+    return folder
+
+
+# -- item 5: hostile YAML -------------------------------------------------------------------------
+
+def test_billion_laughs_is_refused_before_expansion(tmp_path):
+    f = tmp_path / "DLS-LOL-001.yaml"
+    f.write_text(LAUGHS)
+    t0 = time.perf_counter()
+    with pytest.raises(InputError) as info:
+        load_yaml(f)
+    assert time.perf_counter() - t0 < 0.5
+    assert "aliases expand the document" in str(info.value) and str(MAX_ALIAS_NODES) in str(info.value)
+
+
+def test_recursive_alias_and_deep_nesting_are_refused():
+    with pytest.raises(InputError, match="recursive YAML alias"):
+        loads_yaml("a: &a [1, *a]\n")
+    with pytest.raises(InputError, match="nested too deeply"):
+        loads_yaml("[" * 5000 + "]" * 5000)
+
+
+def test_small_aliases_stay_allowed():
+    data, _ = loads_yaml("base: &b {x: 1, y: 2}\nother: *b\n")
+    assert data["other"] == {"x": 1, "y": 2}
+
+
+def test_oversized_file_refused_unread(tmp_path):
+    f = tmp_path / "DLS-BIG-001.yaml"
+    with f.open("w") as fh:
+        fh.write("id: DLS-BIG-001\npad: '")
+        fh.write("a" * (MAX_YAML_BYTES + 10))
+        fh.write("'\n")
+    t0 = time.perf_counter()
+    with pytest.raises(InputError, match="file too large"):
+        load_yaml(f)
+    assert time.perf_counter() - t0 < 0.1
+
+
+@pytest.mark.parametrize("command", ["check", "qualify"])
+def test_cli_refuses_hostile_requirement_files_in_seconds(tmp_path, command):
+    folder = _shipped_copy(tmp_path)
+    (folder / "DLS-LOL-001.yaml").write_text(LAUGHS)
+    big = folder / "DLS-BIG-001.yaml"
+    big.write_text("id: DLS-BIG-001\npad: '" + "a" * (50 * 2**20) + "'\n")
+    args = [str(folder)] if command == "check" else ["--requirements", str(folder), "--out", str(tmp_path / "o")]
+    r, dt = _dlsq(command, *args)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "aliases expand" in r.stderr and "file too large" in r.stderr
+    assert dt < 20       # the interpreter's start and imports dominate; the refusal itself is < 0.1 s
+
+
+def test_rig_and_waiver_files_share_the_bounds(tmp_path):
+    from dlsq.models import load_rig
+    from dlsq.verification.waivers import load_waivers
+
+    rig = tmp_path / "rig.yaml"
+    rig.write_text(LAUGHS.replace("id: DLS-LOL-001", "rig: lol"))
+    with pytest.raises(InputError, match="aliases expand"):
+        load_rig(rig)
+    w = tmp_path / "w.yaml"
+    w.write_text("- requirement: DLS-FRQ-001\n  justification: 'x'\n  pad: '" + "a" * MAX_YAML_BYTES + "'\n")
+    with pytest.raises(InputError, match="file too large"):
+        load_waivers([w])
+    with pytest.raises(InputError, match="aliases expand"):
+        load_rig("nam-hong-2002", overrides=[
+            "load_actuator.rod_stiffness=" + "{a: &a [1,1,1,1,1,1,1,1,1,1], "
+            + ", ".join(f"{c}: &{c} [" + ",".join([f"*{p}"] * 10) + "]"
+                        for p, c in zip("abcdef", "bcdefg")) + "}"])
+
+
+# -- item 3: folders are read whole ---------------------------------------------------------------
+
+def test_subfolder_files_are_read_and_enter_the_configuration(tmp_path):
+    folder = _shipped_copy(tmp_path)
+    (folder / "more").mkdir()
+    shutil.move(folder / "DLS-TIM-002.yaml", folder / "more" / "DLS-TIM-002.yaml")
+    reqs = load_requirements(folder)
+    assert "DLS-TIM-002" in reqs.ids and len(reqs) == 16
+    assert any(Path(p).parent.name == "more" for p in reqs.files)
+
+
+def test_duplicate_id_in_a_subfolder_names_both_files(tmp_path):
+    folder = _shipped_copy(tmp_path)
+    (folder / "sub").mkdir()
+    text = (folder / "DLS-FRQ-001.yaml").read_text().replace("value: 35", "value: 30")
+    (folder / "sub" / "DLS-FRQ-001.yaml").write_text(text)
+    r, dt = _dlsq("check", str(folder))
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "duplicate ID" in r.stderr
+    assert str(folder / "sub" / "DLS-FRQ-001.yaml") in r.stderr and str(folder / "DLS-FRQ-001.yaml") in r.stderr
+
+
+# -- item 6 and 8: links ---------------------------------------------------------------------------
+
+@pytest.mark.skipif(not hasattr(os, "symlink"), reason="needs symbolic links")
+@pytest.mark.parametrize("command", ["check", "qualify"])
+def test_symlink_loop_and_dangling_link_are_named(tmp_path, command):
+    folder = _shipped_copy(tmp_path)
+    (folder / "sub").mkdir()
+    os.symlink("..", folder / "sub" / "up")
+    os.symlink("missing.yaml", folder / "DLS-GONE-001.yaml")
+    os.symlink("self.yaml", folder / "self.yaml")
+    args = [str(folder)] if command == "check" else ["--requirements", str(folder), "--out", str(tmp_path / "o")]
+    r, dt = _dlsq(command, *args)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert "symbolic-link loop" in r.stderr and "dangling symbolic link" in r.stderr
+    assert "DLS-GONE-001.yaml" in r.stderr and "self.yaml" in r.stderr
+    assert dt < 30
