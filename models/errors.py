@@ -34,7 +34,8 @@ class Issue:
             text = f"{self.origin}: {self.message}"
         else:
             where = f"{self.file}:{self.line}" if self.line else f"{self.file}"
-            text = f"{where}: {self.field}: {self.message}"
+            # a command-line option is both the "file" and the field (--rig, --out): name it once
+            text = f"{where}: {self.message}" if where == self.field else f"{where}: {self.field}: {self.message}"
         if self.value is not None and not self.origin:
             text += f" (got {self.value!r})"
         if self.expected:

@@ -22,7 +22,8 @@ from .parameters import IssueCollector, Parameter, parameter
 from .units import DIMENSIONS
 from .yamlsrc import load_yaml
 
-__all__ = ["Parameter", "Rig", "load_rig", "rig_path", "available_rigs", "parse_override", "RIGS_DIR"]
+__all__ = ["Parameter", "Rig", "load_rig", "rig_path", "resolve_rig", "available_rigs", "parse_override", "RIGS_DIR",
+           "SHIPPED_SET"]
 
 RIGS_DIR = Path(__file__).resolve().parent / "rigs"
 
@@ -49,7 +50,13 @@ ACTUATOR_PARAMS = {
 }
 TF_KEYS = {"name", "source", "unit", "frequency_unit", "gain", "zeros", "poles"}
 TOP_KEYS = {"rig", "title", "description", "nominal", "servo_valve", "load_actuator",
-            "controller", "prefilter", "tracking_bounds"}
+            "controller", "prefilter", "tracking_bounds", "requirements"}
+#: ``requirements: shipped`` in a rig file: the rig's requirement set is the shipped Nam & Hong
+#: (2002) set (``dlsq.paper_requirements``); any other value is a folder relative to the rig file.
+SHIPPED_SET = "shipped"
+#: Where a rig *name* is looked up first: ``models/rigs`` of the working folder (a checkout), then
+#: the installed package's ``RIGS_DIR``.
+WORKING_TREE_RIGS = Path("models") / "rigs"
 #: Optional sections and their parsers: (raw, ctx: IssueCollector, prefix: str) -> frozen object or None.
 OPTIONAL_SECTIONS = {"aircraft": parse_aircraft_section}
 
@@ -72,6 +79,9 @@ class Rig:
     override_file_values: tuple = ()  # ("path", value in the file before the override), same order
     aircraft: Any = None              # parsed by models.integrated when present
     sha256: str = ""
+    #: the requirement set the rig declares (``requirements:``): SHIPPED_SET, an absolute folder
+    #: path, or None (the rig declares none)
+    requirements: str | None = None
 
     def nominal(self):
         return self.box.nominal_qft() if self.nominal_kind == "min" else self.box.nominal_mid()
@@ -179,22 +189,61 @@ def _apply_override(data: dict, parts: list[str], value, file: str):
     return copy.deepcopy(old)
 
 
-def available_rigs() -> list[str]:
-    return sorted(p.stem for p in RIGS_DIR.glob("*.yaml"))
+def _rig_dirs(cwd: Path | None = None) -> list[tuple[Path, str]]:
+    """Folders a rig name is looked up in, with how to say where a rig came from."""
+    local = (cwd or Path.cwd()) / WORKING_TREE_RIGS
+    tree = "./models/rigs of the working folder"
+    if local.is_dir() and local.resolve() != RIGS_DIR:
+        return [(local.resolve(), tree), (RIGS_DIR, "the installed dlsq package")]
+    if local.is_dir():                 # an editable install run in its checkout: the same folder
+        return [(RIGS_DIR, tree)]
+    return [(RIGS_DIR, "the installed dlsq package")]
 
 
-def rig_path(name_or_path) -> Path:
-    """A rig name (``nam-hong-2002``) from ``models/rigs`` or a path to a YAML file."""
+def available_rigs(cwd: Path | None = None) -> list[str]:
+    return sorted({p.stem for d, _ in _rig_dirs(cwd) for p in d.glob("*.yaml")})
+
+
+def resolve_rig(name_or_path, cwd: Path | None = None) -> tuple[Path, str]:
+    """(rig file, where it was found): a path to a YAML file as given, or a rig name looked up in
+    ``./models/rigs`` of the working folder first (a checkout: the working tree's file, so its
+    version state is the checkout's), then in the installed package."""
     p = Path(name_or_path)
     if p.suffix in (".yaml", ".yml") or p.exists():
         if not p.exists():
             raise InputError.single(p, None, "--rig", "rig file not found", str(p), "an existing YAML file")
-        return p
-    cand = RIGS_DIR / f"{name_or_path}.yaml"
-    if not cand.exists():
-        raise InputError.single("--rig", None, "--rig", "unknown rig", str(name_or_path),
-                                f"one of {available_rigs()} or a path to a rig YAML file")
-    return cand
+        return p, "the path given"
+    for d, why in _rig_dirs(cwd):
+        cand = d / f"{name_or_path}.yaml"
+        if cand.exists():
+            return cand, why
+    raise InputError.single("--rig", None, "--rig", "unknown rig", str(name_or_path),
+                            f"one of {available_rigs(cwd)} (from ./models/rigs and the installed package) "
+                            "or a path to a rig YAML file (--rig PATH)")
+
+
+def rig_path(name_or_path) -> Path:
+    """A rig name (``nam-hong-2002``, from ./models/rigs or the installed package: :func:`resolve_rig`)
+    or a path to a YAML file."""
+    return resolve_rig(name_or_path)[0]
+
+
+def _declared_requirements(ctx: IssueCollector, raw, path: Path) -> str | None:
+    """The rig's ``requirements:`` (SHIPPED_SET or a folder relative to the rig file), checked."""
+    if raw is None:
+        return None
+    if not isinstance(raw, str) or not raw.strip():
+        ctx.err("requirements", "must be a folder or 'shipped'", raw,
+                f"'{SHIPPED_SET}' or a folder of requirement files relative to the rig file")
+        return None
+    if raw.strip() == SHIPPED_SET:
+        return SHIPPED_SET
+    folder = (path.resolve().parent / raw.strip()).resolve()
+    if not folder.is_dir():
+        ctx.err("requirements", "requirement folder not found", raw,
+                f"'{SHIPPED_SET}' or an existing folder relative to the rig file ({folder})")
+        return None
+    return str(folder)
 
 
 def _blame_overrides(issues: list, applied: list) -> list:
@@ -279,6 +328,7 @@ def load_rig(name_or_path="nam-hong-2002", overrides=(), *, warnings: list | Non
         if sec in data:
             extras[sec] = target(data[sec], ctx, sec)
 
+    declared = _declared_requirements(ctx, data.get("requirements"), path)
     ctx.issues = _blame_overrides(ctx.issues, applied)
     found = ctx.finish()               # raises InputError with every error
     if warnings is not None:
@@ -296,5 +346,5 @@ def load_rig(name_or_path="nam-hong-2002", overrides=(), *, warnings: list | Non
         file=str(path), nominal_kind=nominal, box=box, actuator=actuator, controller=controller,
         prefilter=prefilter, lower_bound=lower, upper_bound=upper, parameters=tuple(params),
         overrides=tuple(a[:2] for a in applied), override_file_values=tuple(file_values),
-        aircraft=extras.get("aircraft"), sha256=sha,
+        aircraft=extras.get("aircraft"), sha256=sha, requirements=declared,
     )

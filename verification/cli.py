@@ -88,6 +88,20 @@ def _requirements_dir(args) -> Path:
     return folder
 
 
+def _rig_source(args) -> str:
+    """``--rig`` as a file path: a rig name is taken from ./models/rigs of the working folder when it
+    is there (a checkout: the working tree's file), else from the installed package (said on stderr)."""
+    from dlsq.models.rig import resolve_rig
+
+    try:
+        path, why = resolve_rig(args.rig)
+    except InputError:
+        return args.rig                # load_rig reports it with the other input problems
+    if why != "the path given":
+        print(f"dlsq: rig {args.rig} from {why} ({path})", file=sys.stderr)
+    return str(path)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dlsq", description="Qualification suite for force-control loops of "
                                 "aerodynamic load simulators (Nam & Hong 2002).")
@@ -207,7 +221,7 @@ def _cmd_qualify(args, argv) -> int:
         issues += exc.issues
     rig = reqs = None
     try:
-        rig = load_rig(args.rig, overrides=tuple(args.set), warnings=warnings)
+        rig = load_rig(_rig_source(args), overrides=tuple(args.set), warnings=warnings)
     except InputError as exc:
         issues += exc.issues
     try:
@@ -270,18 +284,19 @@ def _cmd_qualify(args, argv) -> int:
         out = write_output(args.out, files)
     except (OSError, InputError) as exc:
         why = exc.issues[0].message if isinstance(exc, InputError) else (exc.strerror or str(exc))
-        print(f"{overall_line(q.overall, q.counts(), 2)}; NOT SAVED", flush=True)
+        print(f"{overall_line(q.overall, q.counts(), 2, q.requirement_set)}; NOT SAVED", flush=True)
         print(f"dlsq qualify: --out {args.out}: could not write the output ({why}); the verdicts above are "
               "not saved; exit 2", file=sys.stderr)
         return 2
     written = ", ".join(sorted(files))
-    print(f"{overall_line(q.overall, q.counts(), q.exit_code)}; wrote {written} to {out}")
+    print(f"{overall_line(q.overall, q.counts(), q.exit_code, q.requirement_set)}; wrote {written} to {out}")
     return q.exit_code
 
 
 def _cmd_sweep(args, argv) -> int:
     from .sweep_cli import run_sweep
 
+    args.rig = _rig_source(args)
     return run_sweep(args, _requirements_dir(args))
 
 

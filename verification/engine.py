@@ -554,10 +554,18 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
             consistency = [{"error": warnings[-1]}]
     configuration["warnings"] = warnings
     configuration["input_warnings"] = [i.to_json() if hasattr(i, "to_json") else dict(i) for i in input_warnings]
+    try:
+        from .requirement_set import describe as _describe_set
+
+        set_block = _describe_set(rig, requirements)
+    except Exception as exc:  # never claims a whole set it could not compare
+        set_block = {"error": f"requirement set not described: {type(exc).__name__}: {exc}", "partial": True,
+                     "count": n, "declared": {"error": str(exc)}}
     finished = _dt.datetime.now(_dt.timezone.utc)
     configuration["finished_at"] = finished.isoformat(timespec="seconds").replace("+00:00", "Z")
     return Qualification(rig=rig, requirements=reqs, outcomes=ordered, inputs=inputs,
                          software=software, configuration=configuration,
                          vertices=vertex_records(rig), evidence=evidence, consistency=consistency,
                          configuration_id=_identity.configuration_id(payload), identity=payload,
-                         input_versions=versions, traceability=_traceability.build(reqs, ordered))
+                         input_versions=versions, traceability=_traceability.build(reqs, ordered),
+                         requirement_set=set_block)

@@ -30,6 +30,21 @@ def _properties(parent, props: dict) -> None:
         ET.SubElement(el, "property", name=k, value=_text(v))
 
 
+def _set_properties(block: dict) -> dict:
+    """The requirement set qualified (verification.requirement_set): name, count, fingerprint, the
+    rig's declared set, partial / synthetic and the words of the overall line."""
+    from .requirement_set import qualifiers
+
+    d = block.get("declared") or {}
+    return {"requirement_set": block.get("name"), "requirement_set_count": block.get("count"),
+            "requirement_set_fingerprint": block.get("fingerprint"),
+            "declared_requirement_set": d.get("source") if d else "none declared by the rig",
+            "declared_requirement_count": d.get("count"),
+            "partial": "yes" if block.get("partial") else "no",
+            "synthetic": "yes" if block.get("synthetic") else "no",
+            "overall_qualifiers": "; ".join(qualifiers(block))}
+
+
 def junit_xml(qualification) -> str:
     """The JUnit XML document (str) of a :class:`verification.record.Qualification`."""
     q = qualification
@@ -44,7 +59,8 @@ def junit_xml(qualification) -> str:
                           timestamp=str(q.configuration.get("started_at", "")))
     _properties(suite, {"configuration_id": q.configuration_id, "dirty": "yes" if q.dirty else "no",
                         "rig": rig_name, "overall": q.overall, "git_commit": q.configuration.get("git_commit"),
-                        "seed": q.configuration.get("seed"), "samples": q.configuration.get("samples")})
+                        "seed": q.configuration.get("seed"), "samples": q.configuration.get("samples"),
+                        **_set_properties(getattr(q, "requirement_set", None) or {})})
     for o in q.outcomes:
         family = "-".join(o.requirement_id.split("-")[:2])
         case = ET.SubElement(suite, "testcase", classname=f"requirements.{family}",

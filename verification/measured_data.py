@@ -58,6 +58,8 @@ class MeasuredData(BaseModel):
                     "time_series: time_s and the input and output columns")
     input: str | None = Field(None, min_length=1, description="time_series: column of the input (command) signal")
     output: str | None = Field(None, min_length=1, description="time_series: column of the output (response) signal")
+    synthetic: bool = Field(False, description="true: the data are synthetic (made from a model, not measured on "
+                                               "a rig); every record and verdict resting on them says 'synthetic'")
 
 
 @dataclass(frozen=True)

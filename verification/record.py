@@ -157,6 +157,19 @@ class Qualification:
     # verification.traceability.build: matrix rows, coverage, check definitions, verdict words
     traceability: dict = field(default_factory=dict)
     baseline: dict | None = None    # verification.diff.compare(baseline, this run) under --baseline
+    #: what was qualified against the rig's declared set (verification.requirement_set.describe):
+    #: name, path, count, fingerprint, declared, partial, of_declared, synthetic, ...
+    requirement_set: dict = field(default_factory=dict)
+
+    @property
+    def partial(self) -> bool:
+        """The rig declares a requirement set and not all of it was qualified as declared."""
+        return bool(self.requirement_set.get("partial"))
+
+    @property
+    def synthetic(self) -> bool:
+        """Some evidence comes from measured data marked synthetic."""
+        return bool(self.requirement_set.get("synthetic"))
 
     @property
     def dirty(self) -> bool:
@@ -252,6 +265,7 @@ class Qualification:
             "traceability": dict(self.traceability),
             "evidence": dict(self.evidence),
             "outputs": dict(outputs or {}),
+            "requirement_set": dict(self.requirement_set),
         }
         if self.baseline is not None:
             out["baseline"] = dict(self.baseline)

@@ -258,6 +258,10 @@ def _warnings(ctx: IssueCollector, req: Requirement, data: dict) -> None:
     """Graded issues that do not stop a run (reported, recorded in results.json)."""
     if not req.rationale.strip():
         ctx.warn("rationale", "no rationale", "", "why the limit is what it is (reviewers and waivers need it)")
+    d = req.verification.data
+    if d is not None and not d.synthetic and "synthetic" in Path(d.file).name.lower():
+        ctx.warn("verification.data", "the data file's name says synthetic but the data are not marked so",
+                 d.file, "synthetic: true in verification.data (records then say 'synthetic')")
     scope = (data.get("verification") or {}).get("scope")
     if isinstance(scope, dict) and scope.get("random") and "seed" not in scope:
         ctx.warn("verification.scope", "random samples without an explicit seed (seed 0 is used)",

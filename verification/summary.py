@@ -109,9 +109,16 @@ def error_message(requirement_id: str, check: str, error: str) -> str:
     return f"{requirement_id} {word('error')}: check {check!r} raised {error}"
 
 
-def overall_line(overall: str, counts: dict, exit_code: int) -> str:
+def overall_line(overall: str, counts: dict, exit_code: int, requirement_set: dict | None = None) -> str:
+    """``Overall: VERDICT (qualifiers) (tally); exit N; requirement set NAME (n, fingerprint)``: the
+    qualifiers say *partial* / *synthetic* (``verification.requirement_set.qualifiers``)."""
+    from .requirement_set import qualifiers, set_text
+
     tally = ", ".join(f"{n} {k}" for k, n in counts.items() if n)
-    return f"Overall: {overall.upper()} ({tally}); exit {exit_code}"
+    words = qualifiers(requirement_set)
+    said = f" ({'; '.join(words)})" if words else ""
+    where = f"; {set_text(requirement_set)}" if requirement_set else ""
+    return f"Overall: {overall.upper()}{said} ({tally}); exit {exit_code}{where}"
 
 
 def certificate_note(o) -> str:

@@ -20,7 +20,7 @@ from dlsq.models.rig import load_rig, rig_path
 
 from .output import write_output
 from .sweep import build_variants, parse_grid, validate_variants
-from .sweep_exec import parse_executor, run_variants
+from .sweep_exec import check_reachable, parse_executor, run_variants
 from .sweep_output import SWEEP_FILES, sweep_csv, sweep_document
 
 __all__ = ["run_sweep"]
@@ -53,6 +53,7 @@ def run_sweep(args, requirements_dir: Path) -> int:
         issues += exc.issues
     try:
         executor = parse_executor(args.executor, args.workers, args.worker_memory * 1024 ** 2)
+        check_reachable(executor)      # an unreachable scheduler: exit 2 in seconds, not a traceback
     except InputError as exc:
         issues += exc.issues
     rig_file = rig_name = None

@@ -79,6 +79,30 @@ def parse_executor(text: str, workers: int | None, memory_bytes: int = DEFAULT_M
                             "local, dask or dask://HOST:PORT")
 
 
+#: Seconds to wait for an existing Dask scheduler (``dask://HOST:PORT``) to accept a connection.
+CONNECT_TIMEOUT_S = 5.0
+
+
+def check_reachable(ex: Executor, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """An existing Dask scheduler accepts a TCP connection within ``timeout_s``; otherwise
+    ``InputError`` (exit 2, one line) before any computation."""
+    if ex.kind != "dask" or ex.address is None:
+        return
+    import socket
+
+    host, _, port = ex.address[len("tcp://"):].rpartition(":")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s):
+            pass
+    except (OSError, OverflowError, ValueError) as exc:
+        why = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
+        raise InputError.single("--executor", None, "--executor",
+                                f"cannot reach the Dask scheduler at {ex.address} ({why})",
+                                f"dask://{host}:{port}",
+                                "a running scheduler (`dask scheduler --port PORT`), or --executor local "
+                                "or dask") from None
+
+
 def _describe_error(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}".strip()
 
@@ -154,7 +178,13 @@ def _run_dask(specs, ex: Executor, on_done) -> list[dict]:
                                    memory_limit=ex.memory_bytes, dashboard_address=None)
             client = Client(cluster)
         else:
-            client = Client(ex.address)
+            try:
+                client = Client(ex.address, timeout=f"{CONNECT_TIMEOUT_S:g}s")
+            except (OSError, TimeoutError) as exc:   # gone since check_reachable: exit 2, one line
+                raise InputError.single("--executor", None, "--executor",
+                                        f"cannot connect to the Dask scheduler at {ex.address} "
+                                        f"({_describe_error(exc)})", ex.address,
+                                        "a running scheduler, or --executor local or dask") from None
     out = []
     try:
         futures = client.map(run_guarded, specs, pure=False, key=[f"dlsq-variant-{s.index}" for s in specs])

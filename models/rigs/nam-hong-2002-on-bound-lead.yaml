@@ -7,6 +7,7 @@ description: >-
   of Eq. 7, phase-lead controller of Eq. 12 (designed on the mid-value plant, no pre-filter),
   tracking bounds of Eq. 9.
 nominal: mid          # Sec. 4.1: the lead design was made on the plant with mid values of K_qi, omega_n, zeta
+requirements: shipped  # the rig's requirement set: the shipped Nam & Hong (2002) set (dlsq.paper_requirements)
 
 servo_valve:
   flow_gain: {range: [1.8308, 2.2376], unit: in^3/s/mA, source: "Nam & Hong 2002, Eq. 7 (MOOG D761 catalogue spread)"}

@@ -8,6 +8,7 @@ description: >-
   Load actuator of the dynamic load simulator, MOOG D761-type servo valve with the uncertainty
   of Eq. 7, QFT controller of Eq. 10 and pre-filter of Eq. 11, tracking bounds of Eq. 9.
 nominal: min          # Sec. 3.2: the QFT nominal plant is minimum K_qi, omega_n, zeta
+requirements: shipped  # the rig's requirement set: the shipped Nam & Hong (2002) set (dlsq.paper_requirements)
 
 servo_valve:
   flow_gain: {range: [1.8308, 2.2376], unit: in^3/s/mA, source: "Nam & Hong 2002, Eq. 7 (MOOG D761 catalogue spread)"}

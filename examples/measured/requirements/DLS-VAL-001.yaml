@@ -13,7 +13,8 @@ verification:
   method: test
   check: measured_frf
   of: displacement_per_volt
-  data: {file: ../data/synthetic-prbs-displacement.csv, kind: time_series, input: command_v, output: displacement_in}
+  data: {file: ../data/synthetic-prbs-displacement.csv, kind: time_series, input: command_v, output: displacement_in,
+         synthetic: true}   # made from the model (scripts/make_synthetic_prbs.py): records say "synthetic"
   criterion: {op: "<=", value: 0.5, unit: dB}
   scope: {nominal: true, vertices: false}
   options: {band_hz: [1, 100], segment_s: 4}   # 4 s Welch segments: 0.25 Hz bins, 11 averages of the 24 s log
