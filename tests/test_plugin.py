@@ -135,3 +135,19 @@ def test_junit_properties_and_real_times(pytester, req_folder, fake_checks, stub
     assert float(cases["DLS-SYS-001"].get("time")) < 0.2            # combines its children's outcomes
     props = {q.get("name"): q.get("value") for q in cases["DLS-TST-002"].iter("property")}
     assert float(props["margin"]) == pytest.approx(18.308 - 20)
+
+
+def test_a_given_folder_is_what_is_collected_and_qualified(pytester, req_folder, fake_checks, stub_slow):
+    """Issue 19, item 4: a folder of any name holding requirement documents (also in a subfolder) is
+    collected and qualified; with --qualify it is that folder, not ./requirements."""
+    other = pytester.path / "reqs-rig-b"
+    write_req(other, "DLS-TST-011.yaml", good_doc("DLS-TST-011", op="<", value=25))
+    write_req(other / "more", "DLS-TST-012.yaml", good_doc("DLS-TST-012", op="<", value=25))
+    for extra in ([], ["--qualify"]):
+        res = pytester.runpytest(str(other), *extra, "--junitxml=junit.xml", "-p", "no:cacheprovider")
+        res.assert_outcomes(passed=2)
+        cases = {c.get("name") for c in ET.parse(pytester.path / "junit.xml").getroot().iter("testcase")}
+        assert cases == {"DLS-TST-011", "DLS-TST-012"}, (extra, cases)
+        root = ET.parse(pytester.path / "junit.xml").getroot()
+        props = {p.get("name"): p.get("value") for p in root.iter("property")}
+        assert props["requirement_set"] == str(other.resolve())

@@ -16,12 +16,16 @@ times; decomposition items run after their descendants and take the worst of the
 Requirement items are collected only when asked, so a plain ``pytest`` stays the project's own
 test suite:
 
-- ``pytest --qualify`` adds the requirement folder (``--qualify-requirements``, default
-  ``<rootdir>/requirements`` when it exists, else the shipped set) to what is collected; ``--qualify-rig`` and
-  ``--qualify-samples`` / ``--qualify-seed`` choose the rig and the random samples;
-- ``pytest requirements/`` (or a file in it) given explicitly collects those documents.
+- ``pytest PATH`` where PATH is a folder holding requirement documents (recognised by content, at
+  any depth) collects and qualifies exactly those documents as one set; a requirement file given
+  alone is collected with its own folder as its set;
+- ``pytest --qualify`` qualifies the paths given that hold requirements; with none (or with
+  ``--qualify-requirements DIR``) it adds that folder (default ``<rootdir>/requirements`` when it
+  exists, else the shipped set);
+- ``--qualify-rig`` (default nam-hong-2002, looked up in ./models/rigs first) and
+  ``--qualify-samples`` / ``--qualify-seed`` choose the rig and the random samples.
 
-Each requirement is evaluated once per session (cached by folder and ID).
+Each requirement is evaluated once per session (cached by set and ID).
 """
 from __future__ import annotations
 
@@ -61,31 +65,80 @@ def _folder(config) -> Path:
 
 
 def _arg_paths(config) -> list[Path]:
+    """The paths given on the command line (not pytest's ``testpaths`` or the invocation folder)."""
+    if getattr(config, "args_source", None) not in (None, pytest.Config.ArgsSource.ARGS):
+        return []
     base = Path(config.invocation_params.dir)
     return [(base / a.split("::")[0]).resolve() for a in config.args]
+
+
+def _is_requirement_doc(path: Path) -> bool:
+    """A YAML file whose content is a requirement document (``verification`` or ``id`` + ``title``);
+    a file that cannot be read counts (its collection error then says why)."""
+    from dlsq.models.yamlsrc import load_yaml
+
+    try:
+        data, _ = load_yaml(path)
+    except InputError:
+        return True
+    return (isinstance(data, dict) and "rig" not in data
+            and ("verification" in data or ("id" in data and "title" in data)))
+
+
+def _holds_requirements(folder: Path) -> bool:
+    from dlsq.models.validation import yaml_files
+
+    return any(_is_requirement_doc(f) for f in yaml_files(folder)[0])
+
+
+def _roots(config) -> dict:
+    """{requirement-set root folder: None (every requirement file under it) or {files given}}.
+
+    A folder given to pytest that holds requirement documents (at any depth) is a set: its files
+    are collected and qualified as one set.  A requirement file given alone is collected with its
+    folder as its set.  ``--qualify`` adds ``--qualify-requirements`` (default ``<rootdir>/requirements``
+    or the shipped set) when that was named, or when no path given holds requirements."""
+    stash = config.stash[_CACHE]
+    if "roots" in stash:
+        return stash["roots"]
+    roots: dict = {}
+    for a in _arg_paths(config):
+        if a.is_dir() and _holds_requirements(a):
+            roots[a] = None
+        elif a.is_file() and a.suffix in (".yaml", ".yml") and _is_requirement_doc(a):
+            if roots.get(a.parent, ()) is not None:
+                roots.setdefault(a.parent, set()).add(a)
+    if config.getoption("qualify") and (config.getoption("qualify_requirements") or not roots):
+        roots[_folder(config)] = None
+    stash["roots"] = roots
+    return roots
+
+
+def _root_of(config, file_path: Path) -> Path | None:
+    """The set ``file_path`` belongs to: the deepest root folder holding it (None: not collected)."""
+    p = file_path.resolve()
+    best = None
+    for root, only in _roots(config).items():
+        inside = p.is_relative_to(root) if only is None else p in only
+        if inside and (best is None or len(root.parts) > len(best.parts)):
+            best = root
+    return best
 
 
 def pytest_configure(config):
     config.stash[_CACHE] = {}
     if config.getoption("qualify"):
         folder = _folder(config)
-        if not any(folder == a or folder.is_relative_to(a) for a in _arg_paths(config)):
+        if folder in _roots(config) and not any(folder == a or folder.is_relative_to(a) for a in _arg_paths(config)):
             config.args.append(str(folder))
 
 
 def _wanted(file_path: Path, config) -> bool:
-    """A YAML file directly in a requirement folder (one named ``requirements``, or the
-    ``--qualify-requirements`` folder) that was asked for: ``--qualify``, or the file or its folder
-    given on the command line."""
+    """A requirement document (by content) inside a requirement set that was asked for: a folder
+    given on the command line that holds requirements, a file given, or ``--qualify``."""
     if file_path.suffix not in (".yaml", ".yml"):
         return False
-    p = file_path.resolve()
-    folder = p.parent
-    if folder.name != "requirements" and folder != _folder(config):
-        return False
-    if config.getoption("qualify") and folder == _folder(config):
-        return True
-    return any(a in (p, folder) for a in _arg_paths(config))
+    return _root_of(config, file_path) is not None and _is_requirement_doc(file_path)
 
 
 def pytest_collect_file(file_path: Path, parent):
@@ -97,12 +150,18 @@ def pytest_collect_file(file_path: Path, parent):
 def _load_tolerant(folder: Path):
     """(RequirementSet of the sound documents, {resolved path: [issues]} of the broken ones).
 
-    Broken files are set aside and the rest reloaded with the broken files' IDs admitted as
-    link targets, until no new file breaks."""
+    Every requirement document under ``folder`` (recursively) is read.  Broken files are set aside
+    and the rest reloaded with the broken files' IDs admitted as link targets, until no new file
+    breaks."""
+    from dlsq.models.validation import yaml_files
+
     from .requirements import load_requirements
 
-    files = sorted(list(folder.glob("*.yaml")) + list(folder.glob("*.yml")))
+    found, unreadable = yaml_files(folder)
+    files = [f for f in found if _is_requirement_doc(f)]
     broken: dict[Path, list] = {}
+    for issue in unreadable:
+        broken[Path(issue.file).resolve()] = [issue]
     while True:
         keep = [f for f in files if f.resolve() not in broken]
         try:
@@ -206,8 +265,12 @@ class RequirementFailure(Exception):
 class RequirementFile(pytest.File):
     """One requirement document; validated with its folder (links need the others), failing alone."""
 
+    @property
+    def root(self) -> Path:
+        return _root_of(self.config, self.path) or self.path.resolve().parent
+
     def collect(self):
-        reqs, broken = _requirement_set(self.config, self.path.resolve().parent)
+        reqs, broken = _requirement_set(self.config, self.root)
         mine = broken.get(self.path.resolve())
         if mine:
             raise InputError(mine)
@@ -228,7 +291,8 @@ class RequirementItem(pytest.Item):
         self.outcome = None
 
     def runtest(self):
-        outcome = _outcome(self.config, self.path.resolve().parent, self.requirement.id)
+        root = self.parent.root if isinstance(self.parent, RequirementFile) else self.path.resolve().parent
+        outcome = _outcome(self.config, root, self.requirement.id)
         self.outcome = outcome
         wc = outcome.worst_case
         sample = "" if wc is None else ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}"
@@ -243,7 +307,8 @@ class RequirementItem(pytest.Item):
             ("margin", "" if wc is None or wc.margin is None else f"{wc.margin:.6g}"),
             ("worst_sample", sample),
             ("samples_evaluated", str(outcome.samples_evaluated)),
-            ("configuration_id", _configuration_id(self.config, self.path.resolve().parent)),
+            ("configuration_id", _configuration_id(self.config, root)),
+            ("requirement_set", str(root)),
             ("fingerprint", _identity.fingerprint(self.requirement)),
         ]
         if outcome.verdict in ("fail", "error"):
