@@ -28,7 +28,7 @@ from dlsq.models.errors import InputError, Issue
 
 from .requirement_model import MAX_RANDOM_SAMPLES
 from .requirements import default_requirements_dir
-from .summary import overall_line, summary_line
+from .summary import overall_line, summary_line, tally
 
 __all__ = ["main", "build_parser", "DEFAULT_OUT", "DEFAULT_RIG", "MAX_SAMPLES"]
 
@@ -272,6 +272,7 @@ def _cmd_qualify(args, argv) -> int:
 
     for w in q.configuration.get("warnings", ()):
         print(f"dlsq qualify: warning: {w}", file=sys.stderr)
+    _print_unapplied_waivers(q)
     for o in q.outcomes:               # the verdicts first: a failed write must not lose them
         print(summary_line(o))
     state = "dirty: an input is not tracked-clean" if q.dirty else "all inputs tracked-clean"
@@ -284,13 +285,25 @@ def _cmd_qualify(args, argv) -> int:
         out = write_output(args.out, files)
     except (OSError, InputError) as exc:
         why = exc.issues[0].message if isinstance(exc, InputError) else (exc.strerror or str(exc))
-        print(f"{overall_line(q.overall, q.counts(), 2, q.requirement_set)}; NOT SAVED", flush=True)
+        print(f"{overall_line(q.overall, tally(q.outcomes), 2, q.requirement_set)}; NOT SAVED", flush=True)
         print(f"dlsq qualify: --out {args.out}: could not write the output ({why}); the verdicts above are "
               "not saved; exit 2", file=sys.stderr)
         return 2
     written = ", ".join(sorted(files))
-    print(f"{overall_line(q.overall, q.counts(), q.exit_code, q.requirement_set)}; wrote {written} to {out}")
+    print(f"{overall_line(q.overall, tally(q.outcomes), q.exit_code, q.requirement_set)}; wrote {written} to {out}")
     return q.exit_code
+
+
+def _print_unapplied_waivers(q) -> None:
+    """A waiver that changed nothing (the requirement passed, it expired, it does not cover the
+    failure) is said on stderr, not only in the report."""
+    for o in q.outcomes:
+        w = o.waiver or {}
+        for rec in [w, *(w.get("others") or [])] if w else []:
+            if rec.get("status") and rec["status"] != "applied":
+                where = f" ({rec['file']}:{rec['line']})" if rec.get("file") else ""
+                print(f"dlsq qualify: warning: waiver of {o.requirement_id}{where} not applied: {rec['status']}"
+                      f"{': ' + rec['note'] if rec.get('note') else ''}", file=sys.stderr)
 
 
 def _cmd_sweep(args, argv) -> int:
@@ -398,7 +411,7 @@ def _context_siblings(folders, scanned: set) -> list[Path]:
 
 
 def _check_requirements(given: list[Path], context: Path | None,
-                        scanned: set | None = None) -> tuple[int, list[Issue], tuple]:
+                        scanned: set | None = None, warnings: list | None = None) -> tuple[int, list[Issue], tuple]:
     """Validate requirement files in the context of a requirement set: ``context`` (--requirements)
     or each file's own folder (recursively).  Files already checked (``scanned``) are not loaded
     again as context; an error in a context file is reported at that file, said to be context.
@@ -412,14 +425,17 @@ def _check_requirements(given: list[Path], context: Path | None,
     folders = [context] if context is not None else sorted({q.parent for q in given})
     siblings = [s for s in _context_siblings(folders, scanned) if s.stem not in stems]
     sib = {real_path(s) for s in siblings}
+    found: list = []
     try:
-        loaded = load_requirements([*given, *siblings])
+        loaded = load_requirements([*given, *siblings], warnings=found)
     except InputError as exc:
         own = [i for i in exc.issues if real_path(Path(i.file)) not in sib]
         ctx = [dataclasses.replace(i, message=f"{i.message} (in a requirement file of the set the given files "
                                               "are checked against)")
                for i in exc.issues if real_path(Path(i.file)) in sib]
         return 0, own + ctx, ()
+    if warnings is not None:           # the same warnings as `dlsq qualify`, for the files checked
+        warnings.extend(w for w in found if real_path(Path(w.file)) not in sib)
     n = sum(1 for path in loaded.locations.values() if real_path(Path(path)) not in sib)
     return n, [], loaded.ids
 
@@ -447,7 +463,7 @@ def _cmd_check(args, argv) -> int:
     n_reqs, ids = 0, None
     if kinds["requirement"]:
         scanned = {real_path(f) for fs in kinds.values() for f in fs} | {real_path(i.file) for i in issues}
-        n_reqs, found, ids = _check_requirements(kinds["requirement"], context, scanned)
+        n_reqs, found, ids = _check_requirements(kinds["requirement"], context, scanned, warnings)
         issues += found
     elif context is not None:
         try:

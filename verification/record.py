@@ -131,6 +131,8 @@ class Outcome:
             "certificate": self.certificate,
             "certified": self.certified,
             "statistics": dict(self.statistics),
+            # a check with no limit: measured and shown, PASS only in that its metric is defined
+            "informative": self.check != "decomposition" and not (self.criterion or {}).get("op"),
         }
         if per_sample:
             out["per_sample"] = self.per_sample

@@ -296,6 +296,10 @@ def load_requirements(folder_or_files, *, external_ids: Iterable[str] = (),
         lines = ctx.lines
         collectors.append(ctx)
         hashes[str(path)] = hashlib.sha256(path.read_bytes()).hexdigest()
+        if isinstance(data, dict) and "rig" in data and "verification" not in data:
+            ctx.err("<root>", "a rig file, not a requirement document", path.name,
+                    "only requirement documents in a requirement folder (give a rig with --rig PATH)", line=1)
+            continue
         if not isinstance(data, dict):
             ctx.err("<root>", "must be a mapping", type(data).__name__ if data is not None else "an empty file",
                     "a requirement document with keys id, title, text, source, verification", line=lines.line(""))

@@ -16,10 +16,14 @@ from __future__ import annotations
 import math
 
 __all__ = ["certificate_note", "VERDICT_WORDS", "VERDICT_MEANINGS", "word", "detail", "message", "summary_line",
-           "decomposition_message", "error_message", "overall_line"]
+           "decomposition_message", "error_message", "overall_line", "outcome_word", "is_informative",
+           "INFORMATIVE_WORD", "tally"]
 
 #: The word shown for each verdict ("unverified": a requirement without an outcome in the record).
 VERDICT_WORDS = {"pass": "PASS", "fail": "FAIL", "waived": "WAIVED", "error": "ERROR", "unverified": "UNVERIFIED"}
+#: The word shown for a passing *informative* requirement (a check with no limit: measured and
+#: shown, judged only on whether the metric is defined): not PASS, which would claim a limit was met.
+INFORMATIVE_WORD = "INFO"
 #: What each verdict means (the report's legend).
 VERDICT_MEANINGS = {
     "pass": "every evaluated sample meets the criterion",
@@ -32,6 +36,17 @@ VERDICT_MEANINGS = {
 
 def word(verdict: str) -> str:
     return VERDICT_WORDS.get(verdict, str(verdict).upper())
+
+
+def is_informative(o) -> bool:
+    """A requirement outcome with a check but no limit (``criterion.op`` None)."""
+    return o.check != "decomposition" and not (o.criterion or {}).get("op")
+
+
+def outcome_word(o) -> str:
+    """The word of an outcome: :data:`INFORMATIVE_WORD` for a passing informative requirement, else
+    :func:`word` of its verdict."""
+    return INFORMATIVE_WORD if o.verdict == "pass" and is_informative(o) else word(o.verdict)
 
 
 def _num(x) -> str:
@@ -85,12 +100,12 @@ def detail(o) -> str:
 
 def message(o) -> str:
     """``ID VERDICT: detail`` (``Outcome.message``)."""
-    return f"{o.requirement_id} {word(o.verdict)}: {detail(o)}"
+    return f"{o.requirement_id} {outcome_word(o)}: {detail(o)}"
 
 
 def summary_line(o) -> str:
     """The CLI's line: verdict, ID and title, then the detail."""
-    return f"{word(o.verdict):<7} {o.requirement_id:<12} {o.title}: {detail(o)}"
+    return f"{outcome_word(o):<7} {o.requirement_id:<12} {o.title}: {detail(o)}"
 
 
 def decomposition_message(requirement_id: str, verdict: str, children) -> str:
@@ -105,6 +120,28 @@ def decomposition_message(requirement_id: str, verdict: str, children) -> str:
     return f"{requirement_id} {word(verdict)}: worst of {len(kids)} children{named}; {tally}"
 
 
+def tally(outcomes) -> str:
+    """``9 pass (1 informative), 1 waived, 5 fail; decompositions: 1 waived``: the requirements with a
+    check of their own counted apart from the decompositions (whose verdict is their children's,
+    so one waiver does not read as two)."""
+    own = [o for o in outcomes if o.check != "decomposition"]
+    dec = [o for o in outcomes if o.check == "decomposition"]
+
+    def count(items, info=False):
+        parts = []
+        for k in ("pass", "waived", "fail", "error"):
+            n = sum(o.verdict == k for o in items)
+            if n:
+                extra = sum(o.verdict == k and is_informative(o) for o in items) if info and k == "pass" else 0
+                parts.append(f"{n} {k}" + (f" ({extra} informative)" if extra else ""))
+        return ", ".join(parts)
+
+    text = count(own, info=True)
+    if dec:
+        text += f"; decompositions: {count(dec)}"
+    return text
+
+
 def error_message(requirement_id: str, check: str, error: str) -> str:
     return f"{requirement_id} {word('error')}: check {check!r} raised {error}"
 
@@ -114,7 +151,7 @@ def overall_line(overall: str, counts: dict, exit_code: int, requirement_set: di
     qualifiers say *partial* / *synthetic* (``verification.requirement_set.qualifiers``)."""
     from .requirement_set import qualifiers, set_text
 
-    tally = ", ".join(f"{n} {k}" for k, n in counts.items() if n)
+    tally = ", ".join(f"{n} {k}" for k, n in counts.items() if n) if isinstance(counts, dict) else str(counts)
     words = qualifiers(requirement_set)
     said = f" ({'; '.join(words)})" if words else ""
     where = f"; {set_text(requirement_set)}" if requirement_set else ""

@@ -160,7 +160,14 @@ def load_waivers(paths, requirement_ids=None, *, warnings: list | None = None,
     issues: list[Issue] = []
     found: list[Issue] = []
     out: list[Waiver] = []
+    seen: dict = {}
     for p in paths:
+        real = Path(p).resolve() if Path(p).exists() else Path(p)
+        if real in seen:               # the same waivers twice would be counted twice: refuse
+            issues.append(Issue(str(p), None, "--waivers", f"waiver file given twice (also as {seen[real]})",
+                                str(p), "each waiver file once"))
+            continue
+        seen[real] = str(p)
         try:
             data, ctx = open_input(p)
         except InputError as exc:
