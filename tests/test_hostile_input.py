@@ -141,3 +141,13 @@ def test_symlink_loop_and_dangling_link_are_named(tmp_path, command):
     assert "symbolic-link loop" in r.stderr and "dangling symbolic link" in r.stderr
     assert "DLS-GONE-001.yaml" in r.stderr and "self.yaml" in r.stderr
     assert dt < 30
+
+
+def test_unreachable_dask_scheduler_is_exit_2_in_seconds(tmp_path):
+    pytest.importorskip("dask.distributed")
+    r, dt = _dlsq("sweep", "--grid", "load_actuator.rod_stiffness=50000,100000", "--executor", "dask://127.0.0.1:1",
+                  "--out", str(tmp_path / "sw"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in r.stderr
+    assert len(r.stderr.strip().splitlines()) <= 4 and dt < 30
+    assert not (tmp_path / "sw").exists()
