@@ -46,8 +46,9 @@ def test_exit_code_follows_verdicts(run):
     expected = 1 if {"fail", "error"} & set(verdicts) else 0
     assert proc.returncode == expected == res["exit_code"]
     assert ("Overall: NOT QUALIFIED" in proc.stdout) == (expected == 1)
-    for r in res["requirements"]:
-        assert f"{r['verdict'].upper():<7} {r['id']}" in proc.stdout
+    for r in res["requirements"]:     # an informative requirement's pass is shown as INFO
+        word = "INFO" if r["verdict"] == "pass" and r.get("informative") else r["verdict"].upper()
+        assert f"{word:<7} {r['id']}" in proc.stdout
 
 
 def test_results_contract(run):

@@ -6,6 +6,7 @@ are visible to it; the expected verdicts follow from t_metric = 10 x flow gain (
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import pytest
 
@@ -151,3 +152,21 @@ def test_a_given_folder_is_what_is_collected_and_qualified(pytester, req_folder,
         root = ET.parse(pytester.path / "junit.xml").getroot()
         props = {p.get("name"): p.get("value") for p in root.iter("property")}
         assert props["requirement_set"] == str(other.resolve())
+
+
+def test_the_rig_that_declares_the_folder_is_qualified(pytester, fake_checks, stub_slow):
+    """A rig file beside the folder whose ``requirements:`` names it is the rig used (no --qualify-rig)."""
+    from dlsq.models.rig import RIGS_DIR
+
+    other = pytester.path / "reqs-rig-b"
+    write_req(other, "DLS-TST-021.yaml", good_doc("DLS-TST-021", op="<", value=25))
+    text = (RIGS_DIR / "nam-hong-2002.yaml").read_text().replace("requirements: shipped", "requirements: reqs-rig-b")
+    (pytester.path / "rig-b.yaml").write_text(text.replace("rig: nam-hong-2002", "rig: rig-b"))
+    res = pytester.runpytest(str(other), "--junitxml=junit.xml", "-p", "no:cacheprovider")
+    res.assert_outcomes(passed=1)
+    props = {p.get("name"): p.get("value") for p in ET.parse(pytester.path / "junit.xml").getroot().iter("property")}
+    assert Path(props["rig"]).name == "rig-b.yaml"
+    res = pytester.runpytest(str(other), "--qualify-rig", "nam-hong-2002", "--junitxml=junit.xml",
+                             "-p", "no:cacheprovider")
+    props = {p.get("name"): p.get("value") for p in ET.parse(pytester.path / "junit.xml").getroot().iter("property")}
+    assert Path(props["rig"]).name == "nam-hong-2002.yaml"

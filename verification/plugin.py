@@ -22,8 +22,10 @@ test suite:
 - ``pytest --qualify`` qualifies the paths given that hold requirements; with none (or with
   ``--qualify-requirements DIR``) it adds that folder (default ``<rootdir>/requirements`` when it
   exists, else the shipped set);
-- ``--qualify-rig`` (default nam-hong-2002, looked up in ./models/rigs first) and
-  ``--qualify-samples`` / ``--qualify-seed`` choose the rig and the random samples.
+- the rig is ``--qualify-rig`` when given (a name, looked up in ./models/rigs first, or a path);
+  else the rig that declares the set's folder (``requirements:`` in a rig file beside the
+  folder, in ./models/rigs or in the installed package); else nam-hong-2002;
+  ``--qualify-samples`` / ``--qualify-seed`` choose the random samples.
 
 Each requirement is evaluated once per session (cached by set and ID).
 """
@@ -46,8 +48,9 @@ def pytest_addoption(parser):
     g = parser.getgroup("dlsq", "DLS qualification (requirements as test items)")
     g.addoption("--qualify", action="store_true", default=False,
                 help="also collect every requirement document as a test item and qualify the rig")
-    g.addoption("--qualify-rig", default="nam-hong-2002", metavar="NAME|PATH",
-                help="rig to qualify (default nam-hong-2002)")
+    g.addoption("--qualify-rig", default=None, metavar="NAME|PATH",
+                help="rig to qualify (default: the rig that declares the requirement folder as its set "
+                "(requirements: in the rig file), else nam-hong-2002)")
     g.addoption("--qualify-samples", type=int, default=None, metavar="N",
                 help="random samples per requirement (overrides the documents' scopes)")
     g.addoption("--qualify-seed", type=int, default=None, metavar="S",
@@ -188,18 +191,49 @@ def _requirement_set(config, folder: Path):
     return cache[key]
 
 
-def _rig(config):
+def _declaring_rig(folder: Path, invocation_dir: Path):
+    """The rig file whose ``requirements:`` declares ``folder`` as its set: rig files in the folder's
+    parent, in ./models/rigs of the invocation folder and in the installed package (first by path)."""
+    from dlsq.models.rig import RIGS_DIR, WORKING_TREE_RIGS, load_rig
+    from dlsq.models.yamlsrc import load_yaml
+
+    from .requirement_set import declared_folder
+
+    candidates = sorted(folder.parent.glob("*.yaml")) + sorted((invocation_dir / WORKING_TREE_RIGS).glob("*.yaml")) \
+        + sorted(RIGS_DIR.glob("*.yaml"))
+    for f in candidates:
+        try:
+            data, _ = load_yaml(f)
+            if not (isinstance(data, dict) and "rig" in data and data.get("requirements")):
+                continue
+            rig = load_rig(f)
+        except InputError:
+            continue
+        d = declared_folder(rig)
+        if d is not None and Path(d).resolve() == folder.resolve():
+            return rig
+    return None
+
+
+def _rig(config, folder: Path | None = None):
+    """``--qualify-rig`` when given; else the rig that declares ``folder`` as its requirement set
+    (``requirements:`` in the rig file); else nam-hong-2002."""
     from dlsq.models import load_rig
 
     cache = config.stash[_CACHE]
-    if "rig" not in cache:
+    key = ("rig", folder)
+    if key not in cache:
         try:
-            cache["rig"] = load_rig(config.getoption("qualify_rig"))
+            given = config.getoption("qualify_rig")
+            rig = None
+            if given is None and folder is not None:
+                rig = _declaring_rig(folder, Path(config.invocation_params.dir))
+            cache[key] = rig if rig is not None else load_rig(given or "nam-hong-2002")
         except InputError as exc:
-            cache["rig"] = exc
-    if isinstance(cache["rig"], InputError):
-        raise cache["rig"]
-    return cache["rig"]
+            cache[key] = exc
+    if isinstance(cache[key], InputError):
+        raise cache[key]
+    return cache[key]
 
 
 def _outcome(config, folder: Path, rid: str):
@@ -216,7 +250,7 @@ def _outcome(config, folder: Path, rid: str):
             kids = [_outcome(config, folder, c.id) for c in reqs.children(rid)]
             cache[key] = decomposition_outcome(req, kids)
         else:
-            cache[key] = evaluate_requirement(_rig(config), req, samples=config.getoption("qualify_samples"),
+            cache[key] = evaluate_requirement(_rig(config, folder), req, samples=config.getoption("qualify_samples"),
                                               seed=config.getoption("qualify_seed"))
     return cache[key]
 
@@ -230,7 +264,7 @@ def _configuration_id(config, folder: Path) -> str:
     cache = config.stash[_CACHE]
     key = ("configuration_id", folder)
     if key not in cache:
-        rig = _rig(config)
+        rig = _rig(config, folder)
         reqs, _ = _requirement_set(config, folder)
         inputs, roles = {}, {}
         for path, sha, role in ([(rig.file, rig.sha256, "rig")] if getattr(rig, "file", None) else []) + \
@@ -309,6 +343,7 @@ class RequirementItem(pytest.Item):
             ("samples_evaluated", str(outcome.samples_evaluated)),
             ("configuration_id", _configuration_id(self.config, root)),
             ("requirement_set", str(root)),
+            ("rig", str(getattr(_rig(self.config, root), "file", "") or "")),
             ("fingerprint", _identity.fingerprint(self.requirement)),
         ]
         if outcome.verdict in ("fail", "error"):
