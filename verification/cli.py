@@ -522,7 +522,10 @@ def main(argv=None) -> int:
         return args.func(args, argv)
     except InputError as exc:
         n = len(exc.issues)
-        print(f"dlsq {args.command}: bad input ({n} issue{'s' if n != 1 else ''}):", file=sys.stderr)
+        if n == 1:                     # one problem: one line
+            print(f"dlsq {args.command}: bad input: {exc.issues[0].format()}", file=sys.stderr)
+            return 2
+        print(f"dlsq {args.command}: bad input ({n} issues):", file=sys.stderr)
         for issue in exc.issues:
             print(f"  {issue.format()}", file=sys.stderr)
         return 2
