@@ -1,6 +1,6 @@
 """``python -m dlsq`` is the ``dlsq`` command."""
 import sys
 
-from dlsq.verification.cli import main
+from dlsq.console import main
 
 sys.exit(main())

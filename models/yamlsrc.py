@@ -7,7 +7,9 @@ Hostile input is refused before it costs time or memory (every YAML input of the
 requirement documents with their measured-data descriptors, rigs, waivers -- is read here):
 a file larger than :data:`MAX_YAML_BYTES` is not read at all, and a document whose aliases
 (``*name``) would expand it by more than :data:`MAX_ALIAS_NODES` nodes, or refer to themselves,
-is refused after parsing and before anything is built from it ("billion laughs").
+is refused after parsing and before anything is built from it ("billion laughs").  The limits
+and their checks are :mod:`dlsq.input_limits` (light, so the ``dlsq`` command applies them before
+it imports the numerical stack).
 """
 from __future__ import annotations
 
@@ -16,16 +18,11 @@ from pathlib import Path
 
 import yaml
 
+from dlsq.input_limits import MAX_ALIAS_NODES, MAX_YAML_BYTES, alias_problem, size_problem
+
 from .errors import InputError
 
 __all__ = ["LineMap", "load_yaml", "loads_yaml", "MAX_YAML_BYTES", "MAX_ALIAS_NODES"]
-
-#: Largest YAML input file read (bytes): the shipped rig files are about 10 kB, requirement
-#: documents about 1 kB; a larger file is refused unread.
-MAX_YAML_BYTES = 131_072
-#: Most nodes that aliases may add to a document when expanded (anchors and aliases are allowed
-#: for small repetitions; an alias that refers to itself is refused whatever its size).
-MAX_ALIAS_NODES = 10_000
 
 
 @dataclass(frozen=True)
@@ -82,48 +79,6 @@ def _construct(node, lines: dict, prefix: str, file: str, loader=None):
     return loader.construct_object(node, deep=True)
 
 
-def _expanded_size(root, file: str) -> int:
-    """Nodes of the document with every alias expanded, counted without expanding (memoised on
-    the shared nodes); a self-referring alias is refused."""
-    sizes: dict[int, int] = {}
-    active: set[int] = set()
-    unique = 0
-    stack = [(root, False)]
-    while stack:
-        node, done = stack.pop()
-        key = id(node)
-        if done:
-            children = _children(node)
-            sizes[key] = 1 + sum(sizes[id(c)] for c in children)
-            active.discard(key)
-            continue
-        if key in sizes:
-            continue
-        if key in active:
-            raise InputError.single(file, node.start_mark.line + 1, "<yaml>",
-                                    "recursive YAML alias (an anchor used inside itself)", None,
-                                    "plain data without self-referring anchors")
-        active.add(key)
-        unique += 1
-        stack.append((node, True))
-        for c in _children(node):
-            if id(c) in active:
-                raise InputError.single(file, c.start_mark.line + 1, "<yaml>",
-                                        "recursive YAML alias (an anchor used inside itself)", None,
-                                        "plain data without self-referring anchors")
-            if id(c) not in sizes:
-                stack.append((c, False))
-    return sizes[id(root)] - unique
-
-
-def _children(node) -> list:
-    if isinstance(node, yaml.MappingNode):
-        return [x for pair in node.value for x in pair]
-    if isinstance(node, yaml.SequenceNode):
-        return list(node.value)
-    return []
-
-
 def loads_yaml(text: str, file: str = "<string>"):
     try:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
@@ -138,10 +93,9 @@ def loads_yaml(text: str, file: str = "<string>"):
     lines: dict = {}
     if node is None:
         return None, LineMap(file, {"": 1})
-    added = _expanded_size(node, file)
-    if added > MAX_ALIAS_NODES:
-        raise InputError.single(file, None, "<yaml>", f"YAML aliases expand the document by {added} nodes",
-                                None, f"at most {MAX_ALIAS_NODES} nodes added by aliases (no 'billion laughs')")
+    bad = alias_problem(node)          # dlsq.input_limits: before anything is built from it
+    if bad:
+        raise InputError.single(file, bad[0], "<yaml>", bad[1], bad[2], bad[3])
     try:
         data = _construct(node, lines, "", file, _UniqueKeyLoader(""))
     except RecursionError:
@@ -158,9 +112,9 @@ def load_yaml(path) -> tuple[object, LineMap]:
         raise InputError.single(path, None, "<file>", "file not found") from None
     except OSError as exc:
         raise InputError.single(path, None, "<file>", f"cannot read file: {exc}") from None
-    if size > MAX_YAML_BYTES:
-        raise InputError.single(path, None, "<file>", "file too large for a YAML input", f"{size} bytes",
-                                f"at most {MAX_YAML_BYTES} bytes (rig, requirement and waiver files are a few kB)")
+    bad = size_problem(size)
+    if bad:
+        raise InputError.single(path, None, "<file>", *bad)
     try:
         with path.open("rb") as fh:        # bounded read: the file may grow after stat()
             raw = fh.read(MAX_YAML_BYTES + 1)

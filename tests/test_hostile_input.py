@@ -151,3 +151,33 @@ def test_unreachable_dask_scheduler_is_exit_2_in_seconds(tmp_path):
     assert "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in r.stderr
     assert len(r.stderr.strip().splitlines()) <= 4 and dt < 30
     assert not (tmp_path / "sw").exists()
+
+
+def test_cli_refusal_comes_before_the_numerical_stack(tmp_path):
+    """The ``dlsq`` command (``dlsq.console``) screens the named YAML inputs before importing scipy:
+    a hostile file is exit 2, one line, in well under a second."""
+    f = tmp_path / "reqs" / "DLS-LOL-001.yaml"
+    f.parent.mkdir()
+    f.write_text(LAUGHS)
+    rig = tmp_path / "rig.yaml"
+    rig.write_text("rig: x\npad: '" + "a" * (MAX_YAML_BYTES + 1) + "'\n")
+    for args in (["check", str(f)], ["qualify", "--requirements", str(f.parent)], ["qualify", f"--rig={rig}"],
+                 ["sweep", "--grid", "a=1", "--waivers", str(f)], ["list", "--requirements", str(f.parent)]):
+        r, dt = _dlsq(*args)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)
+        assert ("aliases expand" in r.stderr or "file too large" in r.stderr) and "Traceback" not in r.stderr
+        assert dt < 1.0, (args, dt)
+    probe = subprocess.run([sys.executable, "-c", "import sys; from dlsq.input_limits import screen; "
+                            "print(len(screen([sys.argv[1]])), 'scipy' in sys.modules)", str(f)],
+                           capture_output=True, text=True, timeout=60)
+    assert probe.stdout.split() == ["1", "False"], probe.stderr
+
+
+def test_console_names_the_inputs_of_each_command():
+    from dlsq.console import named_inputs
+
+    assert named_inputs(["check", "a", "b", "--requirements", "r"]) == ["a", "b", "r"]
+    assert named_inputs(["qualify", "--rig", "x.yaml", "--out", "o", "--waivers", "w1", "w2", "--samples", "3"]) == \
+        ["x.yaml", "w1", "w2"]
+    assert named_inputs(["qualify", "--requirements=r", "--rig=n"]) == ["r", "n"]
+    assert named_inputs(["diff", "a", "b"]) == []
