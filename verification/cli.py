@@ -324,7 +324,7 @@ def _cmd_list(args, argv) -> int:
         if v.method == "decomposition":
             how = "decomposition (worst verdict of its children)"
         elif v.criterion is None:
-            how = f"{v.method}: {v.check} of {v.of} (informative)"
+            how = f"informative, no limit: {v.check} of {v.of} computed and shown (method {v.method})"
         else:
             how = f"{v.method}: {v.check} of {v.of} {v.criterion.text()}"
         print(f"    verification: {how}")
