@@ -16,7 +16,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-__all__ = ["MAX_YAML_BYTES", "MAX_ALIAS_NODES", "size_problem", "alias_problem", "screen", "HOSTILE_MESSAGES"]
+__all__ = ["MAX_YAML_BYTES", "MAX_ALIAS_NODES", "size_problem", "alias_problem", "screen", "HOSTILE_MESSAGES",
+           "SKIPPED_FOLDERS"]
 
 #: Largest YAML input file read (bytes): the shipped rig files are about 10 kB, requirement
 #: documents about 1 kB; a larger file is refused unread.
@@ -24,6 +25,9 @@ MAX_YAML_BYTES = 131_072
 #: Most nodes that aliases may add to a document when expanded (anchors and aliases are allowed
 #: for small repetitions; an alias that refers to itself is refused whatever its size).
 MAX_ALIAS_NODES = 10_000
+#: Folders never read as part of an input folder (here and in ``models.validation.yaml_files``):
+#: version-control metadata and Python caches; hidden folders are read.
+SKIPPED_FOLDERS = (".git", ".hg", ".svn", "__pycache__")
 #: How the refusals begin (``message`` of the issue).
 HOSTILE_MESSAGES = ("file too large", "YAML aliases expand", "recursive YAML alias", "YAML nested too deeply")
 
@@ -85,7 +89,7 @@ def _yaml_under(p: Path) -> list[Path]:
         return [p] if p.suffix in (".yaml", ".yml") else []
     out = []
     for d, dirs, files in os.walk(p):           # links are not followed here (the loaders name loops)
-        dirs[:] = sorted(x for x in dirs if not (x.startswith(".") or x == "__pycache__"))
+        dirs[:] = sorted(x for x in dirs if x not in SKIPPED_FOLDERS)
         out += [Path(d) / f for f in sorted(files) if f.endswith((".yaml", ".yml"))]
     return out
 

@@ -26,6 +26,8 @@ import math
 from pathlib import Path
 from typing import Iterable
 
+from dlsq.input_limits import SKIPPED_FOLDERS   # folders never read as part of an input folder
+
 from .errors import SEVERITIES, InputError, Issue
 from .yamlsrc import LineMap, load_yaml
 
@@ -179,7 +181,8 @@ def real_path(path) -> Path:
 
 def yaml_files(folder) -> tuple[list[Path], list[Issue]]:
     """Every ``*.yaml`` / ``*.yml`` file in ``folder`` and, recursively, its subfolders (folders
-    whose name starts with ``.`` and ``__pycache__`` are skipped), sorted by path; and an issue for
+    :data:`SKIPPED_FOLDERS` -- version-control metadata, ``__pycache__`` -- are skipped; hidden
+    folders are read), sorted by path; and an issue for
     each entry that cannot be read as one: a dangling symbolic link, a symbolic-link loop (a link
     to a folder above it, or a link cycle).  Symbolic links to folders are followed once."""
     import os
@@ -225,7 +228,7 @@ def yaml_files(folder) -> tuple[list[Path], list[Issue]]:
                 elif p.suffix in YAML_SUFFIXES:
                     files.append(p)
             elif e.is_dir():
-                if not (e.name.startswith(".") or e.name == "__pycache__"):
+                if e.name not in SKIPPED_FOLDERS:
                     walk(p)
             elif p.suffix in YAML_SUFFIXES and e.is_file():
                 files.append(p)

@@ -116,3 +116,10 @@ def test_engine_errors_on_an_option_outside_the_domain_or_an_empty_scope():
     assert out.verdict == "error" and "no samples" in out.error
     with pytest.raises(ValueError, match="outside its domain"):
         CHECKS["tracking_envelope"](rig, np.asarray([rig.box.low]), target="closed_loop", options={"band_hz": -1.0})
+
+
+def test_an_empty_requirement_set_is_never_qualified():
+    from dlsq.verification.engine import qualify
+
+    with pytest.raises(ValueError, match="empty requirement set"):
+        qualify(load_rig(), ())

@@ -463,6 +463,8 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     started = _dt.datetime.now(_dt.timezone.utc)
     reqs = tuple(requirements)
     n = len(reqs)
+    if n == 0:                         # an empty set would read "qualified": never a pass
+        raise ValueError("qualify: no requirements to evaluate (an empty requirement set is never a pass)")
     outcomes: dict[str, Outcome] = {}
     with _cache.run_cache():           # closed-loop poles / step responses shared by the checks
         for k, req in enumerate(reqs):
