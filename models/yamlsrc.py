@@ -2,6 +2,14 @@
 
 ``load_yaml(path)`` returns plain Python data (dict/list/scalars) plus a :class:`LineMap`
 from a dotted field path (``servo_valve.flow_gain.range``) to its 1-based line number.
+
+Hostile input is refused before it costs time or memory (every YAML input of the suite --
+requirement documents with their measured-data descriptors, rigs, waivers -- is read here):
+a file larger than :data:`MAX_YAML_BYTES` is not read at all, and a document whose aliases
+(``*name``) would expand it by more than :data:`MAX_ALIAS_NODES` nodes, or refer to themselves,
+is refused after parsing and before anything is built from it ("billion laughs").  The limits
+and their checks are :mod:`dlsq.input_limits` (light, so the ``dlsq`` command applies them before
+it imports the numerical stack).
 """
 from __future__ import annotations
 
@@ -10,9 +18,11 @@ from pathlib import Path
 
 import yaml
 
+from dlsq.input_limits import MAX_ALIAS_NODES, MAX_YAML_BYTES, alias_problem, size_problem
+
 from .errors import InputError
 
-__all__ = ["LineMap", "load_yaml", "loads_yaml"]
+__all__ = ["LineMap", "load_yaml", "loads_yaml", "MAX_YAML_BYTES", "MAX_ALIAS_NODES"]
 
 
 @dataclass(frozen=True)
@@ -41,7 +51,7 @@ class _UniqueKeyLoader(yaml.SafeLoader):
     pass
 
 
-def _construct(node, lines: dict, prefix: str, file: str):
+def _construct(node, lines: dict, prefix: str, file: str, loader=None):
     lines.setdefault(prefix, node.start_mark.line + 1)
     if isinstance(node, yaml.MappingNode):
         out = {}
@@ -56,22 +66,25 @@ def _construct(node, lines: dict, prefix: str, file: str):
                                         "duplicate key", key, "each key once")
             sub = f"{prefix}.{key}" if prefix else str(key)
             lines[sub] = knode.start_mark.line + 1
-            out[key] = _construct(vnode, lines, sub, file)
+            out[key] = _construct(vnode, lines, sub, file, loader)
         return out
     if isinstance(node, yaml.SequenceNode):
         out = []
         for i, item in enumerate(node.value):
             sub = f"{prefix}.{i}" if prefix else str(i)
             lines[sub] = item.start_mark.line + 1
-            out.append(_construct(item, lines, sub, file))
+            out.append(_construct(item, lines, sub, file, loader))
         return out
-    loader = _UniqueKeyLoader("")
+    loader = loader or _UniqueKeyLoader("")
     return loader.construct_object(node, deep=True)
 
 
 def loads_yaml(text: str, file: str = "<string>"):
     try:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
+    except RecursionError:
+        raise InputError.single(file, None, "<yaml>", "YAML nested too deeply", None,
+                                "plain data a few levels deep") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark is not None else None
@@ -80,14 +93,35 @@ def loads_yaml(text: str, file: str = "<string>"):
     lines: dict = {}
     if node is None:
         return None, LineMap(file, {"": 1})
-    data = _construct(node, lines, "", file)
+    bad = alias_problem(node)          # dlsq.input_limits: before anything is built from it
+    if bad:
+        raise InputError.single(file, bad[0], "<yaml>", bad[1], bad[2], bad[3])
+    try:
+        data = _construct(node, lines, "", file, _UniqueKeyLoader(""))
+    except RecursionError:
+        raise InputError.single(file, None, "<yaml>", "YAML nested too deeply", None,
+                                "plain data a few levels deep") from None
     return data, LineMap(file, lines)
 
 
 def load_yaml(path) -> tuple[object, LineMap]:
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        size = path.stat().st_size
+    except FileNotFoundError:
+        raise InputError.single(path, None, "<file>", "file not found") from None
+    except OSError as exc:
+        raise InputError.single(path, None, "<file>", f"cannot read file: {exc}") from None
+    bad = size_problem(size)
+    if bad:
+        raise InputError.single(path, None, "<file>", *bad)
+    try:
+        with path.open("rb") as fh:        # bounded read: the file may grow after stat()
+            raw = fh.read(MAX_YAML_BYTES + 1)
+        if len(raw) > MAX_YAML_BYTES:
+            raise InputError.single(path, None, "<file>", "file too large for a YAML input",
+                                    f"> {MAX_YAML_BYTES} bytes", f"at most {MAX_YAML_BYTES} bytes")
+        text = raw.decode("utf-8")
     except FileNotFoundError:
         raise InputError.single(path, None, "<file>", "file not found") from None
     except (OSError, UnicodeDecodeError) as exc:

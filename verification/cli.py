@@ -29,7 +29,7 @@ from dlsq.models.errors import InputError, Issue
 from . import certify as certification
 from .requirement_model import MAX_RANDOM_SAMPLES
 from .requirements import default_requirements_dir
-from .summary import overall_line, summary_line
+from .summary import overall_line, summary_line, tally
 
 __all__ = ["main", "build_parser", "DEFAULT_OUT", "DEFAULT_RIG", "MAX_SAMPLES"]
 
@@ -87,6 +87,20 @@ def _requirements_dir(args) -> Path:
     folder, why = default_requirements_dir()
     print(f"dlsq: requirements from {why} ({folder})", file=sys.stderr)
     return folder
+
+
+def _rig_source(args) -> str:
+    """``--rig`` as a file path: a rig name is taken from ./models/rigs of the working folder when it
+    is there (a checkout: the working tree's file), else from the installed package (said on stderr)."""
+    from dlsq.models.rig import resolve_rig
+
+    try:
+        path, why = resolve_rig(args.rig)
+    except InputError:
+        return args.rig                # load_rig reports it with the other input problems
+    if why != "the path given":
+        print(f"dlsq: rig {args.rig} from {why} ({path})", file=sys.stderr)
+    return str(path)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -208,7 +222,7 @@ def _cmd_qualify(args, argv) -> int:
         issues += exc.issues
     rig = reqs = None
     try:
-        rig = load_rig(args.rig, overrides=tuple(args.set), warnings=warnings)
+        rig = load_rig(_rig_source(args), overrides=tuple(args.set), warnings=warnings)
     except InputError as exc:
         issues += exc.issues
     try:
@@ -263,6 +277,7 @@ def _cmd_qualify(args, argv) -> int:
         reason = (o.certificate or {}).get("reason") or ""
         if reason.startswith(certification.INCONSISTENT):
             print(f"dlsq qualify: warning: {o.requirement_id}: {reason}", file=sys.stderr)
+    _print_unapplied_waivers(q)
     for o in q.outcomes:               # the verdicts first: a failed write must not lose them
         print(summary_line(o))
     state = "dirty: an input is not tracked-clean" if q.dirty else "all inputs tracked-clean"
@@ -275,18 +290,31 @@ def _cmd_qualify(args, argv) -> int:
         out = write_output(args.out, files)
     except (OSError, InputError) as exc:
         why = exc.issues[0].message if isinstance(exc, InputError) else (exc.strerror or str(exc))
-        print(f"{overall_line(q.overall, q.counts(), 2)}; NOT SAVED", flush=True)
+        print(f"{overall_line(q.overall, tally(q.outcomes), 2, q.requirement_set)}; NOT SAVED", flush=True)
         print(f"dlsq qualify: --out {args.out}: could not write the output ({why}); the verdicts above are "
               "not saved; exit 2", file=sys.stderr)
         return 2
     written = ", ".join(sorted(files))
-    print(f"{overall_line(q.overall, q.counts(), q.exit_code)}; wrote {written} to {out}")
+    print(f"{overall_line(q.overall, tally(q.outcomes), q.exit_code, q.requirement_set)}; wrote {written} to {out}")
     return q.exit_code
+
+
+def _print_unapplied_waivers(q) -> None:
+    """A waiver that changed nothing (the requirement passed, it expired, it does not cover the
+    failure) is said on stderr, not only in the report."""
+    for o in q.outcomes:
+        w = o.waiver or {}
+        for rec in [w, *(w.get("others") or [])] if w else []:
+            if rec.get("status") and rec["status"] != "applied":
+                where = f" ({rec['file']}:{rec['line']})" if rec.get("file") else ""
+                print(f"dlsq qualify: warning: waiver of {o.requirement_id}{where} not applied: {rec['status']}"
+                      f"{': ' + rec['note'] if rec.get('note') else ''}", file=sys.stderr)
 
 
 def _cmd_sweep(args, argv) -> int:
     from .sweep_cli import run_sweep
 
+    args.rig = _rig_source(args)
     return run_sweep(args, _requirements_dir(args))
 
 
@@ -301,7 +329,7 @@ def _cmd_list(args, argv) -> int:
         if v.method == "decomposition":
             how = "decomposition (worst verdict of its children)"
         elif v.criterion is None:
-            how = f"{v.method}: {v.check} of {v.of} (informative)"
+            how = f"informative, no limit: {v.check} of {v.of} computed and shown (method {v.method})"
         else:
             how = f"{v.method}: {v.check} of {v.of} {v.criterion.text()}"
         print(f"    verification: {how}")
@@ -325,7 +353,9 @@ def _kind_of(data) -> str | None:
 
 
 def _check_files(raw_paths) -> tuple[dict, list[Issue]]:
-    """Every YAML file named or inside a named folder, sorted by kind (recognised by content)."""
+    """Every YAML file named or inside a named folder (recursively, ``models.validation.yaml_files``),
+    sorted by kind (recognised by content); dangling links and link loops are issues."""
+    from dlsq.models.validation import yaml_files
     from dlsq.models.yamlsrc import load_yaml
 
     kinds: dict[str, list[Path]] = {"rig": [], "requirement": [], "waiver": []}
@@ -333,12 +363,17 @@ def _check_files(raw_paths) -> tuple[dict, list[Issue]]:
     for raw in raw_paths:
         p = Path(raw)
         if p.is_dir():
-            files = sorted(q for q in p.iterdir() if q.suffix in (".yaml", ".yml") and q.is_file())
-            if not files:
+            files, unreadable = yaml_files(p)
+            issues += unreadable
+            if not files and not unreadable:
                 issues.append(Issue(str(p), None, "<folder>", "no YAML files in the folder", str(p),
                                     "a folder of requirement, rig or waiver files"))
         elif p.exists():
             files = [p]
+        elif p.is_symlink():
+            issues.append(Issue(str(p), None, "<file>", "dangling symbolic link or symbolic-link loop", str(p),
+                                "a link to an existing requirement, rig or waiver file"))
+            continue
         else:
             issues.append(Issue(str(p), None, "<file>", "file or folder not found", str(p),
                                 "a requirement, rig or waiver YAML file, or a folder of them"))
@@ -360,33 +395,59 @@ def _check_files(raw_paths) -> tuple[dict, list[Issue]]:
     return kinds, issues
 
 
-def _check_requirements(given: list[Path], context: Path | None) -> tuple[int, list[Issue], tuple]:
+def _context_siblings(folders, scanned: set) -> list[Path]:
+    """Requirement documents of the context folders (recursively) that were not checked themselves."""
+    from dlsq.models.validation import real_path, yaml_files
+    from dlsq.models.yamlsrc import load_yaml
+
+    out = []
+    for d in folders:
+        for s in yaml_files(d)[0]:
+            if real_path(s) in scanned:
+                continue
+            try:
+                data, _ = load_yaml(s)
+            except InputError:
+                out.append(s)            # broken: loading it reports it (as context)
+                continue
+            if _kind_of(data) == "requirement":
+                out.append(s)
+    return out
+
+
+def _check_requirements(given: list[Path], context: Path | None,
+                        scanned: set | None = None, warnings: list | None = None) -> tuple[int, list[Issue], tuple]:
     """Validate requirement files in the context of a requirement set: ``context`` (--requirements)
-    or each file's own folder.  Only the given files' issues are reported; returns (count, issues,
-    IDs known in the set)."""
+    or each file's own folder (recursively).  Files already checked (``scanned``) are not loaded
+    again as context; an error in a context file is reported at that file, said to be context.
+    Returns (count, issues, IDs known in the set)."""
+    from dlsq.models.validation import real_path
+
     from .requirements import load_requirements
 
-    mine = {q.resolve() for q in given}
+    scanned = set(scanned or ()) | {real_path(q) for q in given}
     stems = {q.stem for q in given}
     folders = [context] if context is not None else sorted({q.parent for q in given})
-    siblings = [s for d in folders for s in sorted(list(d.glob("*.yaml")) + list(d.glob("*.yml")))
-                if s.resolve() not in mine and s.stem not in stems]
-    sib = {s.resolve() for s in siblings}
+    siblings = [s for s in _context_siblings(folders, scanned) if s.stem not in stems]
+    sib = {real_path(s) for s in siblings}
+    found: list = []
     try:
-        loaded = load_requirements([*given, *siblings])
+        loaded = load_requirements([*given, *siblings], warnings=found)
     except InputError as exc:
-        own = [i for i in exc.issues if Path(i.file).resolve() not in sib]
-        if not own and exc.issues:     # only the context is broken: the given files can't be judged
-            where = context if context is not None else given[0].parent
-            own = [Issue(str(given[0]), None, "<context>", f"sibling requirement files in {where} have errors",
-                         None, f"run dlsq check {where}")]
-        return 0, own, ()
-    n = sum(1 for path in loaded.locations.values() if Path(path).resolve() not in sib)
+        own = [i for i in exc.issues if real_path(Path(i.file)) not in sib]
+        ctx = [dataclasses.replace(i, message=f"{i.message} (in a requirement file of the set the given files "
+                                              "are checked against)")
+               for i in exc.issues if real_path(Path(i.file)) in sib]
+        return 0, own + ctx, ()
+    if warnings is not None:           # the same warnings as `dlsq qualify`, for the files checked
+        warnings.extend(w for w in found if real_path(Path(w.file)) not in sib)
+    n = sum(1 for path in loaded.locations.values() if real_path(Path(path)) not in sib)
     return n, [], loaded.ids
 
 
 def _cmd_check(args, argv) -> int:
     from dlsq.models import load_rig
+    from dlsq.models.validation import real_path
 
     from .waivers import load_waivers
 
@@ -406,7 +467,8 @@ def _cmd_check(args, argv) -> int:
             issues += exc.issues
     n_reqs, ids = 0, None
     if kinds["requirement"]:
-        n_reqs, found, ids = _check_requirements(kinds["requirement"], context)
+        scanned = {real_path(f) for fs in kinds.values() for f in fs} | {real_path(i.file) for i in issues}
+        n_reqs, found, ids = _check_requirements(kinds["requirement"], context, scanned, warnings)
         issues += found
     elif context is not None:
         try:
@@ -465,7 +527,10 @@ def main(argv=None) -> int:
         return args.func(args, argv)
     except InputError as exc:
         n = len(exc.issues)
-        print(f"dlsq {args.command}: bad input ({n} issue{'s' if n != 1 else ''}):", file=sys.stderr)
+        if n == 1:                     # one problem: one line
+            print(f"dlsq {args.command}: bad input: {exc.issues[0].format()}", file=sys.stderr)
+            return 2
+        print(f"dlsq {args.command}: bad input ({n} issues):", file=sys.stderr)
         for issue in exc.issues:
             print(f"  {issue.format()}", file=sys.stderr)
         return 2

@@ -324,6 +324,8 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
         spec = get_check(v.check)
         unit = unit or spec.unit
         x, kinds, labels = _draw(rig, scope)
+        if len(x) == 0:                 # an empty evaluation domain is an error, never a pass
+            raise ValueError("empty evaluation domain: the scope selects no samples")
         values, valid, at, reasons = _evaluate_chunked(spec, rig, x, v, progress)
         sense = crit.sense if crit is not None else "max"
         ok = valid & crit.holds(values) if crit is not None else valid.copy()
@@ -520,6 +522,8 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     started = _dt.datetime.now(_dt.timezone.utc)
     reqs = tuple(requirements)
     n = len(reqs)
+    if n == 0:                         # an empty set would read "qualified": never a pass
+        raise ValueError("qualify: no requirements to evaluate (an empty requirement set is never a pass)")
     outcomes: dict[str, Outcome] = {}
     with _cache.run_cache():           # closed-loop poles / step responses shared by the checks
         for k, req in enumerate(reqs):
@@ -612,10 +616,18 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
             consistency = [{"error": warnings[-1]}]
     configuration["warnings"] = warnings
     configuration["input_warnings"] = [i.to_json() if hasattr(i, "to_json") else dict(i) for i in input_warnings]
+    try:
+        from .requirement_set import describe as _describe_set
+
+        set_block = _describe_set(rig, requirements)
+    except Exception as exc:  # never claims a whole set it could not compare
+        set_block = {"error": f"requirement set not described: {type(exc).__name__}: {exc}", "partial": True,
+                     "count": n, "declared": {"error": str(exc)}}
     finished = _dt.datetime.now(_dt.timezone.utc)
     configuration["finished_at"] = finished.isoformat(timespec="seconds").replace("+00:00", "Z")
     return Qualification(rig=rig, requirements=reqs, outcomes=ordered, inputs=inputs,
                          software=software, configuration=configuration,
                          vertices=vertex_records(rig), evidence=evidence, consistency=consistency,
                          configuration_id=_identity.configuration_id(payload), identity=payload,
-                         input_versions=versions, traceability=_traceability.build(reqs, ordered))
+                         input_versions=versions, traceability=_traceability.build(reqs, ordered),
+                         requirement_set=set_block)

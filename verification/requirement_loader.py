@@ -26,7 +26,7 @@ from pydantic import BaseModel, ValidationError
 
 from dlsq import paper_requirements as _shipped
 from dlsq.models.errors import InputError, Issue
-from dlsq.models.validation import IssueCollector, open_input
+from dlsq.models.validation import IssueCollector, open_input, yaml_files
 from dlsq.models.yamlsrc import LineMap
 
 from .catalog import all_checks
@@ -107,6 +107,11 @@ def _option_value(opt, value):
     return value, None
 
 
+def _option_domain(name: str, opt, value) -> str | None:
+    """The option's declared domain (``registry.Domain``) in words when ``value`` lies outside it."""
+    return opt.problem(name, value)
+
+
 def _semantic_issues(req: Requirement, lines: LineMap, checks: dict) -> tuple[list[Issue], Requirement]:
     """Registry-dependent checks of one document; returns the issues and the document with the
     check's option defaults filled in."""
@@ -161,8 +166,12 @@ def _semantic_issues(req: Requirement, lines: LineMap, checks: dict) -> tuple[li
                 f"one of {sorted(spec.options)}" if spec.options else "no options (the check declares none)")
             continue
         converted, problem = _option_value(spec.options[key], value)
+        outside = None if problem else _option_domain(key, spec.options[key], converted)
         if problem:
             err(f"verification.options.{key}", "invalid option value", value, problem)
+        elif outside:
+            err(f"verification.options.{key}", f"option '{key}' of check '{v.check}' outside its domain",
+                value, outside)
         else:
             opts[key] = converted
     filled = {k: o.default for k, o in spec.options.items()}
@@ -180,13 +189,17 @@ def _collect_paths(folder_or_files) -> tuple[list[Path], list[Issue]]:
     issues: list[Issue] = []
     for p in items:
         if p.is_dir():
-            found = sorted(list(p.glob("*.yaml")) + list(p.glob("*.yml")))
-            if not found:
+            found, unreadable = yaml_files(p)     # recursive: a folder is read whole or refused
+            issues.extend(unreadable)
+            if not found and not unreadable:
                 issues.append(Issue(str(p), None, "<folder>", "no requirement files", str(p),
                                     "at least one <ID>.yaml file"))
             paths.extend(found)
         elif p.exists():
             paths.append(p)
+        elif p.is_symlink():
+            issues.append(Issue(str(p), None, "<file>", "dangling symbolic link or symbolic-link loop", str(p),
+                                "a link to an existing requirement file or folder"))
         else:
             issues.append(Issue(str(p), None, "<file>", "file or folder not found", str(p),
                                 "an existing requirement file or folder"))
@@ -245,6 +258,10 @@ def _warnings(ctx: IssueCollector, req: Requirement, data: dict) -> None:
     """Graded issues that do not stop a run (reported, recorded in results.json)."""
     if not req.rationale.strip():
         ctx.warn("rationale", "no rationale", "", "why the limit is what it is (reviewers and waivers need it)")
+    d = req.verification.data
+    if d is not None and not d.synthetic and "synthetic" in Path(d.file).name.lower():
+        ctx.warn("verification.data", "the data file's name says synthetic but the data are not marked so",
+                 d.file, "synthetic: true in verification.data (records then say 'synthetic')")
     scope = (data.get("verification") or {}).get("scope")
     if isinstance(scope, dict) and scope.get("random") and "seed" not in scope:
         ctx.warn("verification.scope", "random samples without an explicit seed (seed 0 is used)",
@@ -255,7 +272,10 @@ def load_requirements(folder_or_files, *, external_ids: Iterable[str] = (),
                       warnings: list | None = None) -> RequirementSet:
     """Read and validate requirement documents.
 
-    ``folder_or_files``: a folder (every ``*.yaml`` in it) or a list of files and folders.
+    ``folder_or_files``: a folder (every ``*.yaml`` / ``*.yml`` in it and, recursively, in its
+    subfolders: ``models.validation.yaml_files``) or a list of files and folders.  Every file read
+    is part of the set (and of its configuration ID); an ID given twice anywhere is an error
+    naming both files.
     ``external_ids``: IDs that ``derived_from`` may name without being loaded (``dlsq check`` on
     single files).  Raises :class:`models.InputError` with every error found; warnings are
     appended to ``warnings`` when given.
@@ -276,6 +296,10 @@ def load_requirements(folder_or_files, *, external_ids: Iterable[str] = (),
         lines = ctx.lines
         collectors.append(ctx)
         hashes[str(path)] = hashlib.sha256(path.read_bytes()).hexdigest()
+        if isinstance(data, dict) and "rig" in data and "verification" not in data:
+            ctx.err("<root>", "a rig file, not a requirement document", path.name,
+                    "only requirement documents in a requirement folder (give a rig with --rig PATH)", line=1)
+            continue
         if not isinstance(data, dict):
             ctx.err("<root>", "must be a mapping", type(data).__name__ if data is not None else "an empty file",
                     "a requirement document with keys id, title, text, source, verification", line=lines.line(""))

@@ -4,7 +4,7 @@ Nam & Hong (2002) give no number for the load-actuator hydraulics and mechanics 
 This module evaluates, for a whole *population* of candidate parameter sets at once (vectorised,
 no per-candidate Python loop in the frequency domain), the quantities behind every claim the
 paper makes about its design, and turns each into a residual with its sentence as source and a
-stated scale (``RESIDUALS``).  ``dlsq.models.calibration_fit`` searches the parameters.
+stated scale (``RESIDUALS``).  ``verification.calibration.fit`` searches the parameters.
 
 Plant (models/load_actuator.py), candidate k, valve sample v:
 

@@ -18,7 +18,7 @@ from dlsq.models.errors import InputError, Issue
 from dlsq.models.parameters import IssueCollector
 from dlsq.verification.envelope import Envelope, envelope, response
 from dlsq.verification.measured_data import MeasuredFRF, read_measured
-from dlsq.verification.registry import Metric, Option, register
+from dlsq.verification.registry import Domain, Metric, Option, register
 
 __all__ = ["measured_frf", "Comparison", "compare", "read_for", "requirement_data_issues",
            "measured_evidence", "MEASURED_TARGETS"]
@@ -82,11 +82,13 @@ def read_for(data, options) -> MeasuredFRF:
 
 
 @register("measured_frf", unit="dB", targets=MEASURED_TARGETS, kind="measured", data=True, options={
-    "band_hz": Option(tuple, (1.0, 100.0), "frequency band [low, high] of the comparison, Hz (Fig. 5: 1-100 Hz)"),
-    "coherence_min": Option(float, 0.9, "bins with a lower coherence are left out (and counted)"),
-    "segment_s": Option(float, 0.0, "time series: Welch segment length, s (0: 2 / band low)"),
+    "band_hz": Option(tuple, (1.0, 100.0), "frequency band [low, high] of the comparison, Hz (Fig. 5: 1-100 Hz)",
+                      domain=Domain(gt=0, band=True)),
+    "coherence_min": Option(float, 0.9, "bins with a lower coherence are left out (and counted)",
+                            domain=Domain(ge=0, le=1)),
+    "segment_s": Option(float, 0.0, "time series: Welch segment length, s (0: 2 / band low)", domain=Domain(ge=0)),
     "min_averages": Option(int, 3, "time series: least number of 50 %-overlapping Hann segments the record "
-                                   "must hold"),
+                                   "must hold", domain=Domain(ge=1)),
 })
 def measured_frf(rig, samples, *, target, options, data) -> Metric:
     """Largest distance (dB) of the measured magnitude outside the model's envelope over the whole box, in the band.
@@ -153,19 +155,8 @@ def requirement_data_issues(req, spec, lines, requirement_file) -> tuple[list[Is
         for key in ("input", "output"):
             if getattr(d, key) is None:
                 err("verification.data", f"missing field '{key}'", None, f"the CSV column of the {key} signal")
-    band = v.options.get("band_hz")
-    if band is not None:
-        ok = (len(band) == 2 and all(isinstance(b, (int, float)) and not isinstance(b, bool)
-                                     and math.isfinite(b) for b in band) and 0 < band[0] < band[1])
-        if not ok:
-            err("verification.options.band_hz", "invalid band", list(band), "[low, high] in Hz with 0 < low < high")
-    if not 0.0 <= float(v.options.get("coherence_min", 0.0)) <= 1.0:
-        err("verification.options.coherence_min", "invalid coherence threshold", v.options["coherence_min"],
-            "0 <= coherence_min <= 1")
-    if float(v.options.get("segment_s", 0.0)) < 0:
-        err("verification.options.segment_s", "must not be negative", v.options["segment_s"], ">= 0 (0: automatic)")
-    if int(v.options.get("min_averages", 1)) < 1:
-        err("verification.options.min_averages", "must be positive", v.options["min_averages"], ">= 1")
+    # the options' values (band_hz, coherence_min, segment_s, min_averages) are checked by the loader
+    # against the domains declared with them (registry.Domain): one definition
     path = (Path(requirement_file).resolve().parent / d.file).resolve()
     if not path.is_file():
         err("verification.data.file", "data file not found", str(path),
