@@ -28,14 +28,16 @@ def partition_figure(rid: str, cells, worst=None) -> str:
         x0, x1, y0, y1 = c[:, ix, 0], c[:, ix, 1], c[:, iy, 0], c[:, iy, 1]
         polys = np.stack([np.stack([x0, y0], 1), np.stack([x1, y0], 1), np.stack([x1, y1], 1),
                           np.stack([x0, y1], 1)], axis=1)
-        ax.add_collection(PolyCollection(polys, facecolors="none", edgecolors="#1f77b4", linewidths=0.5))
+        # one collection per panel, rasterized: thousands of cells as vector paths cost seconds
+        ax.add_collection(PolyCollection(polys, facecolors="none", edgecolors="#1f77b4", linewidths=0.5,
+                                         rasterized=True))
         ax.set_xlim(c[:, ix, 0].min(), c[:, ix, 1].max())
         ax.set_ylim(c[:, iy, 0].min(), c[:, iy, 1].max())
         if worst is not None:
             w = np.asarray(worst, dtype=float)
             ax.plot([w[ix] / (2 * math.pi) if ix == 1 else w[ix]], [w[iy]], marker="*", markersize=11,
                     color="#d62728", markeredgecolor="black", linestyle="none", label="attained worst value")
-            ax.legend(loc="best")
+            ax.legend(loc="upper right", fontsize=6.5)   # "best" scans every cell: seconds
         ax.set_xlabel("natural frequency ω_n (Hz)")
         ax.set_ylabel(label)
         ax.grid(False)

@@ -40,9 +40,8 @@ def change_text(r: dict) -> str:
     return "; ".join(parts) or "changed"
 
 
-def baseline_view(q) -> dict | None:
-    """The template's data for the section, or None without a baseline."""
-    b = q.baseline
+def baseline_view(b) -> dict | None:
+    """The template's data for the section (from the record's ``baseline`` block), or None."""
     if not b:
         return None
     rows = [{"id": r["id"], "anchor": _anchor(r["id"]), "worse": bool(r.get("worse")), "how": change_text(r),

@@ -37,7 +37,7 @@ _RC = {
 }
 
 
-def _figure(w_in: float, h_in: float, ncols: int = 1, nrows: int = 1, **margins):
+def _figure(w_in: float, h_in: float, ncols: int = 1, nrows: int = 1, height_ratios=None, **margins):
     """A figure with fixed margins (fractions of the figure): constrained layout costs more than
     the whole drawing and the report's figures have known shapes."""
     from matplotlib.figure import Figure
@@ -46,7 +46,8 @@ def _figure(w_in: float, h_in: float, ncols: int = 1, nrows: int = 1, **margins)
     adjust = {"left": 0.09, "right": 0.98, "bottom": 0.12, "top": 0.92, "wspace": 0.32, "hspace": 0.3}
     adjust.update(margins)
     fig.subplots_adjust(**adjust)
-    axes = fig.subplots(nrows, ncols, squeeze=False)
+    axes = fig.subplots(nrows, ncols, squeeze=False,
+                        gridspec_kw={"height_ratios": height_ratios} if height_ratios else None)
     return fig, (axes[0] if nrows == 1 else axes[:, 0])
 
 
@@ -84,39 +85,91 @@ def _with_rc(draw):
     return wrapped
 
 
+def _first(limits: dict | None, check: str) -> dict | None:
+    """The first requirement judging ``check`` (its id, op, value, unit, options, worst case)."""
+    items = (limits or {}).get(check) or []
+    return items[0] if items else None
+
+
+def _limit_label(lim: dict, what: str) -> str:
+    return f"{lim['id']}: {what} {lim.get('op') or ''} {float(lim['value']):g} {lim.get('unit') or ''}".strip()
+
+
 @_with_rc
-def bode_figure(ev: dict) -> str:
-    """Closed-loop |T| (dB) vs frequency: vertices, sample envelope, T_L and T_U (paper Fig. 7)."""
+def bode_figure(ev: dict, limits: dict | None = None) -> str:
+    """Closed-loop |T| (dB) vs frequency: vertices, sample envelope, T_L and T_U (paper Fig. 7),
+    the bandwidth limit and its -drop dB line; below, the excursion outside T_L..T_U (dB, > 0:
+    outside) with the tracking requirement's limit and band, so a small violation is visible."""
     hz = _f(ev["frequency"]["hz"])
     cl = ev["closed_loop"]
-    fig, (ax,) = _figure(7.2, 4.4, top=0.83, bottom=0.11)
+    track = _first(limits, "tracking_envelope")
+    fig, (ax, ax2) = _figure(7.2, 6.6, nrows=2, top=0.89, bottom=0.08, hspace=0.42, height_ratios=(1.6, 1.0))
     ax.fill_between(hz, _f(cl["envelope_min_db"]), _f(cl["envelope_max_db"]), color="0.82", hatch="...",
                     edgecolor="0.6", linewidth=0.0, label=_envelope_label(ev))
     for (c, d), lab, row in zip(VERTEX_STYLES, ev["vertices"]["labels"], cl["vertices_db"]):
         ax.semilogx(hz, _f(row), color=c, linestyle=d, linewidth=1.0, label=lab)
-    ax.semilogx(hz, _f(cl["lower_bound_db"]), color="black", linewidth=2.0, linestyle="--", label="T_L (Eq. 9)")
-    ax.semilogx(hz, _f(cl["upper_bound_db"]), color="black", linewidth=2.0, linestyle="-", label="T_U (Eq. 9)")
-    ax.axvline(200.0, color="0.3", linewidth=0.8, linestyle=":")
-    ax.text(200.0, 4.0, " 200 Hz", fontsize=7.5, color="0.3")
+    lo, up = _f(cl["lower_bound_db"]), _f(cl["upper_bound_db"])
+    ax.semilogx(hz, lo, color="black", linewidth=2.0, linestyle="--", label="T_L (Eq. 9)")
+    ax.semilogx(hz, up, color="black", linewidth=2.0, linestyle="-", label="T_U (Eq. 9)")
+    bw = _first(limits, "bandwidth")
+    if bw is not None and bw.get("value") is not None:
+        drop = float((bw.get("options") or {}).get("drop_db", 3.0))
+        f_lim = float(bw["value"]) / (2 * math.pi) if bw.get("unit") == "rad/s" else float(bw["value"])
+        ax.axvline(f_lim, color="#b71c1c", linewidth=1.4, linestyle="-.",
+                   label=_limit_label(bw, "bandwidth"))
+        ax.axhline(-drop, color="#b71c1c", linewidth=0.9, linestyle=":", label=f"-{drop:g} dB (bandwidth level)")
+        w = (bw.get("worst") or {}).get("value")
+        if w is not None:
+            ax.plot([float(w)], [-drop], marker="*", markersize=10, color="#d62728", markeredgecolor="black",
+                    linestyle="none", label=f"worst bandwidth {float(w):.4g} Hz")
     ax.set_xlim(hz[0], hz[-1])
     ax.set_ylim(-40.0, 8.0)
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("|T(jω)| (dB)")
-    ax.set_title("Closed-loop magnitude |T| = |F L/(1+L)|")
     top = ax.secondary_xaxis("top", functions=(lambda f: f * 2 * math.pi, lambda w: w / (2 * math.pi)))
     top.set_xlabel("frequency (rad/s)")
-    ax.legend(loc="lower left", ncol=2)
+    ax.set_title("(a) closed-loop magnitude |T| = |F L/(1+L)|", fontsize=9, pad=26)
+    ax.legend(loc="lower left", ncol=3, fontsize=6.5)
+    # (b) the excursion outside the tracking bounds, on its own scale
+    with np.errstate(invalid="ignore"):
+        rows = [np.fmax(lo - _f(r), _f(r) - up) for r in cl["vertices_db"]]
+        env = np.fmax(lo - _f(cl["envelope_min_db"]), _f(cl["envelope_max_db"]) - up)
+    ax2.fill_between(hz, np.full_like(env, -100.0), env, color="0.85", linewidth=0.0,
+                     label="envelope of the random samples")
+    for (c, d), row in zip(VERTEX_STYLES, rows):
+        ax2.semilogx(hz, row, color=c, linestyle=d, linewidth=1.0)
+    lim_db = float(track["value"]) if track is not None and track.get("value") is not None else 0.0
+    ax2.axhline(lim_db, color="#b71c1c", linewidth=1.4, linestyle="-.",
+                label=_limit_label(track, "excursion") if track else "0 dB: on a bound")
+    band = float((track or {}).get("options", {}).get("band_hz", 200.0)) if track else 200.0
+    ax2.axvline(band, color="0.3", linewidth=0.8, linestyle=":", label=f"judged band ends {band:g} Hz")
+    wc = (track or {}).get("worst") or {}
+    if wc.get("value") is not None and wc.get("frequency_rad_s"):
+        ax2.plot([wc["frequency_rad_s"] / (2 * math.pi)], [wc["value"]], marker="*", markersize=11,
+                 color="#d62728", markeredgecolor="black", linestyle="none",
+                 label=f"worst {wc['value']:.3g} dB at {wc['frequency_rad_s'] / (2 * math.pi):.4g} Hz")
+    in_band = hz <= band
+    peak = np.nanmax([np.nanmax(r[in_band]) for r in rows] + [np.nanmax(env[in_band]), lim_db])
+    ax2.set_xlim(hz[0], hz[-1])
+    ax2.set_ylim(min(-6.0, lim_db - 3.0), max(peak, lim_db) + 0.6)
+    ax2.set_xlabel("frequency (Hz)")
+    ax2.set_ylabel("outside T_L..T_U (dB)")
+    ax2.set_title("(b) excursion outside the tracking bounds: max(T_L − |T|, |T| − T_U), > 0 is outside",
+                  fontsize=9)
+    ax2.legend(loc="lower left", ncol=2, fontsize=6.5)
     return svg(fig, "bode")
 
 
 @_with_rc
-def nichols_figure(ev: dict) -> str:
-    """Nichols chart of L: vertices, nominal, and the 2 dB M-circle (paper Fig. 6)."""
+def nichols_figure(ev: dict, limits: dict | None = None) -> str:
+    """Nichols chart of L: vertices, nominal, the 2 dB M-circle (paper Fig. 6) and the gain- and
+    phase-margin limits (segments the loop must pass below / to the right of)."""
     ni = ev["nichols"]
     fig, (ax,) = _figure(7.2, 5.0, top=0.94, bottom=0.09)
     mc = ni["m_circle"]
+    mcl = _first(limits, "m_circle_peak")
     ax.fill(_f(mc["phase_deg"]), _f(mc["magnitude_db"]), facecolor="0.9", edgecolor="black", hatch="///",
-            linewidth=1.5, label=f"{mc['m_db']:g} dB M-circle |L/(1+L)| = {mc['m_db']:g} dB")
+            linewidth=1.5, label=(f"{mcl['id']}: " if mcl else "") + f"{mc['m_db']:g} dB M-circle")
     for (c, d), lab, ph, mag in zip(VERTEX_STYLES, ev["vertices"]["labels"], ni["vertices_phase_deg"],
                                     ni["vertices_magnitude_db"]):
         ax.plot(_f(ph), _f(mag), color=c, linestyle=d, linewidth=1.0, label=lab)
@@ -128,6 +181,14 @@ def nichols_figure(ev: dict) -> str:
         ax.plot(_f(at["phase_deg"])[:, 0], _f(at["magnitude_db"])[:, 0], marker="o", markersize=6,
                 markerfacecolor="white", markeredgecolor="black", linestyle="none",
                 label=f"vertices at {w0:g} rad/s (Sec. 3.2 template)")
+    gm = _first(limits, "gain_margin")
+    if gm is not None and gm.get("value") is not None:
+        ax.plot([-180.0, -180.0], [0.0, -float(gm["value"])], color="#b71c1c", linewidth=3.0, solid_capstyle="butt",
+                label=_limit_label(gm, "gain margin") + " (L crosses -180° below)")
+    pm = _first(limits, "phase_margin")
+    if pm is not None and pm.get("value") is not None:
+        ax.plot([-180.0, -180.0 + float(pm["value"])], [0.0, 0.0], color="#6a1b9a", linewidth=3.0,
+                solid_capstyle="butt", label=_limit_label(pm, "phase margin") + " (L crosses 0 dB right of)")
     ax.plot([-180.0], [0.0], marker="+", color="black", markersize=10, linestyle="none")
     ax.set_xlim(-360.0, 0.0)
     ax.set_ylim(-30.0, 40.0)
@@ -135,7 +196,7 @@ def nichols_figure(ev: dict) -> str:
     ax.set_xlabel("phase of L(jω) (deg)")
     ax.set_ylabel("|L(jω)| (dB)")
     ax.set_title("Nichols chart of the loop L = G P")
-    ax.legend(loc="upper left", ncol=2)
+    ax.legend(loc="upper left", ncol=2, fontsize=6.5)
     return svg(fig, "nichols")
 
 
@@ -146,22 +207,43 @@ def _envelope_label(ev: dict) -> str:
 
 
 @_with_rc
-def step_figure(ev: dict) -> str:
-    """Unit-step responses of T for the vertices, the sample envelope, and of T_L, T_U (paper Fig. 8)."""
+def step_figure(ev: dict, limits: dict | None = None) -> str:
+    """Unit-step responses of T for the vertices, the sample envelope, and of T_L, T_U (paper
+    Fig. 8), with the overshoot limit and the settling band (and time limit, when there is one)."""
     st = ev["step"]
     t_ms = _f(st["time_s"]) * 1e3
-    fig, (ax,) = _figure(7.2, 4.0, top=0.93, bottom=0.11)
+    fig, (ax,) = _figure(7.2, 4.2, top=0.93, bottom=0.11)
     ax.fill_between(t_ms, _f(st["envelope_min"]), _f(st["envelope_max"]), color="0.82", hatch="...",
                     edgecolor="0.6", linewidth=0.0, label=_envelope_label(ev))
     for (c, d), lab, row in zip(VERTEX_STYLES, ev["vertices"]["labels"], st["vertices"]):
         ax.plot(t_ms, _f(row), color=c, linestyle=d, linewidth=1.0, label=lab)
     ax.plot(t_ms, _f(st["lower_bound"]), color="black", linestyle="--", linewidth=2.0, label="step of T_L")
     ax.plot(t_ms, _f(st["upper_bound"]), color="black", linestyle="-", linewidth=2.0, label="step of T_U")
+    ov = _first(limits, "overshoot")
+    if ov is not None and ov.get("value") is not None:
+        ax.axhline(1.0 + float(ov["value"]) / 100.0, color="#b71c1c", linewidth=1.4, linestyle="-.",
+                   label=_limit_label(ov, "overshoot") + " (final value 1)")
+        wv = (ov.get("worst") or {}).get("value")
+        if wv is not None:
+            ax.axhline(1.0 + float(wv) / 100.0, color="#d62728", linewidth=0.8, linestyle=":",
+                       label=f"worst overshoot {float(wv):.4g} %")
+    ts = _first(limits, "settling_time")
+    if ts is not None:
+        band = float((ts.get("options") or {}).get("band_percent", 2.0)) / 100.0
+        ax.axhspan(1.0 - band, 1.0 + band, color="#2e7d32", alpha=0.12, linewidth=0,
+                   label=f"{ts['id']}: ±{band * 100:g} % settling band")
+        if ts.get("value") is not None:
+            ax.axvline(float(ts["value"]) * 1e3, color="#2e7d32", linewidth=1.4, linestyle="-.",
+                       label=_limit_label(ts, "settling time"))
+        wv = (ts.get("worst") or {}).get("value")
+        if wv is not None:
+            ax.axvline(float(wv) * 1e3, color="#2e7d32", linewidth=0.9, linestyle=":",
+                       label=f"worst settling time {float(wv) * 1e3:.4g} ms")
     ax.set_xlim(t_ms[0], t_ms[-1])
     ax.set_xlabel("time (ms)")
     ax.set_ylabel("force / commanded force (1)")
     ax.set_title("Force step responses of T")
-    ax.legend(loc="lower right", ncol=2)
+    ax.legend(loc="lower right", ncol=2, fontsize=6.5)
     return svg(fig, "step")
 
 
@@ -171,7 +253,7 @@ def scatter_figure(rid: str, data: dict, worst: dict | None = None) -> str:
     params = data["parameters"]
     v = _f(data["metric"])
     valid = np.asarray(data["valid"], dtype=bool) & np.isfinite(v)
-    fig, axes = _figure(7.2, 2.6, ncols=len(params), top=0.88, bottom=0.18, left=0.08)
+    fig, axes = _figure(7.2, 2.7, ncols=len(params), top=0.82, bottom=0.18, left=0.09, right=0.98)
     raster = v.size > 150          # many points: raster markers inside vector axes (size)
     for ax, p in zip(axes, params):
         x = _f(p["values"])
@@ -185,12 +267,12 @@ def scatter_figure(rid: str, data: dict, worst: dict | None = None) -> str:
                     markeredgecolor="black", linestyle="none", label="worst case")
         ax.set_xlabel(f"{p['label']} ({p['unit']})")
     axes[0].set_ylabel(f"{data.get('check') or 'metric'} ({data.get('unit') or ''})")
-    axes[0].legend(loc="best")
+    axes[0].legend(loc="upper right", fontsize=6.5)
     shown, total = data.get("samples_shown"), data.get("samples_total")
     subset = ""
     if shown and total and shown < total:
-        subset = f" ({shown} of {total} samples shown: extremes, failing, even stride)"
-    fig.suptitle(f"{rid}: metric against each uncertain parameter{subset}", fontsize=9)
+        subset = f"\n{shown} of {total} samples shown (extremes, failing, even stride)"
+    fig.suptitle(f"{rid}: metric against each uncertain parameter{subset}", fontsize=8.5)
     return svg(fig, f"scatter-{rid}")
 
 
@@ -289,10 +371,13 @@ def integrated_figure(data: dict) -> str | None:
 
 
 def _qft_colours(n: int):
+    """``n`` colours a reader can tell apart (tab20's pairs interleaved: dark tones first), with
+    the line style cycling too; each bound is also labelled with its frequency on the plot."""
     from matplotlib import colormaps
 
-    cmap = colormaps["viridis"]
-    return [cmap(i / max(n - 1, 1)) for i in range(n)]
+    cmap = colormaps["tab20"]
+    order = list(range(0, 20, 2)) + list(range(1, 20, 2))
+    return [cmap(order[i % 20]) for i in range(n)]
 
 
 @_with_rc
@@ -320,7 +405,13 @@ def qft_figure(data: dict) -> str | None:
     ax1.legend(loc="best", fontsize=6, ncol=4, title="ω_T", title_fontsize=6.5)
     for tb in data.get("tracking_bounds") or []:
         w = float(tb.get("omega_rad_s", 0.0))
-        ax2.plot(_f(tb["phase_deg"]), _f(tb["bound_db"]), color=colours.get(w, "black"), linewidth=1.2)
+        ph, bd = _f(tb["phase_deg"]), _f(tb["bound_db"])
+        ax2.plot(ph, bd, color=colours.get(w, "black"), linewidth=1.2)
+        ok = np.isfinite(ph) & np.isfinite(bd) & (ph >= -360.0) & (ph <= 0.0) & (bd >= -40.0) & (bd <= 50.0)
+        if ok.any():                   # direct label at the bound's highest visible point
+            i = int(np.flatnonzero(ok)[np.argmax(bd[ok])])
+            ax2.annotate(f"{w:g}", (ph[i], bd[i]), xytext=(0, 2), textcoords="offset points", fontsize=6,
+                         color=colours.get(w, "black"), ha="center", va="bottom")
     for sb in data.get("stability_bounds") or []:
         w = float(sb.get("omega_rad_s", 0.0))
         for seg in sb.get("segments") or []:

@@ -8,6 +8,7 @@
     dlsq check   PATH...
     dlsq diff    OLD NEW [--json] [--margin-tolerance X]
     dlsq calibrate [--priority P] [--seed S] [--write-rigs] | --evaluate RIG   (verification/calibrate.py)
+    dlsq report  RESULTS [--out DIR] [--pdf]     dlsq export RESULTS --reqif FILE   (verification/report_cli.py)
 
 Exit codes (a stable contract): 0 every requirement passes or is waived; 1 at least one fails
 (or its check raised); 2 bad input or usage, with a message on stderr naming file, line and field
@@ -92,7 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dlsq", description="Qualification suite for force-control loops of "
                                 "aerodynamic load simulators (Nam & Hong 2002).")
     p.add_argument("--version", action="version", version=f"dlsq {dlsq.__version__}")
-    sub = p.add_subparsers(dest="command", required=True, metavar="{qualify,sweep,list,check,diff,calibrate}")
+    sub = p.add_subparsers(dest="command", required=True,
+                           metavar="{qualify,sweep,list,check,diff,calibrate,report,export}")
 
     q = sub.add_parser("qualify", help="evaluate every requirement and write results.json, junit.xml, report.html")
     q.add_argument("--rig", default=DEFAULT_RIG, help=f"rig name or YAML path (default {DEFAULT_RIG})")
@@ -112,6 +114,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="waiver files (YAML)")
     q.add_argument("--baseline", default=None, metavar="OLD",
                    help="results.json (or output folder) of a previous run: record and report what changed since")
+    q.add_argument("--document", default=None, metavar="FILE",
+                   help="document control (YAML: title, document_number, revision, applicability, prepared, "
+                   "reviewed, approved, distribution); without it the report is an uncontrolled copy")
     q.set_defaults(func=_cmd_qualify)
 
     sw = sub.add_parser("sweep", help="qualify every combination of --grid values (rig variants); write "
@@ -157,6 +162,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .calibrate import add_parser as add_calibrate_parser
 
     add_calibrate_parser(sub, _positive_int, _nonnegative_int)
+    from .report_cli import add_parsers as add_report_parsers
+
+    add_report_parsers(sub)
     return p
 
 
@@ -177,10 +185,11 @@ def _progress_printer():
     return Progress(sys.stderr, tty=True).requirement
 
 
-def _render_html(qualification) -> str:
-    from dlsq.reports import render_html
+def _render_html(qualification, outputs: dict) -> str:
+    """The run's report, rendered from its record exactly as ``dlsq report`` renders results.json."""
+    from .report_cli import render_record
 
-    return render_html(qualification)
+    return render_record(qualification.to_json(outputs=outputs))
 
 
 def _print_warnings(command: str, warnings) -> None:
@@ -233,10 +242,14 @@ def _cmd_qualify(args, argv) -> int:
             baseline = load_results(args.baseline)
         except InputError as exc:
             issues += [dataclasses.replace(i, field=f"--baseline: {i.field}") for i in exc.issues]
+    from .report_cli import load_document_option
+
+    document, document_input = load_document_option(args.document, issues, warnings)
     if issues:
         raise InputError(issues)
     _print_warnings("qualify", warnings)
     extra = {w: _sha256(w) for w in args.waivers}
+    extra.update(document_input)
     progress = Progress()
     q = qualify(rig, reqs, samples=args.samples, seed=args.seed, waivers=waivers,
                 progress=progress.requirement, chunk_progress=progress.chunk,
@@ -247,11 +260,13 @@ def _cmd_qualify(args, argv) -> int:
         block = compare(baseline, q.to_json())
         block["file"] = str(args.baseline)
         q = dataclasses.replace(q, baseline=block)
+    if document is not None:
+        q = dataclasses.replace(q, document=document)
     files: dict[str, bytes] = {}
     junit = junit_xml(q).encode("utf-8")
     files["junit.xml"] = junit
     outputs = {"junit.xml": sha256_bytes(junit)}
-    files["report.html"] = _render_html(q).encode("utf-8")
+    files["report.html"] = _render_html(q, dict(outputs)).encode("utf-8")
     outputs["report.html"] = sha256_bytes(files["report.html"])
     results = json.dumps(q.to_json(outputs=outputs), indent=2, allow_nan=False) + "\n"
     files["results.json"] = results.encode("utf-8")

@@ -5,7 +5,9 @@
 ``{id, title, verdict, check, criterion {op, value, unit}, worst_case {value, margin, sample},
 samples_evaluated}``), ``vertices`` (the 8 extreme cases with L and T coefficients), plus
 ``configuration_id`` (first key), ``input_versions``, ``dirty``, ``identity``, ``traceability``,
-``evidence``, ``consistency``, ``configuration`` and, under ``--baseline``, ``baseline``.
+``evidence``, ``consistency``, ``configuration``, ``input_paths`` (each input relative to its
+repository), ``document`` (document control, or null) and, under ``--baseline``, ``baseline``.
+``dlsq report`` renders report.html from this document alone.
 """
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 __all__ = ["VERDICTS", "OVERRIDE_SOURCE", "WorstCase", "Outcome", "Qualification", "json_safe",
-           "RESULTS_SCHEMA_VERSION"]
+           "RESULTS_SCHEMA_VERSION", "input_paths"]
 
 #: Bumped when a field of results.json changes meaning (additions keep the version).
 RESULTS_SCHEMA_VERSION = 1
@@ -45,6 +47,24 @@ def json_safe(obj):
     if hasattr(obj, "isoformat"):
         return obj.isoformat()
     return str(obj)
+
+def input_paths(input_versions: dict) -> dict:
+    """Input path (as given to the run) -> the same file relative to its repository's top folder
+    (``input_versions[path]["repository"]``); paths outside any repository are kept as given.
+    Relative paths are resolved against the current folder: call it in the process that ran."""
+    import os
+
+    out = {}
+    for path, v in (input_versions or {}).items():
+        repo = (v or {}).get("repository")
+        shown = str(path)
+        if repo:
+            rel = os.path.relpath(os.path.realpath(path), os.path.realpath(repo))
+            if not rel.startswith(".."):
+                shown = rel.replace(os.sep, "/")
+        out[str(path)] = shown
+    return out
+
 
 VERDICTS = ("pass", "fail", "waived", "error")
 #: The provenance of a parameter set on the command line.
@@ -97,7 +117,7 @@ class Outcome:
     # verification.certify: {method, lower, upper, tolerance, cells, nodes, band_rad_s, verdict,
     #  reason, worst_sample} or None (not attempted); certified: the interval is proved and within
     #  its tolerance.  The partition (cells as (K_qi lo, hi, w_n lo, hi, zeta lo, hi), internal
-    #  units) is kept for the report only, not written to results.json.
+    #  units) is written to results.json as ``certificate_partition`` (the report draws it).
     certificate: dict | None = None
     certified: bool = False
     certificate_partition: tuple = field(default=(), repr=False, compare=False)
@@ -131,6 +151,7 @@ class Outcome:
             "certificate": self.certificate,
             "certified": self.certified,
             "statistics": dict(self.statistics),
+            "certificate_partition": [list(c) for c in self.certificate_partition],
         }
         if per_sample:
             out["per_sample"] = self.per_sample
@@ -157,6 +178,9 @@ class Qualification:
     # verification.traceability.build: matrix rows, coverage, check definitions, verdict words
     traceability: dict = field(default_factory=dict)
     baseline: dict | None = None    # verification.diff.compare(baseline, this run) under --baseline
+    #: document control (``dlsq qualify --document FILE``, verification.document_control): title,
+    #: number, revision, applicability, prepared/reviewed/approved, distribution; None: uncontrolled
+    document: dict | None = None
 
     @property
     def dirty(self) -> bool:
@@ -206,7 +230,8 @@ class Qualification:
             return {}
         params = self.provenance()
         out = {"name": getattr(rig, "name", None), "title": getattr(rig, "title", None),
-               "file": getattr(rig, "file", None), "sha256": getattr(rig, "sha256", None),
+               "description": getattr(rig, "description", None), "file": getattr(rig, "file", None),
+               "sha256": getattr(rig, "sha256", None),
                "nominal": getattr(rig, "nominal_kind", None),
                "overrides": [list(o) for o in getattr(rig, "overrides", ())],
                "parameters": params}
@@ -242,6 +267,7 @@ class Qualification:
             "rig": self._rig_json(),
             "inputs": dict(self.inputs),
             "input_versions": dict(self.input_versions),
+            "input_paths": input_paths(self.input_versions),
             "dirty": self.dirty,
             "identity": dict(self.identity),
             "software": dict(self.software),
@@ -252,6 +278,7 @@ class Qualification:
             "traceability": dict(self.traceability),
             "evidence": dict(self.evidence),
             "outputs": dict(outputs or {}),
+            "document": self.document,
         }
         if self.baseline is not None:
             out["baseline"] = dict(self.baseline)
