@@ -7,8 +7,8 @@ block.  It decides nothing: verdicts, worst cases and margins come from the reco
 from its ``evidence``, the traceability matrix, coverage, check definitions and verdict words
 from its ``traceability``, document control from its ``document``, the changes since a baseline
 from its ``baseline``.  Nothing under ``reports/`` imports ``dlsq.verification``
-(tests/test_layers.py checks that).  Jinja2 autoescaping is on, so any text from an input file (a requirement title, a
-waiver justification) is shown as text, never run.
+(tests/test_identity.py and reports/ruff.toml check that).  Jinja2 autoescaping is on, so any
+text from an input file (a requirement title, a waiver justification) is shown as text, never run.
 
 Reproducible: the same record gives the same bytes, except the one run-information block
 (``<div id="run-information">``: timestamps, evaluation date, command line, timings).

@@ -1,7 +1,8 @@
 """The report's view of a results.json document: plain data for the template.
 
 Everything here reads the record (``Qualification.to_json()``, the results.json contract) and
-nothing else; it imports nothing of ``dlsq.verification`` (tests/test_layers.py checks that).
+nothing else; it imports nothing of ``dlsq.verification`` (tests/test_identity.py and
+reports/ruff.toml check that).
 Numbers are formatted here (no ``None``, ``null`` or ``[]`` reaches the page).
 """
 from __future__ import annotations

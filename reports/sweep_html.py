@@ -42,7 +42,21 @@ code { font-family: "DejaVu Sans Mono", Menlo, Consolas, monospace; font-size: 0
 td.map-qualified { background: #e3f4e3; } td.map-not-qualified { background: #fbe0e0; }
 td.map-error { background: #eee0f5; } td.map-qualified-with-deviations { background: #fff3cd; }
 svg.plot { max-width: 100%; height: auto; }
-@media print { body { max-width: none; } }
+/* print: landscape A4 or US letter, page numbers; the variant table fits the page width (fixed
+   layout, cells wrap) instead of losing columns at the edge */
+@page { size: landscape; margin: 10mm;
+        @bottom-right { content: "page " counter(page) " of " counter(pages); font-size: 8pt; color: #444; } }
+@media print {
+  body { max-width: none; font-size: 7pt; line-height: 1.2; padding: 0; }
+  h2 { font-size: 11pt; break-after: avoid; }
+  table.grid { width: 100%; table-layout: fixed; }
+  table.grid th, table.grid td { padding: 0.1rem 0.15rem; overflow-wrap: anywhere; }
+  td.num { white-space: normal; }
+  .v { min-width: 0; font-size: 6.2pt; padding: 0 0.15em; }
+  code { font-size: 6.4pt; }
+  figure { break-inside: avoid; margin: 0.3rem 0; }
+  tr { break-inside: avoid; }
+}
 """
 
 

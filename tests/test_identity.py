@@ -199,13 +199,13 @@ def _imports(path: Path):
                 yield from (f"{mod}.{a.name}" for a in node.names)
 
 
-def test_reports_import_only_the_record_from_verification():
+def test_reports_import_nothing_from_verification():
+    # reports/ renders the record (results.json) alone; reports/ruff.toml bans the import too
     files = sorted((ROOT / "reports").rglob("*.py"))
     assert files
     for f in files:
         for name in _imports(f):
-            if name.startswith("dlsq.verification"):
-                assert name == "dlsq.verification.record", f"{f.name} imports {name}"
+            assert not name.startswith(("dlsq.verification", "dlsq.reports.verification")), f"{f.name} imports {name}"
         text = f.read_text(encoding="utf-8")
         for word in ("get_check", "all_checks", "catalog", "registry"):
             assert word not in text, f"{f.name} mentions {word}"
