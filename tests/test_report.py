@@ -230,7 +230,8 @@ def test_traceability_coverage_and_consistency(html):
 def test_print_stylesheet_and_black_and_white_verdicts(html):
     css = html[html.index("<style>"):html.index("</style>")]
     pr = css[css.index("@media print"):]
-    assert "break-before: page" in pr and "article.req" in pr
+    assert re.search(r"figure[^{]*\{ break-inside: avoid", pr) and "overflow-wrap: anywhere" in pr
+    assert 'counter(page) " of " counter(pages)' in css and "@bottom-left" in css     # margin boxes
     # verdicts differ by text and border pattern, not only colour
     assert re.search(r"\.v-fail \{[^}]*double", css) and re.search(r"\.v-waived \{[^}]*dashed", css)
 
