@@ -49,20 +49,30 @@ FIGURES = {
     "bode": ("Closed-loop Bode magnitude (paper Fig. 7)",
              "|T(jω)| in dB of the 8 extreme valve cases (vertices of the Eq. 7 box; colour and line style "
              "per vertex), the grey hatched envelope (min/max) over the seeded random samples, and the "
-             "tracking bounds T_L (dashed) and T_U (solid) of Eq. 9. Bottom axis Hz, top axis rad/s; "
-             "dotted line: 200 Hz."),
+             "tracking bounds T_L (dashed) and T_U (solid) of Eq. 9, with the bandwidth requirement's limit "
+             "(dash-dot) at its -3 dB level (dotted) and the worst bandwidth (star). Bottom axis Hz, top axis "
+             "rad/s. Panel (b), on its own scale so a small violation shows: how far |T| lies outside "
+             "T_L..T_U (dB, positive outside), the tracking requirement's limit (dash-dot), the end of its "
+             "judged band (dotted) and its recorded worst case (star)."),
     "nichols": ("Nichols chart of the loop L = G P (paper Fig. 6)",
                 "Phase (deg) and magnitude (dB) of L(jω) for the 8 vertices and the nominal plant (thick), "
                 "with the 2 dB M-circle (hatched): points inside have |L/(1+L)| > 2 dB. "
                 "Open circles: the vertices at 904 rad/s, the template the paper reports as slightly "
-                "penetrating the circle (Sec. 3.2). + marks the critical point (-180 deg, 0 dB)."),
+                "penetrating the circle (Sec. 3.2). + marks the critical point (-180 deg, 0 dB). Thick "
+                "segments: the gain-margin limit (L must cross -180 deg below it) and the phase-margin "
+                "limit (L must cross 0 dB to the right of it), when those requirements are in the set."),
     "step": ("Force step responses (paper Fig. 8)",
              "Unit-step responses of T = F L/(1+L) (force normalised by the commanded force) of the 8 vertices, "
              "the envelope over the seeded random samples (grey hatched), and the step responses of T_L "
-             "(dashed) and T_U (solid)."),
+             "(dashed) and T_U (solid), with the overshoot limit (dash-dot) and the worst overshoot (dotted), "
+             "the settling band (shaded) and the worst settling time (dotted)."),
     "integrated_simulation": ("Aircraft-integrated simulation (paper Fig. 9)",
                               "Time histories of the integrated pitch-axis simulation (as provided by "
-                              "models.integrated.simulation_evidence), one row per signal."),
+                              "models.integrated.simulation_evidence), one row per signal; shaded: the n_z "
+                              "settling band and (c) the peak replication-error tolerance around the "
+                              "demanded moment, dash-dot: the settling-time limit. The RMS-error, spread "
+                              "and travel-following limits are single numbers, not lines: their values "
+                              "are in the requirement sections."),
     "qft": ("QFT templates and bounds (paper Sec. 3.2)",
             "Plant templates and bounds on the Nichols plane (as provided by models.qft.qft_evidence)."),
 }
@@ -133,7 +143,8 @@ def _shared_figures(ev: dict, limits: dict, plots) -> tuple[dict, list]:
                 figs[key] = Markup(fn(ev, limits))
             except Exception as exc:
                 problems.append(f"figure {key}: {type(exc).__name__}: {exc}")
-    for key, fn in (("integrated_simulation", plots.integrated_figure), ("qft", plots.qft_figure)):
+    for key, fn in (("integrated_simulation", lambda d: plots.integrated_figure(d, limits)),
+                    ("qft", plots.qft_figure)):
         if isinstance(ev.get(key), dict):
             try:
                 s = fn(ev[key])

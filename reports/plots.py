@@ -103,7 +103,7 @@ def bode_figure(ev: dict, limits: dict | None = None) -> str:
     hz = _f(ev["frequency"]["hz"])
     cl = ev["closed_loop"]
     track = _first(limits, "tracking_envelope")
-    fig, (ax, ax2) = _figure(7.2, 6.6, nrows=2, top=0.89, bottom=0.08, hspace=0.42, height_ratios=(1.6, 1.0))
+    fig, (ax, ax2) = _figure(7.2, 6.6, nrows=2, top=0.86, bottom=0.08, hspace=0.42, height_ratios=(1.6, 1.0))
     ax.fill_between(hz, _f(cl["envelope_min_db"]), _f(cl["envelope_max_db"]), color="0.82", hatch="...",
                     edgecolor="0.6", linewidth=0.0, label=_envelope_label(ev))
     for (c, d), lab, row in zip(VERTEX_STYLES, ev["vertices"]["labels"], cl["vertices_db"]):
@@ -128,7 +128,7 @@ def bode_figure(ev: dict, limits: dict | None = None) -> str:
     ax.set_ylabel("|T(jω)| (dB)")
     top = ax.secondary_xaxis("top", functions=(lambda f: f * 2 * math.pi, lambda w: w / (2 * math.pi)))
     top.set_xlabel("frequency (rad/s)")
-    ax.set_title("(a) closed-loop magnitude |T| = |F L/(1+L)|", fontsize=9, pad=26)
+    fig.suptitle("(a) closed-loop magnitude |T| = |F L/(1+L)|", fontsize=9, y=0.995, va="top")
     ax.legend(loc="lower left", ncol=3, fontsize=6.5)
     # (b) the excursion outside the tracking bounds, on its own scale
     with np.errstate(invalid="ignore"):
@@ -332,10 +332,11 @@ def series_figure(data: dict, title: str, salt: str) -> str | None:
 
 
 @_with_rc
-def integrated_figure(data: dict) -> str | None:
+def integrated_figure(data: dict, limits: dict | None = None) -> str | None:
     """Aircraft-integrated simulation of ``models.simulate.simulation_evidence`` (paper Fig. 9), one
-    colour/line style per extreme valve case: (a) normal load factor, (b) DDV deflection and
-    load-actuator rotation, (c) demanded and replicated hinge moment.  None for other shapes."""
+    colour/line style per extreme valve case: (a) normal load factor with the n_z settling band and
+    time limit, (b) DDV deflection and load-actuator rotation, (c) demanded and replicated hinge
+    moment with the peak-error tolerance around the demand.  None for other shapes."""
     cases = data.get("cases")
     if not isinstance(cases, list) or not cases or "time_s" not in data:
         return series_figure(data, "Integrated simulation", "integrated")
@@ -355,10 +356,12 @@ def integrated_figure(data: dict) -> str | None:
             axes[1].plot(t, _f(c["load_actuator_deflection_deg"]), color=col, linestyle="--", linewidth=1.0)
         if "moment_replicated_lbf_in" in c:
             axes[2].plot(t, _f(c["moment_replicated_lbf_in"]), color=col, linestyle=dash, linewidth=1.0)
+    _simulation_limits(axes, t, cases, data, limits)
     if "moment_demand_lbf_in" in cases[0]:
         axes[2].plot(t, _f(cases[0]["moment_demand_lbf_in"]), color="black", linewidth=2.2, alpha=0.6,
                      label=f"demanded ({cases[0].get('label', '#0')})")
-        axes[2].legend(loc="best", fontsize=7)
+    if axes[2].get_legend_handles_labels()[0]:
+        axes[2].legend(loc="lower right", fontsize=7)
     axes[0].set_ylabel(f"n_z ({units.get('nz_g', 'g')})")
     axes[0].set_title("(a) normal load factor")
     axes[0].legend(loc="best", ncol=4, fontsize=6.5)
@@ -368,6 +371,31 @@ def integrated_figure(data: dict) -> str | None:
     axes[2].set_title("(c) hinge moment: demanded (thick grey) and replicated per case")
     axes[2].set_xlabel("time (s)")
     return svg(fig, "integrated")
+
+
+def _simulation_limits(axes, t, cases, data: dict, limits: dict | None) -> None:
+    """The limits of the integrated-simulation requirements that are lines on these axes: the n_z
+    settling band and time (nz_command_settling), the peak replication error as a band around the
+    demanded moment (hinge_moment_peak_error: |F R_H - M_h| <= limit % of max |M_h|)."""
+    st = _first(limits, "nz_command_settling")
+    if st is not None:
+        o = st.get("options") or {}
+        cmd = float(o.get("command_g", data.get("command_g", 1.0)))
+        band = float(o.get("band_pct", 5.0)) / 100.0 * abs(cmd)
+        other = o.get("variant") not in (None, data.get("variant"))
+        note = f" ({o['variant']} variant judged)" if other else ""
+        axes[0].axhspan(cmd - band, cmd + band, color="#2e7d32", alpha=0.12, linewidth=0,
+                        label=f"{st['id']}: ±{o.get('band_pct', 5.0):g} % band{note}")
+        if st.get("value") is not None:
+            axes[0].axvline(float(st["value"]), color="#2e7d32", linestyle="-.", linewidth=1.4,
+                            label=_limit_label(st, "settling time"))
+    pk = _first(limits, "hinge_moment_peak_error")
+    if pk is not None and pk.get("value") is not None and "moment_demand_lbf_in" in cases[0]:
+        dem = _f(cases[0]["moment_demand_lbf_in"])
+        tol = float(pk["value"]) / 100.0 * float(np.nanmax(np.abs(dem)))
+        axes[2].fill_between(t, dem - tol, dem + tol, color="#b71c1c", alpha=0.12, linewidth=0,
+                             label=f"{pk['id']}: ±{float(pk['value']):g} % of the peak demand "
+                                   f"({cases[0].get('label', '#0')})")
 
 
 def _qft_colours(n: int):
