@@ -315,3 +315,23 @@ def test_figures_are_chosen_by_check_then_kind_then_target():
     assert figure_keys_for("some_sim_check", "integrated_simulation", "simulation") == ("integrated_simulation",)
     assert figure_keys_for("new_check", "closed_loop", "frequency") == ("bode",)
     assert figure_keys_for(None, None, None) == ()
+
+
+def test_shared_scatter_figure_draws_what_a_fresh_one_draws(rig):
+    # the report reuses one figure for every scatter plot (FigurePool): each output must equal the
+    # fresh figure's, whatever was drawn before it (different sizes, limits, worst cases, ranges)
+    from dlsq.reports.plots import FigurePool, scatter_figure
+
+    rng = np.random.default_rng(5)
+    cases = []
+    for k, (n, crit) in enumerate(((400, (">=", 35.0, "Hz")), (12, ("<=", 2.0, "dB")), (300, ("<", 1.5, "%")))):
+        x = rig.box.to_unit(rng.random((n, 3)))
+        req = _req(f"R-{k}", "t", "bandwidth", "closed_loop", crit)
+        o = _outcome(req, "pass", (k + 1) * 10.0 + x[:, k] * 10 ** k, x)
+        data = E.jsonable(E._per_requirement([], [o])[req.id])
+        worst = {"flow_gain": x[0, 0], "natural_frequency_hz": x[0, 1] / (2 * np.pi), "damping": x[0, 2],
+                 "value": float(data["metric"][0])} if k != 1 else None
+        cases.append((req.id, data, worst))
+    pool = FigurePool()
+    for rid, data, worst in cases + cases[::-1]:
+        assert scatter_figure(rid, data, worst, pool=pool) == scatter_figure(rid, data, worst)
