@@ -7,7 +7,6 @@ Numbers are formatted here (no ``None``, ``null`` or ``[]`` reaches the page).
 """
 from __future__ import annotations
 
-import json
 import math
 import re
 from pathlib import Path
@@ -85,7 +84,7 @@ def figure_keys_for(check: str | None, target: str | None, kind: str | None) -> 
 def _kv_text(d) -> str:
     if not isinstance(d, dict):
         return "" if d is None else str(d)
-    return ", ".join(f"{k}: {json.dumps(v, sort_keys=True, default=str)}" for k, v in d.items())
+    return "; ".join(f"{k}: {plain_text(v)}" for k, v in d.items())
 
 
 def method_text(entry: dict | None, method: str) -> str:

@@ -185,11 +185,11 @@ def _progress_printer():
     return Progress(sys.stderr, tty=True).requirement
 
 
-def _render_html(qualification, outputs: dict) -> str:
+def _render_html(record: dict) -> str:
     """The run's report, rendered from its record exactly as ``dlsq report`` renders results.json."""
     from .report_cli import render_record
 
-    return render_record(qualification.to_json(outputs=outputs))
+    return render_record(record)
 
 
 def _print_warnings(command: str, warnings) -> None:
@@ -266,9 +266,11 @@ def _cmd_qualify(args, argv) -> int:
     junit = junit_xml(q).encode("utf-8")
     files["junit.xml"] = junit
     outputs = {"junit.xml": sha256_bytes(junit)}
-    files["report.html"] = _render_html(q, dict(outputs)).encode("utf-8")
+    record = q.to_json(outputs=outputs)     # results.json, less the report's own SHA-256
+    files["report.html"] = _render_html(record).encode("utf-8")
     outputs["report.html"] = sha256_bytes(files["report.html"])
-    results = json.dumps(q.to_json(outputs=outputs), indent=2, allow_nan=False) + "\n"
+    record["outputs"] = dict(outputs)
+    results = json.dumps(record, indent=2, allow_nan=False) + "\n"
     files["results.json"] = results.encode("utf-8")
 
     for w in q.configuration.get("warnings", ()):
