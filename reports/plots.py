@@ -452,7 +452,7 @@ def qft_figure(data: dict) -> str | None:
     tpls = [t for t in data.get("templates") or [] if isinstance(t, dict) and isinstance(t.get("boundary"), dict)]
     if not tpls:
         return None
-    fig, (ax1, ax2) = _figure(7.2, 8.4, nrows=2, top=0.96, bottom=0.06, hspace=0.22)
+    fig, (ax1, ax2) = _figure(7.2, 8.4, nrows=2, top=0.96, bottom=0.06, hspace=0.22, right=0.93)
     omegas = [float(t.get("omega_rad_s", 0.0)) for t in tpls]
     colours = dict(zip(omegas, _qft_colours(len(omegas))))
     for t, w in zip(tpls, omegas):
@@ -466,15 +466,24 @@ def qft_figure(data: dict) -> str | None:
     ax1.set_ylabel("|P(jω)| (dB)")
     ax1.set_title("Plant templates at the template frequencies (dot: nominal plant)")
     ax1.legend(loc="best", fontsize=6, ncol=4, title="ω_T", title_fontsize=6.5)
+    edge = []
     for tb in data.get("tracking_bounds") or []:
         w = float(tb.get("omega_rad_s", 0.0))
         ph, bd = _f(tb["phase_deg"]), _f(tb["bound_db"])
         ax2.plot(ph, bd, color=colours.get(w, "black"), linewidth=1.2)
         ok = np.isfinite(ph) & np.isfinite(bd) & (ph >= -360.0) & (ph <= 0.0) & (bd >= -40.0) & (bd <= 50.0)
-        if ok.any():                   # direct label at the bound's highest visible point
-            i = int(np.flatnonzero(ok)[np.argmax(bd[ok])])
-            ax2.annotate(f"{w:g}", (ph[i], bd[i]), xytext=(0, 2), textcoords="offset points", fontsize=6,
-                         color=colours.get(w, "black"), ha="center", va="bottom")
+        if ok.any():                   # where the bound leaves the chart on the right
+            i = int(np.flatnonzero(ok)[np.argmax(ph[ok])])
+            edge.append((float(bd[i]), w))
+    # direct labels at the right edge, pushed apart so that none overlaps its neighbour
+    y_prev = -np.inf
+    for y, w in sorted(edge):
+        y_prev = max(y, y_prev + 2.8)
+        ax2.annotate(f"{w:g}", (0.0, y_prev), xytext=(3, 0), textcoords="offset points", fontsize=6,
+                     color=colours.get(w, "black"), ha="left", va="center", annotation_clip=False)
+    if edge:
+        ax2.annotate("ω_T, rad/s", (0.0, 50.0), xytext=(3, 2), textcoords="offset points", fontsize=6,
+                     ha="left", va="bottom", annotation_clip=False)
     for sb in data.get("stability_bounds") or []:
         w = float(sb.get("omega_rad_s", 0.0))
         for seg in sb.get("segments") or []:

@@ -139,18 +139,25 @@ def _certificate_view(entry: dict, unit: str) -> dict | None:
             "reason": c.get("reason", "")}
 
 
-def _waiver_view(w) -> dict | None:
+def _waiver_view(w, paths: dict | None = None) -> dict | None:
     if not w:
         return None
+    paths = paths or {}
     return {
         "status": w.get("status", "applied"), "note": w.get("note", ""), "requirement": w.get("requirement", ""),
         "scope": w.get("scope_text") or (w.get("scope") if isinstance(w.get("scope"), str)
                                          else _kv_text(w.get("scope"))),
         "justification": w.get("justification", ""), "approved_by": w.get("approved_by", ""),
         "date": w.get("date", ""), "expires": w.get("expires", ""), "source": w.get("source", ""),
-        "file": w.get("file", ""), "line": w.get("line"),
-        "others": [_waiver_view(o) for o in w.get("others", []) or []],
+        "file": _shown_path(w.get("file", ""), paths), "line": w.get("line"),
+        "others": [_waiver_view(o, paths) for o in w.get("others", []) or []],
     }
+
+
+def _shown_path(path: str, paths: dict) -> str:
+    """An input path as the record's ``input_paths`` shows it (relative to its repository); only
+    the record decides (no look at the file system: the same record, the same page)."""
+    return paths.get(path, path) if path else ""
 
 
 def words(rec: dict) -> dict:
@@ -217,7 +224,7 @@ def requirement_views(rec: dict, figures_present: set) -> list:
             "certificate": _certificate_view(e, unit), "certified": bool(e.get("certified")),
             "partition": e.get("certificate_partition") or [],
             "certificate_raw": dict(e.get("certificate") or {}), "options_raw": dict(e.get("options") or {}),
-            "waiver": _waiver_view(e.get("waiver")),
+            "waiver": _waiver_view(e.get("waiver"), rec.get("input_paths")),
             "figures": [k for k in figure_keys_for(check, target, kind) if k in figures_present],
             "has_scatter": rid in per_req_ev and rid not in measured_ev,
             "pytest_id": pytest_node_id(rid, inputs),
