@@ -144,8 +144,10 @@ def _shared_figures(ev: dict, limits: dict, plots) -> tuple[dict, list]:
                 figs[key] = Markup(fn(ev, limits))
             except Exception as exc:
                 problems.append(f"figure {key}: {type(exc).__name__}: {exc}")
-    for key, fn in (("integrated_simulation", lambda d: plots.integrated_figure(d, limits)),
-                    ("qft", plots.qft_figure)):
+    from . import system_plots
+
+    for key, fn in (("integrated_simulation", lambda d: system_plots.integrated_figure(d, limits)),
+                    ("qft", system_plots.qft_figure)):
         if isinstance(ev.get(key), dict):
             try:
                 s = fn(ev[key])

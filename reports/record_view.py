@@ -177,7 +177,8 @@ def requirement_views(rec: dict, figures_present: set) -> list:
     w = words(rec)
     ev = rec.get("evidence") or {}
     per_req_ev, measured_ev = ev.get("requirements") or {}, ev.get("measured") or {}
-    inputs = rec.get("inputs") or {}
+    paths = rec.get("input_paths") or {}
+    inputs = {paths.get(k, k): v for k, v in (rec.get("inputs") or {}).items()}   # repository-relative
     parents_of = {rid: [p["id"] if isinstance(p, dict) else p for p in (rows.get(rid) or {}).get("parents", ())]
                   or list((entries.get(rid) or {}).get("derived_from") or ()) for rid in order}
     known = set(order)

@@ -299,7 +299,7 @@ def test_record_without_evidence_or_outcomes_still_renders(rig, q):
 
 
 def test_generic_time_history_figure():
-    from dlsq.reports.plots import series_figure
+    from dlsq.reports.system_plots import series_figure
 
     svg = series_figure({"time_s": [0.0, 1.0, 2.0], "units": {"a": "g"}, "a": [1.0, 2.0, None],
                          "b": {"rows": [[1.0, 2.0, 3.0], [2.0, 3.0, 4.0]]}, "skip": [1.0]}, "T", "hist")
