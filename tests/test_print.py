@@ -88,12 +88,51 @@ def _overflow(exe, html: str, tmp: Path, name: str, width: int) -> dict:
 
 
 @pytest.fixture(scope="module")
-def default_report(tmp_path_factory):
+def default_run(tmp_path_factory) -> Path:
     """The default qualification (the shipped rig and requirement set), run as `dlsq qualify` does."""
     out = tmp_path_factory.mktemp("print") / "qualification"
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         assert main(["qualify", "--out", str(out)]) in (0, 1)
-    return (out / "report.html").read_text(encoding="utf-8")
+    return out
+
+
+@pytest.fixture(scope="module")
+def default_report(default_run) -> str:
+    return (default_run / "report.html").read_text(encoding="utf-8")
+
+
+@pytest.fixture(scope="module")
+def default_record(default_run) -> dict:
+    return json.loads((default_run / "results.json").read_text(encoding="utf-8"))
+
+
+#: checks whose limit is a line on a shared figure, and the figure's aria-label
+DRAWN = {"bandwidth": "bode", "tracking_envelope": "bode", "gain_margin": "nichols", "phase_margin": "nichols",
+         "m_circle_peak": "nichols", "overshoot": "step", "settling_time": "step",
+         "nz_command_settling": "integrated", "hinge_moment_peak_error": "integrated"}
+
+
+def test_every_limit_of_the_default_set_is_drawn_in_its_figure(default_report, default_record):
+    seen = 0
+    for r in default_record["requirements"]:
+        fig = DRAWN.get(r["check"])
+        if fig is None:
+            continue
+        svg = default_report[default_report.index(f'aria-label="{fig}"'):]
+        svg = svg[:svg.index("</svg>")]
+        assert f"{r['id']}: " in svg, (r["id"], fig)
+        seen += 1
+    assert seen >= 8
+
+
+def test_first_printed_page_states_what_was_qualified(browser, default_report, tmp_path):
+    if shutil.which("pdftotext") is None:
+        pytest.skip("pdftotext (poppler-utils) is not installed")
+    pdf = _print(browser, default_report, tmp_path, "first")
+    first = subprocess.run(["pdftotext", "-f", "1", "-l", "1", str(pdf), "-"], capture_output=True, text=True,
+                           timeout=60).stdout
+    for text in ("UNCONTROLLED COPY", "Requirement set", "Verdicts", "Configuration ID", "Method", "page 1 of"):
+        assert text in first, text
 
 
 @pytest.mark.parametrize("size", [None, "A4"])         # None: Chromium's default paper, US letter
