@@ -312,7 +312,17 @@ def summary_view(rec: dict, views: list) -> dict:
     """What was qualified: rig, requirement set, software, method counts."""
     rs = rec.get("requirement_set") or {}
     n = rs.get("count", len(views))
-    complete = rs.get("complete")
+    complete = (not rs["partial"]) if isinstance(rs.get("partial"), bool) else rs.get("complete")
+    declared = rs.get("declared") if isinstance(rs.get("declared"), dict) else None
+    if declared and declared.get("error"):
+        declared_text = str(declared["error"])
+    elif declared:
+        declared_text = (f"{declared.get('source') or declared.get('path') or '—'}: "
+                         f"{declared.get('count', '—')} requirements, fingerprint {declared.get('fingerprint') or '—'}"
+                         + (f"; {rs['of_declared']} of them qualified as declared" if rs.get("of_declared") is not None
+                            else ""))
+    else:
+        declared_text = ""
     software = rec.get("software") or {}
     methods: dict = {}
     for v in views:
@@ -322,6 +332,9 @@ def summary_view(rec: dict, views: list) -> dict:
         "set_fingerprint": rs.get("fingerprint") or "", "set_recorded": bool(rs),
         "set_complete": ("complete" if complete is True else "PARTIAL" if complete is False else "not recorded"),
         "set_synthetic": bool(rs.get("synthetic")),
+        "set_declared": declared_text,
+        "set_outside": list(rs.get("outside_declared") or ()), "set_changed": list(rs.get("changed") or ()),
+        "set_synthetic_ids": list(rs.get("synthetic_requirements") or ()),
         "software": ", ".join(f"{k} {v}" for k, v in software.items() if k in ("dlsq", "python", "numpy", "scipy",
                                                                                "control")) or "—",
         "methods": sorted(methods.items()),

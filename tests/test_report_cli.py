@@ -185,12 +185,20 @@ def test_summary_names_the_requirement_set_and_the_method_column(runs):
     for r in res["requirements"]:
         word = "certified" if r["certified"] else "sampled"
         assert re.search(rf'#req-{r["id"]}">.*?<td class="method">{r["method"]}, {word}</td>', table), r["id"]
-    # a record naming its requirement set (issue 19's field): name, count, fingerprint, complete/partial
-    named = dict(res, requirement_set={"name": "Nam & Hong 2002", "path": "requirements", "count": 3,
-                                       "fingerprint": "ab" * 32, "complete": False, "synthetic": False})
+    # a record naming its requirement set (issue 19's field): name, count, fingerprint, partial,
+    # the rig's declared set, synthetic evidence
+    named = dict(res, requirement_set={
+        "name": "Nam & Hong 2002", "path": "requirements", "count": 3, "fingerprint": "ab" * 32, "partial": True,
+        "declared": {"source": "shipped set", "path": "requirements", "count": 16, "fingerprint": "cd" * 32},
+        "of_declared": 3, "outside_declared": [], "changed": ["DLS-FRQ-001"], "synthetic": True,
+        "synthetic_requirements": ["DLS-MEA-001"]})
     page = render_html(named)
     summary = page[page.index('id="summary"'):page.index('id="requirements"')]
     assert "Nam &amp; Hong 2002" in summary and "ab" * 32 in summary and "PARTIAL" in summary
+    assert "shipped set: 16 requirements, fingerprint " + "cd" * 32 in summary and "3 of them" in summary
+    assert "changed from it</strong>: DLS-FRQ-001" in summary and "DLS-MEA-001</strong> rest on" in summary
+    complete = render_html(dict(res, requirement_set=dict(named["requirement_set"], partial=False)))
+    assert "<strong>complete</strong>" in complete[complete.index('id="summary"'):complete.index('id="requirements"')]
 
 
 def test_figures_draw_every_limit_that_applies(runs):
