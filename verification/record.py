@@ -148,10 +148,10 @@ class Outcome:
             "error": self.error,
             "duration_s": self.duration_s,
             "fingerprint": self.fingerprint,
+            "certificate_partition": [list(c) for c in self.certificate_partition],
             "certificate": self.certificate,
             "certified": self.certified,
             "statistics": dict(self.statistics),
-            "certificate_partition": [list(c) for c in self.certificate_partition],
         }
         if per_sample:
             out["per_sample"] = self.per_sample
@@ -175,12 +175,12 @@ class Qualification:
     identity: dict = field(default_factory=dict)
     # path -> {"state": tracked-clean | modified | untracked | outside any repository, "repository", "commit"}
     input_versions: dict = field(default_factory=dict)
-    # verification.traceability.build: matrix rows, coverage, check definitions, verdict words
-    traceability: dict = field(default_factory=dict)
-    baseline: dict | None = None    # verification.diff.compare(baseline, this run) under --baseline
     #: document control (``dlsq qualify --document FILE``, verification.document_control): title,
     #: number, revision, applicability, prepared/reviewed/approved, distribution; None: uncontrolled
     document: dict | None = None
+    # verification.traceability.build: matrix rows, coverage, check definitions, verdict words
+    traceability: dict = field(default_factory=dict)
+    baseline: dict | None = None    # verification.diff.compare(baseline, this run) under --baseline
 
     @property
     def dirty(self) -> bool:
@@ -268,6 +268,7 @@ class Qualification:
             "inputs": dict(self.inputs),
             "input_versions": dict(self.input_versions),
             "input_paths": input_paths(self.input_versions),
+            "document": self.document,
             "dirty": self.dirty,
             "identity": dict(self.identity),
             "software": dict(self.software),
@@ -278,7 +279,6 @@ class Qualification:
             "traceability": dict(self.traceability),
             "evidence": dict(self.evidence),
             "outputs": dict(outputs or {}),
-            "document": self.document,
         }
         if self.baseline is not None:
             out["baseline"] = dict(self.baseline)
