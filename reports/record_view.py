@@ -332,7 +332,7 @@ def summary_view(rec: dict, views: list) -> dict:
         "set_fingerprint": rs.get("fingerprint") or "", "set_recorded": bool(rs),
         "set_complete": ("complete" if complete is True else "PARTIAL" if complete is False else "not recorded"),
         "set_synthetic": bool(rs.get("synthetic")),
-        "set_declared": declared_text,
+        "set_declared": declared_text, "set_words": [str(w) for w in rs.get("words") or ()],
         "set_outside": list(rs.get("outside_declared") or ()), "set_changed": list(rs.get("changed") or ()),
         "set_synthetic_ids": list(rs.get("synthetic_requirements") or ()),
         "software": ", ".join(f"{k} {v}" for k, v in software.items() if k in ("dlsq", "python", "numpy", "scipy",

@@ -191,11 +191,12 @@ def test_summary_names_the_requirement_set_and_the_method_column(runs):
         "name": "Nam & Hong 2002", "path": "requirements", "count": 3, "fingerprint": "ab" * 32, "partial": True,
         "declared": {"source": "shipped set", "path": "requirements", "count": 16, "fingerprint": "cd" * 32},
         "of_declared": 3, "outside_declared": [], "changed": ["DLS-FRQ-001"], "synthetic": True,
-        "synthetic_requirements": ["DLS-MEA-001"]})
+        "synthetic_requirements": ["DLS-MEA-001"], "words": ["partial: 3 of 16", "synthetic evidence"]})
     page = render_html(named)
     summary = page[page.index('id="summary"'):page.index('id="requirements"')]
     assert "Nam &amp; Hong 2002" in summary and "ab" * 32 in summary and "PARTIAL" in summary
     assert "shipped set: 16 requirements, fingerprint " + "cd" * 32 in summary and "3 of them" in summary
+    assert "</strong> (partial: 3 of 16; synthetic evidence)</p>" in summary
     assert "changed from it</strong>: DLS-FRQ-001" in summary and "DLS-MEA-001</strong> rest on" in summary
     complete = render_html(dict(res, requirement_set=dict(named["requirement_set"], partial=False)))
     assert "<strong>complete</strong>" in complete[complete.index('id="summary"'):complete.index('id="requirements"')]
