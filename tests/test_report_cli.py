@@ -307,3 +307,12 @@ def test_reqif_trace_links_and_schema(tmp_path):
         schema.validate(str(target))
     finally:
         os.chdir(cwd)
+
+
+def test_page_label_is_a_safe_css_string():
+    # the document number goes into the page's <style> (margin boxes): every character but letters,
+    # digits, space and -._ is a CSS escape, so no text can close the string or the element
+    from dlsq.reports.html import css_string
+
+    text = str(css_string('QR-1 rev. "A"</style><script>x</script>\\'))
+    assert text == '"QR-1 rev. \\22 A\\22 \\3c \\2f style\\3e \\3c script\\3e x\\3c \\2f script\\3e \\5c "'
