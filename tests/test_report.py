@@ -230,7 +230,8 @@ def test_traceability_coverage_and_consistency(html):
 def test_print_stylesheet_and_black_and_white_verdicts(html):
     css = html[html.index("<style>"):html.index("</style>")]
     pr = css[css.index("@media print"):]
-    assert "break-before: page" in pr and "article.req" in pr
+    assert re.search(r"figure[^{]*\{ break-inside: avoid", pr) and "overflow-wrap: anywhere" in pr
+    assert 'counter(page) " of " counter(pages)' in css and "@bottom-left" in css     # margin boxes
     # verdicts differ by text and border pattern, not only colour
     assert re.search(r"\.v-fail \{[^}]*double", css) and re.search(r"\.v-waived \{[^}]*dashed", css)
 
@@ -298,7 +299,7 @@ def test_record_without_evidence_or_outcomes_still_renders(rig, q):
 
 
 def test_generic_time_history_figure():
-    from dlsq.reports.plots import series_figure
+    from dlsq.reports.system_plots import series_figure
 
     svg = series_figure({"time_s": [0.0, 1.0, 2.0], "units": {"a": "g"}, "a": [1.0, 2.0, None],
                          "b": {"rows": [[1.0, 2.0, 3.0], [2.0, 3.0, 4.0]]}, "skip": [1.0]}, "T", "hist")
@@ -314,3 +315,23 @@ def test_figures_are_chosen_by_check_then_kind_then_target():
     assert figure_keys_for("some_sim_check", "integrated_simulation", "simulation") == ("integrated_simulation",)
     assert figure_keys_for("new_check", "closed_loop", "frequency") == ("bode",)
     assert figure_keys_for(None, None, None) == ()
+
+
+def test_shared_scatter_figure_draws_what_a_fresh_one_draws(rig):
+    # the report reuses one figure for every scatter plot (FigurePool): each output must equal the
+    # fresh figure's, whatever was drawn before it (different sizes, limits, worst cases, ranges)
+    from dlsq.reports.plots import FigurePool, scatter_figure
+
+    rng = np.random.default_rng(5)
+    cases = []
+    for k, (n, crit) in enumerate(((400, (">=", 35.0, "Hz")), (12, ("<=", 2.0, "dB")), (300, ("<", 1.5, "%")))):
+        x = rig.box.to_unit(rng.random((n, 3)))
+        req = _req(f"R-{k}", "t", "bandwidth", "closed_loop", crit)
+        o = _outcome(req, "pass", (k + 1) * 10.0 + x[:, k] * 10 ** k, x)
+        data = E.jsonable(E._per_requirement([], [o])[req.id])
+        worst = {"flow_gain": x[0, 0], "natural_frequency_hz": x[0, 1] / (2 * np.pi), "damping": x[0, 2],
+                 "value": float(data["metric"][0])} if k != 1 else None
+        cases.append((req.id, data, worst))
+    pool = FigurePool()
+    for rid, data, worst in cases + cases[::-1]:
+        assert scatter_figure(rid, data, worst, pool=pool) == scatter_figure(rid, data, worst)
