@@ -179,7 +179,13 @@ def test_document_warnings_for_missing_review_and_approval(tmp_path):
 def test_summary_names_the_requirement_set_and_the_method_column(runs):
     _, res, html = runs["plain"]
     summary = html[html.index('id="summary"'):html.index('id="requirements"')]
-    assert "3 requirements" in summary and "not recorded" in summary     # no requirement_set in this record
+    # the run's own record names its requirement set (issue 19): 3 of the rig's 16, so partial
+    rs = res["requirement_set"]
+    assert rs["count"] == 3 and rs["partial"] is True
+    assert "3 requirements" in summary and rs["fingerprint"] in summary and "PARTIAL" in summary
+    old = {k: v for k, v in res.items() if k != "requirement_set"}    # a record from before that field
+    legacy = render_html(old)
+    assert "not recorded" in legacy[legacy.index('id="summary"'):legacy.index('id="requirements"')]
     table = html[html.index('id="requirements"'):html.index('id="figures"')]
     assert "<th>Method</th>" in table
     for r in res["requirements"]:
