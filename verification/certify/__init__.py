@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dlsq.verification.certify import bnb, frequency, stability
+from dlsq.verification.certify import bnb, frequency, stability, timedomain
 from dlsq.verification.certify.structure import NotCertifiable, loop_structure, tail_bound
 
 __all__ = ["Certificate", "certify", "CERTIFIABLE", "DEFAULT_TOLERANCE", "MAX_NODES", "NotCertifiable"]
@@ -38,7 +38,7 @@ DEFAULT_TOLERANCE = 0.05
 MAX_NODES = 300_000
 #: Checks that can be certified.
 CERTIFIABLE = ("stability", "m_circle_peak", "tracking_envelope", "gain_margin", "phase_margin",
-               "steady_state_error")
+               "steady_state_error", "overshoot", "settling_time")
 
 _METHOD = {
     "stability": "zero exclusion of 1 + 1/L on Re s = sigma over value-set polygons of parameter cells",
@@ -47,6 +47,12 @@ _METHOD = {
     "gain_margin": "value-set polygons of 1/L meeting the negative real axis, branch and bound",
     "phase_margin": "value-set polygons of 1/L meeting the unit circle, branch and bound",
     "steady_state_error": "exact: T(0) is monotone in K_qi (endpoints of its range)",
+    "overshoot": ("step-response difference bound (1/pi) int |E(jw)| dw over value-set polygons of parameter "
+                  "cells x frequency segments + exact centre overshoot, branch and bound; floating point with "
+                  "the rounding allowance of docs/certificates.md"),
+    "settling_time": ("step-response difference bound (1/pi) int |E(jw)| dw over value-set polygons of "
+                      "parameter cells x frequency segments + exact centre settling time in the shrunk band, "
+                      "branch and bound; floating point with the rounding allowance of docs/certificates.md"),
 }
 
 
@@ -141,14 +147,23 @@ def _steady_state(st, rig, tol):
 
 
 def certify(rig, spec, *, target: str, options: dict | None = None, criterion=None,
-            tolerance: float = DEFAULT_TOLERANCE, max_nodes: int = MAX_NODES, incumbent=None,
+            tolerance: float | None = None, max_nodes: int | None = None, incumbent=None,
             refine: int = 1) -> Certificate:
     """Certificate of the check ``spec`` (a registry CheckSpec) on ``rig``; never raises.
+
+    ``tolerance`` None: DEFAULT_TOLERANCE (0.1 percentage point for the overshoot, SETTLING_RTOL x
+    the attained worst value for the settling time: ``timedomain``); ``max_nodes`` None: MAX_NODES
+    (``timedomain.MAX_NODES`` for the step metrics).
 
     ``incumbent`` = (value, sample (3,), frequency or None): an attained worst value known
     beforehand (the engine's sampled/searched worst case), used as the starting best value.
     An interval that straddles the limit is refined ``refine`` times with a 5x smaller tolerance;
     if it still straddles, the certificate's verdict is "fail" with that reason."""
+    timed = spec.name in timedomain.METRICS
+    if tolerance is None and not timed:
+        tolerance = DEFAULT_TOLERANCE
+    if max_nodes is None:
+        max_nodes = timedomain.MAX_NODES if timed else MAX_NODES
     cert = _certify(rig, spec, target=target, options=options, criterion=criterion, tolerance=tolerance,
                     max_nodes=max_nodes, incumbent=incumbent)
     for _ in range(refine):
@@ -172,7 +187,8 @@ def _certify(rig, spec, *, target, options, criterion, tolerance, max_nodes, inc
         return _refuse("none", why, tolerance)
     try:
         st = loop_structure(rig)
-        stab = _stability(st, rig, tolerance, max_nodes, incumbent if name == "stability" else None)
+        stab = _stability(st, rig, DEFAULT_TOLERANCE if name in timedomain.METRICS else tolerance, max_nodes,
+                          incumbent if name == "stability" else None)
         if name == "stability":
             verdict, why = _decide(stab.lower, stab.upper, criterion, "max")
             return Certificate(True, method, stab.lower, stab.upper, tolerance, len(stab.leaves), stab.nodes,
@@ -187,11 +203,49 @@ def _certify(rig, spec, *, target, options, criterion, tolerance, max_nodes, inc
             verdict, why = _decide(lo, hi, criterion, "max")
             return Certificate(True, method, lo, hi, tolerance, 1, 2, (0.0, 0.0), verdict, why, tuple(x),
                                box_cells(rig.box)[None])
+        if name in timedomain.METRICS:
+            return _time_domain(st, rig, spec, name, options, criterion, tolerance, max_nodes, incumbent)
         return _frequency(st, rig, spec, name, options, criterion, tolerance, max_nodes, incumbent)
     except NotCertifiable as exc:
-        return _refuse(method, str(exc), tolerance)
+        return _refuse(method, str(exc), _tol_shown(name, tolerance))
     except Exception as exc:  # a proof that crashes proves nothing: say so, keep the qualification going
-        return _refuse(method, f"certificate not computed: {type(exc).__name__}: {exc}", tolerance)
+        return _refuse(method, f"certificate not computed: {type(exc).__name__}: {exc}",
+                       _tol_shown(name, tolerance))
+
+
+def _tol_shown(name, tolerance):
+    """The tolerance a refusal reports (None: the settling time's is relative to a value not reached)."""
+    if tolerance is not None:
+        return tolerance
+    return timedomain.DEFAULT_TOLERANCE if name == "overshoot" else None
+
+
+def _time_domain(st, rig, spec, name, options, criterion, tol, max_nodes, incumbent) -> Certificate:
+    """overshoot / settling_time (``timedomain``), with the consistency check against the sampled
+    worst value: a sampled value above the proved upper end refutes the proof (refused)."""
+    method = _METHOD[name]
+    res = timedomain.certify_step(rig, st, spec, name, options, tol=tol, max_nodes=max_nodes, incumbent=incumbent)
+    x = tuple(res.best_x) if res.best_x is not None else None
+    if not (np.isfinite(res.upper) and np.isfinite(res.lower)):
+        return Certificate(False, method, None, None, res.tolerance if np.isfinite(res.tolerance) else None,
+                           res.cells, res.nodes, res.band, None,
+                           f"node budget ({max_nodes}) spent while part of the box has no finite bound "
+                           "(the value-set cover reaches the critical point, or the shrunk band vanishes)",
+                           x, res.leaves)
+    if incumbent is not None and incumbent[0] is not None and np.isfinite(incumbent[0]) \
+            and not float(incumbent[0]) <= res.upper:
+        return Certificate(False, method, res.lower, res.upper, res.tolerance, res.cells, res.nodes, res.band, None,
+                           f"inconsistent: the sampled worst value {float(incumbent[0]):.6g} lies above the proved "
+                           f"upper end {res.upper:.6g}; no certificate is issued", x, res.leaves)
+    if not res.complete or not res.upper - res.lower <= res.tolerance * (1 + 1e-9):
+        why = (f"node budget ({max_nodes}) spent before the interval reached the tolerance"
+               if not res.complete else "the interval is wider than the tolerance")
+        return Certificate(False, method, res.lower, res.upper, res.tolerance, res.cells, res.nodes, res.band, None,
+                           f"{why}: [{res.lower:.6g}, {res.upper:.6g}] is proved but {res.upper - res.lower:.3g} wide",
+                           x, res.leaves)
+    verdict, why = _decide(res.lower, res.upper, criterion, "max")
+    return Certificate(True, method, res.lower, res.upper, res.tolerance, res.cells, res.nodes, res.band, verdict,
+                       why, x, res.leaves)
 
 
 def _frequency(st, rig, spec, name, options, criterion, tol, max_nodes, incumbent) -> Certificate:
