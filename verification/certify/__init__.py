@@ -204,7 +204,7 @@ def _certify(rig, spec, *, target, options, criterion, tolerance, max_nodes, inc
             return Certificate(True, method, lo, hi, tolerance, 1, 2, (0.0, 0.0), verdict, why, tuple(x),
                                box_cells(rig.box)[None])
         if name in timedomain.METRICS:
-            return _time_domain(st, rig, spec, name, options, criterion, tolerance, max_nodes, incumbent)
+            return _time_domain(st, rig, spec, name, options, criterion, tolerance, max_nodes, incumbent, stab.upper)
         return _frequency(st, rig, spec, name, options, criterion, tolerance, max_nodes, incumbent)
     except NotCertifiable as exc:
         return _refuse(method, str(exc), _tol_shown(name, tolerance))
@@ -220,11 +220,12 @@ def _tol_shown(name, tolerance):
     return timedomain.DEFAULT_TOLERANCE if name == "overshoot" else None
 
 
-def _time_domain(st, rig, spec, name, options, criterion, tol, max_nodes, incumbent) -> Certificate:
+def _time_domain(st, rig, spec, name, options, criterion, tol, max_nodes, incumbent, abscissa) -> Certificate:
     """overshoot / settling_time (``timedomain``), with the consistency check against the sampled
     worst value: a sampled value above the proved upper end refutes the proof (refused)."""
     method = _METHOD[name]
-    res = timedomain.certify_step(rig, st, spec, name, options, tol=tol, max_nodes=max_nodes, incumbent=incumbent)
+    res = timedomain.certify_step(rig, st, spec, name, options, tol=tol, max_nodes=max_nodes, incumbent=incumbent,
+                                  abscissa=abscissa)
     x = tuple(res.best_x) if res.best_x is not None else None
     if not (np.isfinite(res.upper) and np.isfinite(res.lower)):
         return Certificate(False, method, None, None, res.tolerance if np.isfinite(res.tolerance) else None,
@@ -245,7 +246,7 @@ def _time_domain(st, rig, spec, name, options, criterion, tol, max_nodes, incumb
                            x, res.leaves)
     verdict, why = _decide(res.lower, res.upper, criterion, "max")
     return Certificate(True, method, res.lower, res.upper, res.tolerance, res.cells, res.nodes, res.band, verdict,
-                       why, x, res.leaves)
+                       why + res.note, x, res.leaves)
 
 
 def _frequency(st, rig, spec, name, options, criterion, tol, max_nodes, incumbent) -> Certificate:

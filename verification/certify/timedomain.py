@@ -64,16 +64,16 @@ METRICS = {"overshoot": "reference", "settling_time": "band_percent"}
 #: default width of the overshoot certificate (percentage points)
 DEFAULT_TOLERANCE = 0.1
 #: settling time: the certificate's width goal relative to the attained worst value
-SETTLING_RTOL = 0.25
+SETTLING_RTOL = 0.5
 #: node budget (cells x frequency segments) of one time-domain certificate
-MAX_NODES = 4_000_000
+MAX_NODES = 20_000_000
 #: relative allowance covering the rounding of every bound formula (see module docstring)
 ROUND_REL = 1e-12
 #: the kernel's overshoot may miss an excursion beyond its horizon of at most 1e-7 % (docs/metrics.md);
 #: 10x that is added to every centre value used in an upper bound
 KERNEL_SLACK_PP = 1e-6
 #: segments per decade of the frequency cover
-PER_DECADE = 24
+PER_DECADE = 12
 #: largest share of the tolerance the box-wide tail beyond W may take
 TAIL_SHARE = 0.02
 _CHUNK = 60_000          # nodes per vectorised batch (memory: ~45 complex per node in hull_distance)
@@ -149,7 +149,7 @@ SEGMENT_RATIO = 0.1
 MAX_SEGMENTS = 3000
 
 
-def refine_segments(st, box, w1, w2):
+def refine_segments(st, box, w1, w2, sigma: float = 0.0):
     """Bisect the segments on which the value-set motion r exceeds SEGMENT_RATIO dist(-1, hull)
     at a probe point (a zero-width cell): the probes' exact |1 + z| decides how fine it must be."""
     probes = np.vstack([box.vertices(), box.nominal_mid()[None, :]])
@@ -157,7 +157,7 @@ def refine_segments(st, box, w1, w2):
     for _ in range(30):
         m = w1.size
         nodes = Nodes(np.repeat(pc, m, axis=0), np.tile(w1, len(pc)), np.tile(w2, len(pc)))
-        pts, r, _, _ = node_geometry(st, nodes)
+        pts, r, _, _ = node_geometry(st, nodes, sigma)
         d = hull_distance(pts, -1.0)
         bad = ~(r <= SEGMENT_RATIO * d)
         bad = bad.reshape(len(pc), m).any(axis=0)
@@ -174,34 +174,40 @@ def refine_segments(st, box, w1, w2):
                          f"to stay below {SEGMENT_RATIO} of the distance to -1 (a closed-loop pole near the axis?)")
 
 
-def _tail_constants(f, w):
-    """(c, m): |H(jw')| <= c w'^m for every w' >= w (m = #zeros - #poles), or None if w is too low."""
+def _tail_constants(f, w, sg: float = 0.0):
+    """(c, m): |H(-sg + jw')| <= c w'^m for every w' >= w (m = #zeros - #poles), or None if w is too low."""
     a = np.abs(f.poles.imag)
     if a.size and w <= a.max():
         return None
-    c = abs(f.gain) * np.prod(1.0 + np.abs(f.zeros) / w) / np.prod(1.0 - a / w)
+    c = _up(abs(f.gain) * np.prod(1.0 + (np.abs(f.zeros) + sg) / w) / np.prod(1.0 - a / w))
     return c, f.zeros.size - f.poles.size
 
 
-def tail_integral(st, box, w: float, kmax: float) -> float:
-    """Bound of int_w^inf |E(jw')| dw' for every member of the box (inf if not proved at this w).
+def tail_integral(st, box, w: float, kmax: float, sigma: float = 0.0) -> float:
+    """Bound of int_w^inf |E(sigma + jw')| dw' for every member of the box (inf if not proved at this w).
 
-    |E| <= (|T_p| + k |T_c|)/w', |T| <= |F|/(|z| - 1), |z| >= C w'^rho for w' >= w (structure:
-    |1 - alpha' w^2 + j beta' w| >= alpha'_min w^2 - 1, |jw - p| >= w - |Im p|, |jw - z| <= w + |z|),
-    |F| <= Fs (proper F).  With C w^rho >= 2: int <= (1 + k_max) 2 Fs / (C rho w^rho)."""
+    |E| <= (|T_p| + k |T_c|)/|s|, |s| >= w', |T| <= |F|/(|z| - 1), and for w' >= w (``structure``'s
+    tail argument on the line Re s = sigma <= 0): |s - p| >= w' - |Im p|, |s - z| <= w' + |sigma| + |z|,
+    |1 + beta' s + alpha' s^2| >= alpha'_min w'^2 - beta'_max (w' + |sigma|) - 1, so |z| >= C w'^rho
+    (rho = the relative degree of L) and |F| <= Fs (proper F).  With C w^rho >= 2:
+    int <= (1 + k_max) 2 Fs / (C rho w^rho)."""
     u1 = 1.0 / box.high_array[1]
-    if w * u1 <= 1.0:
+    a1 = u1 * u1
+    bmax = 2.0 * box.high_array[2] / box.low_array[1]
+    sg = abs(float(sigma))
+    lead = 1.0 - bmax * (1.0 + sg / w) / (a1 * w) - 1.0 / (a1 * w * w)
+    if not lead > 0:
         return np.inf
-    kk = _tail_constants(st.k, w)
+    kk = _tail_constants(st.k, w, sg)
     if kk is None:
         return np.inf
     ck, mk = kk                       # |K| <= ck w'^mk, mk = nz - np
     rho = 2 - mk
     if rho < 1:
         return np.inf
-    c = u1 * u1 * (1.0 - 1.0 / (w * u1) ** 2) / (box.high_array[0] * ck)
+    c = a1 * lead / (box.high_array[0] * ck)
     if st.prefilter is not None:
-        ff = _tail_constants(st.prefilter, w)
+        ff = _tail_constants(st.prefilter, w, sg)
         if ff is None:
             return np.inf
         fs = ff[0] * w ** ff[1]
@@ -243,19 +249,43 @@ class _Segs:
     f_hi: np.ndarray
     g_hi: np.ndarray
     r_hi: np.ndarray
+    g_mid: np.ndarray        # G at the segments' midpoints sigma + j (w1 + w2)/2
+    b_log: np.ndarray        # |d log K/ds| bound on each segment
+    sigma: float             # the line Re s = sigma the segments lie on
 
 
-def _segment_constants(st, w1, w2, g0) -> _Segs:
-    k_lo, _ = st.k.magnitude_bounds(0.0, w1, w2)
+class _Tiled:
+    """The loop structure as ``bnb.node_geometry`` reads it, for nodes laid out as nc cells x the
+    segments (cell-major): G(s_m) and the log-derivative bound depend on the segment only, so they
+    are computed once per segment and tiled (the same values node_geometry would compute)."""
+
+    def __init__(self, st, segs: _Segs, nc: int):
+        self._segs, self._nc = segs, nc
+        self.k = self
+
+    def g(self, s):
+        return np.tile(self._segs.g_mid, self._nc)
+
+    def log_derivative_bound(self, sigma, w1, w2):
+        return np.tile(self._segs.b_log, self._nc)
+
+
+def _segment_constants(st, w1, w2, g0, sigma: float = 0.0) -> _Segs:
+    """Per segment of the line Re s = sigma: |F|_max, |G|_max, |R|_max (R = (G(0) - G(s))/s), G(s_m)
+    and the log-derivative bound of K.  |R| <= (|G(0)| + |G|_max)/|s|_min; on sigma = 0 also
+    |R| <= max_[0, w2] |G| * B_[0, w2] (|G(jw) - G(0)| <= w sup |G'|, |G'| <= |G| |d log K/ds|)."""
+    k_lo, _ = st.k.magnitude_bounds(sigma, w1, w2)
+    smin = np.hypot(sigma, w1)
     with np.errstate(divide="ignore"):
         g_hi = _up(1.0 / k_lo)
-        k0_lo, _ = st.k.magnitude_bounds(0.0, np.zeros_like(w1), w2)
-        b0 = st.k.log_derivative_bound(0.0, np.zeros_like(w1), w2)
-        r_hi = _up(_up(1.0 / k0_lo) * b0)
-        r_alt = np.where(w1 > 0, _up((abs(g0) + g_hi) / np.where(w1 > 0, w1, 1.0)), np.inf)
-    r_hi = np.minimum(r_hi, r_alt)
-    f_hi = _up(st.prefilter.magnitude_bounds(0.0, w1, w2)[1]) if st.prefilter is not None else np.ones_like(w1)
-    return _Segs(w1, w2, f_hi, np.where(np.isfinite(g_hi), g_hi, np.inf), r_hi)
+        r_hi = np.where(smin > 0, _up((abs(g0) + g_hi) / np.where(smin > 0, smin, 1.0)), np.inf)
+        if sigma == 0.0:
+            k0_lo, _ = st.k.magnitude_bounds(0.0, np.zeros_like(w1), w2)
+            b0 = st.k.log_derivative_bound(0.0, np.zeros_like(w1), w2)
+            r_hi = np.minimum(r_hi, _up(_up(1.0 / k0_lo) * b0))
+    f_hi = _up(st.prefilter.magnitude_bounds(sigma, w1, w2)[1]) if st.prefilter is not None else np.ones_like(w1)
+    return _Segs(w1, w2, f_hi, np.where(np.isfinite(g_hi), g_hi, np.inf), r_hi,
+                 st.g(sigma + 1j * 0.5 * (w1 + w2)), st.k.log_derivative_bound(sigma, w1, w2), float(sigma))
 
 
 def _distance_lower(pts, r, zc):
@@ -289,11 +319,11 @@ def cell_error_bounds(st, cells, segs: _Segs, g0: float, tail: float):
         b = min(n, a + per)
         nc = b - a
         nodes = Nodes(np.repeat(cells[a:b], m, axis=0), np.tile(segs.w1, nc), np.tile(segs.w2, nc))
-        pts, r, sm, gm = node_geometry(st, nodes)
+        pts, r, sm, gm = node_geometry(_Tiled(st, segs, nc), nodes, segs.sigma)
         dlow = _distance_lower(pts, r, z_at(centre_of(nodes.cells), sm, gm)).reshape(nc, m)
         w2 = segs.w2[None, :]
-        num = _up(segs.f_hi[None, :] * (delta[a:b, None] * segs.r_hi[None, :]
-                                        + segs.g_hi[None, :] * np.hypot(amax[a:b, None], w2 * bmax[a:b, None])))
+        ab = np.hypot(amax[a:b, None] + abs(segs.sigma) * bmax[a:b, None], w2 * bmax[a:b, None])  # |A + B s|
+        num = _up(segs.f_hi[None, :] * (delta[a:b, None] * segs.r_hi[None, :] + segs.g_hi[None, :] * ab))
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             sup = np.where(dlow > 0, _up(num / (dlow * dlow)), np.inf)
             piece = _up(sup * (segs.w2 - segs.w1)[None, :])
@@ -338,10 +368,27 @@ def _band_levels(b: float) -> np.ndarray:
     return np.unique(lv)
 
 
+def settling_line(st, abscissa: float) -> float:
+    """The line Re s = sigma < 0 for the settling-time bound: half way to the proved spectral abscissa
+    (and to the pre-filter's poles), kept off K's zeros (poles of G in the bound's formula); 0 if none."""
+    base = float(abscissa)
+    if st.prefilter is not None and st.prefilter.poles.size:
+        base = max(base, float(np.max(st.prefilter.poles.real)))
+    if not (np.isfinite(base) and base < 0):
+        return 0.0
+    for f in (0.5, 0.4, 0.6, 0.3, 0.7, 0.2):
+        sig = f * base
+        if not st.k.zeros.size or np.min(np.abs(st.k.zeros.real - sig)) >= 0.1 * abs(sig):
+            return sig
+    return 0.0
+
+
 def certify_step(rig, st, spec, name: str, options: dict, *, tol: float | None, max_nodes: int,
-                 incumbent=None) -> StepResult:
-    """Certified [lower, upper] of the worst ``overshoot`` or ``settling_time`` over ``rig.box``
-    (stability of the box must be proved by the caller).  Raises NotCertifiable."""
+                 incumbent=None, abscissa: float = 0.0) -> StepResult:
+    """Certified [lower, upper] of the worst ``overshoot`` or ``settling_time`` over ``rig.box``.
+
+    The caller must have proved every closed-loop pole of the box left of Re s = ``abscissa`` < 0
+    (``stability``).  Raises NotCertifiable."""
     box = rig.box
     opts = {k: o.default for k, o in spec.options.items()}
     opts.update(options or {})
@@ -361,17 +408,20 @@ def certify_step(rig, st, spec, name: str, options: dict, *, tol: float | None, 
         if not bfrac > 0:
             raise NotCertifiable("settling band of 0 %: no band to shrink")
         tail_allow = 1e-3 * bfrac * float(t0_box.min()) * np.pi
+    if not abscissa < 0:
+        raise NotCertifiable("closed-loop stability of the box is not proved")
+    sigma = settling_line(st, abscissa) if name == "settling_time" else 0.0
     w_end = max(1e4, 10.0 * float(np.abs(st.k.roots).max()), 10.0 * box.high_array[1])
     tail = np.inf
     for _ in range(40):
-        tail = tail_integral(st, box, w_end, kmax_box)
+        tail = tail_integral(st, box, w_end, kmax_box, sigma)
         if tail <= tail_allow:
             break
         w_end *= 2.0
     if not tail <= tail_allow:
         raise NotCertifiable("no frequency beyond which the step-response difference is proved negligible")
-    w1, w2 = refine_segments(st, box, *segments(st, box, w_end))
-    segs = _segment_constants(st, w1, w2, g0)
+    w1, w2 = refine_segments(st, box, *segments(st, box, w_end), sigma)
+    segs = _segment_constants(st, w1, w2, g0, sigma)
     m = w1.size
 
     cells = np.stack([box.low_array, box.high_array], axis=1)[None].astype(float)
@@ -386,7 +436,7 @@ def certify_step(rig, st, spec, name: str, options: dict, *, tol: float | None, 
         e_cell, wseg, (_, _, _, kmin, kmax, c) = cell_error_bounds(st, cells, segs, g0, tail)
         total += len(cells) * m
         t0min = np.minimum(np.abs(_t0(cells[:, 0, 0], g0, f0)), np.abs(_t0(cells[:, 0, 1], g0, f0)))
-        val, ub = _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, levels)
+        val, ub = _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, levels, sigma)
         k = int(np.argmax(val))
         if val[k] > best:
             best, best_x = float(val[k]), c[k]
@@ -407,11 +457,19 @@ def certify_step(rig, st, spec, name: str, options: dict, *, tol: float | None, 
         lc = cells[live]
         cells = _bisect(lc, _split_axes(st, lc, 0.5 * (w1[wseg[live]] + w2[wseg[live]])))
     part = np.concatenate(leaves) if leaves else np.zeros((0, 3, 2))
-    return StepResult(best, bound_done, complete, len(part), total, best_x, part, (0.0, np.inf), tol_used)
+    note = (f"; settling bound on the line Re s = {sigma:.6g} rad/s (|e(t)| <= exp({sigma:.4g} t) E_cell)"
+            if name == "settling_time" else "")
+    return StepResult(best, bound_done, complete, len(part), total, best_x, part, (0.0, np.inf), tol_used, note)
 
 
-def _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, levels):
-    """(attained value at each centre, upper bound over each cell)."""
+def _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, levels, sigma=0.0):
+    """(attained value at each centre, upper bound over each cell).
+
+    Settling time: |e(t)| <= exp(sigma t) E_cell (E_cell on the line Re s = sigma), decreasing in t.
+    With t0 = t_s,c(b) and t1 = t_s,c(b - exp(sigma t0) E_cell / min |T_p(0)|) >= t0: for t > t1,
+    |y_c - T_c(0)| <= (b - delta(t0)) |T_c(0)| and |e(t)| <= delta(t1) |T_p(0)| <= delta(t0) |T_p(0)|,
+    so |y_p - T_p(0)| <= b |T_p(0)|: t_s,p <= t1 (the band is rounded down to a kernel level,
+    which only makes t1 later)."""
     m = spec(rig, c, target="closed_loop", options=opts)
     if not np.all(m.valid):
         i = int(np.flatnonzero(~m.valid)[0])
@@ -430,7 +488,8 @@ def _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, levels):
         ub = ub + KERNEL_SLACK_PP
         return val, np.where(np.isfinite(ub), ub, np.inf)
     b = float(opts["band_percent"]) / 100.0
-    shrunk = b - rel
+    with np.errstate(over="ignore", invalid="ignore"):
+        shrunk = b - _up(rel * np.exp(sigma * np.maximum(val, 0.0)))
     ub = np.full(len(c), np.inf)
     idx = np.searchsorted(levels, shrunk, side="right") - 1      # largest level <= shrunk band
     ok = np.isfinite(shrunk) & (shrunk > 0) & (idx >= 0)
