@@ -184,8 +184,12 @@ def test_refuses_when_the_node_budget_is_spent():
     assert cert.lower <= ref + 1e-3 and ref <= cert.upper + 1e-9
 
 
-def test_time_domain_and_unknown_checks_are_not_certified():
+def test_simulation_and_unknown_checks_are_not_certified():
+    # overshoot and settling_time are certified (tests/test_certify_timedomain.py); the
+    # aircraft-integrated simulation and the bandwidth are not
     rig = models.load_rig()
-    for name in ("overshoot", "settling_time", "bandwidth"):
-        cert = certify(rig, get_check(name), target="closed_loop")
-        assert not cert.certified and cert.reason
+    cert = certify(rig, get_check("bandwidth"), target="closed_loop")
+    assert not cert.certified and "no certificate procedure" in cert.reason
+    sim = get_check("nz_command_settling")
+    cert = certify(rig, sim, target=sim.targets[0])
+    assert not cert.certified and "simulation" in cert.reason

@@ -12,11 +12,13 @@ an interval straddling the limit fails, with the reason).
     gain_margin           | branch and bound (``bnb``, ``frequency``)
     phase_margin         /
     steady_state_error   exact: T(0) depends on K_qi only, monotonically
+    overshoot            \\ step-response difference |y_p - k y_c| <= (1/pi) int |E(jw)| dw over
+    settling_time        / each cell, from the same value sets; exact centre values (``timedomain``)
 
 ``lower`` (``upper`` for the margins) is a value the metric attains at an evaluated point of the
 box; the other end is the proof.  Anything the machinery cannot cover -- a rig whose loop does not
 factor as ``structure`` requires, a loop the box destabilises, a node budget spent before the
-tolerance is met, a time-domain metric -- gives ``certified: false`` with the reason, never a
+tolerance is met, a simulation metric -- gives ``certified: false`` with the reason, never a
 bound it has not proved.  Proofs are exact in real arithmetic; floating-point evaluation is
 covered by a relative widening of every radius (``bnb.ROUNDING``) and roots of the fixed
 polynomials from LAPACK.
@@ -182,8 +184,9 @@ def _certify(rig, spec, *, target, options, criterion, tolerance, max_nodes, inc
     method = _METHOD.get(name, "")
     if name not in CERTIFIABLE:
         kind = getattr(spec, "kind", "")
-        why = ("time-domain metric: no frequency-wise value set; sampling and search evidence only"
-               if kind in ("time", "simulation") else f"no certificate procedure for the check {name!r}")
+        why = ("aircraft-integrated (nonlinear) simulation: no transfer-function structure to bound; "
+               "sampling and search evidence only" if kind == "simulation"
+               else f"no certificate procedure for the check {name!r}")
         return _refuse("none", why, tolerance)
     try:
         st = loop_structure(rig)
