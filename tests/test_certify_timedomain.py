@@ -72,7 +72,8 @@ def _setup(rig, sigma=0.0):
     w = 2e4
     tail = timedomain.tail_integral(st, rig.box, w, 1.2, sigma)
     w1, w2 = timedomain.refine_segments(st, rig.box, *timedomain.segments(st, rig.box, w), sigma)
-    return st, g0, tail, timedomain._segment_constants(st, w1, w2, g0, sigma), w
+    allow = timedomain.allowances(st, rig, sigma)
+    return st, g0, tail, timedomain._segment_constants(st, w1, w2, g0, sigma, allow), w
 
 
 @pytest.mark.parametrize("sigma", [0.0, -40.0])

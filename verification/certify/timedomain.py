@@ -98,6 +98,57 @@ def _up(x):
     return x * (1.0 + ROUND_REL)
 
 
+#: the certified root enclosures must put every LAPACK root within this relative perturbation of
+#: |K| and |F| on the line (else: refused); their effect is then added to every bound
+ROOT_REL = 1e-10
+
+
+def _root_gaps(roots: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
+    """Upper bounds of |r_lapack - r_true| for every root, from arb ball arithmetic (python-flint):
+    certified enclosures of the roots of the polynomial with EXACTLY these float coefficients
+    (descending powers), each LAPACK root matched to its nearest enclosure."""
+    import flint
+
+    if roots.size == 0:
+        return np.zeros(0)
+    old = flint.ctx.prec
+    try:
+        flint.ctx.prec = 212
+        poly = flint.acb_poly([flint.acb(float(c)) for c in np.asarray(coeffs, float)[::-1]])
+        balls = poly.roots(tol=flint.arb(2.0) ** -150)
+        mids = np.array([complex(b.mid()) for b in balls])
+        rads = np.array([float(b.rad()) for b in balls])
+    finally:
+        flint.ctx.prec = old
+    if mids.size != roots.size:
+        raise NotCertifiable("certified root enclosures of a fixed polynomial do not match its LAPACK roots")
+    gaps = np.empty(roots.size)
+    used = np.zeros(mids.size, dtype=bool)
+    for i, r in enumerate(roots):
+        d = np.where(used, np.inf, np.abs(mids - r))
+        j = int(np.argmin(d))
+        used[j] = True
+        gaps[i] = (d[j] + rads[j] + 1e-300) * (1.0 + 1e-12)
+    return gaps
+
+
+def root_allowance(f, num, den, sigma: float) -> float:
+    """eps with |H_true(s)| in |H_lapack(s)| [1 - eps, 1 + eps] on the line Re s = sigma, for
+    H = gain prod(s - z)/prod(s - p) (``structure.Factored``): |s - r_true| / |s - r| lies in
+    1 +- gap/|Re r - sigma|, multiplied over the factors.  Refused above ROOT_REL."""
+    gz = _root_gaps(f.zeros, num)
+    gp = _root_gaps(f.poles, den)
+    dist = np.abs(np.concatenate([f.zeros.real, f.poles.real]) - sigma)
+    gaps = np.concatenate([gz, gp])
+    with np.errstate(divide="ignore"):
+        t = np.sum(gaps / dist) if gaps.size else 0.0
+    eps = float(np.expm1(1.01 * t) * (1.0 + 1e-12)) + 4.0 * 2.2205e-16   # + the gain's rounding
+    if not eps <= ROOT_REL:
+        raise NotCertifiable(f"roots of a fixed polynomial not certified to {ROOT_REL:g} on the line "
+                             f"Re s = {sigma:g} (relative perturbation of |H| up to {eps:.3g})")
+    return eps
+
+
 def _fixed(st):
     """(G(0), F(0)): real, from the factored fixed transfer functions."""
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -218,6 +269,10 @@ def tail_integral(st, box, w: float, kmax: float, sigma: float = 0.0) -> float:
     return _up((1.0 + kmax) * 2.0 * fs / (c * rho * w ** rho))
 
 
+#: absolute widening of the cell's parameter ranges, relative to their operands (see _cell_params)
+CELL_SLACK = 1e-9
+
+
 def _cell_params(cells, g0):
     """Per cell: (|Delta|_max, |A|_max, |B|_max, k_min, k_max, centre (n, 3))."""
     k1, k2 = cells[:, 0, 0], cells[:, 0, 1]
@@ -233,13 +288,14 @@ def _cell_params(cells, g0):
     a_lo, a_hi = kg_lo / (n2 * n2), kg_hi / (n1 * n1)
     amax = np.maximum(np.abs(bc - b_lo), np.abs(b_hi - bc))
     bmax = np.maximum(np.abs(ac - a_lo), np.abs(a_hi - ac))
-    # the differences above lose at most a few ulps of their operands: widen by them
-    amax = amax + 4e-16 * (bc + b_hi)
-    bmax = bmax + 4e-16 * (ac + a_hi)
-    delta = delta + 4e-16 * (k2 / (kc * (k1 + g0)))
+    # the differences above lose at most ~10 ulps of their operands, and G(0) is known to a relative
+    # 2 ROOT_REL (certified roots): widen each by CELL_SLACK of its operands' size
+    amax = amax + CELL_SLACK * (bc + b_hi)
+    bmax = bmax + CELL_SLACK * (ac + a_hi)
+    delta = delta + CELL_SLACK * (k2 / (kc * (k1 + g0)))
     q = 1.0 + g0 / np.stack([k1, k2], axis=1)
     kk = qc[:, None] / q
-    return _up(delta), _up(amax), _up(bmax), kk.min(axis=1), _up(kk.max(axis=1)), c
+    return _up(delta), _up(amax), _up(bmax), kk.min(axis=1) * (1 - CELL_SLACK), kk.max(axis=1) * (1 + CELL_SLACK), c
 
 
 @dataclass(frozen=True)
@@ -270,7 +326,20 @@ class _Tiled:
         return np.tile(self._segs.b_log, self._nc)
 
 
-def _segment_constants(st, w1, w2, g0, sigma: float = 0.0) -> _Segs:
+def allowances(st, rig, sigma: float) -> tuple[float, float]:
+    """(eps_K, eps_F): certified relative perturbations of |K| and |F| on the lines Re s = sigma and
+    Re s = 0 from the LAPACK roots (``root_allowance``; F from the rig's own coefficients)."""
+    lines = {0.0, float(sigma)}
+    ek = max(root_allowance(st.k, st.n_k, st.d_k, x) for x in lines)
+    ef = 0.0
+    if st.prefilter is not None:
+        num, den = rig.prefilter.num_array, rig.prefilter.den_array
+        ef = max(root_allowance(st.prefilter, np.trim_zeros(np.asarray(num, float), "f"),
+                                np.trim_zeros(np.asarray(den, float), "f"), x) for x in lines)
+    return ek, ef
+
+
+def _segment_constants(st, w1, w2, g0, sigma: float = 0.0, allow: tuple = (0.0, 0.0)) -> _Segs:
     """Per segment of the line Re s = sigma: |F|_max, |G|_max, |R|_max (R = (G(0) - G(s))/s), G(s_m)
     and the log-derivative bound of K.  |R| <= (|G(0)| + |G|_max)/|s|_min; on sigma = 0 also
     |R| <= max_[0, w2] |G| * B_[0, w2] (|G(jw) - G(0)| <= w sup |G'|, |G'| <= |G| |d log K/ds|)."""
@@ -284,6 +353,11 @@ def _segment_constants(st, w1, w2, g0, sigma: float = 0.0) -> _Segs:
             b0 = st.k.log_derivative_bound(0.0, np.zeros_like(w1), w2)
             r_hi = np.minimum(r_hi, _up(_up(1.0 / k0_lo) * b0))
     f_hi = _up(st.prefilter.magnitude_bounds(sigma, w1, w2)[1]) if st.prefilter is not None else np.ones_like(w1)
+    # certified roots (arb): the LAPACK roots move |K| and |F| by at most these relative amounts
+    ek, ef = allow
+    f_hi = f_hi * (1.0 + ef)
+    g_hi = g_hi * (1.0 + 2.0 * ek)
+    r_hi = r_hi * (1.0 + 2.0 * ek)
     return _Segs(w1, w2, f_hi, np.where(np.isfinite(g_hi), g_hi, np.inf), r_hi,
                  st.g(sigma + 1j * 0.5 * (w1 + w2)), st.k.log_derivative_bound(sigma, w1, w2), float(sigma))
 
@@ -421,7 +495,8 @@ def certify_step(rig, st, spec, name: str, options: dict, *, tol: float | None, 
     if not tail <= tail_allow:
         raise NotCertifiable("no frequency beyond which the step-response difference is proved negligible")
     w1, w2 = refine_segments(st, box, *segments(st, box, w_end), sigma)
-    segs = _segment_constants(st, w1, w2, g0, sigma)
+    allow = allowances(st, rig, sigma)
+    segs = _segment_constants(st, w1, w2, g0, sigma, allow)
     m = w1.size
 
     cells = np.stack([box.low_array, box.high_array], axis=1)[None].astype(float)
@@ -435,7 +510,8 @@ def certify_step(rig, st, spec, name: str, options: dict, *, tol: float | None, 
     while len(cells):
         e_cell, wseg, (_, _, _, kmin, kmax, c) = cell_error_bounds(st, cells, segs, g0, tail)
         total += len(cells) * m
-        t0min = np.minimum(np.abs(_t0(cells[:, 0, 0], g0, f0)), np.abs(_t0(cells[:, 0, 1], g0, f0)))
+        t0min = np.minimum(np.abs(_t0(cells[:, 0, 0], g0, f0)), np.abs(_t0(cells[:, 0, 1], g0, f0))) \
+            * (1.0 - CELL_SLACK)
         val, ub = _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, levels, sigma)
         k = int(np.argmax(val))
         if val[k] > best:
