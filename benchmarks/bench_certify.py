@@ -6,7 +6,8 @@
    nodes, cells, interval), on the rig as given.
 2. The whole default qualification with and without certificates (``qualify(certify=...)``), one
    run each after a short warm-up run (imports, first-call caches), CPU and wall time, and the
-   difference; target: with certificates under 60 s here.
+   difference; targets: with certificates under 60 s here, and at most 2x the run without them
+   (the time-domain certificates, overshoot and settling_time, are included).
 
 CPU time is the process's (all threads); on a shared machine the wall time includes waiting for
 the CPU.  Nothing is cached between the runs.
@@ -67,7 +68,8 @@ def main(argv=None) -> int:
     (c0, w0, _), (c1, w1, _) = runs[False], runs[True]
     print(f"with/without certificates: CPU x{c1 / c0:.2f} (+{c1 - c0:.2f} s), wall x{w1 / w0:.2f}; "
           f"target < 60 s with certificates: {'met' if w1 < 60 else 'NOT met'} (wall), "
-          f"{'met' if c1 < 60 else 'NOT met'} (CPU)")
+          f"{'met' if c1 < 60 else 'NOT met'} (CPU); target <= 2x without: "
+          f"{'met' if c1 <= 2 * c0 else 'NOT met'} (CPU)")
     return 0
 
 

@@ -41,10 +41,12 @@ frequency segments evaluated for each cell) closes the gap: a cell whose upper b
 tolerance of the best attained value is final; the others are bisected along the parameter axis
 that moves z the most at the segment contributing most to E_cell.
 
-Floating point: see :func:`_up` and docs/certificates.md ("Rounding").  Every quantity entering an
-upper bound is computed from non-negative terms with +, *, / and widened by a relative allowance
-that dominates the accumulated rounding of the fixed-length formulas (ROUND_REL), subtractions
-only where their operands' rounding is accounted for (the value-set distance minus its radius).
+Floating point (docs/certificates.md, "Rounding"): the roots of the fixed polynomials K and F are
+certified by arb ball arithmetic (python-flint) and their effect on |K|, |F| is added to every
+bound (:func:`root_allowance`); the value-set covers carry node_geometry's widening; cell ranges are
+widened by CELL_SLACK of their operands; every product, quotient and sum in an upper bound is
+multiplied by 1 + ROUND_REL.  The centre values are the kernel's, to its documented accuracy
+(+ KERNEL_SLACK_PP for the overshoot).
 """
 from __future__ import annotations
 
