@@ -143,8 +143,9 @@ def test_overshoot_certificate_brackets_dense_grid_plus_polish(box):
     assert "step-response difference" in cert.method and "rounding allowance" in cert.method
 
 
-def test_settling_time_certificate_bounds_the_worst_within_1_5x():
-    rig = models.load_rig()
+def test_settling_time_certificate_bounds_the_worst_within_1_5x(box):
+    # on the lead rig with omega_n 20-75 Hz the worst settling time lies inside the K_qi range
+    rig = box
     cert = certify(rig, get_check("settling_time"), target="closed_loop", options=SETTLING)
     assert cert.certified, cert.reason
     ref = _reference(rig, "settling_time", SETTLING)

@@ -514,7 +514,12 @@ def certify_step(rig, st, spec, name: str, options: dict, *, tol: float | None, 
         total += len(cells) * m
         t0min = np.minimum(np.abs(_t0(cells[:, 0, 0], g0, f0)), np.abs(_t0(cells[:, 0, 1], g0, f0))) \
             * (1.0 - CELL_SLACK)
-        val, ub = _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, levels, sigma)
+        goal = None
+        if name == "settling_time":
+            def goal(v, best=best):
+                b = max(best, float(np.max(v)))
+                return b * (1.0 + SETTLING_RTOL) if tol is None else b + float(tol)
+        val, ub = _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, levels, sigma, goal)
         k = int(np.argmax(val))
         if val[k] > best:
             best, best_x = float(val[k]), c[k]
@@ -540,14 +545,16 @@ def certify_step(rig, st, spec, name: str, options: dict, *, tol: float | None, 
     return StepResult(best, bound_done, complete, len(part), total, best_x, part, (0.0, np.inf), tol_used, note)
 
 
-def _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, levels, sigma=0.0):
+def _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, levels, sigma=0.0, goal=None):
     """(attained value at each centre, upper bound over each cell).
 
     Settling time: |e(t)| <= exp(sigma t) E_cell (E_cell on the line Re s = sigma), decreasing in t.
     With t0 = t_s,c(b) and t1 = t_s,c(b - exp(sigma t0) E_cell / min |T_p(0)|) >= t0: for t > t1,
     |y_c - T_c(0)| <= (b - delta(t0)) |T_c(0)| and |e(t)| <= delta(t1) |T_p(0)| <= delta(t0) |T_p(0)|,
     so |y_p - T_p(0)| <= b |T_p(0)|: t_s,p <= t1 (the band is rounded down to a kernel level,
-    which only makes t1 later)."""
+    which only makes t1 later).  The same argument with any t* instead of t0: if
+    t_s,c(b - exp(sigma t*) E_cell / min |T_p(0)|) <= t*, then t_s,p <= t*; it is tried with t* = the
+    round's goal (the width the certificate aims at) for the cells whose t1 exceeds it."""
     m = spec(rig, c, target="closed_loop", options=opts)
     if not np.all(m.valid):
         i = int(np.flatnonzero(~m.valid)[0])
@@ -566,8 +573,22 @@ def _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, levels, 
         ub = ub + KERNEL_SLACK_PP
         return val, np.where(np.isfinite(ub), ub, np.inf)
     b = float(opts["band_percent"]) / 100.0
+    ub = _shrunk_settling(rig, spec, opts, c, b, rel, sigma, np.maximum(val, 0.0), levels)
+    if goal is not None:
+        g = goal(val)
+        try_g = ~(ub <= g)
+        if try_g.any():
+            idx = np.flatnonzero(try_g)
+            t_g = _shrunk_settling(rig, spec, opts, c[idx], b, rel[idx], sigma, np.full(idx.size, g), levels)
+            ub[idx] = np.where(t_g <= g, g, ub[idx])
+    return val, ub
+
+
+def _shrunk_settling(rig, spec, opts, c, b, rel, sigma, t_from, levels):
+    """t_s,c(b - exp(sigma t_from) E/min|T_p(0)|) per cell (band rounded down to a level; inf where
+    the shrunk band vanishes), widened for the kernel's rounding."""
     with np.errstate(over="ignore", invalid="ignore"):
-        shrunk = b - _up(rel * np.exp(sigma * np.maximum(val, 0.0)))
+        shrunk = b - _up(rel * np.exp(sigma * t_from))
     ub = np.full(len(c), np.inf)
     idx = np.searchsorted(levels, shrunk, side="right") - 1      # largest level <= shrunk band
     ok = np.isfinite(shrunk) & (shrunk > 0) & (idx >= 0)
@@ -577,4 +598,4 @@ def _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, levels, 
         mm = spec(rig, c[sel], target="closed_loop", options=o)
         v = np.where(mm.valid, np.asarray(mm.values, float), np.inf)
         ub[sel] = v * (1.0 + 1e-9) + 1e-12
-    return val, ub
+    return ub
