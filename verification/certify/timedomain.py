@@ -476,9 +476,9 @@ def certify_step(rig, st, spec, name: str, options: dict, *, tol: float | None, 
     q_box = 1.0 + g0 / np.array([box.low_array[0], box.high_array[0]])
     kmax_box = float(q_box.max() / q_box.min())
     scale = 100.0 / float(t0_box.min())            # E -> percentage points (or band fraction x 100)
+    tol_os = DEFAULT_TOLERANCE if tol is None else float(tol)
     if name == "overshoot":
-        goal = DEFAULT_TOLERANCE if tol is None else float(tol)
-        tail_allow = TAIL_SHARE * goal / scale * np.pi
+        tail_allow = TAIL_SHARE * tol_os / scale * np.pi
     else:
         bfrac = float(opts["band_percent"]) / 100.0
         if not bfrac > 0:
@@ -508,7 +508,7 @@ def certify_step(rig, st, spec, name: str, options: dict, *, tol: float | None, 
     levels = _band_levels(bfrac) if name == "settling_time" else None
     bound_done = -np.inf
     leaves, total, complete = [], 0, True
-    tol_used = goal if name == "overshoot" else np.nan
+    tol_used = tol_os if name == "overshoot" else np.nan
     while len(cells):
         e_cell, wseg, (_, _, _, kmin, kmax, c) = cell_error_bounds(st, cells, segs, g0, tail)
         total += len(cells) * m
