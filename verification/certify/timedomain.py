@@ -444,7 +444,12 @@ def _band_levels(b: float) -> np.ndarray:
     return np.unique(lv)
 
 
-def settling_line(st, abscissa: float) -> float:
+#: where the shifted line lies between the proved abscissa and 0: settling time, overshoot curve bound
+SETTLING_FRACTIONS = (0.5, 0.4, 0.6, 0.3, 0.7, 0.2)
+CURVE_FRACTIONS = (0.85, 0.8, 0.9, 0.75, 0.7, 0.6)
+
+
+def settling_line(st, abscissa: float, fractions=SETTLING_FRACTIONS) -> float:
     """The line Re s = sigma < 0 for the settling-time bound: half way to the proved spectral abscissa
     (and to the pre-filter's poles), kept off K's zeros (poles of G in the bound's formula); 0 if none."""
     base = float(abscissa)
@@ -452,7 +457,7 @@ def settling_line(st, abscissa: float) -> float:
         base = max(base, float(np.max(st.prefilter.poles.real)))
     if not (np.isfinite(base) and base < 0):
         return 0.0
-    for f in (0.5, 0.4, 0.6, 0.3, 0.7, 0.2):
+    for f in fractions:
         sig = f * base
         if not st.k.zeros.size or np.min(np.abs(st.k.zeros.real - sig)) >= 0.1 * abs(sig):
             return sig
@@ -487,19 +492,13 @@ def certify_step(rig, st, spec, name: str, options: dict, *, tol: float | None, 
     if not abscissa < 0:
         raise NotCertifiable("closed-loop stability of the box is not proved")
     sigma = settling_line(st, abscissa) if name == "settling_time" else 0.0
-    w_end = max(1e4, 10.0 * float(np.abs(st.k.roots).max()), 10.0 * box.high_array[1])
-    tail = np.inf
-    for _ in range(40):
-        tail = tail_integral(st, box, w_end, kmax_box, sigma)
-        if tail <= tail_allow:
-            break
-        w_end *= 2.0
-    if not tail <= tail_allow:
-        raise NotCertifiable("no frequency beyond which the step-response difference is proved negligible")
-    w1, w2 = refine_segments(st, box, *segments(st, box, w_end), sigma)
-    allow = allowances(st, rig, sigma)
-    segs = _segment_constants(st, w1, w2, g0, sigma, allow)
+    segs, tail = _line(st, rig, g0, kmax_box, sigma, tail_allow)
+    w1, w2 = segs.w1, segs.w2
     m = w1.size
+    # overshoot: the whole-curve bound (a shifted line) for the cells the plain bound leaves open
+    curve = name == "overshoot" and opts["reference"] == "final_value"
+    sig_os = settling_line(st, abscissa, CURVE_FRACTIONS) if curve else 0.0
+    line_os = None
 
     cells = np.stack([box.low_array, box.high_array], axis=1)[None].astype(float)
     best, best_x = -np.inf, None
@@ -520,6 +519,18 @@ def certify_step(rig, st, spec, name: str, options: dict, *, tol: float | None, 
                 b = max(best, float(np.max(v)))
                 return b * (1.0 + SETTLING_RTOL) if tol is None else b + float(tol)
         val, ub = _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, levels, sigma, goal)
+        if curve and sig_os < 0:
+            # cells the plain bound leaves open and whose centre does not overshoot (by more than
+            # the tolerance): there OS_c + 100 E_0/|T(0)| cannot close, the whole-curve bound can
+            cand = np.flatnonzero(~(ub <= max(best, float(np.max(val))) + tol_used) & (val <= tol_used))
+            if cand.size:
+                if line_os is None:
+                    line_os = _line(st, rig, g0, kmax_box, sig_os, tail_allow)
+                e_s, _, _ = cell_error_bounds(st, cells[cand], line_os[0], g0, line_os[1])
+                total += cand.size * line_os[0].w1.size
+                ub_c = curve_overshoot_bound(rig, c[cand], e_cell[cand], e_s, sig_os, kmin[cand], kmax[cand],
+                                             t0min[cand], tol_used)
+                ub[cand] = np.minimum(ub[cand], ub_c)
         k = int(np.argmax(val))
         if val[k] > best:
             best, best_x = float(val[k]), c[k]
@@ -543,6 +554,103 @@ def certify_step(rig, st, spec, name: str, options: dict, *, tol: float | None, 
     note = (f"; settling bound on the line Re s = {sigma:.6g} rad/s (|e(t)| <= exp({sigma:.4g} t) E_cell)"
             if name == "settling_time" else "")
     return StepResult(best, bound_done, complete, len(part), total, best_x, part, (0.0, np.inf), tol_used, note)
+
+
+def curve_overshoot_bound(rig, c, e0, e_sig, sigma, kmin, kmax, t0min, tol_pp, *, passes: int = 12,
+                          max_intervals: int = 400_000):
+    """Upper bound of the overshoot (reference ``final_value``, %) over each cell from the centre's
+    whole response curve: with x(t) = s (y_c(t) - T_c(0)), s = sign T(0), and
+    eps(t) = min(E_0, exp(sigma t) E_sigma) >= |e(t)| (decreasing),
+
+        OS_p <= 100 max(0, sup_t [k x(t) + eps(t)]) / min |T_p(0)|,   k in [k_min, k_max].
+
+    This is what bounds a box whose members do not overshoot (sup x = 0 only as t -> inf, where
+    eps -> 0 too); the plain bound OS_c + 100 E_0/min|T_p(0)| cannot be tighter than 100 E_0/|T(0)|.
+    sup_t is bounded on intervals [a, a + h] by x(a) + h (x'(a))+ + h^2/2 M2(a), M2 the modal bound
+    of |y''| for all later times (``ModalStep.bound``), eps(a); intervals whose bound exceeds the
+    best point value by 5 % of the tolerance are bisected ``passes`` times.  Beyond the horizon,
+    x <= the modal bound of |y - T(0)|.  Rows the kernel evaluates by the matrix exponential
+    (nearly repeated poles: no modal bound) get +inf."""
+    from dlsq.verification.checks.step import closed_loop_step
+
+    n = len(c)
+    out = np.full(n, np.inf)
+    if n == 0:
+        return out
+    ms = closed_loop_step(rig, c)
+    t0c = ms.final_value
+    sg = np.sign(t0c)
+    ok = ~ms.fallback & (sg != 0)
+    rows = np.flatnonzero(ok)
+    if rows.size == 0:
+        return out
+    tol_abs = tol_pp / 100.0 * t0min
+    eps_h = 0.01 * tol_abs
+
+    def eps(r, t):
+        with np.errstate(over="ignore", under="ignore", invalid="ignore"):
+            return np.minimum(e0[r], np.exp(sigma * t) * e_sig[r]) if sigma < 0 else e0[r] + 0.0 * t
+
+    # horizon: kmax * modal bound + eps <= eps_h from there on (both decrease)
+    t_end = np.full(n, 1e-3)
+    for _ in range(60):
+        tail = kmax[rows] * ms.bound(rows, t_end[rows]) + eps(rows, t_end[rows])
+        bad = ~(tail <= eps_h[rows])
+        if not bad.any():
+            break
+        t_end[rows[bad]] *= 1.5
+    else:
+        rows = rows[~bad]
+    if rows.size == 0:
+        return out
+    tail = kmax[rows] * ms.bound(rows, t_end[rows]) + eps(rows, t_end[rows])
+    m0 = 256
+    r = np.repeat(rows, m0)
+    h = np.repeat(t_end[rows] / m0, m0)
+    a = (np.tile(np.arange(m0), rows.size)) * h
+    ub_row = np.full(n, -np.inf)
+    ub_row[rows] = tail
+    for it in range(passes + 1):
+        y = ms.at(r, a)
+        dy = ms.at(r, a, derivative=True)
+        x = sg[r] * (y - t0c[r])
+        xd = sg[r] * dy
+        m2 = ms.bound(r, a, order=2)
+        xu = x + h * np.maximum(xd, 0.0) + 0.5 * h * h * m2
+        xu = xu + 1e-14 * (np.abs(t0c[r]) + ms.bound(r, a))          # rounding of the modal sums
+        gu = np.where(xu > 0, kmax[r] * xu, kmin[r] * xu) + eps(r, a)
+        gl = np.where(x > 0, kmin[r] * x, kmax[r] * x)                # a value the bound must reach
+        best_pt = np.full(n, -np.inf)
+        np.maximum.at(best_pt, r, gl)
+        split = gu > best_pt[r] + 0.05 * tol_abs[r]
+        if it == passes or not split.any() or r.size + int(split.sum()) > max_intervals:
+            np.maximum.at(ub_row, r, gu)
+            break
+        keep = ~split
+        np.maximum.at(ub_row, r[keep], gu[keep])
+        rs, as_, hs = r[split], a[split], 0.5 * h[split]
+        r = np.concatenate([rs, rs])
+        a = np.concatenate([as_, as_ + hs])
+        h = np.concatenate([hs, hs])
+    val = 100.0 * np.maximum(ub_row[rows], 0.0) / t0min[rows]
+    out[rows] = _up(val) + KERNEL_SLACK_PP
+    return out
+
+
+def _line(st, rig, g0, kmax_box, sigma, tail_allow):
+    """(segment constants, tail integral) of the frequency cover on the line Re s = sigma."""
+    box = rig.box
+    w_end = max(1e4, 10.0 * float(np.abs(st.k.roots).max()), 10.0 * box.high_array[1])
+    tail = np.inf
+    for _ in range(40):
+        tail = tail_integral(st, box, w_end, kmax_box, sigma)
+        if tail <= tail_allow:
+            break
+        w_end *= 2.0
+    if not tail <= tail_allow:
+        raise NotCertifiable("no frequency beyond which the step-response difference is proved negligible")
+    w1, w2 = refine_segments(st, box, *segments(st, box, w_end), sigma)
+    return _segment_constants(st, w1, w2, g0, sigma, allowances(st, rig, sigma)), tail
 
 
 def _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, levels, sigma=0.0, goal=None):
