@@ -32,6 +32,9 @@ SETTLING = {"band_percent": 2.0}
 #: and the lead-compensated rig with omega_n down to 20 Hz (31.7 %)
 BOXES = [("nam-hong-2002", []), ("nam-hong-2002", ["servo_valve.damping=[0.5, 3]"]),
          ("nam-hong-2002-lead", ["servo_valve.natural_frequency=[20, 75]"])]
+#: a box whose members do not overshoot at all (the plain bound OS_c + 100 E/|T(0)| cannot reach
+#: 0.1 pp there; the whole-curve bound does)
+ZERO_OS = ("nam-hong-2002-on-bound", ["servo_valve.natural_frequency=[40, 110]"])
 
 
 def _grid(n0, n1, n2):
@@ -124,9 +127,44 @@ def test_tail_bound_exceeds_quadrature():
         assert worst <= tail
 
 
-@pytest.fixture(scope="module", params=range(len(BOXES)), ids=["paper box", "zeta 0.5-3", "lead wn 20-75 Hz"])
+@pytest.mark.parametrize("which", ["no overshoot", "paper box"])
+def test_curve_bound_dominates_the_true_overshoot_of_every_member(which):
+    # the whole-curve bound vs scipy step responses of members (corners and random points): on a
+    # box without overshoot, where it is the bound that decides, and on the paper box (9 %), where
+    # it must hold as well
+    rig = models.load_rig(ZERO_OS[0], overrides=ZERO_OS[1]) if which == "no overshoot" else models.load_rig()
+    st = loop_structure(rig)
+    g0, f0 = timedomain._fixed(st)
+    from dlsq.verification.certify.stability import spectral_abscissa
+    sig = timedomain.settling_line(st, spectral_abscissa(st, rig, tol=0.05, max_nodes=300_000).upper,
+                                   timedomain.CURVE_FRACTIONS)
+    assert sig < 0
+    seg0, tail0 = timedomain._line(st, rig, g0, 1.2, 0.0, 1e-5)
+    segs, tails = timedomain._line(st, rig, g0, 1.2, sig, 1e-5)
+    rng = np.random.default_rng(5)
+    t = np.linspace(0.0, 1.0, 100001)
+    for width in (0.2, 0.1) if which == "no overshoot" else (0.1, 0.03):
+        u = rng.uniform(0.0, 1.0 - width, 3)
+        lo, hi = rig.box.to_unit(u[None])[0], rig.box.to_unit((u + width)[None])[0]
+        cell = np.stack([lo, hi], axis=1)[None]
+        e0, _, (_, _, _, kmin, kmax, c) = timedomain.cell_error_bounds(st, cell, seg0, g0, tail0)
+        es, _, _ = timedomain.cell_error_bounds(st, cell, segs, g0, tails)
+        t0min = np.array([min(abs(timedomain._t0(lo[0], g0, f0)), abs(timedomain._t0(hi[0], g0, f0)))])
+        bound = timedomain.curve_overshoot_bound(rig, c, e0, es, sig, kmin, kmax, t0min, 0.1)[0]
+        assert np.isfinite(bound)
+        members = [np.array(p) for p in itertools.product(*cell[0])] + [lo + rng.random(3) * (hi - lo)]
+        for p in members:
+            y, t0p = _step(rig, p, t)
+            os_p = 100.0 * max(0.0, float(np.max(y)) - t0p) / t0p
+            assert os_p <= bound
+        if which == "paper box":
+            assert bound <= os_p + 100.0 * 10.0 * e0[0] / t0min[0]      # and not vacuous
+
+
+@pytest.fixture(scope="module", params=range(len(BOXES) + 1),
+                ids=["paper box", "zeta 0.5-3", "lead wn 20-75 Hz", "no overshoot, wn 40-110 Hz"])
 def box(request):
-    name, ov = BOXES[request.param]
+    name, ov = (BOXES + [ZERO_OS])[request.param]
     return models.load_rig(name, overrides=ov)
 
 
