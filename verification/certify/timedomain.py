@@ -447,6 +447,10 @@ def _band_levels(b: float) -> np.ndarray:
 #: where the shifted line lies between the proved abscissa and 0: settling time, overshoot curve bound
 SETTLING_FRACTIONS = (0.5, 0.4, 0.6, 0.3, 0.7, 0.2)
 CURVE_FRACTIONS = (0.85, 0.8, 0.9, 0.75, 0.7, 0.6)
+#: the whole-curve overshoot bound is used only while the best attained overshoot is at most this many
+#: tolerances: above, the plain bound needs E_cell/|T(0)| <= (best + tol)/100 only, which it reaches
+#: cheaply (a choice of which proved bound to compute, not of what is proved)
+CURVE_BELOW = 10.0
 
 
 def settling_line(st, abscissa: float, fractions=SETTLING_FRACTIONS) -> float:
@@ -519,10 +523,11 @@ def certify_step(rig, st, spec, name: str, options: dict, *, tol: float | None, 
                 b = max(best, float(np.max(v)))
                 return b * (1.0 + SETTLING_RTOL) if tol is None else b + float(tol)
         val, ub = _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, levels, sigma, goal)
-        if curve and sig_os < 0:
+        best_now = max(best, float(np.max(val)))
+        if curve and sig_os < 0 and best_now <= CURVE_BELOW * tol_used:
             # cells the plain bound leaves open and whose centre does not overshoot (by more than
             # the tolerance): there OS_c + 100 E_0/|T(0)| cannot close, the whole-curve bound can
-            cand = np.flatnonzero(~(ub <= max(best, float(np.max(val))) + tol_used) & (val <= tol_used))
+            cand = np.flatnonzero(~(ub <= best_now + tol_used) & (val <= tol_used))
             if cand.size:
                 if line_os is None:
                     line_os = _line(st, rig, g0, kmax_box, sig_os, tail_allow)
