@@ -14,9 +14,11 @@ from __future__ import annotations
 
 import itertools
 
+import hypothesis.strategies as hst
 import numpy as np
 import pytest
 import scipy.optimize
+from hypothesis import assume, given, settings
 import scipy.signal
 
 from dlsq import models
@@ -253,3 +255,36 @@ def test_command_reference_with_a_negative_final_value_is_refused():
     timedomain._check_reference({"reference": "command"}, 1.0)        # accepted
     assert timedomain.settling_line(st, -80.0) < 0
     assert timedomain.settling_line(st, 0.0) == 0.0
+
+
+@settings(max_examples=25, deadline=None)
+@given(st_roots=hst.lists(hst.tuples(hst.floats(-3e3, -1.0), hst.floats(0.0, 3e3)), min_size=1, max_size=4),
+       gain=hst.floats(1e-3, 1e3))
+def test_root_gaps_cover_the_distance_to_high_precision_roots(st_roots, gain):
+    # polynomials unlike the rig's (random stable roots, pairs and real ones): the certified gap
+    # of every LAPACK root must be at least its distance to the 50-digit mpmath root
+    import mpmath
+
+    roots = []
+    for re, im in st_roots:
+        roots += [complex(re, im), complex(re, -im)] if im > 1.0 else [complex(re, 0.0)]
+    coeffs = gain * np.real(np.poly(roots))
+    lapack = np.roots(coeffs)
+    try:
+        gaps = timedomain._root_gaps(lapack, coeffs)
+    except timedomain.NotCertifiable as exc:           # repeated roots: refused, said so
+        assert "isolated" in str(exc)
+        return
+    with mpmath.workdps(50):
+        try:
+            exact = mpmath.polyroots([mpmath.mpf(float(c)) for c in coeffs[::-1]], maxsteps=800,
+                                     extraprec=800, asc=True)
+        except mpmath.libmp.NoConvergence:
+            assume(False)                              # no reference for this cluster: not a case
+            return
+    exact = np.array([complex(z) for z in exact])
+    sep = min((abs(a - b) for i, a in enumerate(roots) for b in roots[i + 1:]), default=np.inf)
+    for r, g in zip(lapack, gaps):
+        assert np.min(np.abs(exact - r)) <= g * (1 + 1e-9) + 1e-300
+        if sep >= 0.01 * max(abs(r), 1.0):             # well separated: tight enough to be of use
+            assert g <= 1e-9 * max(abs(r), 1.0)

@@ -117,7 +117,11 @@ def _root_gaps(roots: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
     try:
         flint.ctx.prec = 212
         poly = flint.acb_poly([flint.acb(float(c)) for c in np.asarray(coeffs, float)[::-1]])
-        balls = poly.roots(tol=flint.arb(2.0) ** -150)
+        try:
+            balls = poly.roots(tol=flint.arb(2.0) ** -150)
+        except ValueError as exc:      # arb could not isolate them (repeated or clustered roots)
+            raise NotCertifiable(f"the roots of a fixed polynomial could not be isolated in ball arithmetic "
+                                 f"({exc}): repeated roots?") from None
         mids = np.array([complex(b.mid()) for b in balls])
         rads = np.array([float(b.rad()) for b in balls])
     finally:
