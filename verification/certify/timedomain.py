@@ -690,7 +690,8 @@ def _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, levels, 
         ub = ub + KERNEL_SLACK_PP
         return val, np.where(np.isfinite(ub), ub, np.inf)
     b = float(opts["band_percent"]) / 100.0
-    ub = _shrunk_settling(rig, spec, opts, c, b, rel, sigma, np.maximum(val, 0.0), levels)
+    # t0 from the kernel, lowered by its rounding (a later t0 would claim more decay than proved)
+    ub = _shrunk_settling(rig, spec, opts, c, b, rel, sigma, np.maximum(val * (1.0 - 1e-9) - 1e-12, 0.0), levels)
     if goal is not None:
         g = goal(val)
         try_g = ~(ub <= g)
@@ -711,7 +712,7 @@ def _shrunk_settling(rig, spec, opts, c, b, rel, sigma, t_from, levels):
     ok = np.isfinite(shrunk) & (shrunk > 0) & (idx >= 0)
     for li in np.unique(idx[ok]):
         sel = np.flatnonzero(ok & (idx == li))
-        o = dict(opts, band_percent=100.0 * float(levels[li]))
+        o = dict(opts, band_percent=100.0 * float(levels[li]) * (1.0 - 1e-12))   # never above the level
         mm = spec(rig, c[sel], target="closed_loop", options=o)
         v = np.where(mm.valid, np.asarray(mm.values, float), np.inf)
         ub[sel] = v * (1.0 + 1e-9) + 1e-12
