@@ -538,7 +538,7 @@ def certify_step(rig, st, spec, name: str, options: dict, *, tol: float | None, 
                 e_s, _, _ = cell_error_bounds(st, cells[cand], line_os[0], g0, line_os[1])
                 total += cand.size * line_os[0].w1.size
                 ub_c = curve_overshoot_bound(rig, c[cand], e_cell[cand], e_s, sig_os, kmin[cand], kmax[cand],
-                                             t0min[cand], tol_used)
+                                             t0min[cand], tol_used, target_pp=best_now + tol_used)
                 ub[cand] = np.minimum(ub[cand], ub_c)
         k = int(np.argmax(val))
         if val[k] > best:
@@ -565,8 +565,31 @@ def certify_step(rig, st, spec, name: str, options: dict, *, tol: float | None, 
     return StepResult(best, bound_done, complete, len(part), total, best_x, part, (0.0, np.inf), tol_used, note)
 
 
+def _modal_eval(ms, r, a):
+    """y, dy/dt and the modal bound sum_k |c_k| |p_k|^2 exp(Re p_k a) of |y''| for all t >= a, at the
+    points (rows r, times a): the same modal sums as ``ModalStep.at``/``bound`` (non-fallback rows),
+    one exp per mode and point."""
+    p, cc = ms.poles[r], ms.amplitudes[r]
+    y = np.array(ms.final_value[r], dtype=float)
+    dy = np.zeros(a.shape)
+    m2 = np.zeros(a.shape)
+    for k in range(p.shape[1]):
+        pk, ck = p[:, k], cc[:, k]
+        live = np.isfinite(pk) & (ck != 0)
+        if not live.any():
+            continue
+        with np.errstate(under="ignore", over="ignore", invalid="ignore"):
+            e = np.exp(np.where(live, pk, 0.0) * a)
+            ce = np.where(live, ck * e, 0.0)
+            y += ce.real
+            dy += (ce * np.where(live, pk, 0.0)).real
+            m2 += np.where(live, np.abs(ck) * np.abs(pk) ** 2 * np.abs(e), 0.0)
+    y = np.where(a == 0, ms.direct[r], y)
+    return y, dy, m2
+
+
 def curve_overshoot_bound(rig, c, e0, e_sig, sigma, kmin, kmax, t0min, tol_pp, *, passes: int = 12,
-                          max_intervals: int = 400_000):
+                          max_intervals: int = 400_000, target_pp: float = 0.0):
     """Upper bound of the overshoot (reference ``final_value``, %) over each cell from the centre's
     whole response curve: with x(t) = s (y_c(t) - T_c(0)), s = sign T(0), and
     eps(t) = min(E_0, exp(sigma t) E_sigma) >= |e(t)| (decreasing),
@@ -577,8 +600,9 @@ def curve_overshoot_bound(rig, c, e0, e_sig, sigma, kmin, kmax, t0min, tol_pp, *
     eps -> 0 too); the plain bound OS_c + 100 E_0/min|T_p(0)| cannot be tighter than 100 E_0/|T(0)|.
     sup_t is bounded on intervals [a, a + h] by x(a) + h (x'(a))+ + h^2/2 M2(a), M2 the modal bound
     of |y''| for all later times (``ModalStep.bound``), eps(a); intervals whose bound exceeds the
-    best point value by 5 % of the tolerance are bisected ``passes`` times.  Beyond the horizon,
-    x <= the modal bound of |y - T(0)|.  Rows the kernel evaluates by the matrix exponential
+    best point value by 5 % of the tolerance, and half the ``target_pp`` the caller needs, are bisected
+    up to ``passes`` times (the bound is valid after any number of passes; refining only tightens it).
+    Beyond the horizon, x <= the modal bound of |y - T(0)|.  Rows the kernel evaluates by the matrix exponential
     (nearly repeated poles: no modal bound) get +inf."""
     from dlsq.verification.checks.step import closed_loop_step
 
@@ -613,6 +637,7 @@ def curve_overshoot_bound(rig, c, e0, e_sig, sigma, kmin, kmax, t0min, tol_pp, *
     if rows.size == 0:
         return out
     tail = kmax[rows] * ms.bound(rows, t_end[rows]) + eps(rows, t_end[rows])
+    csum = np.nansum(np.abs(ms.amplitudes), axis=1)
     m0 = 256
     r = np.repeat(rows, m0)
     h = np.repeat(t_end[rows] / m0, m0)
@@ -620,18 +645,16 @@ def curve_overshoot_bound(rig, c, e0, e_sig, sigma, kmin, kmax, t0min, tol_pp, *
     ub_row = np.full(n, -np.inf)
     ub_row[rows] = tail
     for it in range(passes + 1):
-        y = ms.at(r, a)
-        dy = ms.at(r, a, derivative=True)
+        y, dy, m2 = _modal_eval(ms, r, a)
         x = sg[r] * (y - t0c[r])
         xd = sg[r] * dy
-        m2 = ms.bound(r, a, order=2)
         xu = x + h * np.maximum(xd, 0.0) + 0.5 * h * h * m2
-        xu = xu + 1e-14 * (np.abs(t0c[r]) + ms.bound(r, a))          # rounding of the modal sums
+        xu = xu + 1e-14 * (np.abs(t0c[r]) + csum[r])                  # rounding of the modal sums
         gu = np.where(xu > 0, kmax[r] * xu, kmin[r] * xu) + eps(r, a)
         gl = np.where(x > 0, kmin[r] * x, kmax[r] * x)                # a value the bound must reach
         best_pt = np.full(n, -np.inf)
         np.maximum.at(best_pt, r, gl)
-        split = gu > best_pt[r] + 0.05 * tol_abs[r]
+        split = gu > np.maximum(best_pt[r] + 0.05 * tol_abs[r], 0.5 * target_pp / 100.0 * t0min[r])
         if it == passes or not split.any() or r.size + int(split.sum()) > max_intervals:
             np.maximum.at(ub_row, r, gu)
             break
