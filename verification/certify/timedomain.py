@@ -32,6 +32,9 @@ Consequences (s = sign T(0), constant over the box):
 * overshoot (reference ``final_value``): max(sup_t s y_p, |T_p(0)|) = k max(sup_t s y_c, |T_c(0)|)
   +- E_cell, hence |OS_p - OS_c| <= 100 E_cell / min_cell |T_p(0)|; (``command``):
   sup y_p <= k sup y_c + E_cell, k in [k_min, k_max];
+* overshoot, cells whose centre does not overshoot: the whole-curve bound
+  100 max(0, sup_t [k s (y_c(t) - T_c(0)) + min(E_0, exp(sigma t) E_sigma)]) / min |T_p(0)|
+  (:func:`curve_overshoot_bound`), which tends to 0 with the cell where the plain one cannot;
 * settling time: |y_p - T_p(0)| > b |T_p(0)| implies |y_c - T_c(0)| > (b - E_cell/|T_p(0)|) |T_c(0)|,
   hence t_s,p <= t_s,c(b - E_cell / min_cell |T_p(0)|), the centre's settling time in a SHRUNK band.
 
