@@ -38,7 +38,7 @@ from bench_engine import python_control_loop, threads_note  # noqa: E402
 
 from dlsq import models  # noqa: E402
 from dlsq.verification import sampling  # noqa: E402
-from dlsq.verification.cli import main as dlsq_main  # noqa: E402
+from dlsq.cli import main as dlsq_main  # noqa: E402
 
 
 def _clock():

@@ -3,7 +3,7 @@
 ``main`` screens the YAML files named on the command line (``dlsq check`` paths,
 ``--requirements``, ``--rig``, ``--waivers``) with :func:`dlsq.input_limits.screen` -- oversized
 files, alias bombs, self-referring aliases -- and answers exit code 2 at once; everything else
-is ``dlsq.verification.cli.main``.
+is ``dlsq.cli.main``.
 """
 from __future__ import annotations
 
@@ -55,6 +55,6 @@ def main(argv=None) -> int:
             for h in hostile:
                 print(f"  {_format(*h)}", file=sys.stderr)
         return 2
-    from dlsq.verification.cli import main as cli_main
+    from dlsq.cli import main as cli_main
 
     return cli_main(argv)

@@ -1,6 +1,6 @@
 """The report's "Changes since baseline" view of the record's ``baseline`` block.
 
-The block is computed by ``dlsq.verification.diff.compare`` (under ``dlsq qualify --baseline``)
+The block is computed by ``dlsq.verification.record.diff.compare`` (under ``dlsq qualify --baseline``)
 and stored in the record; this module only puts it into words for the template.
 """
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """sweep.html: one self-contained page for a rig-variant sweep (inline CSS and SVG, no network).
 
-Drawn from the sweep.json document (:func:`dlsq.verification.sweep_output.sweep_document`); it
+Drawn from the sweep.json document (:func:`dlsq.verification.sweep.output.sweep_document`); it
 computes nothing that decides a verdict.  Sections:
 
 1. the run: executor, grid, fixed overrides, rig, requirements, samples/seed, software;

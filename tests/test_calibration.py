@@ -15,7 +15,7 @@ from dlsq import models
 from dlsq.verification.calibration import evidence as cal
 from dlsq.verification.calibration import fit as cf
 from dlsq.models.qft import tracking_bound
-from dlsq.verification.cli import main
+from dlsq.cli import main
 
 QFT = models.load_rig("nam-hong-2002")
 LEAD = models.load_rig("nam-hong-2002-lead")
@@ -145,7 +145,7 @@ def test_calibrate_smoke_run_is_deterministic_and_records_its_settings(tmp_path)
 def test_calibrate_reports_progress_per_generation(capsys):
     import io
 
-    from dlsq.verification.progress import Progress
+    from dlsq.progress import Progress
     calls = []
     cf.fit(maxiter=2, popsize=2, seed=5, progress=lambda g, n: calls.append((g, n)))
     assert calls == [(1, 2), (2, 2)]

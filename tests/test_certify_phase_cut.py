@@ -125,7 +125,7 @@ def test_engine_refuses_a_certificate_its_samples_contradict(monkeypatch, tmp_pa
     # every sample of the default rig has a smaller margin, so the engine must refuse it, the
     # verdict must rest on the samples (FAIL against a 60 deg limit), and the CLI must say so.
     from dlsq.verification import certify as certification
-    from dlsq.verification import cli
+    from dlsq import cli
 
     def wrong(rig, spec, **kw):
         return Certificate(True, "test", lower=100.0, upper=100.05, verdict="pass", worst_sample=None)
@@ -152,7 +152,7 @@ def test_engine_refuses_a_certificate_its_samples_contradict(monkeypatch, tmp_pa
 @pytest.mark.parametrize("scope", ["{nominal: true, vertices: false, random: 50, seed: 1, worst_case_search: false}",
                                    "{nominal: true, vertices: false, random: 0, worst_case_search: false}"])
 def test_reproducer_is_never_qualified_whatever_the_scope(tmp_path, capsys, scope):
-    from dlsq.verification import cli
+    from dlsq import cli
     req = tmp_path / "reqs"
     req.mkdir()
     (req / "DLS-FRQ-004.yaml").write_text(

@@ -16,8 +16,8 @@ import pytest
 
 from dlsq.models.rig import RIGS_DIR
 from fakes import PINNED_REQUIREMENTS, good_doc, write_req
-from dlsq.verification.cli import main
-from dlsq.verification.output import write_output
+from dlsq.cli import main
+from dlsq.output import write_output
 
 ROOT = Path(__file__).resolve().parent.parent
 SYS = "id: DLS-SYS-001\ntitle: System\ntext: T\nsource: s\nverification: {method: decomposition}\n"
@@ -25,7 +25,7 @@ SYS = "id: DLS-SYS-001\ntitle: System\ntext: T\nsource: s\nverification: {method
 
 def _dlsq(*args, cwd=None, timeout=120):
     """The installed console script if on PATH, else the module (same entry point)."""
-    cmd = [sys.executable, "-c", "import sys; from dlsq.verification.cli import main; sys.exit(main())", *args]
+    cmd = [sys.executable, "-c", "import sys; from dlsq.cli import main; sys.exit(main())", *args]
     return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd or ROOT, timeout=timeout)
 
 
@@ -175,9 +175,9 @@ def test_failed_run_leaves_previous_output_intact(tmp_path, capsys, fake_checks,
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     # a crash while producing the files: nothing touched either
     write_req(folder, "DLS-TST-001.yaml", good_doc(op="<", value=25))
-    import dlsq.verification.junit
+    import dlsq.verification.record.junit
 
-    monkeypatch.setattr(dlsq.verification.junit, "junit_xml", lambda q: 1 / 0)
+    monkeypatch.setattr(dlsq.verification.record.junit, "junit_xml", lambda q: 1 / 0)
     with pytest.raises(ZeroDivisionError):
         main(["qualify", "--requirements", str(folder), "--out", str(out)])
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
@@ -268,7 +268,7 @@ def test_waivers_option_applies_and_records_the_file(tmp_path, capsys, fake_chec
 
 
 def test_progress_only_on_a_tty(monkeypatch, capsys):
-    from dlsq.verification import cli
+    from dlsq import cli
 
     monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
     assert cli._progress_printer() is None

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from dlsq.models import load_rig
-from dlsq.verification.cli import main
+from dlsq.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = 20

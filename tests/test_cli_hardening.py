@@ -10,7 +10,7 @@ import pytest
 
 from dlsq.models.rig import RIGS_DIR
 from dlsq.verification import engine, output
-from dlsq.verification.cli import MAX_SAMPLES, main
+from dlsq.cli import MAX_SAMPLES, main
 from dlsq.verification.requirements import load_requirements
 from fakes import PINNED_REQUIREMENTS, good_doc, write_req
 

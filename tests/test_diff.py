@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from dlsq.verification.cli import main
-from dlsq.verification.diff import compare, format_text
+from dlsq.cli import main
+from dlsq.verification.record.diff import compare, format_text
 
 ROOT = Path(__file__).resolve().parent.parent
 GM = (ROOT / "requirements" / "DLS-FRQ-003.yaml").read_text(encoding="utf-8")

@@ -154,7 +154,7 @@ def test_samples_and_seed_override_random_analysis_scopes(tmp_path, rig, fake_ch
 
 
 def test_waiver_turns_fail_into_waived_never_pass(tmp_path, rig, fake_checks, stub_slow):
-    from dlsq.verification.waivers import Waiver
+    from dlsq.verification.requirements.waivers import Waiver
 
     docs = {"DLS-SYS-001": SYS, "DLS-TST-001": good_doc(derived="[DLS-SYS-001]", op=">=", value=20),
             "DLS-TST-002": good_doc("DLS-TST-002", derived="[DLS-SYS-001]", op="<", value=25)}
@@ -224,8 +224,8 @@ def test_vertex_coefficients_reproduce_the_frequency_response(rig):
 def test_junit_xml_failures_errors_and_waivers(tmp_path, rig, fake_checks, stub_slow):
     import xml.etree.ElementTree as ET
 
-    from dlsq.verification.junit import junit_xml
-    from dlsq.verification.waivers import Waiver
+    from dlsq.verification.record.junit import junit_xml
+    from dlsq.verification.requirements.waivers import Waiver
 
     docs = {"DLS-TST-001": good_doc(op=">=", value=20),
             "DLS-TST-002": good_doc("DLS-TST-002", check="t_boom", unit="dB"),

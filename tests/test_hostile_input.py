@@ -13,7 +13,7 @@ import pytest
 
 from dlsq.models.errors import InputError
 from dlsq.models.yamlsrc import MAX_ALIAS_NODES, MAX_YAML_BYTES, load_yaml, loads_yaml
-from dlsq.verification.identity import configuration_payload  # noqa: F401  (the ID's inputs come from the set)
+from dlsq.verification.record.identity import configuration_payload  # noqa: F401  (the ID's inputs come from the set)
 from dlsq.verification.requirements import SHIPPED_REQUIREMENTS_DIR, load_requirements
 
 LAUGHS = "\n".join(
@@ -86,7 +86,7 @@ def test_cli_refuses_hostile_requirement_files_in_seconds(tmp_path, command):
 
 def test_rig_and_waiver_files_share_the_bounds(tmp_path):
     from dlsq.models import load_rig
-    from dlsq.verification.waivers import load_waivers
+    from dlsq.verification.requirements.waivers import load_waivers
 
     rig = tmp_path / "rig.yaml"
     rig.write_text(LAUGHS.replace("id: DLS-LOL-001", "rig: lol"))

@@ -13,12 +13,12 @@ from pathlib import Path
 import pytest
 
 from dlsq.models import load_rig
-from dlsq.verification import identity
+from dlsq.verification.record import identity
 from dlsq.verification.engine import qualify
-from dlsq.verification.junit import junit_xml
+from dlsq.verification.record.junit import junit_xml
 from dlsq.verification.record import OVERRIDE_SOURCE
 from dlsq.verification.requirements import load_requirements
-from dlsq.verification.summary import VERDICT_WORDS, detail, message, summary_line
+from dlsq.verification.record.summary import VERDICT_WORDS, detail, message, summary_line
 from fakes import good_doc, write_req
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -155,7 +155,7 @@ def test_override_in_the_provenance_rows_and_report(tmp_path, fake_checks, stub_
 
 
 def test_one_summary_formatter_for_cli_junit_and_record(tmp_path, fake_checks, stub_slow):
-    from dlsq.verification.waivers import Waiver
+    from dlsq.verification.requirements.waivers import Waiver
 
     folder = _folder(tmp_path)                                          # t_metric >= 20 fails at K_qi low
     w = Waiver("DLS-TST-001", "all", "accepted", "Board", dt.date(2020, 1, 1), dt.date(2099, 1, 1),

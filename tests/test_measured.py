@@ -15,7 +15,7 @@ import pytest
 
 from dlsq.models import load_rig
 from dlsq.models.errors import InputError
-from dlsq.verification.cli import main
+from dlsq.cli import main
 from dlsq.verification.engine import evaluate_requirement, qualify
 from dlsq.verification.requirements import load_requirements
 from measured_fakes import INTERIOR, coefficient_response, frf_csv, measured_req, prbs_log, write_rows

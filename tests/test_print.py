@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from dlsq.reports.pdf import CHROMIUM_FLAGS, chromium
-from dlsq.verification.cli import main
+from dlsq.cli import main
 
 pytestmark = pytest.mark.browser
 
@@ -151,8 +151,8 @@ def test_no_table_of_the_printed_report_is_wider_than_the_page(browser, default_
 def _sweep_page(n_requirements: int) -> str:
     from dlsq.reports.sweep_html import render_sweep_html
     from dlsq.verification.sweep import build_variants, parse_grid
-    from dlsq.verification.sweep_exec import Executor
-    from dlsq.verification.sweep_output import sweep_document
+    from dlsq.verification.sweep.executor import Executor
+    from dlsq.verification.sweep.output import sweep_document
 
     axes = parse_grid(["load_actuator.rod_stiffness=50000,100000,200000"])
     ids = [f"DLS-REQ-{k:03d}" for k in range(n_requirements)]

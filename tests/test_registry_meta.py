@@ -43,7 +43,7 @@ def test_check_has_a_marked_unit_test(name):
 def test_check_is_in_the_schema_enum(name):
     schema = json.loads(SCHEMA.read_text(encoding="utf-8"))
     enum = schema["$defs"]["Verification"]["properties"]["check"]["enum"]
-    assert name in enum, "regenerate: python -m dlsq.verification.schema > requirements/schema.json"
+    assert name in enum, "regenerate: python -m dlsq.verification.requirements.schema > requirements/schema.json"
 
 
 @pytest.mark.parametrize("name", CHECKS)

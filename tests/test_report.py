@@ -18,8 +18,8 @@ from dlsq.reports.html import RUN_INFO_END, RUN_INFO_START
 from dlsq.verification import evidence as E
 from dlsq.verification.record import Outcome, Qualification, WorstCase
 from dlsq.verification.catalog import all_checks, get_check
-from dlsq.verification.traceability import build as build_traceability
-from dlsq.verification.waivers import Waiver, apply_waivers
+from dlsq.verification.record.traceability import build as build_traceability
+from dlsq.verification.requirements.waivers import Waiver, apply_waivers
 
 XSS = "<script>alert(1)</script>"
 

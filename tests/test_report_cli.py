@@ -16,7 +16,7 @@ import pytest
 
 from dlsq.reports import render_html
 from dlsq.reports.html import RUN_INFO_END, RUN_INFO_START
-from dlsq.verification.cli import main
+from dlsq.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
 REQS = ("DLS-FRQ-001", "DLS-FRQ-005", "DLS-TIM-001")
@@ -164,7 +164,7 @@ def test_bad_document_is_exit_2_naming_file_line_and_field(tmp_path, capsys, tex
 
 
 def test_document_warnings_for_missing_review_and_approval(tmp_path):
-    from dlsq.verification.document_control import load_document
+    from dlsq.verification.record.document_control import load_document
 
     doc = tmp_path / "d.yaml"
     doc.write_text("title: T\ndocument_number: 7\nrevision: 2\napplicability: the rig\n"

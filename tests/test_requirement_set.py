@@ -15,9 +15,9 @@ import pytest
 from dlsq.models import load_rig
 from dlsq.models.errors import InputError
 from dlsq.models.rig import RIGS_DIR, resolve_rig
-from dlsq.verification.requirement_set import describe, qualifiers, set_fingerprint
+from dlsq.verification.requirements.requirement_set import describe, qualifiers, set_fingerprint
 from dlsq.verification.requirements import SHIPPED_REQUIREMENTS_DIR, load_requirements
-from dlsq.verification.summary import overall_line
+from dlsq.verification.record.summary import overall_line
 
 ROOT = Path(__file__).resolve().parents[1]
 MEASURED = ROOT / "examples" / "measured" / "requirements"
@@ -105,7 +105,7 @@ def test_measured_example_says_partial_and_synthetic(tmp_path):
 
 def test_waiver_file_twice_is_refused(tmp_path):
     w = next((ROOT / "waivers").glob("*.yaml"))
-    from dlsq.verification.waivers import load_waivers
+    from dlsq.verification.requirements.waivers import load_waivers
 
     with pytest.raises(InputError, match="waiver file given twice"):
         load_waivers([w, w])

@@ -260,7 +260,7 @@ def test_shipped_requirements_load():
 def test_committed_schema_equals_generated():
     committed = json.loads((REQUIREMENTS_DIR / "schema.json").read_text())
     assert committed == json_schema(), \
-        "regenerate: python -m dlsq.verification.schema > requirements/schema.json"
+        "regenerate: python -m dlsq.verification.requirements.schema > requirements/schema.json"
 
 
 def test_schema_rejects_unknown_keys_and_lists_checks():

@@ -16,10 +16,10 @@ from pathlib import Path
 import pytest
 
 from dlsq.verification import consistency, evidence
-from dlsq.verification.cli import main
+from dlsq.cli import main
 from dlsq.verification.sweep import VariantSpec, build_variants, parse_grid, run_variant
-from dlsq.verification.sweep_exec import Executor, parse_executor, run_guarded, run_variants
-from dlsq.verification.sweep_output import sweep_csv, sweep_document
+from dlsq.verification.sweep.executor import Executor, parse_executor, run_guarded, run_variants
+from dlsq.verification.sweep.output import sweep_csv, sweep_document
 from dlsq.reports.sweep_html import render_sweep_html
 from dlsq.models.errors import InputError
 from dlsq.models.rig import rig_path

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from dlsq.models import InputError
 from dlsq.verification.record import Outcome, WorstCase
-from dlsq.verification.waivers import Waiver, apply_waivers, load_waivers
+from dlsq.verification.requirements.waivers import Waiver, apply_waivers, load_waivers
 
 REPO = Path(__file__).resolve().parent.parent
 SHIPPED = REPO / "waivers" / "nam-hong-2002-authors-mcircle.yaml"

@@ -5,8 +5,8 @@ import).  A missing module is an ``ImportError`` here, never a silently smaller 
 """
 from __future__ import annotations
 
-from .checks import frequency, measured, poles, qft, simulation, step
-from .registry import CheckSpec, registered
+from dlsq.verification.checks import frequency, measured, poles, qft, simulation, step
+from dlsq.verification.registry import CheckSpec, registered
 
 __all__ = ["get_check", "all_checks", "BUILTIN_MODULES"]
 

@@ -34,18 +34,18 @@ import dlsq
 
 from dlsq.models.servo_valve import SAMPLE_COLUMNS
 
-from . import cache as _cache
-from . import certify as certification
-from . import consistency as _consistency
-from . import evidence as _evidence
-from . import identity as _identity
-from . import sampling as _sampling
-from . import summary as _summary
-from . import traceability as _traceability
-from . import worst_case as _worst_case
-from .identity import git_state
-from .record import Outcome, Qualification, WorstCase
-from .catalog import get_check
+from dlsq.verification import cache as _cache
+from dlsq.verification import certify as certification
+from dlsq.verification import consistency as _consistency
+from dlsq.verification import evidence as _evidence
+from dlsq.verification.record import identity as _identity
+from dlsq.verification import sampling as _sampling
+from dlsq.verification.record import summary as _summary
+from dlsq.verification.record import traceability as _traceability
+from dlsq.verification import worst_case as _worst_case
+from dlsq.verification.record.identity import git_state
+from dlsq.verification.record import Outcome, Qualification, WorstCase
+from dlsq.verification.catalog import get_check
 
 __all__ = ["qualify", "evaluate_requirement", "vertex_records", "software_versions", "git_state",
            "SEARCH_STARTS", "VERDICT_RANK", "CHUNK_SAMPLES", "PLOT_SAMPLES", "summary_statistics",
@@ -551,7 +551,7 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     outcomes = decompose(outcomes)
     ordered = [outcomes[r.id] for r in reqs]
     if waivers:
-        from .waivers import apply_waivers
+        from dlsq.verification.requirements.waivers import apply_waivers
 
         today = today or started.date()
         ordered = list(apply_waivers(tuple(ordered), waivers, today))
@@ -617,7 +617,7 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     configuration["warnings"] = warnings
     configuration["input_warnings"] = [i.to_json() if hasattr(i, "to_json") else dict(i) for i in input_warnings]
     try:
-        from .requirement_set import describe as _describe_set
+        from dlsq.verification.requirements.requirement_set import describe as _describe_set
 
         set_block = _describe_set(rig, requirements)
     except Exception as exc:  # never claims a whole set it could not compare

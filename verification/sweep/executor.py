@@ -28,7 +28,7 @@ from typing import Callable
 
 from dlsq.models.errors import InputError
 
-from .sweep import VariantSpec, error_summary, run_variant
+from dlsq.verification.sweep import VariantSpec, error_summary, run_variant
 
 __all__ = ["Executor", "parse_executor", "run_variants", "DEFAULT_MEMORY_BYTES", "THREAD_VARS"]
 
@@ -152,7 +152,7 @@ def _run_local(specs, ex: Executor, on_done) -> list[dict]:
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["dlsq.verification.sweep_exec"])
+    ctx.set_forkserver_preload(["dlsq.verification.sweep.executor"])
     out = []
     with _PinnedThreads(), ProcessPoolExecutor(max_workers=min(ex.workers, len(specs)), mp_context=ctx,
                                                max_tasks_per_child=1, initializer=_limited_worker,

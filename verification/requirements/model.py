@@ -4,7 +4,7 @@ One YAML file per requirement, the file name is the ID (as Doorstop).  The model
 strict and ``extra="forbid"`` (a misspelled key is an error, never ignored); a
 :class:`Criterion` is ``metric op limit`` with its margin (metric - limit for ``>``/``>=``,
 limit - metric for ``<``/``<=``; >= 0 passes).  Loading and validation:
-:mod:`dlsq.verification.requirement_loader`; the JSON Schema: :mod:`dlsq.verification.schema`.
+:mod:`dlsq.verification.requirements.loader`; the JSON Schema: :mod:`dlsq.verification.requirements.schema`.
 """
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from dlsq.models.units import DIMENSIONS
 
-from .measured_data import MeasuredData
+from dlsq.verification.measured_data import MeasuredData
 
 __all__ = ["Criterion", "Scope", "Verification", "Requirement", "RequirementSet", "METHODS", "OPERATORS",
            "ID_PATTERN", "KNOWN_UNITS", "MAX_RANDOM_SAMPLES"]

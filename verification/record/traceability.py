@@ -16,8 +16,8 @@ and the report see the same coverage, and the report asks nothing of the check r
 """
 from __future__ import annotations
 
-from .catalog import all_checks
-from .summary import VERDICT_MEANINGS, VERDICT_WORDS, word
+from dlsq.verification.catalog import all_checks
+from dlsq.verification.record.summary import VERDICT_MEANINGS, VERDICT_WORDS, word
 
 __all__ = ["build", "MAX_DEPTH"]
 

@@ -23,7 +23,7 @@ from pathlib import Path
 
 from dlsq.models.errors import InputError, Issue
 
-from .summary import word
+from dlsq.verification.record.summary import word
 
 __all__ = ["load_results", "compare", "format_text", "VERDICT_ORDER"]
 

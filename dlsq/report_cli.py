@@ -33,8 +33,8 @@ def load_document_option(path, issues: list, warnings: list) -> tuple[dict | Non
     input {path: SHA-256} through which its content enters the configuration ID)."""
     if path is None:
         return None, {}
-    from .document_control import load_document
-    from .identity import relpath
+    from dlsq.verification.record.document_control import load_document
+    from dlsq.verification.record.identity import relpath
 
     try:
         doc = load_document(path, warnings=warnings)
@@ -95,7 +95,7 @@ def _out_folder(given: str | None, default: Path) -> Path:
 
 
 def _cmd_report(args, argv) -> int:
-    from .diff import load_results
+    from dlsq.verification.record.diff import load_results
 
     src = _results_path(args.results)
     record = load_results(args.results)
@@ -125,7 +125,7 @@ def _cmd_report(args, argv) -> int:
 def _cmd_export(args, argv) -> int:
     from dlsq.reports.reqif import reqif_document
 
-    from .diff import load_results
+    from dlsq.verification.record.diff import load_results
 
     record = load_results(args.results)
     target = Path(args.reqif)

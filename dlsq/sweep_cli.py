@@ -18,10 +18,10 @@ from pathlib import Path
 from dlsq.models.errors import InputError, Issue
 from dlsq.models.rig import load_rig, rig_path
 
-from .output import write_output
-from .sweep import build_variants, parse_grid, validate_variants
-from .sweep_exec import check_reachable, parse_executor, run_variants
-from .sweep_output import SWEEP_FILES, sweep_csv, sweep_document
+from dlsq.output import write_output
+from dlsq.verification.sweep import build_variants, parse_grid, validate_variants
+from dlsq.verification.sweep.executor import check_reachable, parse_executor, run_variants
+from dlsq.verification.sweep.output import SWEEP_FILES, sweep_csv, sweep_document
 
 __all__ = ["run_sweep"]
 
@@ -41,9 +41,9 @@ def _progress(res: dict, done: int, total: int) -> None:
 
 
 def run_sweep(args, requirements_dir: Path) -> int:
-    from .engine import software_versions
-    from .requirements import load_requirements
-    from .waivers import load_waivers
+    from dlsq.verification.engine import software_versions
+    from dlsq.verification.requirements import load_requirements
+    from dlsq.verification.requirements.waivers import load_waivers
 
     issues: list[Issue] = []
     axes = []

@@ -37,7 +37,7 @@ import pytest
 
 from dlsq.models.errors import InputError
 
-from . import identity as _identity
+from dlsq.verification.record import identity as _identity
 
 __all__ = ["RequirementFile", "RequirementItem", "RequirementFailure"]
 
@@ -61,7 +61,7 @@ def pytest_addoption(parser):
 
 
 def _folder(config) -> Path:
-    from .requirements import default_requirements_dir
+    from dlsq.verification.requirements import default_requirements_dir
 
     given = config.getoption("qualify_requirements")
     return Path(given).resolve() if given else default_requirements_dir(Path(str(config.rootpath)))[0]
@@ -158,7 +158,7 @@ def _load_tolerant(folder: Path):
     breaks."""
     from dlsq.models.validation import yaml_files
 
-    from .requirements import load_requirements
+    from dlsq.verification.requirements import load_requirements
 
     found, unreadable = yaml_files(folder)
     files = [f for f in found if _is_requirement_doc(f)]
@@ -177,7 +177,7 @@ def _load_tolerant(folder: Path):
             if not new or not keep:    # issues not tied to a file: every file shares them
                 for f in keep:
                     broken[f.resolve()] = list(exc.issues)
-                from .requirements import RequirementSet
+                from dlsq.verification.requirements import RequirementSet
 
                 return RequirementSet((), {}, {}), broken
             broken.update(new)
@@ -197,7 +197,7 @@ def _declaring_rig(folder: Path, invocation_dir: Path):
     from dlsq.models.rig import RIGS_DIR, WORKING_TREE_RIGS, load_rig
     from dlsq.models.yamlsrc import load_yaml
 
-    from .requirement_set import declared_folder
+    from dlsq.verification.requirements.requirement_set import declared_folder
 
     candidates = sorted(folder.parent.glob("*.yaml")) + sorted((invocation_dir / WORKING_TREE_RIGS).glob("*.yaml")) \
         + sorted(RIGS_DIR.glob("*.yaml"))
@@ -239,7 +239,7 @@ def _rig(config, folder: Path | None = None):
 def _outcome(config, folder: Path, rid: str):
     """The outcome of requirement ``rid`` of ``folder``, evaluated once per session (a
     decomposition: the worst verdict of its children's outcomes, evaluating any not yet run)."""
-    from .engine import decomposition_outcome, evaluate_requirement
+    from dlsq.verification.engine import decomposition_outcome, evaluate_requirement
 
     cache = config.stash[_CACHE]
     key = ("outcome", folder, rid)
@@ -259,7 +259,7 @@ def _configuration_id(config, folder: Path) -> str:
     """The configuration ID (:mod:`verification.identity`) of this session's qualification of
     ``folder``: the rig file, the folder's sound requirement files and their measured data,
     ``--qualify-samples``/``--qualify-seed`` and the software versions."""
-    from .engine import software_versions
+    from dlsq.verification.engine import software_versions
 
     cache = config.stash[_CACHE]
     key = ("configuration_id", folder)

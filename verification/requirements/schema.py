@@ -1,23 +1,23 @@
 """The JSON Schema of a requirement document (``requirements/schema.json``, for editors).
 
-Generated from the pydantic models of :mod:`dlsq.verification.requirement_model` plus the
+Generated from the pydantic models of :mod:`dlsq.verification.requirements.model` plus the
 registered checks (an enum of names, and per check its targets, unit and options).  Regenerate
 after adding a check::
 
-    python -m dlsq.verification.schema > requirements/schema.json
+    python -m dlsq.verification.requirements.schema > requirements/schema.json
 """
 from __future__ import annotations
 
 import json
 import sys
 
-from .catalog import all_checks
-from .requirement_model import Requirement
+from dlsq.verification.catalog import all_checks
+from dlsq.verification.requirements.model import Requirement
 
 __all__ = ["json_schema", "schema_text", "main", "SCHEMA_COMMAND"]
 
 #: The documented regeneration command (README, tests).
-SCHEMA_COMMAND = "python -m dlsq.verification.schema > requirements/schema.json"
+SCHEMA_COMMAND = "python -m dlsq.verification.requirements.schema > requirements/schema.json"
 
 
 def _option_schema(opt) -> dict:

@@ -11,7 +11,7 @@ Validation happens before any computation: every grid key and value is applied t
 every combination (a cheap YAML parse), and any problem is an :class:`InputError` naming the
 offending ``--grid`` (exit code 2).
 
-Executors (:mod:`dlsq.verification.sweep_exec`) run :func:`run_variant` on a local process pool or
+Executors (:mod:`dlsq.verification.sweep.executor`) run :func:`run_variant` on a local process pool or
 on Dask distributed; each variant returns only its small summary (:func:`summarise`), never the
 per-sample arrays, so the parent's memory does not grow with the samples.
 """
@@ -217,7 +217,7 @@ def run_variant(spec: VariantSpec) -> dict:
     sent to the worker; returns the summary only."""
     from dlsq.verification.engine import qualify
     from dlsq.verification.requirements import load_requirements
-    from dlsq.verification.waivers import load_waivers
+    from dlsq.verification.requirements.waivers import load_waivers
 
     t0 = time.perf_counter()
     rig = load_rig(spec.rig, overrides=spec.overrides)

@@ -33,7 +33,7 @@ def _properties(parent, props: dict) -> None:
 def _set_properties(block: dict) -> dict:
     """The requirement set qualified (verification.requirement_set): name, count, fingerprint, the
     rig's declared set, partial / synthetic and the words of the overall line."""
-    from .requirement_set import qualifiers
+    from dlsq.verification.requirements.requirement_set import qualifiers
 
     d = block.get("declared") or {}
     return {"requirement_set": block.get("name"), "requirement_set_count": block.get("count"),

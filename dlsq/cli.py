@@ -7,8 +7,8 @@
     dlsq list    [--requirements DIR]
     dlsq check   PATH...
     dlsq diff    OLD NEW [--json] [--margin-tolerance X]
-    dlsq calibrate [--priority P] [--seed S] [--write-rigs] | --evaluate RIG   (verification/calibrate.py)
-    dlsq report  RESULTS [--out DIR] [--pdf]     dlsq export RESULTS --reqif FILE   (verification/report_cli.py)
+    dlsq calibrate [--priority P] [--seed S] [--write-rigs] | --evaluate RIG   (dlsq/calibrate_cli.py)
+    dlsq report  RESULTS [--out DIR] [--pdf]     dlsq export RESULTS --reqif FILE   (dlsq/report_cli.py)
 
 Exit codes (a stable contract): 0 every requirement passes or is waived; 1 at least one fails
 (or its check raised); 2 bad input or usage, with a message on stderr naming file, line and field
@@ -27,10 +27,10 @@ from pathlib import Path
 import dlsq
 from dlsq.models.errors import InputError, Issue
 
-from . import certify as certification
-from .requirement_model import MAX_RANDOM_SAMPLES
-from .requirements import default_requirements_dir
-from .summary import overall_line, summary_line, tally
+from dlsq.verification import certify as certification
+from dlsq.verification.requirements.model import MAX_RANDOM_SAMPLES
+from dlsq.verification.requirements import default_requirements_dir
+from dlsq.verification.record.summary import overall_line, summary_line, tally
 
 __all__ = ["main", "build_parser", "DEFAULT_OUT", "DEFAULT_RIG", "MAX_SAMPLES"]
 
@@ -174,10 +174,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also a regression: a margin that shrank by more than X (criterion's unit)")
     df.set_defaults(func=_cmd_diff)
 
-    from .calibrate import add_parser as add_calibrate_parser
+    from dlsq.calibrate_cli import add_parser as add_calibrate_parser
 
     add_calibrate_parser(sub, _positive_int, _nonnegative_int)
-    from .report_cli import add_parsers as add_report_parsers
+    from dlsq.report_cli import add_parsers as add_report_parsers
 
     add_report_parsers(sub)
     return p
@@ -195,14 +195,14 @@ def _progress_printer():
     get throttled lines from :class:`verification.progress.Progress`)."""
     if not sys.stderr.isatty():
         return None
-    from .progress import Progress
+    from dlsq.progress import Progress
 
     return Progress(sys.stderr, tty=True).requirement
 
 
 def _render_html(record: dict) -> str:
     """The run's report, rendered from its record exactly as ``dlsq report`` renders results.json."""
-    from .report_cli import render_record
+    from dlsq.report_cli import render_record
 
     return render_record(record)
 
@@ -217,11 +217,11 @@ def _print_warnings(command: str, warnings) -> None:
 def _cmd_qualify(args, argv) -> int:
     from dlsq.models import load_rig
 
-    from .engine import qualify
-    from .junit import junit_xml
-    from .output import check_output_dir, sha256_bytes, write_output
-    from .progress import Progress
-    from .requirements import load_requirements
+    from dlsq.verification.engine import qualify
+    from dlsq.verification.record.junit import junit_xml
+    from dlsq.output import check_output_dir, sha256_bytes, write_output
+    from dlsq.progress import Progress
+    from dlsq.verification.requirements import load_requirements
 
     issues: list[Issue] = []
     warnings: list[Issue] = []
@@ -242,7 +242,7 @@ def _cmd_qualify(args, argv) -> int:
     if args.waivers:
         import datetime as _dt
 
-        from .waivers import load_waivers
+        from dlsq.verification.requirements.waivers import load_waivers
 
         try:
             waivers = load_waivers(args.waivers, requirement_ids=reqs.ids if reqs is not None else None,
@@ -251,13 +251,13 @@ def _cmd_qualify(args, argv) -> int:
             issues += exc.issues
     baseline = None
     if args.baseline is not None:
-        from .diff import load_results
+        from dlsq.verification.record.diff import load_results
 
         try:
             baseline = load_results(args.baseline)
         except InputError as exc:
             issues += [dataclasses.replace(i, field=f"--baseline: {i.field}") for i in exc.issues]
-    from .report_cli import load_document_option
+    from dlsq.report_cli import load_document_option
 
     document, document_input = load_document_option(args.document, issues, warnings)
     if issues:
@@ -270,7 +270,7 @@ def _cmd_qualify(args, argv) -> int:
                 progress=progress.requirement, chunk_progress=progress.chunk,
                 command_line=["dlsq", *argv], extra_inputs=extra, input_warnings=warnings)
     if baseline is not None:
-        from .diff import compare
+        from dlsq.verification.record.diff import compare
 
         block = compare(baseline, q.to_json())
         block["file"] = str(args.baseline)
@@ -329,14 +329,14 @@ def _print_unapplied_waivers(q) -> None:
 
 
 def _cmd_sweep(args, argv) -> int:
-    from .sweep_cli import run_sweep
+    from dlsq.sweep_cli import run_sweep
 
     args.rig = _rig_source(args)
     return run_sweep(args, _requirements_dir(args))
 
 
 def _cmd_list(args, argv) -> int:
-    from .requirements import load_requirements
+    from dlsq.verification.requirements import load_requirements
 
     reqs = load_requirements(_requirements_dir(args))
     for r in reqs:
@@ -440,7 +440,7 @@ def _check_requirements(given: list[Path], context: Path | None,
     Returns (count, issues, IDs known in the set)."""
     from dlsq.models.validation import real_path
 
-    from .requirements import load_requirements
+    from dlsq.verification.requirements import load_requirements
 
     scanned = set(scanned or ()) | {real_path(q) for q in given}
     stems = {q.stem for q in given}
@@ -466,7 +466,7 @@ def _cmd_check(args, argv) -> int:
     from dlsq.models import load_rig
     from dlsq.models.validation import real_path
 
-    from .waivers import load_waivers
+    from dlsq.verification.requirements.waivers import load_waivers
 
     kinds, issues = _check_files(args.paths)
     warnings: list[Issue] = []
@@ -507,7 +507,7 @@ def _cmd_check(args, argv) -> int:
 
 
 def _cmd_diff(args, argv) -> int:
-    from .diff import compare, format_text, load_results
+    from dlsq.verification.record.diff import compare, format_text, load_results
 
     issues: list[Issue] = []
     docs = []
@@ -527,7 +527,7 @@ def _cmd_diff(args, argv) -> int:
 
 
 def _requirements_set_ids(folder: Path) -> tuple:
-    from .requirements import load_requirements
+    from dlsq.verification.requirements import load_requirements
 
     return load_requirements(folder).ids
 

@@ -149,7 +149,7 @@ def error_message(requirement_id: str, check: str, error: str) -> str:
 def overall_line(overall: str, counts: dict, exit_code: int, requirement_set: dict | None = None) -> str:
     """``Overall: VERDICT (qualifiers) (tally); exit N; requirement set NAME (n, fingerprint)``: the
     qualifiers say *partial* / *synthetic* (``verification.requirement_set.qualifiers``)."""
-    from .requirement_set import qualifiers, set_text
+    from dlsq.verification.requirements.requirement_set import qualifiers, set_text
 
     tally = ", ".join(f"{n} {k}" for k, n in counts.items() if n) if isinstance(counts, dict) else str(counts)
     words = qualifiers(requirement_set)

@@ -82,7 +82,7 @@ def cmd_calibrate(args, argv) -> int:
     else:
         names = list(cf.PRIORITIES) if args.priority == "all" else [args.priority]
         results = []
-        from dlsq.verification.progress import Progress
+        from dlsq.progress import Progress
 
         for name in names:
             bar = None if args.quiet else Progress(sys.stderr)

@@ -5,7 +5,7 @@
 expected, through the one validation path of :mod:`dlsq.models.validation` (graded issues: errors
 stop the run, warnings are handed to the caller's ``warnings`` sink):
 
-1. structure, by the pydantic models of :mod:`dlsq.verification.requirement_model`;
+1. structure, by the pydantic models of :mod:`dlsq.verification.requirements.model`;
 2. meaning, against the check registry and the other documents: the check exists, ``of`` is one of
    its targets, the criterion's unit is the check's unit, the options are declared by the check
    (type and choices), ``derived_from`` names known IDs, the links have no cycle, a
@@ -29,9 +29,9 @@ from dlsq.models.errors import InputError, Issue
 from dlsq.models.validation import IssueCollector, open_input, yaml_files
 from dlsq.models.yamlsrc import LineMap
 
-from .catalog import all_checks
-from .checks.measured import requirement_data_issues
-from .requirement_model import KNOWN_UNITS, Requirement, RequirementSet
+from dlsq.verification.catalog import all_checks
+from dlsq.verification.checks.measured import requirement_data_issues
+from dlsq.verification.requirements.model import KNOWN_UNITS, Requirement, RequirementSet
 
 __all__ = ["load_requirements", "default_requirements_dir", "SHIPPED_REQUIREMENTS_DIR", "REQUIREMENTS_DIR"]
 

@@ -30,7 +30,7 @@ import hashlib
 import os
 from pathlib import Path
 
-from . import identity as _identity
+from dlsq.verification.record import identity as _identity
 
 __all__ = ["set_fingerprint", "describe", "qualifiers", "set_text", "declared_folder"]
 
@@ -49,7 +49,7 @@ def declared_folder(rig) -> Path | None:
     if declared is None:
         return None
     if declared == SHIPPED_SET:
-        from .requirement_loader import SHIPPED_REQUIREMENTS_DIR
+        from dlsq.verification.requirements.loader import SHIPPED_REQUIREMENTS_DIR
 
         return SHIPPED_REQUIREMENTS_DIR
     return Path(declared)
@@ -79,7 +79,7 @@ def describe(rig, requirements, *, declared_set=None) -> dict:
         source = SHIPPED_SET if getattr(rig, "requirements", None) == SHIPPED_SET else _identity.relpath(folder)
         try:
             if declared_set is None:
-                from .requirement_loader import load_requirements
+                from dlsq.verification.requirements.loader import load_requirements
 
                 declared_set = load_requirements(folder)
         except InputError as exc:

@@ -19,8 +19,8 @@ from __future__ import annotations
 import csv
 import io
 
-from .record import json_safe
-from .sweep import SWEEP_SCHEMA_VERSION
+from dlsq.verification.record import json_safe
+from dlsq.verification.sweep import SWEEP_SCHEMA_VERSION
 
 __all__ = ["sweep_document", "sweep_csv", "sweep_exit_code", "SWEEP_FILES"]
 
