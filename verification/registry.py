@@ -11,6 +11,15 @@ A check computes its metric for **all samples at once**::
 ``models.SAMPLE_COLUMNS`` in internal units; ``target`` one of the check's ``targets``;
 ``options`` a dict with every declared option filled in (defaults applied by the loader).
 
+The declaration is the check's only one: ``metric`` names the kernel metric behind it (a check
+backed by ``verification.metrics`` is declared with ``checks.adapter.metric_check``, which takes
+the unit and the metric's options from the kernel's table instead of restating them),
+``certifier`` the certificate procedure (``verification.certify``; None: sampling and search
+evidence only) and ``figures`` the report's shared figures that show its evidence (keys of
+``reports.html.FIGURES``; a tuple, or a mapping target -> tuple when they depend on ``of``).
+``certify.CERTIFIABLE``, the JSON Schema, the record's traceability rows (their ``figures``) and
+consistency's fixed-T metrics all derive from it; tests/test_registry_meta.py checks they agree.
+
 A check registered with ``data=True`` compares the rig with measured data: it is called with a
 further keyword ``data`` (the requirement's resolved ``verification.data``, see
 ``verification.measured_data``), and a requirement using it must name its data.
@@ -147,6 +156,15 @@ class CheckSpec:
     options: dict
     definition: str
     needs_data: bool = False          # called with ``data=`` (a requirement's verification.data)
+    metric: str | None = None         # the ``verification.metrics`` metric behind it (None: its own code)
+    certifier: str | None = None      # the ``verification.certify`` procedure (None: not certifiable)
+    figures: Any = ()                 # report figure keys: a tuple, or target -> tuple
+
+    def figures_for(self, target: str | None) -> tuple:
+        """The report's shared figures for a requirement applying the check to ``target``."""
+        if isinstance(self.figures, dict):
+            return tuple(self.figures.get(target or "", ()))
+        return tuple(self.figures)
 
     @property
     def summary(self) -> str:
@@ -176,19 +194,29 @@ _REGISTRY: dict[str, CheckSpec] = {}
 
 
 def register(name: str, *, unit: str, targets: tuple, kind: str, options: dict | None = None,
-             data: bool = False):
+             data: bool = False, metric: str | None = None, certifier: str | None = None,
+             figures: tuple | dict = ()):
     """Class-free decorator that adds a check to the registry (see module docstring)."""
     bad = [t for t in targets if t not in TARGETS]
     if bad:
         raise ValueError(f"register({name!r}): unknown targets {bad}; expected some of {TARGETS}")
     if kind not in KINDS:
         raise ValueError(f"register({name!r}): unknown kind {kind!r}; expected one of {KINDS}")
+    if isinstance(figures, dict):
+        if set(figures) - set(targets):
+            raise ValueError(f"register({name!r}): figures for targets {sorted(set(figures) - set(targets))} "
+                             f"it does not apply to; expected some of {tuple(targets)}")
+        figures = {t: tuple(k) for t, k in figures.items()}
+    elif isinstance(figures, str) or not all(isinstance(k, str) for k in figures):
+        raise ValueError(f"register({name!r}): figures must be a tuple of figure keys. Found: {figures!r}")
+    else:
+        figures = tuple(figures)
 
     def deco(func):
         if name in _REGISTRY and _REGISTRY[name].func is not func:
             raise ValueError(f"check {name!r} registered twice")
         _REGISTRY[name] = CheckSpec(name, func, unit, tuple(targets), kind, dict(options or {}),
-                                    inspect.getdoc(func) or "", bool(data))
+                                    inspect.getdoc(func) or "", bool(data), metric, certifier, figures)
         return func
 
     return deco

@@ -9,8 +9,8 @@ formally from the frequency response, for evidence only.
 """
 from __future__ import annotations
 
-from dlsq.verification.checks.adapter import DEPRECATED_GRID_NOTE, rig_metric
-from dlsq.verification.registry import Domain, Metric, Option, register
+from dlsq.verification.checks.adapter import DEPRECATED_GRID_NOTE, kernel_options, metric_check, rig_metric
+from dlsq.verification.registry import Domain, Metric, Option
 
 __all__ = ["bandwidth", "steady_state_error", "gain_margin", "phase_margin", "m_circle_peak", "tracking_envelope"]
 
@@ -24,9 +24,7 @@ def _grid_options(points: int = 2000) -> dict:
 
 
 # ---------------------------------------------------------------------------------------------
-@register("bandwidth", unit="Hz", targets=("closed_loop",), kind="frequency", options={
-    "drop_db": Option(float, 3.0, "drop below |T(0)| that defines the bandwidth, dB", domain=Domain(gt=0)),
-    **_grid_options()})
+@metric_check("bandwidth", targets=("closed_loop",), kind="frequency", options=_grid_options(), figures=("bode",))
 def bandwidth(rig, samples, *, target, options) -> Metric:
     """Closed-loop bandwidth: first frequency where |T(jw)| has dropped drop_db below |T(0)| (Hz).
 
@@ -38,11 +36,12 @@ def bandwidth(rig, samples, *, target, options) -> Metric:
     extra ``note``) if |T| never drops below the level.  at_rad_s = w_b.  Invalid: closed loop
     unstable or marginal; T(0) = 0.  Extra: ``dc_gain`` T(0).
     """
-    return rig_metric("bandwidth", rig, samples, drop_db=float(options["drop_db"]))
+    return rig_metric("bandwidth", rig, samples, **kernel_options("bandwidth", options))
 
 
 # ---------------------------------------------------------------------------------------------
-@register("steady_state_error", unit="%", targets=("closed_loop",), kind="frequency")
+@metric_check("steady_state_error", targets=("closed_loop",), kind="frequency", certifier="steady_state_error",
+              figures=("bode", "step"))
 def steady_state_error(rig, samples, *, target, options) -> Metric:
     """Steady-state error of the unit-step response: 100 |1 - T(0)| (%).
 
@@ -54,7 +53,8 @@ def steady_state_error(rig, samples, *, target, options) -> Metric:
 
 
 # ---------------------------------------------------------------------------------------------
-@register("gain_margin", unit="dB", targets=("open_loop",), kind="frequency", options=_grid_options())
+@metric_check("gain_margin", targets=("open_loop",), kind="frequency", options=_grid_options(),
+              certifier="gain_margin", figures=("nichols",))
 def gain_margin(rig, samples, *, target, options) -> Metric:
     """Gain margin: smallest gain INCREASE (dB) that puts a closed-loop pole on the jw axis.
 
@@ -73,7 +73,8 @@ def gain_margin(rig, samples, *, target, options) -> Metric:
 
 
 # ---------------------------------------------------------------------------------------------
-@register("phase_margin", unit="deg", targets=("open_loop",), kind="frequency", options=_grid_options())
+@metric_check("phase_margin", targets=("open_loop",), kind="frequency", options=_grid_options(),
+              certifier="phase_margin", figures=("nichols",))
 def phase_margin(rig, samples, *, target, options) -> Metric:
     """Phase margin: min over all gain crossings |L(jw)| = 1 of 180 deg + angle L (deg).
 
@@ -88,7 +89,8 @@ def phase_margin(rig, samples, *, target, options) -> Metric:
 
 
 # ---------------------------------------------------------------------------------------------
-@register("m_circle_peak", unit="dB", targets=("complementary",), kind="frequency", options=_grid_options())
+@metric_check("m_circle_peak", targets=("complementary",), kind="frequency", options=_grid_options(),
+              certifier="m_circle_peak", figures=("nichols",))
 def m_circle_peak(rig, samples, *, target, options) -> Metric:
     """Peak of the M-circle quantity: max over w of 20 log10|L/(1+L)| (dB); spec <= 2 dB (Sec. 3.1).
 
@@ -103,9 +105,8 @@ def m_circle_peak(rig, samples, *, target, options) -> Metric:
 
 
 # ---------------------------------------------------------------------------------------------
-@register("tracking_envelope", unit="dB", targets=("closed_loop",), kind="frequency", options={
-    "band_hz": Option(float, 200.0, "upper end of the band where T must lie within T_L..T_U, Hz",
-                      domain=Domain(gt=0)),
+@metric_check("tracking_envelope", targets=("closed_loop",), kind="frequency", certifier="tracking_envelope",
+              figures=("bode",), options={
     "grid_points": Option(int, 2000, DEPRECATED_GRID_NOTE, domain=Domain(ge=2)),
     "grid_min_rad_s": Option(float, 0.1, DEPRECATED_GRID_NOTE, domain=Domain(gt=0)),
 })
@@ -121,4 +122,4 @@ def tracking_envelope(rig, samples, *, target, options) -> Metric:
     where; extra ``side``: "below T_L" or "above T_U" there.  Criterion: <= 0 dB.  Invalid if the
     closed loop is unstable or marginal.
     """
-    return rig_metric("tracking_envelope", rig, samples, band_hz=float(options["band_hz"]))
+    return rig_metric("tracking_envelope", rig, samples, **kernel_options("tracking_envelope", options))

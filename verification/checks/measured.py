@@ -81,7 +81,8 @@ def read_for(data, options) -> MeasuredFRF:
                          min_averages=int(options["min_averages"]))
 
 
-@register("measured_frf", unit="dB", targets=MEASURED_TARGETS, kind="measured", data=True, options={
+@register("measured_frf", unit="dB", targets=MEASURED_TARGETS, kind="measured", data=True,
+          figures={"closed_loop": ("bode",)}, options={
     "band_hz": Option(tuple, (1.0, 100.0), "frequency band [low, high] of the comparison, Hz (Fig. 5: 1-100 Hz)",
                       domain=Domain(gt=0, band=True)),
     "coherence_min": Option(float, 0.9, "bins with a lower coherence are left out (and counted)",

@@ -4,10 +4,10 @@ from __future__ import annotations
 import numpy as np
 
 from dlsq.models.servo_valve import as_samples
-from dlsq.verification.checks.adapter import rig_metric, tf_pair
+from dlsq.verification.checks.adapter import metric_check, rig_metric, tf_pair
 from dlsq.verification.metrics import closed_loop_poles as _poles
 from dlsq.verification.metrics.roots import pole_text, rightmost
-from dlsq.verification.registry import Metric, register
+from dlsq.verification.registry import Metric
 
 __all__ = ["closed_loop_poles", "rightmost_closed_loop_pole", "instability_reasons", "stability"]
 
@@ -35,7 +35,7 @@ def instability_reasons(pole: np.ndarray) -> tuple:
                  for p in pole)
 
 
-@register("stability", unit="rad/s", targets=("closed_loop",), kind="poles")
+@metric_check("stability", targets=("closed_loop",), kind="poles", certifier="stability", figures=("nichols",))
 def stability(rig, samples, *, target, options) -> Metric:
     """Real part of the rightmost closed-loop pole (rad/s); the loop is stable if it is negative.
 

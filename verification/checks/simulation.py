@@ -23,6 +23,8 @@ __all__ = ["nz_command_settling", "hinge_moment_peak_error", "hinge_moment_rms_e
 #: samples per simulation batch (and per cache entry)
 CHUNK_SAMPLES = 24
 TARGETS = ("integrated_simulation",)
+#: the report's shared figure that shows a simulation check's evidence
+SIM_FIGURES = ("integrated_simulation",)
 
 
 def _sim_options(variant: str = "nonlinear") -> dict:
@@ -142,7 +144,7 @@ def _metric(d, key, extra=None, more_invalid=None, more_reason=""):
     return Metric(values=values, valid=valid, reasons=tuple(reasons), extra=ex)
 
 
-@register("nz_command_settling", unit="s", targets=TARGETS, kind="simulation", options={
+@register("nz_command_settling", unit="s", targets=TARGETS, kind="simulation", figures=SIM_FIGURES, options={
     **_sim_options("linear"),
     "band_pct": Option(float, 5.0, "settling band around the command, % of the command",
                        domain=Domain(gt=0, lt=100))})
@@ -165,7 +167,8 @@ def nz_command_settling(rig, samples, *, target, options) -> Metric:
                    more_invalid=d["settled"] < 0.5, more_reason="n_z not inside the band at the end of the simulation")
 
 
-@register("hinge_moment_peak_error", unit="%", targets=TARGETS, kind="simulation", options=_sim_options())
+@register("hinge_moment_peak_error", unit="%", targets=TARGETS, kind="simulation", figures=SIM_FIGURES,
+          options=_sim_options())
 def hinge_moment_peak_error(rig, samples, *, target, options) -> Metric:
     """Peak hinge-moment replication error, % of the peak demanded moment (Sec. 4.2, Fig. 9).
 
@@ -181,7 +184,8 @@ def hinge_moment_peak_error(rig, samples, *, target, options) -> Metric:
                                "rms_error_pct": d["rms"]})
 
 
-@register("hinge_moment_rms_error", unit="%", targets=TARGETS, kind="simulation", options=_sim_options())
+@register("hinge_moment_rms_error", unit="%", targets=TARGETS, kind="simulation", figures=SIM_FIGURES,
+          options=_sim_options())
 def hinge_moment_rms_error(rig, samples, *, target, options) -> Metric:
     """RMS hinge-moment replication error, % of the peak demanded moment (Sec. 4.2, Fig. 9).
 
@@ -194,7 +198,8 @@ def hinge_moment_rms_error(rig, samples, *, target, options) -> Metric:
     return _metric(d, "rms", {"peak_demand_lbf_in": d["demand"], "peak_error_pct": d["peak"]})
 
 
-@register("hinge_moment_spread", unit="%", targets=TARGETS, kind="simulation", options=_sim_options())
+@register("hinge_moment_spread", unit="%", targets=TARGETS, kind="simulation", figures=SIM_FIGURES,
+          options=_sim_options())
 def hinge_moment_spread(rig, samples, *, target, options) -> Metric:
     """Deviation of the replicated hinge moment from the nominal valve's, % of the peak demand.
 
@@ -214,7 +219,8 @@ def hinge_moment_spread(rig, samples, *, target, options) -> Metric:
                                f"rightmost pole {d['nominal_pole']:+.4g} rad/s")
 
 
-@register("travel_following_error", unit="%", targets=TARGETS, kind="simulation", options=_sim_options("linear"))
+@register("travel_following_error", unit="%", targets=TARGETS, kind="simulation", figures=SIM_FIGURES,
+          options=_sim_options("linear"))
 def travel_following_error(rig, samples, *, target, options) -> Metric:
     """How closely the load actuator's travel follows the DDV's, % of the peak DDV travel (Fig. 9).
 

@@ -5,9 +5,9 @@ each loop's own modes, every extremum and band exit bracketed and refined; docs/
 from __future__ import annotations
 
 from dlsq.models.servo_valve import as_samples
-from dlsq.verification.checks.adapter import DEPRECATED_GRID_NOTE, rig_metric
+from dlsq.verification.checks.adapter import DEPRECATED_GRID_NOTE, kernel_options, metric_check, rig_metric
 from dlsq.verification.metrics.step_response import ModalStep, modal_step
-from dlsq.verification.registry import Domain, Metric, Option, register
+from dlsq.verification.registry import Domain, Metric, Option
 
 __all__ = ["overshoot", "settling_time", "closed_loop_step"]
 
@@ -26,10 +26,7 @@ def closed_loop_step(rig, samples) -> ModalStep:
     return modal_step(lp.closed_num, lp.closed_den)
 
 
-@register("overshoot", unit="%", targets=("closed_loop",), kind="time", options={
-    "reference": Option(str, "final_value", "what the peak is compared with: the final value T(0) "
-                        "or the unit command 1.0", choices=("final_value", "command")),
-    **_time_options()})
+@metric_check("overshoot", targets=("closed_loop",), kind="time", options=_time_options(), figures=("step",))
 def overshoot(rig, samples, *, target, options) -> Metric:
     """Peak overshoot of the unit-step response of T, in % of the reference (spec < 1.5 %, Sec. 2.1).
 
@@ -44,13 +41,10 @@ def overshoot(rig, samples, *, target, options) -> Metric:
     Invalid: closed loop unstable or marginal; T(0) = 0; improper T.  Extra: ``peak_time_s`` (NaN if
     the supremum is the final value), ``peak_value``, ``final_value``.
     """
-    return rig_metric("overshoot", rig, samples, frequency=False, reference=str(options["reference"]))
+    return rig_metric("overshoot", rig, samples, frequency=False, **kernel_options("overshoot", options))
 
 
-@register("settling_time", unit="s", targets=("closed_loop",), kind="time", options={
-    "band_percent": Option(float, 2.0, "settling band about the final value, % of T(0)",
-                           domain=Domain(gt=0, lt=100)),
-    **_time_options()})
+@metric_check("settling_time", targets=("closed_loop",), kind="time", options=_time_options(), figures=("step",))
 def settling_time(rig, samples, *, target, options) -> Metric:
     """Settling time of the unit-step response of T into a +/- band_percent band about T(0) (s).
 
@@ -64,4 +58,4 @@ def settling_time(rig, samples, *, target, options) -> Metric:
     unstable or marginal; T(0) = 0; improper T.  Extra: ``settling_time_s``, ``final_value``.
     """
     return rig_metric("settling_time", rig, samples, frequency=False, extra_at="settling_time_s",
-                      band_percent=float(options["band_percent"]))
+                      **kernel_options("settling_time", options))

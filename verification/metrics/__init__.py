@@ -6,8 +6,8 @@ companion roots, bracketed real positive crossings), ``frequency`` (crossings an
 settling time on mode-set grids), ``api`` (the stability gate and :func:`evaluate`).
 Definitions and tolerances: docs/metrics.md.
 """
-from dlsq.verification.metrics.api import (CHUNK_ROWS, MARGINAL_TOLERANCE, METRICS, UNITS, Result,
+from dlsq.verification.metrics.api import (CHUNK_ROWS, MARGINAL_TOLERANCE, METRICS, OPTIONS, UNITS, Result,
                                            closed_loop_poles, evaluate, stability_gate)
 
-__all__ = ["evaluate", "Result", "METRICS", "UNITS", "MARGINAL_TOLERANCE", "CHUNK_ROWS", "closed_loop_poles",
+__all__ = ["evaluate", "Result", "METRICS", "UNITS", "OPTIONS", "MARGINAL_TOLERANCE", "CHUNK_ROWS", "closed_loop_poles",
            "stability_gate"]

@@ -26,8 +26,9 @@ from dlsq.verification.metrics import frequency, step_metrics
 from dlsq.verification.metrics.polynomials import as_rows, degrees
 from dlsq.verification.metrics.roots import pole_text, refine_clusters, rightmost, roots_rows
 from dlsq.verification.metrics.step_response import modal_step
+from dlsq.verification.registry import Domain, Option
 
-__all__ = ["Result", "evaluate", "METRICS", "UNITS", "MARGINAL_TOLERANCE", "CHUNK_ROWS", "closed_loop_poles",
+__all__ = ["Result", "evaluate", "METRICS", "UNITS", "OPTIONS", "MARGINAL_TOLERANCE", "CHUNK_ROWS", "closed_loop_poles",
            "stability_gate"]
 
 #: relative distance from the jw axis within which a closed-loop pole is marginal (not stable)
@@ -39,8 +40,29 @@ UNITS = {"stability": "rad/s", "bandwidth": "Hz", "steady_state_error": "%", "ga
          "phase_margin": "deg", "m_circle_peak": "dB", "overshoot": "%", "settling_time": "s",
          "tracking_envelope": "dB"}
 METRICS = tuple(UNITS)
-_OPTIONS = {"bandwidth": {"drop_db": 3.0}, "overshoot": {"reference": "final_value"},
-            "settling_time": {"band_percent": 2.0}, "tracking_envelope": {"band_hz": 200.0}}
+#: Each metric's options: name, type, default, meaning and domain -- the one declaration, which the
+#: checks backed by a metric take theirs from (``checks.adapter.metric_check``).
+OPTIONS = {
+    "bandwidth": {"drop_db": Option(float, 3.0, "drop below |T(0)| that defines the bandwidth, dB",
+                                    domain=Domain(gt=0))},
+    "overshoot": {"reference": Option(str, "final_value", "what the peak is compared with: the final value T(0) "
+                                      "or the unit command 1.0", choices=("final_value", "command"))},
+    "settling_time": {"band_percent": Option(float, 2.0, "settling band about the final value, % of T(0)",
+                                             domain=Domain(gt=0, lt=100))},
+    "tracking_envelope": {"band_hz": Option(float, 200.0, "upper end of the band where T must lie within "
+                                            "T_L..T_U, Hz", domain=Domain(gt=0))},
+}
+_OPTIONS = {m: {k: o.default for k, o in opts.items()} for m, opts in OPTIONS.items()}
+
+
+def _option_problem(metric: str, name: str, value) -> str | None:
+    """Why ``value`` is not a value of the option ``name`` of ``metric`` (None: it is)."""
+    opt = OPTIONS[metric][name]
+    if opt.choices is not None:
+        return None if value in opt.choices else f"expected one of {', '.join(map(repr, opt.choices))}"
+    if opt.type in (int, float) and (isinstance(value, bool) or not isinstance(value, (int, float, np.number))):
+        return f"expected a number, {opt.domain.text(name) if opt.domain else ''}".rstrip(", ")
+    return opt.problem(name, value)
 
 
 @dataclass(frozen=True)
@@ -173,9 +195,10 @@ def _chunk(metric, lp, fd, lower, upper, opts, fn=None):
 def evaluate(metric: str, *, open_loop, prefilter=None, lower=None, upper=None, **options) -> Result:
     """The metric ``metric`` (a registered check name, see ``METRICS``) of every loop (module docstring).
 
-    Options: ``drop_db`` (bandwidth, 3), ``reference`` ("final_value" | "command", overshoot),
-    ``band_percent`` (settling_time, 2), ``band_hz`` (tracking_envelope, 200; also needs ``lower``
-    and ``upper`` = (num, den) of T_L and T_U).
+    Options (``OPTIONS``, each with its domain; a value outside it is a ``ValueError``): ``drop_db``
+    (bandwidth, 3 dB, > 0), ``reference`` ("final_value" | "command", overshoot), ``band_percent``
+    (settling_time, 2 %, 0 < band_percent < 100), ``band_hz`` (tracking_envelope, 200 Hz, > 0; also
+    needs ``lower`` and ``upper`` = (num, den) of T_L and T_U).
     """
     if metric not in UNITS:
         raise ValueError(f"unknown metric {metric!r}; expected one of {', '.join(METRICS)}")
@@ -184,6 +207,10 @@ def evaluate(metric: str, *, open_loop, prefilter=None, lower=None, upper=None, 
     if bad:
         raise ValueError(f"{metric}: unknown option(s) {', '.join(bad)}; expected {sorted(opts) or 'none'}")
     opts.update(options)
+    for k in sorted(options):
+        why = _option_problem(metric, k, options[k])
+        if why:   # an empty or meaningless evaluation domain is an error, never a pass
+            raise ValueError(f"{metric}: option {k}={options[k]!r} outside its domain ({why})")
     num, den = _pair(open_loop, "open_loop")
     pre = _pair(prefilter, "prefilter")
     fn, fd = (None, None) if pre is None else pre
