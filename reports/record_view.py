@@ -19,7 +19,10 @@ _TWO_PI = 2.0 * math.pi
 #: verdict order of the counts (the record's ``counts`` carries the values)
 VERDICT_ORDER = ("pass", "fail", "waived", "error")
 
-# which shared figures show the evidence for a check (by name, then by kind/target)
+# Which shared figures show the evidence for a check.  The record says it: each traceability row's
+# ``figures``, from the check's declaration (``register(figures=)``).  These tables serve only records
+# written before that field (by name, then by kind/target); a meta-test in tests/ keeps them
+# equal to the declarations, so an old record renders as it did.
 _BY_CHECK = {
     "bandwidth": ("bode",), "steady_state_error": ("bode", "step"), "tracking_envelope": ("bode",),
     "gain_margin": ("nichols",), "phase_margin": ("nichols",), "m_circle_peak": ("nichols",),
@@ -75,10 +78,19 @@ def pytest_node_id(rid: str, inputs: dict) -> str:
 
 
 def figure_keys_for(check: str | None, target: str | None, kind: str | None) -> tuple:
+    """Figure keys for a record without the traceability rows' ``figures`` (see ``_BY_CHECK``)."""
     keys = list(_BY_CHECK.get(check or "", ()))
     if not keys:
         keys = list(_BY_KIND.get(kind or "", ())) or list(_BY_TARGET.get(target or "", ()))
     return tuple(dict.fromkeys(keys))
+
+
+def _figures(row: dict, check, target, kind) -> tuple:
+    """The requirement's figure keys: the record's (traceability row ``figures``), else, for a record
+    written before that field, :func:`figure_keys_for`."""
+    if isinstance(row.get("figures"), list):
+        return tuple(row["figures"])
+    return figure_keys_for(check, target, kind)
 
 
 def _kv_text(d) -> str:
@@ -226,7 +238,7 @@ def requirement_views(rec: dict, figures_present: set) -> list:
             "partition": e.get("certificate_partition") or [],
             "certificate_raw": dict(e.get("certificate") or {}), "options_raw": dict(e.get("options") or {}),
             "waiver": _waiver_view(e.get("waiver"), rec.get("input_paths")),
-            "figures": [k for k in figure_keys_for(check, target, kind) if k in figures_present],
+            "figures": [k for k in _figures(row, check, target, kind) if k in figures_present],
             "has_scatter": rid in per_req_ev and rid not in measured_ev,
             "pytest_id": pytest_node_id(rid, inputs),
             "pytest_path": pytest_node_id(rid, inputs).rsplit("::", 1)[0],

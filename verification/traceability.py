@@ -81,6 +81,8 @@ def build(requirements, outcomes, checks: dict | None = None) -> dict:
             "parents": [{"id": p, "known": p in parents} for p in parents[rid]],
             "children": list(children[rid]), "method": method, "check": check, "target": target,
             "kind": getattr(spec, "kind", None), "check_known": spec is not None, "verified_by": verified_by,
+            # the report's shared figures for it, from the check's declaration (register(figures=))
+            "figures": list(spec.figures_for(target)) if spec is not None else [],
             "verdict": verdict, "verdict_word": word(verdict), "summary": o.message if o is not None else "",
         })
     orphans = [{"name": name, "summary": spec.summary} for name, spec in checks.items() if name not in used]

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dlsq.verification.catalog import all_checks
 from dlsq.verification.certify import bnb, frequency, stability
 from dlsq.verification.certify.structure import NotCertifiable, loop_structure, tail_bound
 
@@ -37,9 +38,8 @@ __all__ = ["Certificate", "certify", "check_consistent", "inconsistent", "INCONS
 DEFAULT_TOLERANCE = 0.05
 #: Node budget of one branch and bound (cells x frequency segments).
 MAX_NODES = 300_000
-#: Checks that can be certified.
-CERTIFIABLE = ("stability", "m_circle_peak", "tracking_envelope", "gain_margin", "phase_margin",
-               "steady_state_error")
+#: Checks that can be certified: those whose declaration names a certifier (``register(certifier=)``).
+CERTIFIABLE = tuple(name for name, spec in all_checks().items() if spec.certifier)
 
 _METHOD = {
     "stability": "zero exclusion of 1 + 1/L on Re s = sigma over value-set polygons of parameter cells",
