@@ -40,25 +40,23 @@ import numpy as np
 
 from dlsq.models.tf import RationalTF
 from dlsq.verification.consistency.fixed import (ADMISSIBLE_TOLERANCE_DB, FixedSystem, MarginBounds, check_options,
-                                                 envelope_systems, fixed_bandwidth_hz,
+                                                 envelope_systems, fixed_bandwidth_hz, fixed_metric,
                                                  fixed_envelope_excursion_db, fixed_overshoot_percent,
                                                  fixed_steady_state_error_percent, lowest_envelope_bandwidth_hz,
                                                  m_circle_margin_bounds)
 
 __all__ = [
-    "analyse", "FixedSystem", "m_circle_margin_bounds", "MarginBounds",
-    "fixed_bandwidth_hz", "fixed_steady_state_error_percent", "fixed_overshoot_percent",
+    "analyse", "FixedSystem", "m_circle_margin_bounds", "MarginBounds", "ENCODED_BY_ENVELOPE",
+    "fixed_metric", "fixed_bandwidth_hz", "fixed_steady_state_error_percent", "fixed_overshoot_percent",
     "fixed_envelope_excursion_db", "envelope_systems", "lowest_envelope_bandwidth_hz",
     "ADMISSIBLE_TOLERANCE_DB",
 ]
 
 
 # ----------------------------------------------------------------------------- analysis
-_FIXED_METRICS = {
-    "bandwidth": fixed_bandwidth_hz,
-    "overshoot": fixed_overshoot_percent,
-    "steady_state_error": fixed_steady_state_error_percent,
-}
+#: the specifications a tracking envelope encodes (Sec. 3.1); each is judged on the admissible fixed
+#: systems by its check's own kernel metric (``fixed_metric``: the check declaration's ``metric``)
+ENCODED_BY_ENVELOPE = ("bandwidth", "overshoot", "steady_state_error")
 
 
 def _get(obj, *names, default=None):
@@ -101,7 +99,7 @@ def _envelope_finding(rig, derived, parent, systems) -> dict:
     for s in systems:
         if s.tf.dc_gain() < 0 and check != "steady_state_error":
             continue        # a negative-DC response has no meaningful overshoot or bandwidth ratio
-        v = _FIXED_METRICS[check](s.tf, opts)
+        v = fixed_metric(check, s.tf, opts)
         rows.append({"system": s.name, "description": s.description, "value": v,
                      "minimum_phase": s.minimum_phase,
                      "holds": _holds(crit["op"], v, crit["value"]),
@@ -314,7 +312,7 @@ def analyse(rig, requirements) -> list:
                 out.append(f)
     # the tracking envelope and the specifications it encodes (Sec. 3.1)
     for d in by_check.get("tracking_envelope", []):
-        parents = [p for c in ("bandwidth", "overshoot", "steady_state_error") for p in by_check.get(c, [])
+        parents = [p for c in ENCODED_BY_ENVELOPE for p in by_check.get(c, [])
                    if _criterion(p) is not None]
         if not parents:
             continue

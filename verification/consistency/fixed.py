@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from dlsq.models.tf import RationalTF
-from dlsq.verification.metrics import evaluate
+from dlsq.verification.metrics import OPTIONS, evaluate
 
-__all__ = ["FixedSystem", "m_circle_margin_bounds", "MarginBounds", "fixed_bandwidth_hz",
+__all__ = ["FixedSystem", "m_circle_margin_bounds", "MarginBounds", "fixed_metric", "fixed_bandwidth_hz",
            "fixed_steady_state_error_percent", "fixed_overshoot_percent", "fixed_envelope_excursion_db",
            "envelope_systems", "lowest_envelope_bandwidth_hz", "ADMISSIBLE_TOLERANCE_DB"]
 
@@ -94,27 +94,39 @@ def _fixed(metric: str, tf: RationalTF, **kw) -> float:
     return float(evaluate(metric, open_loop=_as_loop(tf), **kw).value[0])
 
 
+def fixed_metric(check_name: str, tf: RationalTF, options=None, **pairs) -> float:
+    """The registered check's kernel metric (its declaration's ``metric``) on a fixed T, with the
+    check's options that the metric takes (defaults from the declaration, overridden by ``options``);
+    ``pairs``: further (num, den) inputs of the metric (``lower``/``upper`` of tracking_envelope)."""
+    from dlsq.verification.catalog import get_check
+
+    metric = get_check(check_name).metric
+    if metric is None:
+        raise ValueError(f"check {check_name!r} is not backed by a kernel metric: no fixed-T value")
+    o = check_options(check_name, options)
+    return _fixed(metric, tf, **{k: o[k] for k in OPTIONS.get(metric, {})}, **pairs)
+
+
 def fixed_bandwidth_hz(tf: RationalTF, options=None) -> float:
     """``bandwidth`` check's definition on a fixed T (Hz): first w where |T| drops drop_db below |T(0)|."""
-    return _fixed("bandwidth", tf, drop_db=float(check_options("bandwidth", options)["drop_db"]))
+    return fixed_metric("bandwidth", tf, options)
 
 
 def fixed_steady_state_error_percent(tf: RationalTF, options=None) -> float:
     """``steady_state_error`` check's definition: 100 |1 - T(0)| (%)."""
-    return _fixed("steady_state_error", tf)
+    return fixed_metric("steady_state_error", tf, options)
 
 
 def fixed_overshoot_percent(tf: RationalTF, options=None) -> float:
     """``overshoot`` check's definition on a fixed T (%): exact sup of the step response vs T(0) or 1."""
-    return _fixed("overshoot", tf, reference=str(check_options("overshoot", options)["reference"]))
+    return fixed_metric("overshoot", tf, options)
 
 
 def fixed_envelope_excursion_db(tf: RationalTF, lower: RationalTF, upper: RationalTF, options=None) -> float:
     """``tracking_envelope`` check's definition on a fixed T: max over 0 <= w <= 2 pi band_hz of
     max(20log|T_L| - 20log|T|, 20log|T| - 20log|T_U|) (dB)."""
-    o = check_options("tracking_envelope", options)
-    return _fixed("tracking_envelope", tf, lower=(lower.num_array, lower.den_array),
-                  upper=(upper.num_array, upper.den_array), band_hz=float(o["band_hz"]))
+    return fixed_metric("tracking_envelope", tf, options, lower=(lower.num_array, lower.den_array),
+                        upper=(upper.num_array, upper.den_array))
 
 
 # ----------------------------------------------------------------------------- envelope systems
