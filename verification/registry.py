@@ -2,9 +2,9 @@
 
 A check computes its metric for **all samples at once**::
 
-    @register("bandwidth", unit="Hz", targets=("closed_loop",), kind="frequency",
-              options={"drop_db": Option(float, 3.0, "drop below |T(0)| that defines the bandwidth")})
-    def bandwidth(rig, samples, *, target, options) -> Metric:
+    @register("band_peak", unit="dB", targets=("closed_loop",), kind="frequency", figures=("bode",),
+              options={"band_hz": Option(float, 100.0, "upper end of the band, Hz", domain=Domain(gt=0))})
+    def band_peak(rig, samples, *, target, options) -> Metric:
         '''Definition shown in the report (the docstring is the definition).'''
 
 ``rig`` is a :class:`models.Rig`; ``samples`` an array (n, 3) with columns
