@@ -9,7 +9,8 @@ import time
 import pytest
 
 from dlsq.models.rig import RIGS_DIR
-from dlsq.verification import engine, output
+from dlsq import output
+from dlsq.verification import engine
 from dlsq.cli import MAX_SAMPLES, main
 from dlsq.verification.requirements import load_requirements
 from fakes import PINNED_REQUIREMENTS, good_doc, write_req
@@ -102,7 +103,7 @@ def test_seed_and_samples_touch_only_analysis_requirements():
         v = r.verification
         if v.method == "decomposition":
             continue
-        eff = engine._effective(r, 7, 99).verification.scope
+        eff = engine.effective_requirement(r, 7, 99).verification.scope
         if v.method == "analysis" and v.scope.random:
             assert (eff.random, eff.seed) == (7, 99), rid
         else:
@@ -131,8 +132,8 @@ def test_engine_chunks_keep_worst_and_statistics(tmp_path, monkeypatch, fake_che
     write_req(folder, "DLS-TST-001.yaml", good_doc(op=">=", value=20, scope="{vertices: true, random: 300, seed: 3}"))
     reqs = load_requirements(folder)
     whole = engine.evaluate_requirement(rig, reqs[0])
-    monkeypatch.setattr(engine, "CHUNK_SAMPLES", 7)
-    monkeypatch.setattr(engine, "PLOT_SAMPLES", 50)
+    monkeypatch.setattr(engine.requirement, "CHUNK_SAMPLES", 7)
+    monkeypatch.setattr(engine.requirement, "PLOT_SAMPLES", 50)
     seen = []
     parts = engine.evaluate_requirement(rig, reqs[0], progress=lambda d, t: seen.append((d, t)))
     assert parts.worst_case == whole.worst_case and parts.samples_failed == whole.samples_failed

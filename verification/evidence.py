@@ -44,7 +44,7 @@ __all__ = [
 DEFAULT_RANDOM_SAMPLES = 500
 #: Per-requirement samples kept as plot evidence (results.json, report scatter plots): the record
 #: and the report stay bounded at any --samples (writing and drawing every sample dominated large runs).
-#: The one definition: the engine keeps this many per requirement (``engine._plot_subset``).
+#: The one definition: the engine keeps this many per requirement (``engine.requirement._plot_subset``).
 PLOT_SAMPLES = 2000
 #: At most this many random samples draw the envelopes of the figures (memory and report size
 #: stay bounded at any --samples): the first ones of the largest random scope's seeded draw
