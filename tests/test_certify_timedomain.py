@@ -24,7 +24,7 @@ import scipy.signal
 from dlsq import models
 from dlsq.verification import engine
 from dlsq.verification.catalog import get_check
-from dlsq.verification.certify import certify, timedomain
+from dlsq.verification.certify import certify, step_bounds, timedomain
 from dlsq.verification.certify.structure import loop_structure
 from dlsq.verification.requirements import Criterion, default_requirements_dir, load_requirements
 
@@ -271,7 +271,7 @@ def test_root_gaps_cover_the_distance_to_high_precision_roots(st_roots, gain):
     coeffs = gain * np.real(np.poly(roots))
     lapack = np.roots(coeffs)
     try:
-        gaps = timedomain._root_gaps(lapack, coeffs)
+        gaps = step_bounds._root_gaps(lapack, coeffs)
     except timedomain.NotCertifiable as exc:           # repeated roots: refused, said so
         assert "isolated" in str(exc)
         return
