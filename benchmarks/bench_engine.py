@@ -118,7 +118,7 @@ def main(argv=None) -> int:
         args.samples, args.big, args.loops = 200, 2000, 100
     rig = models.load_rig()
     rng = np.random.default_rng(args.seed)
-    x = rig.box.to_unit(rng.random((args.samples, 3)))
+    x = rig.box.from_unit_cube(rng.random((args.samples, 3)))
 
     # warm-up (imports, first-call caches, allocator) on both sides, untimed
     python_control_loop(rig, x[:WARMUP])
@@ -162,7 +162,7 @@ def main(argv=None) -> int:
     print("  per check (CPU, best of %d): " % REPEATS
           + ", ".join(f"{k} {1e3 * v / args.samples:.4f}" for k, v in per.items()) + " ms/sample")
 
-    xb = rig.box.to_unit(np.random.default_rng(args.seed + 1).random((args.big, 3)))
+    xb = rig.box.from_unit_cube(np.random.default_rng(args.seed + 1).random((args.big, 3)))
     print(f"\nall frequency-domain and step checks on {args.big} samples:")
     tw, tc = 0.0, 0.0
     for name, tgt in BIG:

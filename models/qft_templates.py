@@ -269,7 +269,7 @@ def template(rig, omega_rad_s, *, tol_db: float = 0.01, tol_deg: float = 0.05) -
         faces = _face_units(n)
         ph_f, mg_f = [], []
         for f in faces:
-            x = box.to_unit(f.reshape(-1, 3))
+            x = box.from_unit_cube(f.reshape(-1, 3))
             p = plant_freqresp(act, x, [w])[:, 0].reshape(n, n)
             ph_f.append(ph0 + np.degrees(np.angle(p / p0)))
             mg_f.append(db(p))

@@ -66,11 +66,12 @@ class UncertaintyBox:
         tol = rtol * np.maximum(np.abs(self.high_array), 1.0) + 0 * span
         return np.all((x >= self.low_array - tol) & (x <= self.high_array + tol), axis=1)
 
-    def to_unit(self, u) -> np.ndarray:
+    def from_unit_cube(self, u) -> np.ndarray:
         """Map points from the unit cube [0, 1]^3 into the box."""
         u = np.asarray(u, dtype=float)
         return self.low_array + u * (self.high_array - self.low_array)
 
-    def from_unit(self, x) -> np.ndarray:
+    def to_unit_cube(self, x) -> np.ndarray:
+        """Map points of the box (n, 3) to the unit cube: the inverse of :meth:`from_unit_cube`."""
         span = np.where(self.high_array > self.low_array, self.high_array - self.low_array, 1.0)
         return (as_samples(x) - self.low_array) / span

@@ -37,7 +37,7 @@ def _grid(n0, n1, n2):
 
 def _reference(rig, name, target, sense, grid=(3, 15, 3)):
     check = get_check(name)
-    x = rig.box.to_unit(_grid(*grid))
+    x = rig.box.from_unit_cube(_grid(*grid))
     m = check(rig, x, target=target)
     assert m.valid.all()
     order = np.argsort(m.values if sense == "min" else -m.values)

@@ -49,12 +49,12 @@ def _reference(rig, name, options, grid=(5, 9, 5), starts=3):
     check = get_check(name)
 
     def f(u):
-        x = rig.box.to_unit(np.clip(np.asarray(u, float), 0, 1)[None, :])
+        x = rig.box.from_unit_cube(np.clip(np.asarray(u, float), 0, 1)[None, :])
         m = check(rig, x, target="closed_loop", options=options)
         return -float(m.values[0]) if m.valid[0] else np.inf
 
     u = _grid(*grid)
-    m = check(rig, rig.box.to_unit(u), target="closed_loop", options=options)
+    m = check(rig, rig.box.from_unit_cube(u), target="closed_loop", options=options)
     assert m.valid.all()
     best = float(m.values.max())
     for k in np.argsort(-m.values)[:starts]:
@@ -91,7 +91,7 @@ def test_error_bound_dominates_the_true_step_difference(sigma, width):
     t = np.linspace(0.0, 0.25, 25001)
     for _ in range(2):
         u = rng.uniform(0.0, 1.0 - width, 3)
-        lo, hi = rig.box.to_unit(u[None])[0], rig.box.to_unit((u + width)[None])[0]
+        lo, hi = rig.box.from_unit_cube(u[None])[0], rig.box.from_unit_cube((u + width)[None])[0]
         cell = np.stack([lo, hi], axis=1)[None]
         e_cell, _, (_, _, _, kmin, kmax, c) = timedomain.cell_error_bounds(st, cell, segs, g0, tail)
         assert np.isfinite(e_cell[0])
@@ -147,7 +147,7 @@ def test_curve_bound_dominates_the_true_overshoot_of_every_member(which):
     t = np.linspace(0.0, 1.0, 100001)
     for width in (0.2, 0.1) if which == "no overshoot" else (0.1, 0.03):
         u = rng.uniform(0.0, 1.0 - width, 3)
-        lo, hi = rig.box.to_unit(u[None])[0], rig.box.to_unit((u + width)[None])[0]
+        lo, hi = rig.box.from_unit_cube(u[None])[0], rig.box.from_unit_cube((u + width)[None])[0]
         cell = np.stack([lo, hi], axis=1)[None]
         e0, _, (_, _, _, kmin, kmax, c) = timedomain.cell_error_bounds(st, cell, seg0, g0, tail0)
         es, _, _ = timedomain.cell_error_bounds(st, cell, segs, g0, tails)

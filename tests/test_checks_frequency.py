@@ -74,7 +74,7 @@ def test_bandwidth_matches_python_control_at_vertices():
 @settings(max_examples=12, deadline=None)
 @given(UNIT)
 def test_bandwidth_matches_python_control_inside_the_box(u):
-    x = RIG.box.to_unit(np.array(u))
+    x = RIG.box.from_unit_cube(np.array(u))
     m = get_check("bandwidth")(RIG, x[None, :], target="closed_loop")
     _, closed = _tfs(RIG, x)
     assert m.values[0] == pytest.approx(control.bandwidth(closed) / (2 * np.pi), rel=1e-6)
@@ -235,7 +235,7 @@ def test_phase_margin_is_the_smallest_over_several_gain_crossings():
 @settings(max_examples=12, deadline=None)
 @given(UNIT)
 def test_margins_match_python_control_inside_the_box(u):
-    x = RIG.box.to_unit(np.array(u))
+    x = RIG.box.from_unit_cube(np.array(u))
     loop, _ = _tfs(RIG, x)
     ref_gm, ref_pm = _pc_margins(loop)
     assert get_check("gain_margin")(RIG, x[None, :], target="open_loop").values[0] == pytest.approx(ref_gm, abs=1e-6)

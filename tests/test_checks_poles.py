@@ -61,7 +61,7 @@ def test_stability_matches_python_control_at_vertices():
 @settings(max_examples=15, deadline=None)
 @given(UNIT)
 def test_stability_matches_python_control_inside_the_box(u):
-    x = RIG.box.to_unit(np.array(u))
+    x = RIG.box.from_unit_cube(np.array(u))
     m = get_check("stability")(RIG, x[None, :], target="closed_loop")
     ref = _reference_poles(RIG, x)
     assert m.values[0] == pytest.approx(ref.real.max(), rel=1e-8)

@@ -113,7 +113,7 @@ def test_overshoot_matches_references_at_vertices():
 @settings(max_examples=6, deadline=None)
 @given(UNIT)
 def test_overshoot_matches_scipy_inside_the_box(u):
-    x = RIG.box.to_unit(np.array(u))
+    x = RIG.box.from_unit_cube(np.array(u))
     m = get_check("overshoot")(RIG, x[None, :], target="closed_loop")
     ref, _, _ = _reference_overshoot(x)
     assert ref - 1e-9 <= m.values[0] <= ref + 1e-4     # as at the vertices

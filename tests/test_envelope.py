@@ -120,7 +120,7 @@ def test_closed_loop_envelope_matches_multistart_optimisation(rig):
 
 def test_phase_envelope_contains_every_sample(rig):
     rng = np.random.default_rng(3)
-    x = rig.box.to_unit(rng.random((300, 3)))
+    x = rig.box.from_unit_cube(rng.random((300, 3)))
     for target in ("plant", "closed_loop", "displacement_per_volt"):
         env = exact_envelope(rig, W, target) if target != "closed_loop" else search_envelope(rig, W, target)
         ph = np.degrees(np.angle(response(rig, x, W, target)))

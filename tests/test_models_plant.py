@@ -84,7 +84,7 @@ W = np.array([0.5, 10.0, 95.1, 293.2, 514.8, 904.0, 2103.5, 4894.7])
 def test_batch_frequency_response_equals_python_control(u):
     """Plant, L = G P and T = F L/(1+L) of one random sample of the box: batch code vs
     python-control on the single sample (relative 1e-9)."""
-    x = RIG.box.to_unit(np.array(u))
+    x = RIG.box.from_unit_cube(np.array(u))
     a = RIG.actuator
     valve = control.tf([x[0]], [1 / x[1] ** 2, 2 * x[2] / x[1], 1.0])
     p_ref = a.amplifier_gain * valve * control.ss2tf(_mechanics_ss(a))
@@ -109,7 +109,7 @@ def _coefs(tf):
 def test_batch_coefficients_equal_python_control(u):
     """Coefficient batches (plant, L, T, char poly) vs python-control products of the same sample,
     normalised to a monic denominator (relative 1e-9 per coefficient)."""
-    x = RIG.box.to_unit(np.array(u))
+    x = RIG.box.from_unit_cube(np.array(u))
     a = RIG.actuator
     s = control.tf("s")
     z = a.surface_mass * s**2 + a.surface_damping * s + a.effective_stiffness

@@ -114,7 +114,7 @@ def test_templates_largest_near_valve_natural_frequency(tpls):
 def test_every_box_point_lies_in_its_template(rig, tpls, k, u):
     """Any plant of the box (interior included) maps inside the template (within its tolerance)."""
     t = tpls[k]
-    x = rig.box.to_unit(np.array(u))[None, :]
+    x = rig.box.from_unit_cube(np.array(u))[None, :]
     p = models.plant_freqresp(rig.actuator, x, [t.omega_rad_s])[0, 0]
     ph = t.nominal[0] + np.degrees(np.angle(p / t.nominal_response))
     assert t.contains(ph, 20 * np.log10(abs(p)), slack_db=t.tol_db, slack_deg=t.tol_deg)
@@ -227,7 +227,7 @@ def test_tracking_bound_against_brute_force_box_grid(rig, tpls, k):
     b = float(qft.tracking_bound(rig, w, [ph], template=t)[0])
     delta = float(qft.tracking_tolerance_db(rig, w)[0])
     g = np.linspace(0, 1, 41)
-    x = rig.box.to_unit(np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1).T)
+    x = rig.box.from_unit_cube(np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1).T)
     r = models.plant_freqresp(rig.actuator, x, [w])[:, 0] / t.nominal_response
 
     def spread(gain_db):

@@ -52,7 +52,7 @@ def _outcome(req, verdict, values, samples, freq=None):
 
 def _build(rig, started="2026-01-02T03:04:05Z", finished="2026-01-02T03:04:09Z"):
     rng = np.random.default_rng(0)
-    x = np.vstack([rig.box.vertices(), rig.box.to_unit(rng.random((24, 3)))])
+    x = np.vstack([rig.box.vertices(), rig.box.from_unit_cube(rng.random((24, 3)))])
     sys_ = _req("DLS-SYS-001", "Hinge moment", method="decomposition")
     bw = _req("DLS-FRQ-001", XSS, "bandwidth", "closed_loop", (">=", 35.0, "Hz"), ["DLS-SYS-001"])
     mc = _req("DLS-FRQ-005", "2 dB M-circle", "m_circle_peak", "complementary", ("<=", 2.0, "dB"),
@@ -242,7 +242,7 @@ def test_dense_scatter_is_rasterised_and_small(rig):
     from dlsq.reports.plots import scatter_figure
 
     rng = np.random.default_rng(1)
-    x = rig.box.to_unit(rng.random((2000, 3)))
+    x = rig.box.from_unit_cube(rng.random((2000, 3)))
     data = E._per_requirement([], [_outcome(_req("R-1", "t", "bandwidth", "closed_loop", (">=", 35.0, "Hz")),
                                             "pass", 36.0 + x[:, 0], x)])["R-1"]
     svg = scatter_figure("R-1", E.jsonable(data), None)
@@ -325,7 +325,7 @@ def test_shared_scatter_figure_draws_what_a_fresh_one_draws(rig):
     rng = np.random.default_rng(5)
     cases = []
     for k, (n, crit) in enumerate(((400, (">=", 35.0, "Hz")), (12, ("<=", 2.0, "dB")), (300, ("<", 1.5, "%")))):
-        x = rig.box.to_unit(rng.random((n, 3)))
+        x = rig.box.from_unit_cube(rng.random((n, 3)))
         req = _req(f"R-{k}", "t", "bandwidth", "closed_loop", crit)
         o = _outcome(req, "pass", (k + 1) * 10.0 + x[:, k] * 10 ** k, x)
         data = E.jsonable(E._per_requirement([], [o])[req.id])

@@ -18,7 +18,7 @@ def rig():
 
 
 def _samples(rig, n, seed=0):
-    return rig.box.to_unit(np.random.default_rng(seed).random((n, 3)))
+    return rig.box.from_unit_cube(np.random.default_rng(seed).random((n, 3)))
 
 
 def _poles_of(rig, x):

@@ -65,7 +65,7 @@ def test_peak_error_chunks_give_the_same_values():
     from dlsq.verification.checks import simulation as mod
 
     rng = np.random.default_rng(3)
-    x = RIG.box.to_unit(rng.random((mod.CHUNK_SAMPLES + 3, 3)))
+    x = RIG.box.from_unit_cube(rng.random((mod.CHUNK_SAMPLES + 3, 3)))
     m = _run("hinge_moment_peak_error", x=x, variant="linear")
     whole = replication_error(simulate(RIG, x)).peak_pct
     np.testing.assert_allclose(m.values, whole, rtol=1e-12)

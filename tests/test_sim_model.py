@@ -27,7 +27,7 @@ def _freqresp(a, b, c, w):
 
 
 def _samples(u):
-    return RIG.box.to_unit(np.asarray(u, dtype=float))
+    return RIG.box.from_unit_cube(np.asarray(u, dtype=float))
 
 
 @settings(max_examples=15, deadline=None)

@@ -43,7 +43,7 @@ def test_on_the_paper_box_the_worst_cases_are_vertices():
     # case is a vertex there (also on a 9 x 61 x 21 grid while writing this test; overshoot and
     # settling time too, on 5 x 21 x 9): the interior-worst-case test below needs a wider box.
     rig = models.load_rig()
-    x = rig.box.to_unit(_grid(5, 41, 9))
+    x = rig.box.from_unit_cube(_grid(5, 41, 9))
     v = rig.box.vertices()
     for name, target, worst in PAPER_BOX_CHECKS:
         check = get_check(name)
@@ -80,15 +80,15 @@ def test_search_finds_the_interior_worst_case_that_the_vertices_miss(wide_rig):
     # independent reference: a dense grid (7 x 71 x 7 over the box) then a 1001-point line in
     # omega_n through the grid's worst point (Kq and zeta there are box faces)
     u = _grid(7, 71, 7)
-    dense = check(rig, rig.box.to_unit(u), target="closed_loop")
+    dense = check(rig, rig.box.from_unit_cube(u), target="closed_loop")
     assert dense.valid.all()
     k = np.argmax(dense.values)
     assert u[k][0] == 1.0 and u[k][2] == 0.0                # on the edge Kq+/z-
     line = np.repeat(u[k][None, :], 1001, axis=0)
     line[:, 1] = np.linspace(0, 1, 1001)
-    ref = check(rig, rig.box.to_unit(line), target="closed_loop")
+    ref = check(rig, rig.box.from_unit_cube(line), target="closed_loop")
     j = np.argmax(ref.values)
-    ref_value, ref_wn_hz = ref.values[j], rig.box.to_unit(line[j])[1] / TWO_PI
+    ref_value, ref_wn_hz = ref.values[j], rig.box.from_unit_cube(line[j])[1] / TWO_PI
     assert WIDE_WN_HZ[0] + 1.0 < ref_wn_hz < WIDE_WN_HZ[1] - 1.0   # strictly inside the omega_n range
     assert ref_value > best_vertex + 1.0                    # and >= 1 dB worse than any vertex
 
@@ -123,7 +123,7 @@ def test_search_is_drawn_into_instability():
     assert res.reason.startswith("closed loop unstable: rightmost pole +")
     stability = get_check("stability")
     growth = stability(rig, res.sample[None, :], target="closed_loop").values[0]
-    dense = stability(rig, rig.box.to_unit(_grid(5, 23, 5)), target="closed_loop").values
+    dense = stability(rig, rig.box.from_unit_cube(_grid(5, 23, 5)), target="closed_loop").values
     assert growth > 0 and growth >= dense.max() - 1e-6 * abs(dense.max())
 
 
@@ -152,7 +152,7 @@ def test_search_min_sense_on_a_parameter_slice():
     check = get_check("bandwidth")
     u = np.stack(np.meshgrid([0.0], np.linspace(0, 1, 41), np.linspace(0, 1, 41), indexing="ij"),
                  axis=-1).reshape(-1, 3)
-    dense = check(rig, rig.box.to_unit(u), target="closed_loop")
+    dense = check(rig, rig.box.from_unit_cube(u), target="closed_loop")
     assert dense.valid.all()
     ref = dense.values.min()
     start = np.array([[lo[0], lo[1], hi[2]]])

@@ -160,7 +160,7 @@ def search_envelope(rig, omega_rad_s, target: str, reference=None, *, grid: tupl
     ug = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     ref = rig.nominal() if reference is None else np.asarray(reference, dtype=float)
     href, ref_deg = _reference_phase(rig, ref, w, target)
-    hg = response(rig, box.to_unit(ug), w, target)                     # (g, m)
+    hg = response(rig, box.from_unit_cube(ug), w, target)                     # (g, m)
     rel_g = np.angle(hg / href[None, :])
     grid_vals = {"mag_max": _db(hg), "mag_min": -_db(hg), "ph_max": rel_g, "ph_min": -rel_g}
     out = {}
@@ -172,7 +172,7 @@ def search_envelope(rig, omega_rad_s, target: str, reference=None, *, grid: tupl
 
         def f(u, rows, key=key, freq_idx=freq_idx):
             fi = freq_idx[rows]
-            h = response(rig, box.to_unit(u), w[fi][:, None], target)[:, 0]
+            h = response(rig, box.from_unit_cube(u), w[fi][:, None], target)[:, 0]
             if key.startswith("mag"):
                 v = _db(h)
             else:
@@ -184,7 +184,7 @@ def search_envelope(rig, omega_rad_s, target: str, reference=None, *, grid: tupl
         pick = np.argmax(fu, axis=0)
         best_u = u.reshape(starts, m, 3)[pick, np.arange(m)]
         val = np.maximum(fu[pick, np.arange(m)], gv.max(axis=0))
-        out[key] = (val, box.to_unit(best_u))
+        out[key] = (val, box.from_unit_cube(best_u))
     return Envelope(w, -out["mag_min"][0], out["mag_max"][0],
                     ref_deg - np.degrees(out["ph_min"][0]), ref_deg + np.degrees(out["ph_max"][0]),
                     out["mag_min"][1], out["mag_max"][1], "search")

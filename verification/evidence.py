@@ -71,9 +71,9 @@ def frequency_grid(n: int = FREQ_POINTS) -> np.ndarray:
 
 
 def random_samples(box, n: int, seed: int) -> np.ndarray:
-    """n points uniformly in the box: ``box.to_unit(numpy.random.default_rng(seed).random((n, 3)))``."""
+    """n points uniformly in the box: ``box.from_unit_cube(numpy.random.default_rng(seed).random((n, 3)))``."""
     rng = np.random.default_rng(int(seed))
-    return box.to_unit(rng.random((int(n), 3)))
+    return box.from_unit_cube(rng.random((int(n), 3)))
 
 
 def _db(x) -> np.ndarray:

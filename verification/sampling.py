@@ -68,7 +68,7 @@ def grid(rig, points_per_axis: int) -> SampleSet:
     axis = np.linspace(0.0, 1.0, k)
     idx = list(itertools.product(range(k), repeat=3))
     u = np.array([[axis[i], axis[j], axis[m]] for i, j, m in idx])
-    return SampleSet(rig.box.to_unit(u), tuple(f"grid({i},{j},{m})" for i, j, m in idx), ("grid",) * len(idx))
+    return SampleSet(rig.box.from_unit_cube(u), tuple(f"grid({i},{j},{m})" for i, j, m in idx), ("grid",) * len(idx))
 
 
 def random(rig, n: int, seed: int) -> SampleSet:
@@ -77,7 +77,7 @@ def random(rig, n: int, seed: int) -> SampleSet:
     if n < 0:
         raise ValueError(f"random sample count must be >= 0. Found: {n}")
     u = np.random.default_rng(int(seed)).random((n, 3))
-    return SampleSet(rig.box.to_unit(u), tuple(f"random#{i}" for i in range(n)), ("random",) * n, int(seed))
+    return SampleSet(rig.box.from_unit_cube(u), tuple(f"random#{i}" for i in range(n)), ("random",) * n, int(seed))
 
 
 def _flag(scope: dict, key: str) -> bool:

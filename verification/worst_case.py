@@ -61,7 +61,7 @@ class _Objective:
     def point(self, u) -> dict:
         key = tuple(np.round(u, 12))
         if key not in self.cache:
-            x = self.rig.box.to_unit(u)[None, :]
+            x = self.rig.box.from_unit_cube(u)[None, :]
             m = self.check(self.rig, x, target=self.target, options=self.options)
             self.evaluations += 1
             value, valid = float(m.values[0]), bool(m.valid[0])
@@ -98,7 +98,7 @@ def search(check, rig, *, target: str, options: dict | None = None, sense: str,
     if x0.shape[0] == 0:
         raise ValueError("search: at least one start point is needed")
     box = rig.box
-    u0 = np.clip(box.from_unit(x0), 0.0, 1.0)
+    u0 = np.clip(box.to_unit_cube(x0), 0.0, 1.0)
     free = np.flatnonzero(box.high_array > box.low_array)
     obj = _Objective(check, rig, target, dict(options or {}), sense, free, u0[0].copy())
     start_points = [obj.point(u) for u in u0]
@@ -124,7 +124,7 @@ def search(check, rig, *, target: str, options: dict | None = None, sense: str,
                 if q["objective"] < best["objective"]:
                     best = q
     return SearchResult(
-        sample=box.to_unit(best["u"]), value=best["value"], valid=best["valid"], at_rad_s=best["at"],
+        sample=box.from_unit_cube(best["u"]), value=best["value"], valid=best["valid"], at_rad_s=best["at"],
         evaluations=obj.evaluations, start_value=worst_start["value"],
         improved=best["objective"] < worst_start["objective"], reason=best["reason"],
-        start_sample=box.to_unit(worst_start["u"]))
+        start_sample=box.from_unit_cube(worst_start["u"]))

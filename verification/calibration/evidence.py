@@ -155,7 +155,7 @@ W_ENV = 2 * np.pi * np.geomspace(0.1, 800.0, 700)      # rad/s: tracking-envelop
 
 def _box_grid(box, n=5):
     g = np.linspace(0.0, 1.0, n)
-    return box.to_unit(np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3))
+    return box.from_unit_cube(np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3))
 
 
 def evaluate(rig, lead, cand: Candidates, bounds: BoundTable) -> dict:

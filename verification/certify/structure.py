@@ -139,7 +139,7 @@ def loop_structure(rig, *, seed: int = 0, checks: int = 6) -> LoopStructure:
     if lo.shape != (3,) or np.any(lo <= 0):
         raise NotCertifiable("the uncertainty box must be (K_qi, omega_n, zeta) with positive lower bounds")
     pts = np.vstack([box.vertices(), box.nominal_mid()[None, :],
-                     box.to_unit(np.random.default_rng(seed).random((checks, 3)))])
+                     box.from_unit_cube(np.random.default_rng(seed).random((checks, 3)))])
     loops = rig.loops(pts)
     kq, wn, zeta = pts[:, 0], pts[:, 1], pts[:, 2]
     centre = 8
