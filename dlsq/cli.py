@@ -124,6 +124,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--document", default=None, metavar="FILE",
                    help="document control (YAML: title, document_number, revision, applicability, prepared, "
                    "reviewed, approved, distribution); without it the report is an uncontrolled copy")
+    q.add_argument("--quiet", action="store_true", help="no progress on stderr (default: live on a terminal, "
+                   "a line every 5 s after the first 10 s elsewhere)")
     q.set_defaults(func=_cmd_qualify)
 
     sw = sub.add_parser("sweep", help="qualify every combination of --grid values (rig variants); write "
@@ -143,6 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     for a in q._actions:               # the qualification options, exactly as `dlsq qualify` reads them
         if a.dest in ("rig", "requirements", "samples", "seed", "set", "waivers"):
             sw._add_action(a)
+    sw.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     sw.set_defaults(func=_cmd_sweep)
 
     ls = sub.add_parser("list", help="print the requirements with IDs, titles, sources and links")
@@ -180,16 +183,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _sha256(path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
-def _progress_printer():
-    """The live per-requirement progress of a terminal (None elsewhere; long runs off a terminal
-    get throttled lines from :class:`verification.progress.Progress`)."""
-    if not sys.stderr.isatty():
-        return None
-    from dlsq.progress import Progress
-
-    return Progress(sys.stderr, tty=True).requirement
 
 
 def _render_html(record: dict) -> str:
@@ -250,9 +243,10 @@ def _cmd_qualify(args, argv) -> int:
     print_warnings("qualify", warnings)
     extra = {w: _sha256(w) for w in args.waivers}
     extra.update(document_input)
-    progress = Progress()
+    progress = None if args.quiet else Progress()
     q = qualify(rig, reqs, samples=args.samples, seed=args.seed, waivers=waivers,
-                progress=progress.requirement, chunk_progress=progress.chunk,
+                progress=progress.requirement if progress else None,
+                chunk_progress=progress.chunk if progress else None,
                 command_line=["dlsq", *argv], extra_inputs=extra, input_warnings=warnings)
     if baseline is not None:
         from dlsq.verification.record.diff import compare

@@ -90,7 +90,7 @@ def run_sweep(args, requirements_dir: Path) -> int:
     print(f"dlsq sweep: {len(specs)} variants on {executor.kind} ({where}, {executor.workers or '?'} workers)",
           file=sys.stderr, flush=True)
     started, t0 = _now(), time.perf_counter()
-    variants = run_variants(specs, executor, _progress)
+    variants = run_variants(specs, executor, None if getattr(args, "quiet", False) else _progress)
     doc = sweep_document(variants=variants, axes=axes, executor=executor.describe(), rig=rig_file, rig_name=rig_name,
                          requirements=str(Path(requirements_dir).resolve()), fixed_sets=args.set,
                          samples=args.samples, seed=args.seed, waivers=waivers, software=software_versions(),

@@ -150,3 +150,19 @@ def test_no_output_folder_created_for_bad_input(tmp_path, capsys, fake_checks):
     write_req(tmp_path / "r", "DLS-TST-001.yaml", good_doc(op="=<"))
     assert main(["qualify", "--requirements", str(tmp_path / "r"), "--out", str(out)]) == 2
     assert not (tmp_path / "new").exists() and not os.path.exists(out)
+
+
+def test_quiet_qualify_prints_no_progress(tmp_path, capsys, monkeypatch):
+    # a terminal would get live progress; --quiet prints none (the verdict lines still go to stdout)
+    from dlsq.cli import main
+    monkeypatch.setattr("sys.stderr.isatty", lambda: True, raising=False)
+    req = tmp_path / "reqs"
+    req.mkdir()
+    (req / "DLS-FRQ-002.yaml").write_text(
+        "id: DLS-FRQ-002\ntitle: Steady-state error\ntext: below 1 %.\nsource: Nam & Hong 2002, Sec. 3.1\n"
+        "rationale: test\nverification:\n  method: analysis\n  check: steady_state_error\n  of: closed_loop\n"
+        "  criterion: {op: \"<\", value: 1, unit: \"%\"}\n  scope: {nominal: true, vertices: true}\n")
+    assert main(["qualify", "--requirements", str(req), "--out", str(tmp_path / "o"), "--quiet"]) == 0
+    out, err = capsys.readouterr()
+    assert "PASS    DLS-FRQ-002" in out
+    assert "[1/1]" not in err and "\r" not in err
