@@ -9,7 +9,6 @@ metrics, validity equal.  The reproducers are the issue's; the Hypothesis famili
 from __future__ import annotations
 
 import math
-import time
 
 import hard_loops as H
 import metric_reference as ref
@@ -229,23 +228,34 @@ def test_one_awkward_row_never_breaks_the_batch():
             assert not batch.valid[5] and batch.valid[1], metric
 
 
-def test_a_matrix_exponential_row_costs_the_same_in_a_batch():
-    # (s+1)^4 needs the matrix exponential; the other row a long grid (poles 0.05 and 2e4 rad/s)
+def test_a_matrix_exponential_row_costs_the_same_in_a_batch(monkeypatch):
+    # (s+1)^4 needs the matrix exponential; the other row a long grid (poles 0.05 and 2e4 rad/s).
+    # The cost that grew with batching (issue 24: 5.95 s vs 0.05 s) is the number of points at which
+    # the matrix exponential is evaluated: it must not depend on the batch (a deterministic count,
+    # not a wall-clock time on a shared machine)
+    from dlsq.verification.metrics.step_response import ModalStep
+
     loops = [H.as_loop([1.0], [1.0, 4.0, 6.0, 4.0, 1.0]),
              H.as_loop([1.0], np.polymul([1 / 2e4, 1.0], np.polymul([1 / 0.05, 1.0], [1 / 300.0, 1.0])))]
     num, den = _stack(loops)
+    points = []
+    real = ModalStep._expm_points
+
+    def counted(self, rows, t, derivative):
+        points.append(np.size(t))
+        return real(self, rows, t, derivative)
+
+    monkeypatch.setattr(ModalStep, "_expm_points", counted)
     for metric in ("overshoot", "settling_time"):
-        for loop in loops:                                   # warm-up (imports, caches)
-            one(metric, loop)
-        t0 = time.perf_counter()
+        points.clear()
         singles = [one(metric, loop) for loop in loops]
-        t_single = time.perf_counter() - t0
-        t0 = time.perf_counter()
+        n_single = sum(points)
+        points.clear()
         batch = evaluate(metric, open_loop=(num, den))
-        t_batch = time.perf_counter() - t0
+        n_batch = sum(points)
         for i, s in enumerate(singles):
             np.testing.assert_allclose(batch.value[i], s.value[0], rtol=1e-9)
-        assert t_batch <= 3.0 * t_single + 0.5, (metric, t_batch, t_single)
+        assert 0 < n_batch <= n_single, (metric, n_batch, n_single)
 
 
 # ----------------------------------------------------------------------------- Hypothesis families

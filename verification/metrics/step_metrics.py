@@ -151,22 +151,48 @@ def _groups(ms: ModalStep, rows: np.ndarray, t_end: np.ndarray):
     return out
 
 
+#: a refined time is accepted when its bracket is at most this wide (relative), or no float is inside
+_CONVERGED = 4e-16
+#: bisection steps after Illinois (enough to finish any bracket of floats)
+_MAX_BISECTIONS = 1100
+
+
+def _sub(x, i):
+    return x if i is None else x[i]
+
+
 def _bisect_linear(func, lo, hi, flo, iters: int = _ILLINOIS):
     """A root of ``func`` in every bracket [lo, hi] (sign change, f(lo) = flo): Illinois-modified
-    regula falsi (superlinear, the bracket is kept), then the end with the smaller |f|."""
-    fhi = func(hi)
+    regula falsi (superlinear, the bracket is kept), then bisection of the brackets still wider
+    than 4e-16 relative (checked: never an unconverged point), then the end with the smaller |f|.
+    ``func(x, idx)``: f at x for the brackets ``idx`` (None: all of them)."""
+    lo, hi, flo = np.array(lo, dtype=float), np.array(hi, dtype=float), np.array(flo, dtype=float)
+    fhi = func(hi, None)
     side = np.zeros(lo.shape, dtype=int)
     for _ in range(iters):
         with np.errstate(divide="ignore", invalid="ignore"):
             x = hi - fhi * (hi - lo) / (fhi - flo)
         x = np.where(np.isfinite(x) & (x > lo) & (x < hi), x, 0.5 * (lo + hi))
-        fx = func(x)
+        fx = func(x, None)
         left = np.sign(fx) == np.sign(flo)              # the root is in [x, hi]
         lo, flo = np.where(left, x, lo), np.where(left, fx, flo)
         hi, fhi = np.where(left, hi, x), np.where(left, fhi, fx)
         fhi = np.where(left & (side == 1), 0.5 * fhi, fhi)
         flo = np.where(~left & (side == -1), 0.5 * flo, flo)
         side = np.where(left, 1, -1)
+    sl = np.sign(flo)
+    for _ in range(_MAX_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        act = ~((hi - lo <= _CONVERGED * np.maximum(np.abs(lo), np.abs(hi))) | (mid <= lo) | (mid >= hi))
+        if not act.any():
+            break
+        idx = np.flatnonzero(act)
+        fm = func(mid[idx], idx)
+        go = (np.sign(fm) == sl[idx]) | ~np.isfinite(fm)
+        lo[idx] = np.where(go, mid[idx], lo[idx])
+        flo[idx] = np.where(go, fm, flo[idx])
+        hi[idx] = np.where(go, hi[idx], mid[idx])
+        fhi[idx] = np.where(go, fhi[idx], fm)
     return np.where(np.abs(flo) <= np.abs(fhi), lo, hi)
 
 
@@ -214,7 +240,8 @@ def _overshoot_rows(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_
         a, j = a[keep], j[keep]
     if a.size:
         ra = rows[a]
-        tp = _bisect_linear(lambda tt: s[a] * ms.at(ra, tt, derivative=True), t[a, j], t[a, j + 1], dz[a, j])
+        tp = _bisect_linear(lambda tt, i: _sub(s[a], i) * ms.at(_sub(ra, i), tt, derivative=True), t[a, j],
+                            t[a, j + 1], dz[a, j])
         zp = s[a] * ms.at(ra, tp)
         bz, bi = _best_per_row(a, zp, rows.size)
         up = bz > best
@@ -260,7 +287,7 @@ def _settling_rows(ms: ModalStep, rows: np.ndarray, *, band_fraction: float = 0.
     jn = np.where(last >= 0, np.minimum(last + 1, m - 1), 0)               # next grid point
     if a.size:
         ra = rows[a]
-        te = _bisect_linear(lambda tt: ms.at(ra, tt, derivative=True), t[a, j], t[a, j + 1], dy[a, j])
+        te = _bisect_linear(lambda tt, i: ms.at(_sub(ra, i), tt, derivative=True), t[a, j], t[a, j + 1], dy[a, j])
         ge = np.abs(ms.at(ra, te) - final[a]) - band[a]
         o = ge > 0
         if o.any():
@@ -274,7 +301,9 @@ def _settling_rows(ms: ModalStep, rows: np.ndarray, *, band_fraction: float = 0.
         lo, hi = out_t[sel], t[sel, jn[sel]]
         rs = rows[sel]
         glo = np.abs(ms.at(rs, lo) - final[sel]) - band[sel]
-        value[rows[sel]] = _bisect_linear(lambda tt: np.abs(ms.at(rs, tt) - final[sel]) - band[sel], lo, hi, glo)
+        fs, bs = final[sel], band[sel]
+        value[rows[sel]] = _bisect_linear(lambda tt, i: np.abs(ms.at(_sub(rs, i), tt) - _sub(fs, i)) - _sub(bs, i),
+                                          lo, hi, glo)
     return value
 
 
@@ -368,7 +397,7 @@ def _tail_exit(ms: ModalStep, r: int, t1: float, k: int, band: float) -> float:
     p, c, th, ga = _mode_angles(ms, r, k)
     final = ms.final_value[r]
 
-    def g(tt):
+    def g(tt, idx=None):
         return np.abs(ms.at(np.full(np.size(tt), r), np.atleast_1d(tt)) - final) - band
 
     if p.imag <= 0:                                    # a real mode: |c| e^(p t) = band, if after t1
