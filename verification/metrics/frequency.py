@@ -25,7 +25,7 @@ import mpmath as mp
 import numpy as np
 
 from dlsq.verification.metrics.polynomials import (abs2_u, cross_u, degrees, deriv_s, deriv_u, leading,
-                                                   polyadd_rows, polymul_rows, polyval_rows)
+                                                   polyadd_rows, polymul_rows, polyval_jw_accurate, polyval_rows)
 from dlsq.verification.metrics.roots import positive_crossings, reference_frequency, roots_rows
 
 __all__ = ["bandwidth", "steady_state_error", "gain_margin", "phase_margin", "m_circle_peak",
@@ -34,19 +34,23 @@ __all__ = ["bandwidth", "steady_state_error", "gain_margin", "phase_margin", "m_
 TWO_PI = 2.0 * np.pi
 
 
-def _at_jw(p, rows, w):
+def _at_jw(p, rows, w, acc=False):
+    """p(jw) by Horner's rule; ``acc``: compensated (twice the working precision), for refined
+    points and the values there (the scan only needs signs)."""
+    if acc:
+        return polyval_jw_accurate(p, rows, w)
     return polyval_rows(p, rows, 1j * np.asarray(w, dtype=float))
 
 
-def _logabs(p, rows, w):
+def _logabs(p, rows, w, acc=False):
     with np.errstate(divide="ignore"):
-        return np.log(np.abs(_at_jw(p, rows, w)))
+        return np.log(np.abs(_at_jw(p, rows, w, acc)))
 
 
-def _logderiv(p, dp, rows, w):
+def _logderiv(p, dp, rows, w, acc=False):
     """d/dw log|p(jw)| = Re(j p'(jw) / p(jw))."""
     with np.errstate(divide="ignore", invalid="ignore"):
-        return (1j * _at_jw(dp, rows, w) / _at_jw(p, rows, w)).real
+        return (1j * _at_jw(dp, rows, w, acc) / _at_jw(p, rows, w, acc)).real
 
 
 #: |p(jw)| at most this many unit roundoffs times sum_k |p_k| w^k is a zero of p on the axis to
@@ -244,7 +248,8 @@ def _stationary(a, b, rows_n, upper=None, modal=None):
     aa, bb = abs2_u(qa), abs2_u(qb)
     poly = polyadd_rows(polymul_rows(deriv_u(aa), bb), -polymul_rows(aa, deriv_u(bb)), ascending=True)
     da, db = deriv_s(a), deriv_s(b)
-    return positive_crossings(poly, lambda r, w: _logderiv(a, da, r, w) - _logderiv(b, db, r, w), upper=upper,
+    return positive_crossings(poly, lambda r, w, acc=False: _logderiv(a, da, r, w, acc) - _logderiv(b, db, r, w, acc),
+                              upper=upper,
                               scale=w0, extra=_modal_points(n, a, b) if modal is None else modal)
 
 
@@ -286,7 +291,8 @@ def bandwidth(lp, *, drop_db: float = 3.0):
         c2 = np.exp(2.0 * (np.log(lev) + kd - kn))
     poly = polyadd_rows(abs2_u(qn), -c2[:, None] * abs2_u(qd), ascending=True)
     loglev = np.log(lev)
-    cr = positive_crossings(poly, lambda r, w: _logabs(tn, r, w) - _logabs(td, r, w) - loglev[r], scale=w0,
+    cr = positive_crossings(poly, lambda r, w, acc=False: _logabs(tn, r, w, acc) - _logabs(td, r, w, acc) - loglev[r],
+                            scale=w0,
                             extra=_modal_points(n, tn, td))
     falling = ~cr.rising
     pick, has = _first_per_row(cr.rows[falling], cr.w[falling], n)
@@ -321,8 +327,8 @@ def gain_margin(lp):
     k_l.append(-1.0 / linf[mi])
     w_l.append(np.full(int(mi.sum()), np.inf))
 
-    def sin_phase(r, w):
-        a, b = _at_jw(num, r, w), _at_jw(den, r, w)
+    def sin_phase(r, w, acc=False):
+        a, b = _at_jw(num, r, w, acc), _at_jw(den, r, w, acc)
         with np.errstate(divide="ignore", invalid="ignore"):
             return (a * np.conj(b)).imag / (np.abs(a) * np.abs(b))
 
@@ -331,7 +337,7 @@ def gain_margin(lp):
     qd, _ = _balanced(_rows_of(den, n), w0)
     cr = positive_crossings(cross_u(qn, qd), sin_phase, scale=w0, extra=_modal_points(n, num, den))
     with np.errstate(divide="ignore", invalid="ignore"):
-        lc = _at_jw(num, cr.rows, cr.w) / _at_jw(den, cr.rows, cr.w)
+        lc = _at_jw(num, cr.rows, cr.w, True) / _at_jw(den, cr.rows, cr.w, True)
     # a zero of L on the axis flips the phase without a crossing at a finite gain; one within
     # working precision of it has its crossing beside it, resolved in extended precision
     wc = cr.w.copy()
@@ -377,9 +383,9 @@ def phase_margin(lp):
     with np.errstate(over="ignore", under="ignore"):
         c2 = np.exp(2.0 * (kd - kn))
     poly = polyadd_rows(abs2_u(qn), -c2[:, None] * abs2_u(qd), ascending=True)
-    cr = positive_crossings(poly, lambda r, w: _logabs(num, r, w) - _logabs(den, r, w), scale=w0,
+    cr = positive_crossings(poly, lambda r, w, acc=False: _logabs(num, r, w, acc) - _logabs(den, r, w, acc), scale=w0,
                             extra=_modal_points(n, num, den))
-    lc = _at_jw(num, cr.rows, cr.w) / _at_jw(den, cr.rows, cr.w)
+    lc = _at_jw(num, cr.rows, cr.w, True) / _at_jw(den, cr.rows, cr.w, True)
     pm = _wrap_deg(180.0 + np.degrees(np.angle(lc)))
     pick, has = _first_per_row(cr.rows, pm, n)
     value = np.full(n, np.inf)
@@ -401,7 +407,7 @@ def _max_abs_ratio(a, b, rows_n, upper=None, factors=None, modal=None):
     n = rows_n
     cr = _stationary(a, b, n, upper, modal)
     with np.errstate(divide="ignore", invalid="ignore"):
-        vals = np.abs(_at_jw(a, cr.rows, cr.w) / _at_jw(b, cr.rows, cr.w))
+        vals = np.abs(_at_jw(a, cr.rows, cr.w, True) / _at_jw(b, cr.rows, cr.w, True))
         v0 = np.abs(dc_gain(a, b))
     # a zero of b on the axis or within working precision of it (an ideal notch of T, ...): the
     # peak is resolved in extended precision (+inf exactly on the axis)
@@ -415,7 +421,7 @@ def _max_abs_ratio(a, b, rows_n, upper=None, factors=None, modal=None):
         vinf = np.abs(_limit_inf(a, b))
     else:
         up = np.asarray(upper, dtype=float)
-        vinf = np.abs(_at_jw(a, np.arange(n), up) / _at_jw(b, np.arange(n), up))
+        vinf = np.abs(_at_jw(a, np.arange(n), up, True) / _at_jw(b, np.arange(n), up, True))
     end = vinf > best
     best = np.where(end, vinf, best)
     at = np.where(end, np.inf if upper is None else np.asarray(upper, dtype=float), at)

@@ -16,8 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["as_rows", "pad_pair", "desc_to_asc", "asc_to_desc", "polymul_rows", "polyadd_rows",
-           "jw_parts", "abs2_u", "cross_u", "deriv_u", "deriv_s", "polyval_rows", "leading",
-           "degrees"]
+           "jw_parts", "abs2_u", "cross_u", "deriv_u", "deriv_s", "polyval_rows", "polyval_jw_accurate",
+           "leading", "degrees"]
 
 
 def as_rows(c) -> np.ndarray:
@@ -127,6 +127,51 @@ def polyval_rows(p_desc: np.ndarray, rows: np.ndarray, s) -> np.ndarray:
         out *= s
         out += p_desc[0, j] if one else p_desc[rows, j]
     return out
+
+
+def _two_sum(a, b):
+    s = a + b
+    bb = s - a
+    return s, (a - (s - bb)) + (b - bb)
+
+
+def _split(a):
+    c = 134217729.0 * a                    # 2^27 + 1 (Dekker)
+    hi = c - (c - a)
+    return hi, a - hi
+
+
+def _two_prod(a, b):
+    p = a * b
+    ah, al = _split(a)
+    bh, bl = _split(b)
+    return p, al * bl - (((p - ah * bh) - al * bh) - ah * bl)
+
+
+def polyval_jw_accurate(p_desc: np.ndarray, rows: np.ndarray, w) -> np.ndarray:
+    """p_rows[r](j w_r) as if computed in twice the working precision (compensated Horner,
+    Graillat-Langlois-Louvet, on the real and imaginary parts, real polynomials in w): relative
+    error ~ eps + cond eps^2 instead of cond eps, for the values at refined points near an
+    ill-conditioned feature (a lightly damped resonance of a high-order loop)."""
+    w = np.asarray(w, dtype=float)
+    one = p_desc.shape[0] == 1
+    rows = np.asarray(rows, dtype=np.intp)
+    k = p_desc.shape[1]
+    power = np.arange(k - 1, -1, -1) % 4                 # j^power: 1, j, -1, -j
+    re_sign = np.array([1.0, 0.0, -1.0, 0.0])[power]
+    im_sign = np.array([0.0, 1.0, 0.0, -1.0])[power]
+    out = []
+    with np.errstate(over="ignore", invalid="ignore"):
+        for sign in (re_sign, im_sign):
+            s = np.zeros(w.shape)
+            e = np.zeros(w.shape)
+            for j in range(k):
+                c = sign[j] * (p_desc[0, j] if one else p_desc[rows, j])
+                prod, pe = _two_prod(s, w)
+                s, se = _two_sum(prod, c)
+                e = e * w + (pe + se)
+            out.append(s + e)
+    return out[0] + 1j * out[1]
 
 
 def degrees(p_desc: np.ndarray) -> np.ndarray:

@@ -437,4 +437,32 @@ def positive_crossings(poly_u, sign_fn: Callable[[np.ndarray, np.ndarray], np.nd
         return Crossings(np.zeros(0, dtype=int), np.zeros(0), np.zeros(0, dtype=bool))
     rr = rows[i]
     x, rising = _refine(sign_fn, rr, w[i], w[i + 1], f[i], f[i + 1])
+    x = _polish(sign_fn, rr, x, w[i], w[i + 1])
     return Crossings(rr, x, rising)
+
+
+#: relative half-widths tried for the bracket of the accurate polish around a refined root
+POLISH_BRACKETS = (1e-13, 1e-11, 1e-9, 1e-7, 1e-5)
+
+
+def _polish(sign_fn, rows, x, lo, hi):
+    """The refined roots again on ``sign_fn(rows, w, True)`` (the caller's twice-precision
+    evaluation): the first bracket x (1 -/+ d) (d in POLISH_BRACKETS, inside the scan bracket
+    [lo, hi]) with a sign change of the accurate function is refined to 4e-16 (:func:`_refine`);
+    where none changes sign (the root is well conditioned, or at a pole of the function) x stays."""
+    out = x.copy()
+    todo = np.ones(x.size, dtype=bool)
+    acc = lambda r, w: sign_fn(r, w, True)              # noqa: E731
+    for d in POLISH_BRACKETS:
+        idx = np.flatnonzero(todo)
+        if idx.size == 0:
+            break
+        a = np.maximum(x[idx] * (1.0 - d), lo[idx])
+        b = np.minimum(x[idx] * (1.0 + d), hi[idx])
+        fa, fb = acc(rows[idx], a), acc(rows[idx], b)
+        ok = np.isfinite(fa) & np.isfinite(fb) & (np.sign(fa) * np.sign(fb) < 0)
+        if ok.any():
+            j = idx[ok]
+            out[j], _ = _refine(acc, rows[j], a[ok], b[ok], fa[ok], fb[ok])
+            todo[j] = False
+    return out
