@@ -129,25 +129,6 @@ def polyval_rows(p_desc: np.ndarray, rows: np.ndarray, s) -> np.ndarray:
     return out
 
 
-def _two_sum(a, b):
-    s = a + b
-    bb = s - a
-    return s, (a - (s - bb)) + (b - bb)
-
-
-def _split(a):
-    c = 134217729.0 * a                    # 2^27 + 1 (Dekker)
-    hi = c - (c - a)
-    return hi, a - hi
-
-
-def _two_prod(a, b):
-    p = a * b
-    ah, al = _split(a)
-    bh, bl = _split(b)
-    return p, al * bl - (((p - ah * bh) - al * bh) - ah * bl)
-
-
 def polyval_jw_accurate(p_desc: np.ndarray, rows: np.ndarray, w) -> np.ndarray:
     """p_rows[r](j w_r) as if computed in twice the working precision (compensated Horner,
     Graillat-Langlois-Louvet, on the real and imaginary parts, real polynomials in w): relative
@@ -158,19 +139,24 @@ def polyval_jw_accurate(p_desc: np.ndarray, rows: np.ndarray, w) -> np.ndarray:
     rows = np.asarray(rows, dtype=np.intp)
     k = p_desc.shape[1]
     power = np.arange(k - 1, -1, -1) % 4                 # j^power: 1, j, -1, -j
-    re_sign = np.array([1.0, 0.0, -1.0, 0.0])[power]
-    im_sign = np.array([0.0, 1.0, 0.0, -1.0])[power]
-    out = []
+    sign = np.stack([np.array([1.0, 0.0, -1.0, 0.0])[power], np.array([0.0, 1.0, 0.0, -1.0])[power]])
+    wh = 134217729.0 * w
+    wh = wh - (wh - w)
+    wl = w - wh
+    s = np.zeros((2,) + w.shape)                          # real and imaginary parts together
+    e = np.zeros((2,) + w.shape)
     with np.errstate(over="ignore", invalid="ignore"):
-        for sign in (re_sign, im_sign):
-            s = np.zeros(w.shape)
-            e = np.zeros(w.shape)
-            for j in range(k):
-                c = sign[j] * (p_desc[0, j] if one else p_desc[rows, j])
-                prod, pe = _two_prod(s, w)
-                s, se = _two_sum(prod, c)
-                e = e * w + (pe + se)
-            out.append(s + e)
+        for j in range(k):
+            c = sign[:, j : j + 1] * (p_desc[0, j] if one else p_desc[rows, j][None, :])
+            prod = s * w                                  # TwoProd(s, w) (Dekker, w split once)
+            sh = 134217729.0 * s
+            sh = sh - (sh - s)
+            sl = s - sh
+            pe = sl * wl - (((prod - sh * wh) - sl * wh) - sh * wl)
+            s = prod + c                                  # TwoSum(prod, c)
+            bb = s - prod
+            e = e * w + ((pe + (prod - (s - bb))) + (c - bb))
+        out = s + e
     return out[0] + 1j * out[1]
 
 

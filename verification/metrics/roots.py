@@ -325,7 +325,7 @@ def _refine(func, rows, lo, hi, flo, fhi):
         fb = np.where(upd_lo & (side == 1), 0.5 * fb, fb)
         fa = np.where(upd_hi & (side == -1), 0.5 * fa, fa)
         side = np.where(upd_lo, 1, np.where(upd_hi, -1, side))
-        if not good.any():
+        if not good.any() or np.all(hi - lo <= CONVERGED * hi):
             break
     active = np.ones(lo.shape, dtype=bool)
     for _ in range(MAX_BISECTIONS):
