@@ -29,7 +29,8 @@ import numpy as np
 from dlsq.verification.metrics.polynomials import as_rows, degrees
 
 __all__ = ["reference_frequency", "scaled_roots", "roots_rows", "refine_clusters", "rightmost", "pole_text",
-           "bisect_bracket", "Peak", "golden_max", "Crossings", "positive_crossings", "TIGHT_BRACKET"]
+           "bisect_bracket", "Peak", "golden_max", "Crossings", "positive_crossings", "LADDER",
+           "SCAN_PER_DECADE", "CONVERGED"]
 
 
 def _trim_leading(poly: np.ndarray) -> np.ndarray:
@@ -297,8 +298,6 @@ ILLINOIS_STEPS = 18
 CONVERGED = 4e-16
 #: bisection steps after Illinois; enough to finish any bracket of positive floats (~2100 bits)
 MAX_BISECTIONS = 1100
-# kept for callers of the former tight-bracket scheme (no longer used)
-TIGHT_BRACKET = 1e-7
 
 
 def _refine(func, rows, lo, hi, flo, fhi):
