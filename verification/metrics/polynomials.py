@@ -16,8 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["as_rows", "pad_pair", "desc_to_asc", "asc_to_desc", "polymul_rows", "polyadd_rows",
-           "jw_parts", "abs2_u", "cross_u", "deriv_u", "deriv_s", "polyval_rows", "leading",
-           "degrees"]
+           "jw_parts", "abs2_u", "cross_u", "deriv_u", "deriv_s", "polyval_rows", "polyval_jw_accurate",
+           "leading", "degrees"]
 
 
 def as_rows(c) -> np.ndarray:
@@ -127,6 +127,37 @@ def polyval_rows(p_desc: np.ndarray, rows: np.ndarray, s) -> np.ndarray:
         out *= s
         out += p_desc[0, j] if one else p_desc[rows, j]
     return out
+
+
+def polyval_jw_accurate(p_desc: np.ndarray, rows: np.ndarray, w) -> np.ndarray:
+    """p_rows[r](j w_r) as if computed in twice the working precision (compensated Horner,
+    Graillat-Langlois-Louvet, on the real and imaginary parts, real polynomials in w): relative
+    error ~ eps + cond eps^2 instead of cond eps, for the values at refined points near an
+    ill-conditioned feature (a lightly damped resonance of a high-order loop)."""
+    w = np.asarray(w, dtype=float)
+    one = p_desc.shape[0] == 1
+    rows = np.asarray(rows, dtype=np.intp)
+    k = p_desc.shape[1]
+    power = np.arange(k - 1, -1, -1) % 4                 # j^power: 1, j, -1, -j
+    sign = np.stack([np.array([1.0, 0.0, -1.0, 0.0])[power], np.array([0.0, 1.0, 0.0, -1.0])[power]])
+    wh = 134217729.0 * w
+    wh = wh - (wh - w)
+    wl = w - wh
+    s = np.zeros((2,) + w.shape)                          # real and imaginary parts together
+    e = np.zeros((2,) + w.shape)
+    with np.errstate(over="ignore", invalid="ignore"):
+        for j in range(k):
+            c = sign[:, j : j + 1] * (p_desc[0, j] if one else p_desc[rows, j][None, :])
+            prod = s * w                                  # TwoProd(s, w) (Dekker, w split once)
+            sh = 134217729.0 * s
+            sh = sh - (sh - s)
+            sl = s - sh
+            pe = sl * wl - (((prod - sh * wh) - sl * wh) - sh * wl)
+            s = prod + c                                  # TwoSum(prod, c)
+            bb = s - prod
+            e = e * w + ((pe + (prod - (s - bb))) + (c - bb))
+        out = s + e
+    return out[0] + 1j * out[1]
 
 
 def degrees(p_desc: np.ndarray) -> np.ndarray:

@@ -29,7 +29,8 @@ import numpy as np
 from dlsq.verification.metrics.polynomials import as_rows, degrees
 
 __all__ = ["reference_frequency", "scaled_roots", "roots_rows", "refine_clusters", "rightmost", "pole_text",
-           "bisect_bracket", "Peak", "golden_max", "Crossings", "positive_crossings", "TIGHT_BRACKET"]
+           "bisect_bracket", "Peak", "golden_max", "Crossings", "positive_crossings", "LADDER",
+           "SCAN_PER_DECADE", "CONVERGED"]
 
 
 def _trim_leading(poly: np.ndarray) -> np.ndarray:
@@ -297,8 +298,6 @@ ILLINOIS_STEPS = 18
 CONVERGED = 4e-16
 #: bisection steps after Illinois; enough to finish any bracket of positive floats (~2100 bits)
 MAX_BISECTIONS = 1100
-# kept for callers of the former tight-bracket scheme (no longer used)
-TIGHT_BRACKET = 1e-7
 
 
 def _refine(func, rows, lo, hi, flo, fhi):
@@ -325,7 +324,7 @@ def _refine(func, rows, lo, hi, flo, fhi):
         fb = np.where(upd_lo & (side == 1), 0.5 * fb, fb)
         fa = np.where(upd_hi & (side == -1), 0.5 * fa, fa)
         side = np.where(upd_lo, 1, np.where(upd_hi, -1, side))
-        if not good.any():
+        if not good.any() or np.all(hi - lo <= CONVERGED * hi):
             break
     active = np.ones(lo.shape, dtype=bool)
     for _ in range(MAX_BISECTIONS):
@@ -437,4 +436,32 @@ def positive_crossings(poly_u, sign_fn: Callable[[np.ndarray, np.ndarray], np.nd
         return Crossings(np.zeros(0, dtype=int), np.zeros(0), np.zeros(0, dtype=bool))
     rr = rows[i]
     x, rising = _refine(sign_fn, rr, w[i], w[i + 1], f[i], f[i + 1])
+    x = _polish(sign_fn, rr, x, w[i], w[i + 1])
     return Crossings(rr, x, rising)
+
+
+#: relative half-widths tried for the bracket of the accurate polish around a refined root
+POLISH_BRACKETS = (1e-13, 1e-11, 1e-9, 1e-7, 1e-5)
+
+
+def _polish(sign_fn, rows, x, lo, hi):
+    """The refined roots again on ``sign_fn(rows, w, True)`` (the caller's twice-precision
+    evaluation): the first bracket x (1 -/+ d) (d in POLISH_BRACKETS, inside the scan bracket
+    [lo, hi]) with a sign change of the accurate function is refined to 4e-16 (:func:`_refine`);
+    where none changes sign (the root is well conditioned, or at a pole of the function) x stays."""
+    out = x.copy()
+    todo = np.ones(x.size, dtype=bool)
+    acc = lambda r, w: sign_fn(r, w, True)              # noqa: E731
+    for d in POLISH_BRACKETS:
+        idx = np.flatnonzero(todo)
+        if idx.size == 0:
+            break
+        a = np.maximum(x[idx] * (1.0 - d), lo[idx])
+        b = np.minimum(x[idx] * (1.0 + d), hi[idx])
+        fa, fb = acc(rows[idx], a), acc(rows[idx], b)
+        ok = np.isfinite(fa) & np.isfinite(fb) & (np.sign(fa) * np.sign(fb) < 0)
+        if ok.any():
+            j = idx[ok]
+            out[j], _ = _refine(acc, rows[j], a[ok], b[ok], fa[ok], fb[ok])
+            todo[j] = False
+    return out
