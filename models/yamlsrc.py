@@ -76,7 +76,13 @@ def _construct(node, lines: dict, prefix: str, file: str, loader=None):
             out.append(_construct(item, lines, sub, file, loader))
         return out
     loader = loader or _UniqueKeyLoader("")
-    return loader.construct_object(node, deep=True)
+    try:
+        return loader.construct_object(node, deep=True)
+    except (ValueError, OverflowError, yaml.YAMLError) as exc:
+        # a scalar YAML resolves but cannot build, e.g. the timestamp 2026-13-01 (month 13)
+        raise InputError.single(file, node.start_mark.line + 1, prefix or "<root>",
+                                f"invalid value: {exc}", node.value,
+                                "a valid YAML scalar (dates as YYYY-MM-DD with a real month and day)") from None
 
 
 def loads_yaml(text: str, file: str = "<string>"):

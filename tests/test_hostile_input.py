@@ -181,3 +181,13 @@ def test_console_names_the_inputs_of_each_command():
         ["x.yaml", "w1", "w2"]
     assert named_inputs(["qualify", "--requirements=r", "--rig=n"]) == ["r", "n"]
     assert named_inputs(["diff", "a", "b"]) == []
+
+
+def test_an_impossible_date_is_bad_input_not_a_traceback(tmp_path):
+    # YAML resolves 2026-13-01 as a timestamp and PyYAML then raises ValueError (month 13)
+    from dlsq.models.errors import InputError
+    from dlsq.models.yamlsrc import loads_yaml
+    with pytest.raises(InputError) as exc:
+        loads_yaml("waivers:\n  - requirement: DLS-FRQ-005\n    expires: 2026-13-01\n", "w.yaml")
+    text = str(exc.value)
+    assert "w.yaml" in text and "expires" in text and "2026-13-01" in text and "month" in text
