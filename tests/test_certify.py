@@ -104,10 +104,11 @@ def test_verdict_is_decided_by_the_proved_side():
     assert refined.tolerance == pytest.approx(DEFAULT_TOLERANCE / 5)
     assert refined.upper - refined.lower <= DEFAULT_TOLERANCE / 5 + 1e-12
     assert refined.lower <= cert.upper and refined.upper >= cert.lower      # both contain the worst value
-    if refined.lower <= mid < refined.upper:
-        assert refined.verdict == "fail" and "straddles" in refined.reason
-    else:                                            # refinement resolved the side
-        assert refined.verdict == ("fail" if refined.lower > mid else "pass")
+    assert refined.lower >= cert.lower - 1e-12      # the attained end only gets worse with refinement
+    # a limit below the attained end: every value of the proved interval violates it (no straddle)
+    below = certify(rig, check, target="complementary",
+                    criterion=Criterion(op="<=", value=cert.lower - 0.001, unit="dB"))
+    assert below.certified and below.verdict == "fail" and "every value in the proved interval" in below.reason
     above = certify(rig, check, target="complementary",
                     criterion=Criterion(op="<=", value=cert.upper + 0.01, unit="dB"))
     assert above.verdict == "pass"

@@ -267,17 +267,27 @@ def test_waivers_option_applies_and_records_the_file(tmp_path, capsys, fake_chec
     assert f"{waiver}:1" in err and "Traceback" not in err
 
 
-def test_progress_only_on_a_tty(monkeypatch, capsys):
-    from dlsq import cli
+def test_progress_live_on_a_tty_and_throttled_elsewhere():
+    import io
 
-    monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
-    assert cli._progress_printer() is None
-    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
-    show = cli._progress_printer()
-    show(1, 2, "DLS-A-001")
-    show(2, 2, "DLS-B-001")
-    err = capsys.readouterr().err
-    assert "[1/2] DLS-A-001" in err and err.endswith("\n")
+    from dlsq.progress import EVERY_S, QUIET_S, Progress
+    tty = io.StringIO()
+    p = Progress(tty, tty=True)
+    p.requirement(1, 2, "DLS-A-001")
+    p.requirement(2, 2, "DLS-B-001")
+    assert "[1/2] DLS-A-001" in tty.getvalue() and tty.getvalue().endswith("\n")
+    # off a terminal: nothing during the first QUIET_S seconds, then a line at most every EVERY_S
+    clock = iter([0.0, 1.0, QUIET_S + 1, QUIET_S + 2, QUIET_S + 2 + EVERY_S])
+    log = io.StringIO()
+    q = Progress(log, tty=False, clock=lambda: next(clock))
+    q.requirement(1, 3, "DLS-A-001")
+    assert log.getvalue() == ""
+    q.requirement(2, 3, "DLS-B-001")
+    q.requirement(3, 3, "DLS-C-001")
+    q.chunk("DLS-C-001", 5, 10)
+    lines = [" ".join(line.split()) for line in log.getvalue().splitlines()]
+    assert lines == [f"dlsq: [2/3] DLS-B-001 ({QUIET_S + 1:.0f} s)", f"dlsq: [3/3] DLS-C-001 5/10 samples "
+                     f"({QUIET_S + 2 + EVERY_S:.0f} s)"]
 
 
 def test_check_single_files_of_the_repository_in_their_folder_context(capsys):

@@ -5,6 +5,8 @@ are visible to it; the expected verdicts follow from t_metric = 10 x flow gain (
 """
 from __future__ import annotations
 
+import re
+
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -86,7 +88,8 @@ def test_explicit_requirements_path_collects(pytester, req_folder, fake_checks, 
 def test_bad_requirement_is_a_collection_error_with_file_line(pytester, req_folder, fake_checks, stub_slow):
     p = write_req(req_folder, "DLS-TST-002.yaml", good_doc("DLS-TST-002", op="=>"))
     res = pytester.runpytest("--qualify", f"--qualify-requirements={req_folder}", "-p", "no:cacheprovider")
-    assert res.ret == pytest.ExitCode.INTERRUPTED or res.ret == pytest.ExitCode.TESTS_FAILED
+    # a collection error stops the session before any test runs (pytest's "Interrupted: 1 error")
+    assert res.ret == pytest.ExitCode.INTERRUPTED
     text = res.stdout.str()
     assert f"{p}:10: verification.criterion.op" in text and "Traceback" not in text
 
@@ -109,7 +112,7 @@ def test_one_broken_file_fails_alone(pytester, req_folder, fake_checks, stub_slo
                              "--continue-on-collection-errors")
     res.assert_outcomes(passed=1, failed=2, errors=1)
     text = res.stdout.str()
-    assert f"ERROR collecting requirements/{p.name}" in text or f"{p.name}" in text
+    assert re.search(rf"ERROR collecting \S*{re.escape(p.name)}", text), text
     assert f"{p}:10: verification.criterion.op" in text
 
 
