@@ -1,14 +1,23 @@
 """Shared fixtures of the project's tests."""
 from __future__ import annotations
 
+import os
 import types
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from dlsq.verification import catalog, consistency, evidence, registry, worst_case
 from dlsq.verification.registry import CheckSpec
 from fakes import FAKES
+
+# In CI (CI=true, as .ci/run is run) Hypothesis draws the same examples every run, so a verdict on a
+# submission does not depend on the luck of the draw; a developer's run explores new examples
+# each time (and replays any failure from the local example database).
+settings.register_profile("ci", derandomize=True, print_blob=True)
+if os.environ.get("CI", "").lower() in ("1", "true", "yes"):
+    settings.load_profile("ci")
 
 
 @pytest.fixture
