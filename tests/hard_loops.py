@@ -121,6 +121,31 @@ def repeated_pole_closed_loops(draw):
 
 
 @st.composite
+def cancelled_cluster_loops(draw):
+    """(num, den): an open loop whose num cancels j of the m-fold (m 2-4) repeated pole (s + a)^m of
+    den exactly in the factors (a 0.1-1e3 rad/s, or a small integer whose expansion is exact), so
+    the closed loop has an m-fold cluster near -a (only rounding splits it: the coefficients of
+    den + num are rounded sums), times another factor (a real pole, or a pair of any damping up to
+    1e4 rad/s) and further zeros of either sign; gain 1e-3..1e8 relative to a gain crossing."""
+    a = float(draw(st.sampled_from([1.0, 2.0, 10.0]))) if draw(st.booleans()) else 10 ** draw(st.floats(-1.0, 3.0))
+    m = draw(st.integers(2, 4))
+    j = draw(st.integers(1, m))
+    den = np.real(np.poly([-a] * m))
+    if draw(st.booleans()):
+        den = np.polymul(den, pair(a * 10 ** draw(st.floats(-1.0, 4.0)), draw(st.sampled_from([1e-4, 0.01, 0.5]))))
+    else:
+        den = np.polymul(den, [1.0, a * 10 ** draw(st.floats(-1.0, 3.0))])
+    num = np.real(np.poly([-a] * j))
+    for _ in range(draw(st.integers(0, min(3, den.size - 1 - j)))):      # proper: deg num <= deg den
+        z = draw(st.sampled_from([1.0, -1.0])) * a * (float(draw(st.sampled_from([1.0, 2.0]))) if draw(st.booleans())
+                                                       else 10 ** draw(st.floats(-1.0, 1.0)))
+        num = np.polymul(num, [1.0, -z])
+    wc = a * 10 ** draw(st.floats(-1.0, 2.0))
+    k = abs(np.polyval(den, 1j * wc) / np.polyval(num, 1j * wc)) * 10 ** draw(st.floats(-3.0, 8.0))
+    return k * num, den
+
+
+@st.composite
 def wide_time_scale_closed_loops(draw):
     """(tn, td): a fast pole (1e2-1e4 rad/s) with a slow pair 0.1-30 rad/s, damped either so lightly
     (zeta 1e-7 .. 2e-6) that the kernel must refuse its grid, or zeta 3e-4 .. 0.1 (the reference's

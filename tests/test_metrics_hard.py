@@ -314,3 +314,64 @@ def test_family_very_wide_time_scales(case):
     bad, refused = H.check_step(tn, td)
     assert bad == []
     assert all("grid points" in why for _, why in refused)
+
+
+# ------------------------------------------------------- exact pole-zero cancellation of a cluster
+K_CLUSTER = 7.07106774e7
+CLUSTER_DEN = np.polymul(np.poly([-1.0] * 4), [1.0, 100.0, 1e8])
+C_CANCEL = (K_CLUSTER * np.poly([-1.0] * 5), CLUSTER_DEN)        # closed loop: 4-fold cluster near -1
+C_TANGENT = (50.00000025 * np.polymul(np.poly([1.0] * 3), np.poly([-1.0] * 2)),
+             np.array([1.0, 10003.01, 30104.03, 40304.03, 40303.01, 30101.0, 10000.0]))
+
+
+def _poles_at(num, den, dps):
+    """Closed-loop poles of the float polynomial den + num (exact sum) by mpmath.polyroots at ``dps``
+    digits: a check of the 60-digit reference at higher precision."""
+    import mpmath as mp
+    k = max(len(num), len(den))
+    with mp.workdps(dps):
+        c = [mp.mpf(0)] * k
+        for p in (num, den):
+            for i, x in enumerate(p):
+                c[k - len(p) + i] += mp.mpf(float(x))
+        return [complex(r) for r in mp.polyroots(c[::-1], maxsteps=4000, extraprec=8 * dps, asc=True)]
+
+
+def test_reference_poles_of_a_cancelled_cluster_hold_at_150_digits():
+    got = [complex(p) for p in ref.poles(*C_CANCEL)]
+    want = _poles_at(*C_CANCEL, 150)
+    assert len(got) == len(want) == 6
+    for w in want:                                        # every pole matched, to 12 digits
+        assert min(abs(g - w) for g in got) <= 1e-12 * abs(w)
+    assert abs(ref.stability(*C_CANCEL) + 0.99999666) < 1e-7       # not -1: rounding splits the cluster
+
+
+def test_stability_of_a_fourfold_cluster_left_by_an_exact_cancellation():
+    # the companion eigenvalues of the cluster are spread 0.6 % although the cluster is 7e-6 wide
+    r = one("stability", C_CANCEL)
+    assert r.valid[0] and rel_close(r.value[0], ref.stability(*C_CANCEL), 1e-6)
+    assert H.check_frequency(*C_CANCEL) == []
+
+
+def test_a_slow_pole_far_below_the_fastest_is_not_at_the_origin():
+    # closed-loop poles -0.0697 and -7.07e7 (ratio 1e-9): a pole at the origin is decided exactly (the
+    # constant coefficient of den + num is zero), not by its modulus
+    num, den = K_CLUSTER * np.polymul(np.poly([1.0] * 3), np.poly([-1.0] * 2)), CLUSTER_DEN
+    r = one("stability", (num, den))
+    assert r.valid[0] and rel_close(r.value[0], ref.stability(num, den), 1e-6)
+    assert r.value[0] > 0 and "unstable" in evaluate("phase_margin", open_loop=(num, den)).reason[0]
+
+
+def test_gain_touching_1_within_the_float_evaluation_error_is_no_crossing():
+    # max |L| = 1 - 4.5e-15 near 1 rad/s: float samples change sign spuriously, the accurate ones not
+    assert ref.phase_margin(*C_TANGENT) == math.inf
+    assert one("phase_margin", C_TANGENT).value[0] == math.inf
+    assert H.check_frequency(*C_TANGENT) == []
+
+
+@family(40)
+@given(H.cancelled_cluster_loops())
+def test_family_cancelled_repeated_poles(loop):
+    if ref.min_relative_damping(*loop) > 1e-6:
+        assert H.check_frequency(*loop, metrics=("stability", "gain_margin", "phase_margin", "m_circle_peak",
+                                                 "bandwidth")) == []

@@ -5,8 +5,8 @@ a batch (rows may carry leading zeros; a single row broadcasts against a batch).
 unity feedback around L = num/den with the pre-filter F (1 when omitted): T = F L/(1+L), closed-loop
 poles = roots of den + num (unreduced) and of den F.
 
-Stability gate.  A closed-loop pole p is *marginal* if |Re p| <= ``MARGINAL_TOLERANCE`` |p|, or
-|p| <= ``MARGINAL_TOLERANCE`` max_k |p_k| (a pole at the origin).  A loop with a pole in the open
+Stability gate.  A closed-loop pole p is *marginal* if |Re p| <= ``MARGINAL_TOLERANCE`` |p|; a pole at the origin
+(the polynomial's constant coefficient exactly zero) is exactly 0, so marginal.  A loop with a pole in the open
 right half-plane or a marginal pole is not stable: ``stability`` is then invalid for a marginal
 loop (value max Re p, which may be -3e-16) and every other metric is invalid for both.  A static
 closed loop (no poles) is stable with ``stability`` -inf.
@@ -83,21 +83,37 @@ class Result:
 
 def closed_loop_poles(lp: Loops, pre_den) -> np.ndarray:
     """Poles of T: roots of char = den L + num L and of den F, (n, d) complex (NaN padding)."""
-    roots = refine_clusters(lp.char_poly, roots_rows(lp.char_poly), parts=(lp.open_den, lp.open_num))
+    roots = _exact_origin(lp.char_poly, refine_clusters(lp.char_poly, roots_rows(lp.char_poly),
+                                                        parts=(lp.open_den, lp.open_num)))
     if pre_den is not None and degrees(as_rows(pre_den)).max() > 0:
-        fp = refine_clusters(as_rows(pre_den), roots_rows(as_rows(pre_den)))
+        fp = _exact_origin(as_rows(pre_den), refine_clusters(as_rows(pre_den), roots_rows(as_rows(pre_den))))
         fp = np.broadcast_to(fp, (roots.shape[0], fp.shape[1]))
         roots = np.concatenate([roots, fp], axis=1)
     return roots
+
+
+def _exact_origin(poly, roots: np.ndarray) -> np.ndarray:
+    """``roots`` with the m smallest set to exactly 0 in every row whose polynomial ends in m zero
+    coefficients (a pole at the origin is decided exactly from the coefficients, never from the
+    modulus of a computed root)."""
+    p = as_rows(poly)
+    nz = p != 0.0
+    zeros = np.where(nz.any(axis=1), np.argmax(nz[:, ::-1], axis=1), 0)      # trailing zero coefficients
+    zeros = np.broadcast_to(zeros, (roots.shape[0],))
+    if not zeros.any():
+        return roots
+    out = np.array(roots, copy=True)
+    for i in np.flatnonzero(zeros):
+        mag = np.where(np.isfinite(out[i]), np.abs(out[i]), np.inf)
+        out[i, np.argsort(mag, kind="stable")[:zeros[i]]] = 0.0
+    return out
 
 
 def stability_gate(poles: np.ndarray):
     """(rightmost pole (n,), stable (n,), marginal (n,), reasons list)."""
     with np.errstate(invalid="ignore"):
         mag = np.abs(poles)
-        rho = np.nanmax(np.where(np.isfinite(mag), mag, np.nan), axis=1, initial=0.0) if poles.shape[1] else \
-            np.zeros(poles.shape[0])
-        near = (np.abs(poles.real) <= MARGINAL_TOLERANCE * mag) | (mag <= MARGINAL_TOLERANCE * rho[:, None])
+        near = np.abs(poles.real) <= MARGINAL_TOLERANCE * mag      # a pole at the origin is exactly 0
         marginal = np.any(near & np.isfinite(mag), axis=1)
     p = rightmost(poles)
     re = np.where(np.isnan(p.real), -np.inf, p.real)

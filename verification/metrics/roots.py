@@ -108,37 +108,51 @@ def roots_rows(poly) -> np.ndarray:
 
 #: poles closer than this (relative) are linked into one cluster
 CLUSTER_LINK = 0.02
-#: a cluster of m roots spread over a relative distance delta is ill conditioned (companion error
-#: ~ eps / delta^(m-1), ~ eps^(1/m) for a repeated root) when delta^(m-1) < this: its row is re-solved
-CLUSTER_CONDITION = 1e-7
+#: backward error assumed for the companion eigenvalues (relative to the coefficients: a few ulps
+#: times the degree covers LAPACK's balanced QR on the scaled companion matrix)
+BACKWARD_ERROR = 1e-15
+#: a linked root whose first-order (Wilkinson) error bound exceeds this (relative) makes its row
+#: ill conditioned: it is re-solved in extended precision
+CLUSTER_CONDITION = 1e-10
 #: digits of the extended-precision re-solution of an ill-conditioned row (its convergence test is
 #: absolute at this precision), and the guard bits it works with (a cluster loses ~m-fold digits)
 CLUSTER_DIGITS = 20
 CLUSTER_EXTRA_BITS = 200
 
 
-def _ill_conditioned(r: np.ndarray) -> bool:
-    """True if the roots of one row contain a cluster whose companion eigenvalues are unreliable."""
-    r = r[np.isfinite(r)]
-    m = r.size
-    if m < 2:
-        return False
-    mag = np.maximum(np.abs(r)[:, None], np.abs(r)[None, :])
-    dist = np.abs(r[:, None] - r[None, :])
+def _links(r: np.ndarray) -> np.ndarray:
+    """(n, d, d) bool: roots i != j of a row within CLUSTER_LINK relative of each other."""
     with np.errstate(invalid="ignore", divide="ignore"):
-        rel = np.where(mag > 0, dist / mag, 0.0)
-    link = rel <= CLUSTER_LINK
-    label = np.arange(m)
-    for _ in range(m):                                  # single linkage by label propagation
-        label = np.min(np.where(link, label[None, :], m), axis=1)
-    for c in np.unique(label):
-        members = np.flatnonzero(label == c)
-        if members.size < 2:
-            continue
-        spread = float(rel[np.ix_(members, members)].max())
-        if spread ** (members.size - 1) < CLUSTER_CONDITION:
-            return True
-    return False
+        mag = np.maximum(np.abs(r)[:, :, None], np.abs(r)[:, None, :])
+        rel = np.abs(r[:, :, None] - r[:, None, :]) / mag
+    link = np.isfinite(rel) & (rel <= CLUSTER_LINK)
+    d = r.shape[1]
+    link[:, np.arange(d), np.arange(d)] = False
+    return link
+
+
+def _wilkinson_error(poly: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """(n, d) first-order error bound of every computed root relative to its modulus:
+    BACKWARD_ERROR * sum_k |a_k| |z|^k / (|z| |p'(z)|), with p'(z) = a_0 prod_{j != i} (z - z_j) from
+    the computed roots themselves.  Large for the members of a cluster (the product of the small
+    distances), of the order of eps^(1/m - 1) for a repeated root: an a-posteriori test that does not
+    depend on how far the ill-conditioned eigenvalues have drifted apart."""
+    n, d = r.shape
+    k = poly.shape[1]
+    p = poly[:, k - 1 - d:]                                # rows of degree d (leading zeros dropped)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore", under="ignore"):
+        az = np.abs(r)
+        lz = np.log(np.where(az > 0, az, np.nan))
+        la = np.log(np.abs(p))                              # -inf for zero coefficients
+        powers = np.arange(d, -1, -1)
+        terms = la[:, None, :] + lz[:, :, None] * powers[None, None, :]
+        top = np.max(terms, axis=2, keepdims=True)
+        lsum = top[:, :, 0] + np.log(np.sum(np.exp(terms - top), axis=2))
+        diff = np.abs(r[:, :, None] - r[:, None, :])
+        diff[:, np.arange(d), np.arange(d)] = 1.0
+        lprod = np.log(np.abs(p[:, :1])) + np.sum(np.log(diff), axis=2)
+        le = np.log(BACKWARD_ERROR) + lsum - lz - lprod
+        return np.where(np.isnan(le), np.inf, np.exp(np.minimum(le, 700.0)))
 
 
 def _mp_coefficients(*rows) -> list:
@@ -181,19 +195,29 @@ def refine_clusters(poly, roots, parts=None) -> np.ndarray:
     out = np.array(roots, dtype=complex, copy=True)
     if out.shape[1] < 2:
         return out
-    # necessary for an ill-conditioned cluster: two roots closer than CLUSTER_CONDITION (a pair), or
-    # at least two links shorter than CLUSTER_LINK (three or more roots): only those rows are examined
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mag = np.maximum(np.abs(out)[:, :, None], np.abs(out)[:, None, :])
-        rel = np.abs(out[:, :, None] - out[:, None, :]) / mag
-    iu = np.triu_indices(out.shape[1], 1)
-    rel = rel[:, iu[0], iu[1]]
-    rel = np.where(np.isfinite(rel), rel, np.inf)
-    suspect = (rel.min(axis=1) < CLUSTER_CONDITION) | ((rel <= CLUSTER_LINK).sum(axis=1) >= 2)
-    for i in np.flatnonzero(suspect):
-        r = out[i]
-        if not _ill_conditioned(r):
+    # ill conditioned: a root linked to another (a cluster) whose first-order error bound is large
+    link = _links(out)
+    linked = np.any(link, axis=2)
+    cand = np.flatnonzero(np.any(linked, axis=1))
+    if cand.size == 0:
+        return out
+    pp = np.broadcast_to(p, (out.shape[0], p.shape[1]))[cand] if p.shape[0] == 1 else p[cand]
+    fin_rows = np.all(np.isfinite(out[cand]) | np.isnan(out[cand]), axis=1)
+    err = np.zeros(out[cand].shape)
+    for d in np.unique(np.sum(np.isfinite(out[cand]), axis=1)):
+        sel = np.flatnonzero(np.sum(np.isfinite(out[cand]), axis=1) == d)
+        if d < 2:
             continue
+        rr = out[cand[sel]]
+        order = np.argsort(~np.isfinite(rr), axis=1, kind="stable")
+        rr = np.take_along_axis(rr, order, axis=1)[:, :d]
+        e = _wilkinson_error(pp[sel], rr)
+        back = np.zeros(out.shape[1])[None, :].repeat(sel.size, axis=0)
+        np.put_along_axis(back, order[:, :d], e, axis=1)
+        err[sel] = back
+    ill = np.any(linked[cand] & (err > CLUSTER_CONDITION), axis=1) & fin_rows
+    for i in cand[ill]:
+        r = out[i]
         fin = np.flatnonzero(np.isfinite(r))
         src = p[i] if parts is None else _mp_coefficients(*[q[i] if q.shape[0] > 1 else q[0] for q in parts])
         exact = _mp_roots(src, r[fin])
@@ -430,6 +454,9 @@ def positive_crossings(poly_u, sign_fn: Callable[[np.ndarray, np.ndarray], np.nd
     f = sign_fn(rows, w)
     ok = np.isfinite(f) & (f != 0)
     rows, w, f = rows[ok], w[ok], f[ok]
+    f = _accurate_at_changes(sign_fn, rows, w, f)
+    ok = np.isfinite(f) & (f != 0)
+    rows, w, f = rows[ok], w[ok], f[ok]
     change = (rows[1:] == rows[:-1]) & (np.sign(f[1:]) != np.sign(f[:-1]))
     i = np.flatnonzero(change)                # (samples beyond ``upper`` were dropped above)
     if i.size == 0:
@@ -438,6 +465,28 @@ def positive_crossings(poly_u, sign_fn: Callable[[np.ndarray, np.ndarray], np.nd
     x, rising = _refine(sign_fn, rr, w[i], w[i + 1], f[i], f[i + 1])
     x = _polish(sign_fn, rr, x, w[i], w[i + 1])
     return Crossings(rr, x, rising)
+
+
+def _accurate_at_changes(sign_fn, rows, w, f):
+    """``f`` (the float samples of ``sign_fn`` on the sorted scan) with every sample at either end of
+    a sign change replaced by the accurate (twice-precision) value, repeated until every sign change
+    lies between accurately evaluated samples: a spurious pair of float sign changes at a tangency
+    (|L| touching 1 to within the float evaluation error) is then no crossing."""
+    f = f.copy()
+    done = np.zeros(f.size, dtype=bool)
+    for _ in range(64):
+        change = (rows[1:] == rows[:-1]) & (np.sign(f[1:]) != np.sign(f[:-1]))
+        i = np.flatnonzero(change)
+        ends = np.zeros(f.size, dtype=bool)
+        ends[i] = True
+        ends[i + 1] = True
+        todo = np.flatnonzero(ends & ~done)
+        if todo.size == 0:
+            break
+        fa = sign_fn(rows[todo], w[todo], True)
+        f[todo] = np.where(np.isfinite(fa) & (fa != 0), fa, f[todo])
+        done[todo] = True
+    return f
 
 
 #: relative half-widths tried for the bracket of the accurate polish around a refined root
