@@ -189,10 +189,11 @@ def check_frequency(num, den, *, metrics=("stability", "gain_margin", "phase_mar
             if not valid or not close(got, want, *tol):
                 bad.append((metric, got, want))
             continue
-        if valid != stable:
-            bad.append((metric + " validity", valid, stable))
+        expect_valid = stable and not (metric == "phase_margin" and ref.gain_identically_one(num, den))
+        if valid != expect_valid:
+            bad.append((metric + " validity", valid, expect_valid))
             continue
-        if not stable:
+        if not expect_valid:
             continue
         if metric == "gain_margin":
             want, want_red = ref.gain_margin(num, den)
@@ -201,6 +202,8 @@ def check_frequency(num, den, *, metrics=("stability", "gain_margin", "phase_mar
                 bad.append(("gain_reduction_margin_db", red, want_red))
         elif metric == "phase_margin":
             want = ref.phase_margin(num, den)
+            if math.isfinite(want) and math.isfinite(got) and abs(abs(got - want) - 360.0) <= FREQ_TOL * 180.0:
+                continue              # the same angle on either side of the branch cut of (-180, 180]
         elif metric == "m_circle_peak":
             want = ref.m_circle_peak(num, den)
         elif metric == "bandwidth":

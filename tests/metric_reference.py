@@ -213,6 +213,12 @@ def gain_margin(num, den):
     return gm, rm
 
 
+def gain_identically_one(num, den):
+    """|L(jw)| = 1 at every frequency (|num|^2 - |den|^2 is the zero polynomial): no phase margin."""
+    n, d = _mp(num), _mp(den)
+    return all(x == 0 for x in _add(_abs2(n), _scale(_abs2(d), -1)))
+
+
 def phase_margin(num, den):
     n, d = _mp(num), _mp(den)
     pm = []

@@ -372,6 +372,27 @@ def _wrap_deg(a):
     return 180.0 - np.mod(180.0 - a, 360.0)
 
 
+#: |log |L(jw)|| at a stationary point of |L| within which |L| touches 1 there (a double gain
+#: crossing without a sign change): a few ulps of the compensated evaluation of log|N| - log|D|
+TOUCH_TOLERANCE = 1e-15
+
+
+def _with_touching(num, den, n, cr, modal):
+    """(rows, w) of the gain crossings ``cr`` and of every stationary point of |L| where |L| = 1 to
+    TOUCH_TOLERANCE (|L| touches 1 without crossing: a root of even multiplicity of |N|^2 - |D|^2
+    the sign-change scan cannot see), unless a crossing lies within 1e-6 relative of it."""
+    st = _stationary(num, den, n, modal=modal)
+    if st.rows.size == 0:
+        return cr.rows, cr.w
+    lv = _logabs(num, st.rows, st.w, True) - _logabs(den, st.rows, st.w, True)
+    touch = np.isfinite(lv) & (np.abs(lv) <= TOUCH_TOLERANCE)
+    for k in np.flatnonzero(touch):
+        mine = cr.w[cr.rows == st.rows[k]]
+        if np.any(np.abs(mine - st.w[k]) <= 1e-6 * st.w[k]):
+            touch[k] = False
+    return np.concatenate([cr.rows, st.rows[touch]]), np.concatenate([cr.w, st.w[touch]])
+
+
 def phase_margin(lp):
     """min over all gain crossings |L(jw)| = 1 of 180 + angle L (deg, wrapped into (-180, 180]);
     +inf if there is no gain crossing."""
@@ -383,20 +404,22 @@ def phase_margin(lp):
     with np.errstate(over="ignore", under="ignore"):
         c2 = np.exp(2.0 * (kd - kn))
     poly = polyadd_rows(abs2_u(qn), -c2[:, None] * abs2_u(qd), ascending=True)
+    modal = _modal_points(n, num, den)
     cr = positive_crossings(poly, lambda r, w, acc=False: _logabs(num, r, w, acc) - _logabs(den, r, w, acc), scale=w0,
-                            extra=_modal_points(n, num, den))
-    lc = _at_jw(num, cr.rows, cr.w, True) / _at_jw(den, cr.rows, cr.w, True)
+                            extra=modal)
+    rows, w = _with_touching(num, den, n, cr, modal)
+    lc = _at_jw(num, rows, w, True) / _at_jw(den, rows, w, True)
     pm = _wrap_deg(180.0 + np.degrees(np.angle(lc)))
-    pick, has = _first_per_row(cr.rows, pm, n)
+    pick, has = _first_per_row(rows, pm, n)
     value = np.full(n, np.inf)
     at = np.full(n, np.nan)
     value[has] = pm[pick[has]]
-    at[has] = cr.w[pick[has]]
+    at[has] = w[pick[has]]
     zero = ~np.any(np.abs(poly) > 0, axis=1)
     reason = _none(n)
     for i in np.flatnonzero(zero):
         reason[i] = "|L(jw)| = 1 at every frequency: phase margin undefined"
-    return value, at, ~zero, reason, {"gain_crossings": np.bincount(cr.rows, minlength=n)}
+    return value, at, ~zero, reason, {"gain_crossings": np.bincount(rows, minlength=n)}
 
 
 def _max_abs_ratio(a, b, rows_n, upper=None, factors=None, modal=None):
