@@ -8,8 +8,9 @@ polynomial has leading and lowest coefficients of modulus 1, and LAPACK's balanc
 (``np.linalg.eigvals``) sees entries of order one.  Rows of one batch may have different degrees
 (leading zeros): rows are grouped by degree, one batched ``eigvals`` call per group.
 
-Clusters (:func:`refine_clusters`).  Nearly repeated roots have ill-conditioned companion
-eigenvalues (error ~eps^(1/m) for an m-fold root); a row with such a cluster is re-solved to 20
+Clusters (:func:`refine_clusters`, in :mod:`~dlsq.verification.metrics.clusters`, re-exported
+here).  Nearly repeated roots have ill-conditioned companion eigenvalues (error ~eps^(1/m) for an
+m-fold root); a row whose linked roots have a large first-order error bound is re-solved to 20
 digits (mpmath, 200 guard bits), or its cluster replaced by the centroid where that fails.
 
 Crossings (:func:`positive_crossings`).  The eigenvalues of a polynomial in u only *seed* a
@@ -23,9 +24,10 @@ from __future__ import annotations
 
 from typing import Callable, NamedTuple
 
-import mpmath as mp
 import numpy as np
 
+from dlsq.verification.metrics.clusters import (BACKWARD_ERROR, CLUSTER_CONDITION,  # noqa: F401 (re-exported)
+                                             CLUSTER_DIGITS, CLUSTER_EXTRA_BITS, CLUSTER_LINK, refine_clusters)
 from dlsq.verification.metrics.polynomials import as_rows, degrees
 
 __all__ = ["reference_frequency", "scaled_roots", "roots_rows", "refine_clusters", "rightmost", "pole_text",
@@ -103,113 +105,6 @@ def roots_rows(poly) -> np.ndarray:
             continue
         rows = np.flatnonzero(deg == d)
         out[rows, :d] = scaled_roots(p[rows, k - 1 - d:])
-    return out
-
-
-#: poles closer than this (relative) are linked into one cluster
-CLUSTER_LINK = 0.02
-#: a cluster of m roots spread over a relative distance delta is ill conditioned (companion error
-#: ~ eps / delta^(m-1), ~ eps^(1/m) for a repeated root) when delta^(m-1) < this: its row is re-solved
-CLUSTER_CONDITION = 1e-7
-#: digits of the extended-precision re-solution of an ill-conditioned row (its convergence test is
-#: absolute at this precision), and the guard bits it works with (a cluster loses ~m-fold digits)
-CLUSTER_DIGITS = 20
-CLUSTER_EXTRA_BITS = 200
-
-
-def _ill_conditioned(r: np.ndarray) -> bool:
-    """True if the roots of one row contain a cluster whose companion eigenvalues are unreliable."""
-    r = r[np.isfinite(r)]
-    m = r.size
-    if m < 2:
-        return False
-    mag = np.maximum(np.abs(r)[:, None], np.abs(r)[None, :])
-    dist = np.abs(r[:, None] - r[None, :])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rel = np.where(mag > 0, dist / mag, 0.0)
-    link = rel <= CLUSTER_LINK
-    label = np.arange(m)
-    for _ in range(m):                                  # single linkage by label propagation
-        label = np.min(np.where(link, label[None, :], m), axis=1)
-    for c in np.unique(label):
-        members = np.flatnonzero(label == c)
-        if members.size < 2:
-            continue
-        spread = float(rel[np.ix_(members, members)].max())
-        if spread ** (members.size - 1) < CLUSTER_CONDITION:
-            return True
-    return False
-
-
-def _mp_coefficients(*rows) -> list:
-    """The exact sum of float coefficient rows (descending, aligned at the constant term) as mpf."""
-    k = max(len(r) for r in rows)
-    out = [mp.mpf(0)] * k
-    with mp.workprec(4000):                 # floats of any exponents add exactly at 4000 bits
-        for r in rows:
-            for i, x in enumerate(r):
-                out[k - len(r) + i] += mp.mpf(float(x))
-    return out
-
-
-def _mp_roots(row, init: np.ndarray) -> np.ndarray | None:
-    """Roots of one descending row (exact float coefficients) to CLUSTER_DIGITS digits
-    (Durand-Kerner from the eigenvalues ``init``); None if that does not converge (an exactly
-    repeated root, where it converges only linearly)."""
-    c = list(row) if isinstance(row, list) else [mp.mpf(float(x)) for x in row]
-    while len(c) > 1 and c[0] == 0:
-        c = c[1:]
-    if len(c) < 2:
-        return np.zeros(0, dtype=complex)
-    with mp.workdps(CLUSTER_DIGITS):
-        try:
-            r = mp.polyroots(c[::-1], maxsteps=200, extraprec=CLUSTER_EXTRA_BITS, asc=True,
-                             roots_init=[mp.mpc(complex(z)) for z in init])
-        except mp.libmp.libhyper.NoConvergence:
-            return None
-    return np.array([complex(x) for x in r])
-
-
-def refine_clusters(poly, roots, parts=None) -> np.ndarray:
-    """``roots`` (n, d) of the rows of ``poly`` (as from :func:`roots_rows`), with every row that has an
-    ill-conditioned cluster (nearly repeated roots, see CLUSTER_CONDITION) re-solved exactly in
-    extended precision (mpmath); if that does not converge, the cluster's members are replaced by
-    their centroid (well conditioned: -1/m of the sum of the cluster's roots).  ``parts``: rows whose
-    exact sum is ``poly`` (e.g. den L and num L of char = den L + num L): the re-solution uses that
-    exact sum, not its float rounding (to which a cluster's roots are sensitive)."""
-    p = as_rows(poly)
-    out = np.array(roots, dtype=complex, copy=True)
-    if out.shape[1] < 2:
-        return out
-    # necessary for an ill-conditioned cluster: two roots closer than CLUSTER_CONDITION (a pair), or
-    # at least two links shorter than CLUSTER_LINK (three or more roots): only those rows are examined
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mag = np.maximum(np.abs(out)[:, :, None], np.abs(out)[:, None, :])
-        rel = np.abs(out[:, :, None] - out[:, None, :]) / mag
-    iu = np.triu_indices(out.shape[1], 1)
-    rel = rel[:, iu[0], iu[1]]
-    rel = np.where(np.isfinite(rel), rel, np.inf)
-    suspect = (rel.min(axis=1) < CLUSTER_CONDITION) | ((rel <= CLUSTER_LINK).sum(axis=1) >= 2)
-    for i in np.flatnonzero(suspect):
-        r = out[i]
-        if not _ill_conditioned(r):
-            continue
-        fin = np.flatnonzero(np.isfinite(r))
-        src = p[i] if parts is None else _mp_coefficients(*[q[i] if q.shape[0] > 1 else q[0] for q in parts])
-        exact = _mp_roots(src, r[fin])
-        if exact is not None and exact.size == fin.size:
-            out[i, fin] = exact
-            continue
-        rr = r[fin]
-        rel = np.abs(rr[:, None] - rr[None, :]) / np.maximum(np.abs(rr)[:, None], np.abs(rr)[None, :])
-        link = rel <= CLUSTER_LINK
-        label = np.arange(rr.size)
-        for _ in range(rr.size):
-            label = np.min(np.where(link, label[None, :], rr.size), axis=1)
-        for c in np.unique(label):
-            members = label == c
-            rr[members] = rr[members].mean()
-        out[i, fin] = rr
     return out
 
 
@@ -430,6 +325,9 @@ def positive_crossings(poly_u, sign_fn: Callable[[np.ndarray, np.ndarray], np.nd
     f = sign_fn(rows, w)
     ok = np.isfinite(f) & (f != 0)
     rows, w, f = rows[ok], w[ok], f[ok]
+    f = _accurate_at_changes(sign_fn, rows, w, f)
+    ok = np.isfinite(f) & (f != 0)
+    rows, w, f = rows[ok], w[ok], f[ok]
     change = (rows[1:] == rows[:-1]) & (np.sign(f[1:]) != np.sign(f[:-1]))
     i = np.flatnonzero(change)                # (samples beyond ``upper`` were dropped above)
     if i.size == 0:
@@ -438,6 +336,28 @@ def positive_crossings(poly_u, sign_fn: Callable[[np.ndarray, np.ndarray], np.nd
     x, rising = _refine(sign_fn, rr, w[i], w[i + 1], f[i], f[i + 1])
     x = _polish(sign_fn, rr, x, w[i], w[i + 1])
     return Crossings(rr, x, rising)
+
+
+def _accurate_at_changes(sign_fn, rows, w, f):
+    """``f`` (the float samples of ``sign_fn`` on the sorted scan) with every sample at either end of
+    a sign change replaced by the accurate (twice-precision) value, repeated until every sign change
+    lies between accurately evaluated samples: a spurious pair of float sign changes at a tangency
+    (|L| touching 1 to within the float evaluation error) is then no crossing."""
+    f = f.copy()
+    done = np.zeros(f.size, dtype=bool)
+    for _ in range(64):
+        change = (rows[1:] == rows[:-1]) & (np.sign(f[1:]) != np.sign(f[:-1]))
+        i = np.flatnonzero(change)
+        ends = np.zeros(f.size, dtype=bool)
+        ends[i] = True
+        ends[i + 1] = True
+        todo = np.flatnonzero(ends & ~done)
+        if todo.size == 0:
+            break
+        fa = sign_fn(rows[todo], w[todo], True)
+        f[todo] = np.where(np.isfinite(fa) & (fa != 0), fa, f[todo])
+        done[todo] = True
+    return f
 
 
 #: relative half-widths tried for the bracket of the accurate polish around a refined root
