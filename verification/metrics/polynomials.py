@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from dlsq.models.tf import polymul_batch
+
 __all__ = ["as_rows", "pad_pair", "desc_to_asc", "asc_to_desc", "polymul_rows", "polyadd_rows",
            "jw_parts", "abs2_u", "cross_u", "deriv_u", "deriv_s", "polyval_rows", "polyval_jw_accurate",
            "leading", "degrees"]
@@ -52,12 +54,10 @@ def asc_to_desc(a: np.ndarray) -> np.ndarray:
 
 
 def polymul_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise product of two batches (same order convention in and out; broadcasts 1 row)."""
-    n = max(a.shape[0], b.shape[0])
-    out = np.zeros((n, a.shape[1] + b.shape[1] - 1))
-    for i in range(a.shape[1]):
-        out[:, i : i + b.shape[1]] += a[:, i : i + 1] * b
-    return out
+    """Row-wise product of two batches (same order convention in and out; broadcasts 1 row): the
+    one polynomial product of the project, ``models.tf.polymul_batch`` (a convolution reads the same
+    in ascending and descending order)."""
+    return polymul_batch(a, b)
 
 
 def polyadd_rows(a: np.ndarray, b: np.ndarray, *, ascending: bool = False) -> np.ndarray:
