@@ -27,7 +27,6 @@ from pathlib import Path
 import dlsq
 from dlsq.models.errors import InputError, Issue
 
-from dlsq.verification import certify as certification
 from dlsq.verification.requirements.model import MAX_RANDOM_SAMPLES
 from dlsq.verification.record.summary import overall_line, summary_line, tally
 
@@ -269,9 +268,11 @@ def _cmd_qualify(args, argv) -> int:
 
     for w in q.configuration.get("warnings", ()):
         print(f"dlsq qualify: warning: {w}", file=sys.stderr)
+    from dlsq.verification.certify import INCONSISTENT
+
     for o in q.outcomes:               # a proof contradicted by an evaluated value: never silent
         reason = (o.certificate or {}).get("reason") or ""
-        if reason.startswith(certification.INCONSISTENT):
+        if reason.startswith(INCONSISTENT):
             print(f"dlsq qualify: warning: {o.requirement_id}: {reason}", file=sys.stderr)
     _print_unapplied_waivers(q)
     for o in q.outcomes:               # the verdicts first: a failed write must not lose them

@@ -120,10 +120,11 @@ def test_an_incumbent_above_the_proved_bound_is_not_absorbed():
     assert res.lower == 3.0 and res.upper == 0.5               # lower > upper: the caller refuses
 
 
-def test_engine_refuses_a_certificate_its_samples_contradict(monkeypatch, tmp_path, capsys):
+@pytest.mark.parametrize("limit", [60, 30])       # samples fail (60 deg) or all pass (30 deg)
+def test_engine_refuses_a_certificate_its_samples_contradict(monkeypatch, tmp_path, capsys, limit):
     # A (deliberately wrong) certificate claiming the worst phase margin lies in [100, 100.05] deg:
     # every sample of the default rig has a smaller margin, so the engine must refuse it, the
-    # verdict must rest on the samples (FAIL against a 60 deg limit), and the CLI must say so.
+    # requirement is an error (a contradicted proof is never a pass), and the CLI must say so.
     from dlsq.verification import certify as certification
     from dlsq import cli
 
@@ -136,7 +137,7 @@ def test_engine_refuses_a_certificate_its_samples_contradict(monkeypatch, tmp_pa
     (req / "DLS-FRQ-904.yaml").write_text(
         "id: DLS-FRQ-904\ntitle: Phase margin\ntext: PM >= 60 deg.\nsource: test\nrationale: test\n"
         "verification:\n  method: analysis\n  check: phase_margin\n  of: open_loop\n"
-        "  criterion: {op: \">=\", value: 60, unit: deg}\n"
+        f"  criterion: {{op: \">=\", value: {limit}, unit: deg}}\n"
         "  scope: {nominal: true, vertices: true, random: 0, worst_case_search: false}\n")
     code = cli.main(["qualify", "--requirements", str(req), "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
@@ -145,7 +146,8 @@ def test_engine_refuses_a_certificate_its_samples_contradict(monkeypatch, tmp_pa
     import json
     rec = json.loads((tmp_path / "out" / "results.json").read_text())
     r = rec["requirements"][0]
-    assert r["certified"] is False and r["verdict"] == "fail"
+    assert r["certified"] is False and r["verdict"] == "error"
+    assert r["certificate"]["reason"] in (r.get("error") or "")
     assert r["certificate"]["reason"].startswith(INCONSISTENT)
 
 

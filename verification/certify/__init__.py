@@ -271,10 +271,6 @@ def _time_domain(st, rig, spec, name, options, criterion, tol, max_nodes, incumb
                            f"node budget ({max_nodes}) spent while part of the box has no finite bound "
                            "(the value-set cover reaches the critical point, or the shrunk band vanishes)",
                            x, res.leaves)
-    if incumbent is not None and incumbent[0] is not None and np.isfinite(incumbent[0]) \
-            and not float(incumbent[0]) <= res.upper:
-        return inconsistent(method, f"the sampled worst value {float(incumbent[0]):.9g} lies above the proved "
-                                    f"upper end {res.upper:.9g}", res.tolerance, res.nodes)
     if not res.complete or not res.upper - res.lower <= res.tolerance * (1 + 1e-9):
         why = (f"node budget ({max_nodes}) spent before the interval reached the tolerance"
                if not res.complete else "the interval is wider than the tolerance")
@@ -282,8 +278,11 @@ def _time_domain(st, rig, spec, name, options, criterion, tol, max_nodes, incumb
                            f"{why}: [{res.lower:.6g}, {res.upper:.6g}] is proved but {res.upper - res.lower:.3g} wide",
                            x, res.leaves)
     verdict, why = _decide(res.lower, res.upper, criterion, "max")
-    return Certificate(True, method, res.lower, res.upper, res.tolerance, res.cells, res.nodes, res.band, verdict,
+    cert = Certificate(True, method, res.lower, res.upper, res.tolerance, res.cells, res.nodes, res.band, verdict,
                        why + res.note, x, res.leaves)
+    if incumbent is not None and incumbent[0] is not None:
+        cert = check_consistent(cert, [float(incumbent[0])], "max", "the sampled worst value")
+    return cert
 
 
 def _frequency(st, rig, spec, name, options, criterion, tol, max_nodes, incumbent) -> Certificate:

@@ -332,7 +332,10 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
         worst = WorstCase(value=value, margin=_finite(margin), sample=shown, frequency_rad_s=_finite(w_at),
                           source=str(w_source), note=str(w_reason) if (w_reason and not w_ok) else "",
                           label=str(w_label), independent_of=indep)
-        verdict = "pass" if passed else "fail"
+        # a proof contradicted by a value of the run is a defect of the proof machinery: the
+        # requirement is an error (never a pass resting on the samples alone), with the reason
+        contradicted = cert is not None and cert.reason.startswith(certification.INCONSISTENT)
+        verdict = "error" if contradicted else ("pass" if passed else "fail")
         per_sample = _plot_subset(x, kinds, values, valid, ok, at, i)
         stats = summary_statistics(values, valid, ok)
         out = Outcome(**base, verdict=verdict, criterion=_criterion_dict(req, unit), worst_case=worst,
@@ -340,7 +343,7 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
                       per_sample=per_sample, statistics=stats, duration_s=time.perf_counter() - t0,
                       certificate=cert.to_json() if cert is not None else None,
                       certified=bool(cert is not None and cert.certified),
-                      certificate_partition=_partition(cert))
+                      certificate_partition=_partition(cert), error=cert.reason if contradicted else None)
         return dataclasses.replace(out, message=_summary.message(out))
     except Exception as exc:  # a broken check must not stop the qualification of the others
         text = f"{type(exc).__name__}: {exc}"

@@ -70,7 +70,7 @@ def detail(o) -> str:
     if o.check == "decomposition":
         head = f"{o.requirement_id} {word(o.verdict)}: "
         return o.message[len(head):] if o.message.startswith(head) else o.message.partition(": ")[2]
-    if o.verdict == "error":
+    if o.verdict == "error" and o.worst_case is None:       # the check itself could not be evaluated
         return f"check {o.check!r} raised {o.error}"
     wc = o.worst_case
     if wc is None:
