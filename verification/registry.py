@@ -61,9 +61,14 @@ class Domain:
     nonzero: bool = False
     band: bool = False
 
-    def _bounds_text(self, x: str) -> str:
+    def _ends(self) -> tuple[str, str]:
+        """The bounds as text around a name: ("0 < ", " < 100")."""
         lo = f"{self.gt:g} < " if self.gt is not None else (f"{self.ge:g} <= " if self.ge is not None else "")
         hi = f" < {self.lt:g}" if self.lt is not None else (f" <= {self.le:g}" if self.le is not None else "")
+        return lo, hi
+
+    def _bounds_text(self, x: str) -> str:
+        lo, hi = self._ends()
         if lo and not hi:               # one-sided: "x > 0" reads better than "0 < x"
             lo, hi = "", (f" > {self.gt:g}" if self.gt is not None else f" >= {self.ge:g}")
         text = f"{lo}{x}{hi}"
@@ -74,8 +79,7 @@ class Domain:
     def text(self, name: str = "x") -> str:
         """The domain in words, e.g. ``0 < band_percent < 100`` or ``[low, high] with 0 < low < high``."""
         if self.band:
-            lo = f"{self.gt:g} < " if self.gt is not None else (f"{self.ge:g} <= " if self.ge is not None else "")
-            hi = f" < {self.lt:g}" if self.lt is not None else (f" <= {self.le:g}" if self.le is not None else "")
+            lo, hi = self._ends()
             return f"{name} = [low, high] with {lo}low < high{hi}"
         return self._bounds_text(name)
 
