@@ -148,11 +148,30 @@ def _proots(c):
     except mp.libmp.libhyper.NoConvergence:
         parts = _squarefree(c)
         if sum((len(f) - 1) * k for f, k in parts) != len(c) - 1 or not any(k > 1 for _, k in parts):
-            raise
+            return _proots_eig(c)          # square-free but a tight cluster: Durand-Kerner too slow
     out = []
     for f, k in parts:
         out += _proots_simple([mp.mpf(x.numerator) / x.denominator for x in f]) * k
     return out
+
+
+def _proots_eig(c):
+    """Roots of c (descending, square-free) as the eigenvalues of its companion matrix in 2 DPS
+    digits (an m-fold cluster keeps ~2 DPS / m of them), polished by Durand-Kerner from there."""
+    with mp.workdps(2 * DPS):
+        top = c[0]
+        m = len(c) - 1
+        comp = mp.zeros(m, m)
+        for j in range(m):
+            comp[0, j] = -c[j + 1] / top
+        for i in range(1, m):
+            comp[i, i - 1] = 1
+        ev = mp.eig(comp, left=False, right=False)
+        try:
+            return mp.polyroots([x / top for x in c][::-1], maxsteps=400, extraprec=4 * DPS, asc=True,
+                                roots_init=list(ev))
+        except mp.libmp.libhyper.NoConvergence:
+            return [+z for z in ev]
 
 
 def _proots_simple(c):

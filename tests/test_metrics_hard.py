@@ -369,12 +369,9 @@ def test_gain_touching_1_within_the_float_evaluation_error_is_no_crossing():
     assert H.check_frequency(*C_TANGENT) == []
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck), database=None, derandomize=True)
+@settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck), database=None)
 @given(H.cancelled_cluster_loops())
 def test_family_cancelled_repeated_poles(loop):
-    # derandomized: random runs still find known open cases (issue 24 follow-up: a 4-fold cluster whose
-    # mpmath re-solve misses by 5e-5; |L| = 1 - 1 ulp everywhere, which the touching test calls a crossing;
-    # loops where the reference's own polyroots does not converge)
     if ref.min_relative_damping(*loop) > 1e-6:
         assert H.check_frequency(*loop, metrics=("stability", "gain_margin", "phase_margin", "m_circle_peak",
                                                  "bandwidth")) == []
@@ -396,3 +393,49 @@ def test_gain_identically_1_has_no_phase_margin():
     assert ref.gain_identically_one(*loop)
     r = one("phase_margin", loop)
     assert not r.valid[0] and "every frequency" in r.reason[0]
+
+
+# ------------------------------------------- clusters whose true roots are a complex pair; |L| = 1 +- ulps
+def test_stability_of_a_cluster_whose_eigenvalues_are_real_but_roots_a_complex_pair():
+    # closed loop: -1016.4 and a 3-cluster near -17.356 whose companion eigenvalues come back real while
+    # two of its roots are a pair -17.355898 +- 1.1e-5 j; Durand-Kerner started on the real axis stays
+    # there (the old re-solve failed and fell back to the centroid, -17.35671: 5e-5 off)
+    loop = ([999.0575984970784, 52021.0627578009, 902914.5628783538, 5223875.758840317],
+            [1.0, 69.42603185819988, 1807.4902101095167, 20914.478766770615, 90750.57898638674])
+    r = one("stability", loop)
+    assert r.valid[0] and rel_close(r.value[0], ref.stability(*loop), 1e-9)
+    assert rel_close(r.value[0], -17.3558981018893635526, 1e-12)
+
+
+@pytest.mark.parametrize("ulps", [-3, -1, 1, 2])
+@pytest.mark.parametrize("poles", [[-1.0, -3.0], [-0.5, -40.0, -1e3]])
+def test_gain_a_few_ulps_from_1_at_every_frequency_has_no_crossing(ulps, poles):
+    # L = k (2 - s)/(s + 2) (all-pass, L(0) = k) times cancelled factors: |L| = k at every w, k = 1 +- a few
+    # ulps; the float samples of log|L| change sign anywhere and the float |N|^2 - |D|^2 cancels to zero,
+    # but in exact arithmetic |L| never equals 1
+    eps = np.finfo(float).eps
+    k = 1.0 + ulps * (eps if ulps > 0 else eps / 2)
+    common = np.poly(poles)
+    num = k * np.polymul([-1.0, 2.0], common)
+    den = np.polymul([1.0, 2.0], common)
+    r = one("phase_margin", (num, den))
+    if ulps < 0:        # closed-loop leading coefficient (1 - k) > 0: stable (a pole near -2e16 rad/s)
+        assert H.reference_stable(num, den) and ref.phase_margin(num, den) == math.inf
+        assert r.valid[0] and r.value[0] == math.inf
+    else:               # 1 - k < 0: a real pole near +2e16 rad/s
+        assert not H.reference_stable(num, den)
+        assert not r.valid[0] and "unstable" in r.reason[0]
+
+
+@family(12)
+@given(k_ulps=st.integers(-40, 40).filter(lambda v: v != 0), w=st.floats(0.1, 1e3),
+       extra=st.lists(st.floats(0.1, 1e3), min_size=0, max_size=2))
+def test_family_constant_gain_near_1(k_ulps, w, extra):
+    # |L| = |k| constant (all-pass (w - s)/(w + s) and cancelled poles): PM is +inf for |k| < 1
+    k = 1.0 - abs(k_ulps) * np.finfo(float).eps / 2
+    common = np.poly([-x for x in extra]) if extra else np.array([1.0])
+    num = k * np.polymul([-1.0, w], common)
+    den = np.polymul([1.0, w], common)
+    assert ref.phase_margin(num, den) == math.inf
+    r = one("phase_margin", (num, den))
+    assert r.valid[0] and r.value[0] == math.inf

@@ -76,20 +76,27 @@ def _mp_coefficients(*rows) -> list:
 
 def _mp_roots(row, init: np.ndarray) -> np.ndarray | None:
     """Roots of one descending row (exact float coefficients) to CLUSTER_DIGITS digits
-    (Durand-Kerner from the eigenvalues ``init``); None if that does not converge (an exactly
-    repeated root, where it converges only linearly)."""
+    (Durand-Kerner from the eigenvalues ``init``, nudged off the real axis, then from mpmath's own
+    start); None if neither converges (an exactly repeated root, where it converges only linearly)."""
     c = list(row) if isinstance(row, list) else [mp.mpf(float(x)) for x in row]
     while len(c) > 1 and c[0] == 0:
         c = c[1:]
     if len(c) < 2:
         return np.zeros(0, dtype=complex)
+    # Durand-Kerner keeps real starting points of a real polynomial on the real axis, so computed
+    # roots that came back real (a cluster whose true roots are a complex pair) are first nudged off
+    # it, each in its own direction; if that still does not converge, mpmath's own start is tried
+    z0 = np.asarray(init, dtype=complex)
+    nudge = z0 * (1.0 + 1e-4 * (0.4 + 0.9j) ** np.arange(1, z0.size + 1))
     with mp.workdps(CLUSTER_DIGITS):
-        try:
-            r = mp.polyroots(c[::-1], maxsteps=200, extraprec=CLUSTER_EXTRA_BITS, asc=True,
-                             roots_init=[mp.mpc(complex(z)) for z in init])
-        except mp.libmp.libhyper.NoConvergence:
-            return None
-    return np.array([complex(x) for x in r])
+        for start in ([mp.mpc(complex(z)) for z in nudge], None):
+            try:
+                r = mp.polyroots(c[::-1], maxsteps=400, extraprec=CLUSTER_EXTRA_BITS, asc=True,
+                                 roots_init=start)
+            except mp.libmp.libhyper.NoConvergence:
+                continue
+            return np.array([complex(x) for x in r])
+    return None
 
 
 def refine_clusters(poly, roots, parts=None) -> np.ndarray:

@@ -25,8 +25,10 @@ import numpy as np
 
 from dlsq.verification.metrics.polynomials import (abs2_u, cross_u, degrees, deriv_s, deriv_u, leading,
                                                    polyadd_rows, polymul_rows, polyval_jw_accurate, polyval_rows)
-from dlsq.verification.metrics.frequency_axis import AXIS_DIGITS, _near_axis_peak, _near_axis_phase_crossing  # noqa: F401
-from dlsq.verification.metrics.roots import positive_crossings, reference_frequency, roots_rows
+from dlsq.verification.metrics.frequency_axis import (AXIS_DIGITS, _near_axis_peak,  # noqa: F401
+                                                      _exact_gain_crossings, _gain_changes_sign,
+                                                      _near_axis_phase_crossing, _touch_point)
+from dlsq.verification.metrics.roots import Crossings, positive_crossings, reference_frequency, roots_rows
 
 __all__ = ["bandwidth", "steady_state_error", "gain_margin", "phase_margin", "m_circle_peak",
            "tracking_envelope", "dc_gain", "TWO_PI"]
@@ -272,25 +274,55 @@ def _wrap_deg(a):
     return 180.0 - np.mod(180.0 - a, 360.0)
 
 
-#: |log |L(jw)|| at a stationary point of |L| within which |L| touches 1 there (a double gain
-#: crossing without a sign change): a few ulps of the compensated evaluation of log|N| - log|D|
+#: |log |L(jw)|| at a stationary point of |L| within which |L| may touch 1 there (a double gain
+#: crossing without a sign change): a few ulps of the compensated evaluation of log|N| - log|D|;
+#: such a point is then decided in 40 digits (``frequency_axis._touch_point``)
 TOUCH_TOLERANCE = 1e-15
 
 
 def _with_touching(num, den, n, cr, modal):
     """(rows, w) of the gain crossings ``cr`` and of every stationary point of |L| where |L| = 1 to
     TOUCH_TOLERANCE (|L| touches 1 without crossing: a root of even multiplicity of |N|^2 - |D|^2
-    the sign-change scan cannot see), unless a crossing lies within 1e-6 relative of it."""
+    the sign-change scan cannot see), unless a crossing lies within 1e-6 relative of it; each such
+    point is decided in 40 digits (a true double root, a pair of crossings too close for the float
+    scan, or no crossing: |L| stays a few ulps from 1)."""
     st = _stationary(num, den, n, modal=modal)
     if st.rows.size == 0:
         return cr.rows, cr.w
     lv = _logabs(num, st.rows, st.w, True) - _logabs(den, st.rows, st.w, True)
     touch = np.isfinite(lv) & (np.abs(lv) <= TOUCH_TOLERANCE)
+    tw = st.w.copy()
     for k in np.flatnonzero(touch):
         mine = cr.w[cr.rows == st.rows[k]]
         if np.any(np.abs(mine - st.w[k]) <= 1e-6 * st.w[k]):
             touch[k] = False
-    return np.concatenate([cr.rows, st.rows[touch]]), np.concatenate([cr.w, st.w[touch]])
+            continue
+        got = _touch_point(num, den, int(st.rows[k]), float(st.w[k]))     # decided in 40 digits
+        touch[k] = got is not None
+        if got is not None:
+            tw[k] = got
+    return np.concatenate([cr.rows, st.rows[touch]]), np.concatenate([cr.w, tw[touch]])
+
+
+#: relative offset of the probes either side of a gain crossing; a crossing whose probes both have
+#: |log |L|| within FLAT_LOG of 0 (|L| within a few ulps of 1 over that distance) is re-decided in
+#: 40 digits (``frequency_axis._gain_changes_sign``)
+FLAT_PROBE = 1e-8
+FLAT_LOG = 64.0 * np.finfo(float).eps
+
+
+def _drop_unresolved(num, den, cr):
+    """The gain crossings ``cr`` without those that are not sign changes of |N|^2 - |D|^2 in 40
+    digits, tested only where |L| is flat at 1 to float precision (see FLAT_PROBE)."""
+    if cr.rows.size == 0:
+        return cr
+    a, b = cr.w * (1.0 - FLAT_PROBE), cr.w * (1.0 + FLAT_PROBE)
+    la = _logabs(num, cr.rows, a, True) - _logabs(den, cr.rows, a, True)
+    lb = _logabs(num, cr.rows, b, True) - _logabs(den, cr.rows, b, True)
+    keep = np.ones(cr.rows.size, dtype=bool)
+    for k in np.flatnonzero((np.abs(la) <= FLAT_LOG) & (np.abs(lb) <= FLAT_LOG)):
+        keep[k] = _gain_changes_sign(num, den, int(cr.rows[k]), float(a[k]), float(b[k]))
+    return Crossings(cr.rows[keep], cr.w[keep], cr.rising[keep])
 
 
 def phase_margin(lp):
@@ -307,7 +339,18 @@ def phase_margin(lp):
     modal = _modal_points(n, num, den)
     cr = positive_crossings(poly, lambda r, w, acc=False: _logabs(num, r, w, acc) - _logabs(den, r, w, acc), scale=w0,
                             extra=modal)
+    cr = _drop_unresolved(num, den, cr)
     rows, w = _with_touching(num, den, n, cr, modal)
+    # |N|^2 - |D|^2 cancelled to zero in floats: decided on the exact coefficients
+    zero = ~np.any(np.abs(poly) > 0, axis=1)
+    for i in np.flatnonzero(zero):
+        exact = _exact_gain_crossings(num, den, int(i))
+        if exact is None:
+            continue                                    # |L| = 1 identically
+        zero[i] = False
+        keep = rows != i
+        rows = np.concatenate([rows[keep], np.full(len(exact), i, dtype=rows.dtype)])
+        w = np.concatenate([w[keep], np.asarray(exact, dtype=float)])
     lc = _at_jw(num, rows, w, True) / _at_jw(den, rows, w, True)
     pm = _wrap_deg(180.0 + np.degrees(np.angle(lc)))
     pick, has = _first_per_row(rows, pm, n)
@@ -315,7 +358,6 @@ def phase_margin(lp):
     at = np.full(n, np.nan)
     value[has] = pm[pick[has]]
     at[has] = w[pick[has]]
-    zero = ~np.any(np.abs(poly) > 0, axis=1)
     reason = _none(n)
     for i in np.flatnonzero(zero):
         reason[i] = "|L(jw)| = 1 at every frequency: phase margin undefined"
