@@ -523,4 +523,16 @@ def settling_time(tn, td, band=0.02):
     if out.size == 0:
         return 0.0
     j = int(out[-1])
-    return float(_root(lambda tt: abs(st.y_mp(tt) - st.final) - b, t[j], t[j + 1]))
+    last = float(_root(lambda tt: abs(st.y_mp(tt) - st.final) - b, t[j], t[j + 1]))
+    # a late excursion of a lightly damped pair can be narrower than the grid's spacing: the last few
+    # periods before T_b again on a dense window (20001 points per 3 periods)
+    t_b = float(_bound_time(st, b))
+    slow = st.pf[int(np.argmin(np.abs(st.pf.real)))]
+    if slow.imag != 0 and t_b > last:
+        tw = np.linspace(max(last, t_b - 6 * math.pi / abs(slow.imag)), t_b, 20001)
+        gw = np.abs(st.y(tw) - float(st.final)) - float(b)
+        ow = np.flatnonzero(gw[:-1] > 0)
+        if ow.size:
+            k = int(ow[-1])
+            last = max(last, float(_root(lambda tt: abs(st.y_mp(tt) - st.final) - b, tw[k], tw[k + 1])))
+    return last
