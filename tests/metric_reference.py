@@ -243,8 +243,8 @@ def phase_margin(num, den):
     pm = []
     for w in _positive(_add(_abs2(n), _scale(_abs2(d), -1))):
         lv = _ev(n, 1j * w) / _ev(d, 1j * w)
-        a = 180 + float(mp.degrees(mp.arg(lv)))
-        pm.append(180.0 - ((180.0 - a) % 360.0))
+        a = 180 + mp.degrees(mp.arg(lv))            # wrapped in mp: 180 + 1e-49 is -180 + 1e-49
+        pm.append(float(180 - mp.fmod(180 - a + 360, 360)) if a <= 180 else float(a - 360))
     return min(pm) if pm else math.inf
 
 
@@ -528,10 +528,10 @@ def settling_time(tn, td, band=0.02):
     # periods before T_b again on a dense window (20001 points per 3 periods)
     t_b = float(_bound_time(st, b))
     slow = st.pf[int(np.argmin(np.abs(st.pf.real)))]
-    if slow.imag != 0 and t_b > last:
+    if abs(slow.imag) > abs(slow.real) and t_b > last:        # lightly damped (zeta < 0.71): excursions
         tw = np.linspace(max(last, t_b - 6 * math.pi / abs(slow.imag)), t_b, 20001)
         gw = np.abs(st.y(tw) - float(st.final)) - float(b)
-        ow = np.flatnonzero(gw[:-1] > 0)
+        ow = np.flatnonzero((gw[:-1] > 0) & (gw[1:] <= 0) & (tw[:-1] > last * (1 + 1e-9)))   # exits after it
         if ow.size:
             k = int(ow[-1])
             last = max(last, float(_root(lambda tt: abs(st.y_mp(tt) - st.final) - b, tw[k], tw[k + 1])))

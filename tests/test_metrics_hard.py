@@ -439,3 +439,22 @@ def test_family_constant_gain_near_1(k_ulps, w, extra):
     assert ref.phase_margin(num, den) == math.inf
     r = one("phase_margin", (num, den))
     assert r.valid[0] and r.value[0] == math.inf
+
+
+def test_phase_margin_at_the_branch_cut_is_the_wrapped_minimum():
+    # L = 2e-4 (s^2 - 1) / ((s^2 + 2e-4 s + 1)(s + 1)^2): two gain crossings next to w = 1, one with
+    # L = +1 * e^(j 1.4e-49 deg): 180 + 1.4e-49 wraps to -180 + 1.4e-49, the minimum (a reference that
+    # rounds 180 + 1.4e-49 to 180 before wrapping finds -179.9885 at the other crossing)
+    loop = ([0.00019999999999997797, 0.0, -0.00019999999999997797], [1.0, 2.0002, 2.0004, 2.0002, 1.0])
+    assert ref.phase_margin(*loop) == -180.0
+    r = one("phase_margin", loop)
+    assert r.valid[0] and abs(r.value[0] + 180.0) <= 1e-6 * 180.0
+
+
+def test_settling_of_a_pair_split_1e_8_from_critical_damping():
+    # T = 316.2 / (s^2 + 35.566 s + 316.2): poles -17.7828 +- 1.07e-7 j (residues ~8e7 that cancel);
+    # settling = (1 + x) e^-x = 0.02 at x = a t, to 40 digits 0.32806552609129618
+    tn, td = np.array([316.22776601683796]), np.array([1.0, 35.56558820077846, 316.22776601683796])
+    r = one("settling_time", H.as_loop(tn, td))
+    assert r.valid[0] and rel_close(r.value[0], 0.3280655260912961841, 1e-9)
+    assert H.check_step(tn, td) == ([], [])
