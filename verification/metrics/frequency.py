@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from dlsq.verification.cache import shared
 from dlsq.verification.metrics.polynomials import (abs2_u, cross_u, degrees, deriv_s, deriv_u, leading,
                                                    polyadd_rows, polymul_rows, polyval_jw_accurate, polyval_rows)
 from dlsq.verification.metrics.frequency_axis import (AXIS_DIGITS, _near_axis_peak,  # noqa: F401
@@ -105,7 +106,9 @@ def _modal_points(n, *polys):
     resonance or notch puts a narrow feature.  (rows, w)."""
     rows_l, w_l = [], []
     for p in polys:
-        r = roots_rows(p)                     # a single row (a bound, the pre-filter) once, for every row
+        # a single row (a bound, the pre-filter) once, for every row; a batch's rows once per run
+        # (num L, den L and char serve several metrics: verification.cache.shared, bit-identical)
+        r = roots_rows(p) if p.shape[0] == 1 else shared("poly_roots", None, (p,), lambda p=p: roots_rows(p))
         with np.errstate(invalid="ignore"):
             ok = np.isfinite(r) & (r.imag >= 0)
         ri, ci = np.nonzero(ok)
