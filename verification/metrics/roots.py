@@ -31,7 +31,7 @@ from dlsq.verification.metrics.clusters import (BACKWARD_ERROR, CLUSTER_CONDITIO
 from dlsq.verification.metrics.polynomials import as_rows, degrees
 
 __all__ = ["reference_frequency", "scaled_roots", "roots_rows", "refine_clusters", "rightmost", "pole_text",
-           "bisect_bracket", "Peak", "golden_max", "Crossings", "positive_crossings", "LADDER",
+           "Crossings", "positive_crossings", "LADDER",
            "SCAN_PER_DECADE", "CONVERGED"]
 
 
@@ -124,55 +124,6 @@ def pole_text(p: complex) -> str:
     if abs(p.imag) < 1e-9 * max(abs(p), 1.0):
         return f"{p.real:+.4g} rad/s"
     return f"{p.real:+.4g} ± {abs(p.imag):.4g}j rad/s"
-
-
-def bisect_bracket(func, lo, hi, *, steps: int = 32, log: bool = True) -> np.ndarray:
-    """Vectorised bisection: for every k, a root of ``func`` in [lo_k, hi_k].
-
-    ``func(x (k,)) -> (k,)`` real; the caller guarantees a sign change over each bracket.  On a
-    log-spaced bracket (``log=True``) the midpoint is geometric.  32 steps shrink a bracket by 2^-32.
-    """
-    lo = np.asarray(lo, dtype=float).copy()
-    hi = np.asarray(hi, dtype=float).copy()
-    flo = func(lo)
-    for _ in range(steps):
-        mid = np.sqrt(lo * hi) if log else 0.5 * (lo + hi)
-        fm = func(mid)
-        keep_hi = np.sign(fm) == np.sign(flo)
-        lo = np.where(keep_hi, mid, lo)
-        flo = np.where(keep_hi, fm, flo)
-        hi = np.where(keep_hi, hi, mid)
-    return np.sqrt(lo * hi) if log else 0.5 * (lo + hi)
-
-
-_GOLD = (np.sqrt(5.0) - 1.0) / 2.0
-
-
-class Peak(NamedTuple):
-    """Result of :func:`golden_max` (unpacks as ``at, value``)."""
-
-    at: np.ndarray       # argmax per bracket
-    value: np.ndarray    # the maximum there
-
-
-def golden_max(func, lo, hi, *, steps: int = 40, log: bool = True) -> Peak:
-    """Vectorised golden-section search for a maximum of a unimodal ``func`` on every [lo_k, hi_k]."""
-    tr = np.exp if log else (lambda v: v)
-    a = np.log(lo) if log else np.asarray(lo, dtype=float)
-    b = np.log(hi) if log else np.asarray(hi, dtype=float)
-    c = b - _GOLD * (b - a)
-    d = a + _GOLD * (b - a)
-    fc, fd = func(tr(c)), func(tr(d))
-    for _ in range(steps):
-        left = fc >= fd
-        a, b = np.where(left, a, c), np.where(left, d, b)
-        c_new = np.where(left, b - _GOLD * (b - a), d)
-        d_new = np.where(left, c, a + _GOLD * (b - a))
-        f_new = func(tr(np.where(left, c_new, d_new)))
-        fc, fd = np.where(left, f_new, fd), np.where(left, fc, f_new)
-        c, d = c_new, d_new
-    best = fc >= fd
-    return Peak(tr(np.where(best, c, d)), np.where(best, fc, fd))
 
 
 class Crossings(NamedTuple):

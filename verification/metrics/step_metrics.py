@@ -30,6 +30,33 @@ from dlsq.verification.metrics.step_response import ModalStep
 
 __all__ = ["overshoot", "settling_time", "time_grid", "PEAK_EPS", "GRID_STEP", "MAX_POINTS"]
 
+#: |dy/dt(0)| below this fraction of sum_k |c_k p_k| is rounding of an exact zero (relative degree >= 2)
+START_SLOPE_ZERO = 1e-9
+
+
+def _start_slope(ms: ModalStep, rows: np.ndarray, s: np.ndarray, dz0: np.ndarray) -> np.ndarray:
+    """s dy/dt at t = 0 for the sign test of the local maxima: where the computed slope is rounding
+    of an exact zero (T of relative degree r >= 2: y' (0) = ... = y^(r-1)(0) = 0), the sign of the
+    first derivative y^(m)(0) = Re sum_k c_k p_k^m that is not (the direction y leaves y(0) in),
+    so a maximum between t = 0 and the first grid point is bracketed whatever the rounding's sign."""
+    p, c = ms.poles[rows], ms.amplitudes[rows]
+    live = c != 0
+    p, c = np.where(live, p, 0.0), np.where(live, c, 0.0)
+    out = dz0.copy()
+    todo = np.abs(dz0) <= START_SLOPE_ZERO * np.sum(np.abs(c * p), axis=1)
+    todo &= live.any(axis=1)
+    pk = p.copy()
+    for _ in range(1, p.shape[1] + 1):
+        if not todo.any():
+            break
+        pk = pk * p
+        v = np.sum(c * pk, axis=1).real
+        found = todo & (np.abs(v) > START_SLOPE_ZERO * np.sum(np.abs(c * pk), axis=1))
+        out[found] = s[found] * np.sign(v[found]) * np.finfo(float).tiny
+        todo &= ~found
+    return out
+
+
 def _overshoot_rows(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_value", horizon=None):
     """100 (sup_t s y - |T(0)|) / |T(0)| (%), s = sign T(0) (sup over t >= 0 including t -> inf);
     ``reference="command"``: 100 (sup_t y - 1), sup y over t >= 0 including the limit T(0) (s = +1:
@@ -49,6 +76,7 @@ def _overshoot_rows(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_
     t, runs, steps = time_grid(ms, rows, t_end)
     y, dy = _dense_eval(ms, rows, t, runs, steps)
     z, dz = s[:, None] * y, s[:, None] * dy
+    dz[:, 0] = _start_slope(ms, rows, s, dz[:, 0])
     jg = np.argmax(z, axis=1)
     ri = np.arange(rows.size)
     best = np.maximum(z[ri, jg], fa)
