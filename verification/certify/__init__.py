@@ -20,8 +20,8 @@ box; the other end is the proof.  Anything the machinery cannot cover -- a rig w
 factor as ``structure`` requires, a loop the box destabilises, a node budget spent before the
 tolerance is met, a simulation metric -- gives ``certified: false`` with the reason, never a
 bound it has not proved.  Proofs are exact in real arithmetic; floating-point evaluation is
-covered by a relative widening of every radius (``bnb.ROUNDING``) and roots of the fixed
-polynomials from LAPACK.
+covered by the error analysis of ``rounding`` (frequency domain) and ``step_bounds`` (time domain),
+with the roots of the fixed polynomials certified in arb ball arithmetic (docs/certificates.md).
 """
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dlsq.verification.catalog import all_checks
-from dlsq.verification.certify import bnb, frequency, stability, timedomain
+from dlsq.verification.certify import bnb, frequency, rounding, stability, timedomain
 from dlsq.verification.certify.structure import NotCertifiable, loop_structure, tail_bound
 
 __all__ = ["Certificate", "certify", "check_consistent", "inconsistent", "INCONSISTENT", "CERTIFIABLE",
@@ -43,19 +43,25 @@ MAX_NODES = 300_000
 #: Checks that can be certified: those whose declaration names a certifier (``register(certifier=)``).
 CERTIFIABLE = tuple(name for name, spec in all_checks().items() if spec.certifier)
 
+#: how floating point is covered: the error analysis of ``rounding`` (frequency domain) and of
+#: ``step_bounds``/``timedomain`` (time domain), both with arb-certified roots (docs/certificates.md)
+_FP = ("; floating point: arb-certified roots of the fixed polynomials + the tested rounding analysis "
+       "of docs/certificates.md (no outward-rounded interval arithmetic)")
+
 _METHOD = {
-    "stability": "zero exclusion of 1 + 1/L on Re s = sigma over value-set polygons of parameter cells",
-    "m_circle_peak": "value-set polygons of 1/L on parameter cells x frequency segments, branch and bound",
-    "tracking_envelope": "value-set polygons of 1/L on parameter cells x frequency segments, branch and bound",
-    "gain_margin": "value-set polygons of 1/L meeting the negative real axis, branch and bound",
-    "phase_margin": "value-set polygons of 1/L meeting the unit circle, branch and bound",
-    "steady_state_error": "exact: T(0) is monotone in K_qi (endpoints of its range)",
+    "stability": "zero exclusion of 1 + 1/L on Re s = sigma over value-set polygons of parameter cells" + _FP,
+    "m_circle_peak": "value-set polygons of 1/L on parameter cells x frequency segments, branch and bound" + _FP,
+    "tracking_envelope": "value-set polygons of 1/L on parameter cells x frequency segments, branch and bound" + _FP,
+    "gain_margin": "value-set polygons of 1/L meeting the negative real axis, branch and bound" + _FP,
+    "phase_margin": "value-set polygons of 1/L meeting the unit circle, branch and bound" + _FP,
+    "steady_state_error": "exact: T(0) is monotone in K_qi (endpoints of its range)" + _FP,
     "overshoot": ("step-response difference bound (1/pi) int |E(jw)| dw over value-set polygons of parameter "
                   "cells x frequency segments + exact centre overshoot, branch and bound; floating point with "
-                  "the rounding allowance of docs/certificates.md"),
+                  "the rounding allowance of docs/certificates.md (arb-certified roots, tested error analysis)"),
     "settling_time": ("step-response difference bound (1/pi) int |E(jw)| dw over value-set polygons of "
                       "parameter cells x frequency segments + exact centre settling time in the shrunk band, "
-                      "branch and bound; floating point with the rounding allowance of docs/certificates.md"),
+                      "branch and bound; floating point with the rounding allowance of docs/certificates.md "
+                      "(arb-certified roots, tested error analysis)"),
 }
 
 
@@ -152,7 +158,10 @@ def _band(spec, name: str, options: dict, st, box) -> tuple[float, float, float]
     roots = np.abs(st.k.roots)
     w = max(1e5, 10.0 * float(roots.max()) if roots.size else 0.0, 10.0 * box.high_array[1])
     for _ in range(6):
-        z = tail_bound(st, box, w)
+        # the LAPACK roots behind the bound: each factor moves by <= eps_K |r| / (w - |r|) < eps_K / 9
+        # (w >= 10 |r|), < 1e-9 over <= 40 factors (``rounding``)
+        rounding.k_allowance(st, 0.0)
+        z = tail_bound(st, box, w) * (1.0 - 1e-9)
         if z >= TAIL_Z:
             return 0.0, w, z
         w *= 10.0
@@ -176,11 +185,19 @@ def _steady_state(st, rig, tol):
     if not (np.isfinite(g0) and np.isfinite(f0)):
         raise NotCertifiable("K(0) or F(0) is singular")
     ks = np.array([rig.box.low_array[0], rig.box.high_array[0]])
-    vals = 100.0 * np.abs(1.0 - f0 / (1.0 + g0 / ks))
+    t0 = f0 / (1.0 + g0 / ks)
+    vals = 100.0 * np.abs(1.0 - t0)
     k = int(np.argmax(vals))
     x = rig.box.low_array.copy()
     x[0] = ks[k]
-    return float(vals[k]), float(vals[k]), x
+    # rounding: G(0) and F(0) carry their certified roots' eps (x2 for a quotient) and 4 u per factor;
+    # the few operations after that add 10 u (``rounding``)
+    n = st.k.roots.size + (st.prefilter.roots.size if st.prefilter is not None else 0)
+    rel = (2.0 * rounding.k_allowance(st, 0.0) + 2.0 * rounding.tf_allowance(st, "prefilter")
+           + (4.0 * n + 10.0) * rounding.UNIT)
+    rel *= 1.0 + abs(g0 / ks[k]) / abs(1.0 + g0 / ks[k])
+    half = 100.0 * abs(t0[k]) * rel * 2.0 + rounding.UNIT * 100.0 * float(vals[k])
+    return float(vals[k]) - half, float(vals[k]) + half, x
 
 
 def certify(rig, spec, *, target: str, options: dict | None = None, criterion=None,
@@ -311,6 +328,8 @@ def _frequency(st, rig, spec, name, options, criterion, tol, max_nodes, incumben
         upper = max(upper, -20.0 * np.log10(tail - 1.0))
     elif name == "gain_margin":
         lower = min(lower, 20.0 * np.log10(tail))
+    # the conversions to dB / degrees after the node bounds: both ends moved outward (``rounding``)
+    lower, upper = rounding.outward(lower, False), rounding.outward(upper, True)
     band = (lo_w, hi_w if not np.isfinite(tail) else np.inf)
     x = tuple(res.best_x) if res.best_x is not None else None
     if lower > upper + 1e-9 * max(1.0, abs(upper)):

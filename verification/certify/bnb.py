@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dlsq.verification.certify import rounding
 from dlsq.verification.certify.valueset import cover_points, centre_of, z_at
 
 __all__ = ["Nodes", "BnBResult", "node_geometry", "initial_nodes", "split", "maximise", "FREQ_AXIS",
@@ -41,8 +42,8 @@ __all__ = ["Nodes", "BnBResult", "node_geometry", "initial_nodes", "split", "max
 
 #: split code for "split the frequency segment"
 FREQ_AXIS = 3
-#: relative widening of every computed radius, for floating-point rounding
-ROUNDING = 1e-9
+#: relative widening of every computed radius, for floating-point rounding (``rounding``, item 3)
+ROUNDING = rounding.RADIUS_REL
 
 
 @dataclass
@@ -73,7 +74,11 @@ class BnBResult:
 
 
 def node_geometry(st, nodes: Nodes, sigma: float = 0.0):
-    """(P (n, 10), r (n,), s_m (n,), g_m (n,)) for every node (see module docstring)."""
+    """(P (n, 10), r (n,), s_m (n,), g_m (n,)) for every node (see module docstring).
+
+    r includes the floating-point allowances of ``rounding``: the certified roots' eps_K on |G| and B,
+    the cover points' rounding (``rounding.point_error``), RADIUS_REL of r and ABS_REL (max|P| + 1)
+    for the geometry computed on P."""
     w1, w2 = nodes.w1, nodes.w2
     wm = 0.5 * (w1 + w2)
     h = 0.5 * (w2 - w1)
@@ -84,13 +89,15 @@ def node_geometry(st, nodes: Nodes, sigma: float = 0.0):
     beta_max = 2.0 * nodes.cells[:, 2, 1] * u2
     alpha_max = u2 * u2
     dn = h * (beta_max + alpha_max * np.hypot(2.0 * sigma, w2 + wm))
-    bh = st.k.log_derivative_bound(sigma, w1, w2) * h
+    eps = rounding.k_allowance(st, sigma)
+    bh = st.k.log_derivative_bound(sigma, w1, w2) * h * (1.0 + 2.0 * eps)
     with np.errstate(over="ignore", invalid="ignore"):
         e = np.exp(bh)
-        ag = np.abs(gm)
+        ag = np.abs(gm) * (1.0 + 2.0 * eps + 4.0 * (st.k.roots.size + 1) * rounding.UNIT)
         r = (1.0 / nodes.cells[:, 0, 0]) * (dn * ag * e + nmax * ag * np.expm1(bh))
-    r = np.where(np.isfinite(r), r, np.inf)
-    r = r * (1.0 + ROUNDING) + ROUNDING * np.abs(pts).max(axis=1)
+        r = np.where(np.isfinite(r), r, np.inf)
+        r = (r * (1.0 + ROUNDING) + rounding.point_error(st, nodes.cells, sm, gm, pts, sigma)
+             + rounding.ABS_REL * (np.abs(pts).max(axis=1) + 1.0))
     return pts, r, sm, gm
 
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from dlsq.verification.certify import rounding
 from dlsq.verification.certify.bnb import node_geometry, split_axes
 from dlsq.verification.certify.valueset import (centre_of, hull_distance, max_arg_in_annulus, max_modulus,
                                                 real_axis_range, z_at)
@@ -63,6 +64,14 @@ def point_value(st, name: str, x: np.ndarray, w: np.ndarray) -> np.ndarray:
     raise KeyError(name)
 
 
+def _widened(st, which, nodes):
+    """magnitude_bounds of a fixed transfer function on the segments, moved outward by its
+    certified-root and rounding allowance (``rounding.magnitude_rel``)."""
+    lo, hi = getattr(st, which).magnitude_bounds(0.0, nodes.w1, nodes.w2)
+    e = rounding.magnitude_rel(st, which)
+    return lo * (1.0 - e), hi * (1.0 + e)
+
+
 def _crossing(st, x, w1, w2, fn, steps=50):
     """Bisection for a sign change of fn(z) over [w1, w2] at parameters x: (has, w)."""
     f1, f2 = fn(_z(st, x, w1)), fn(_z(st, x, w2))
@@ -90,10 +99,10 @@ def evaluator(st, name: str):
         if name == "m_circle_peak":
             ub = _db(inv_lo)
         else:
-            f_lo, f_hi = (st.prefilter.magnitude_bounds(0.0, nodes.w1, nodes.w2) if st.prefilter is not None
+            f_lo, f_hi = (_widened(st, "prefilter", nodes) if st.prefilter is not None
                           else (np.ones(len(nodes)), np.ones(len(nodes))))
-            tl_lo, tl_hi = st.lower_bound.magnitude_bounds(0.0, nodes.w1, nodes.w2)
-            tu_lo, tu_hi = st.upper_bound.magnitude_bounds(0.0, nodes.w1, nodes.w2)
+            tl_lo, tl_hi = _widened(st, "lower_bound", nodes)
+            tu_lo, tu_hi = _widened(st, "upper_bound", nodes)
             t_hi = f_hi * inv_lo
             t_lo = f_lo / (max_modulus(pts, -1.0) + r)
             ub = np.maximum(_db(tl_hi) - _db(t_lo), _db(t_hi) - _db(tu_lo))

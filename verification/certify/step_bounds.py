@@ -252,6 +252,9 @@ class _Tiled:
     def __init__(self, st, segs: _Segs, nc: int):
         self._segs, self._nc = segs, nc
         self.k = self
+        # what node_geometry's rounding allowances read (``rounding``): the real K and its cache
+        self.zeros, self.poles, self.roots = st.k.zeros, st.k.poles, st.k.roots
+        self.n_k, self.d_k, self.allowances = st.n_k, st.d_k, st.allowances
 
     def g(self, s):
         return np.tile(self._segs.g_mid, self._nc)

@@ -24,7 +24,7 @@ bounds over a frequency segment (:class:`Factored`).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -116,6 +116,10 @@ class LoopStructure:
     prefilter: Factored | None
     lower_bound: Factored | None
     upper_bound: Factored | None
+    #: the float coefficients (num, den) of prefilter / lower_bound / upper_bound (``rounding``)
+    coefficients: dict = field(default_factory=dict, compare=False, repr=False)
+    #: certified root allowances, computed on first use (``rounding``)
+    allowances: dict = field(default_factory=dict, compare=False, repr=False)
 
     def g(self, s) -> np.ndarray:
         """G(s) = 1 / K(s)."""
@@ -175,7 +179,10 @@ def loop_structure(rig, *, seed: int = 0, checks: int = 6) -> LoopStructure:
     if _rel_err(lr, mine) > 1e-8:
         raise NotCertifiable("the rig's loop response differs from K_qi K(s)/D_v(s): the "
                              "frequency-domain metrics are not functions of the certified family")
-    return LoopStructure(k, n_k, d_k, _tf(rig.prefilter), _tf(rig.lower_bound), _tf(rig.upper_bound))
+    coeffs = {name: (_trim(tf.num_array), _trim(tf.den_array))
+              for name, tf in (("prefilter", rig.prefilter), ("lower_bound", rig.lower_bound),
+                               ("upper_bound", rig.upper_bound)) if tf is not None}
+    return LoopStructure(k, n_k, d_k, _tf(rig.prefilter), _tf(rig.lower_bound), _tf(rig.upper_bound), coeffs)
 
 
 def tail_bound(st: LoopStructure, box, w_from: float) -> float:

@@ -73,8 +73,10 @@ METRICS = {"overshoot": "reference", "settling_time": "band_percent"}
 DEFAULT_TOLERANCE = 0.1
 #: settling time: the certificate's width goal relative to the attained worst value
 SETTLING_RTOL = 0.5
-#: node budget (cells x frequency segments) of one time-domain certificate
-MAX_NODES = 20_000_000
+#: node budget (cells x frequency segments) of one time-domain certificate: a cap on the cost, not
+#: part of the proof (the lead-compensated rig with the paper box widened 1.5x needs ~20.1 million
+#: nodes, ~18 s, for its overshoot: tests/test_certify_interior.py)
+MAX_NODES = 60_000_000
 #: largest share of the tolerance the box-wide tail beyond W may take
 TAIL_SHARE = 0.02
 
