@@ -15,6 +15,7 @@ the CPU.  Nothing is cached between the runs.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
@@ -31,6 +32,10 @@ def _timed(fn):
     return out, time.process_time() - c0, time.perf_counter() - w0
 
 
+def _load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rig", default="nam-hong-2002")
@@ -39,7 +44,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     rig = models.load_rig(args.rig, overrides=args.set)
     reqs = load_requirements(default_requirements_dir()[0])
-    print(f"rig {rig.name} {' '.join(args.set)}")
+    print(f"rig {rig.name} {' '.join(args.set)}; load average {_load()}")
     print(f"{'requirement':12} {'check':20} {'cert':5} {'lower':>12} {'upper':>12} {'width':>7} "
           f"{'cells':>6} {'nodes':>7} {'cpu s':>6} {'wall s':>6}")
     total_cpu = total_wall = 0.0
@@ -64,7 +69,7 @@ def main(argv=None) -> int:
     for flag in (False, True):
         q, cpu, wall = _timed(lambda flag=flag: engine.qualify(rig, reqs, certify=flag))
         runs[flag] = (cpu, wall, q.overall)
-        print(f"qualify(certify={flag}): {cpu:.2f} s CPU, {wall:.2f} s wall, {q.overall}")
+        print(f"qualify(certify={flag}): {cpu:.2f} s CPU, {wall:.2f} s wall, {q.overall}; load average {_load()}")
     (c0, w0, _), (c1, w1, _) = runs[False], runs[True]
     print(f"with/without certificates: CPU x{c1 / c0:.2f} (+{c1 - c0:.2f} s), wall x{w1 / w0:.2f}; "
           f"target < 60 s with certificates: {'met' if w1 < 60 else 'NOT met'} (wall), "
