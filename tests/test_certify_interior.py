@@ -13,10 +13,12 @@ Nelder-Mead from its best points.  The closed form itself is checked against sci
 Boxes (all proved stable; see the ids):
 * the paper rig with the valve damping widened to 0.1-1.0: the worst overshoot (~10.6 %) lies
   INSIDE the flow-gain range (K_qi ~ 2.16 of 1.83-2.24) at zeta = 0.1;
-* the paper box widened 1.5x about its centre in every valve parameter;
+* the paper box widened 1.5x and 2x about its centre in every valve parameter;
 * the lead-compensated rig, same 1.5x box.
 Asserted: certified: true, lower <= reference <= upper, width <= 0.1 pp; settling time: the certified
 upper bound >= the reference worst settling time and <= 1.5x it.
+Refusals on widened boxes (a spent budget, a box not proved stable) are recorded as refusals by the
+engine: certified false, no certificate verdict, never a certified pass.
 """
 from __future__ import annotations
 
@@ -26,8 +28,10 @@ import scipy.optimize
 import scipy.signal
 
 from dlsq import models
+from dlsq.verification import engine
 from dlsq.verification.catalog import get_check
-from dlsq.verification.certify import certify
+from dlsq.verification.certify import certify, timedomain
+from dlsq.verification.requirements import default_requirements_dir, load_requirements
 
 OVERSHOOT = {"reference": "final_value"}
 SETTLING = {"band_percent": 2.0}
@@ -45,6 +49,7 @@ def _widened(factor):
 BOXES = {
     "paper rig, zeta 0.1-1 (interior K_qi)": ("nam-hong-2002", ["servo_valve.damping=[0.1, 1.0]"]),
     "paper box x1.5": ("nam-hong-2002", _widened(1.5)),
+    "paper box x2": ("nam-hong-2002", _widened(2.0)),
     "lead rig, box x1.5": ("nam-hong-2002-lead", _widened(1.5)),
 }
 
@@ -168,3 +173,27 @@ def test_settling_time_certificate_bounds_the_independent_worst(case):
     assert cert.certified, cert.reason
     assert ref <= cert.upper <= 1.5 * ref, (ref, cert.lower, cert.upper)
     assert cert.lower <= ref * (1 + 1e-6)
+
+
+def _requirement(rid):
+    return next(r for r in load_requirements(default_requirements_dir()[0]) if r.id == rid)
+
+
+def test_a_spent_budget_on_a_widened_box_is_a_refusal_not_a_certified_pass(monkeypatch):
+    # the informative settling-time requirement passes on its samples; with the step-metric budget
+    # cut to 20,000 nodes its certificate cannot complete: recorded as refused, never as certified
+    monkeypatch.setattr(timedomain, "MAX_NODES", 20_000)
+    rig = models.load_rig(*BOXES["paper box x1.5"])
+    out = engine.evaluate_requirement(rig, _requirement("DLS-TIM-002"))
+    assert not out.certified
+    c = out.certificate
+    assert c["verdict"] is None and "budget" in c["reason"]
+
+
+def test_a_box_not_proved_stable_is_a_refusal_and_does_not_pass():
+    # the paper box widened 2.5x about its centre reaches omega_n ~ 13 Hz and zeta ~ 0.13: unstable members
+    rig = models.load_rig("nam-hong-2002", overrides=_widened(2.5))
+    out = engine.evaluate_requirement(rig, _requirement("DLS-TIM-001"))
+    assert not out.certified and out.certificate["verdict"] is None
+    assert "stab" in out.certificate["reason"]
+    assert out.verdict != "pass"
