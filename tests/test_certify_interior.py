@@ -197,3 +197,48 @@ def test_a_box_not_proved_stable_is_a_refusal_and_does_not_pass():
     assert not out.certified and out.certificate["verdict"] is None
     assert "stab" in out.certificate["reason"]
     assert out.verdict != "pass"
+
+
+def _m_peak_ref(rig, x):
+    """sup over w of 20 log10 |L/(1+L)| from the rig's open-loop polynomials: a log grid, then a bounded
+    Brent polish around the best point (the M-circle quantity of the complementary sensitivity)."""
+    lp = rig.loops(np.atleast_2d(x))
+    num, den = lp.open_num[0], lp.open_den[0]
+
+    def mag(w):
+        s = 1j * np.atleast_1d(w)
+        ln = np.polyval(num, s)
+        return np.abs(ln / (np.polyval(den, s) + ln))
+
+    w = np.concatenate([[0.0], np.geomspace(1e-2, 1e6, 6000)])
+    m = mag(w)
+    k = int(np.argmax(m))
+    lo, hi = w[max(k - 1, 0)], w[min(k + 1, w.size - 1)]
+    r = scipy.optimize.minimize_scalar(lambda u: -mag(u)[0], bounds=(lo, hi), method="bounded",
+                                       options={"xatol": 1e-10})
+    return 20.0 * np.log10(max(m[k], -r.fun))
+
+
+def test_frequency_certificates_complete_on_the_widened_lead_box():
+    # the paper box x1.5 on the lead rig: the loop passes close to -1 (M-circle peak ~15 dB); these
+    # certificates needed ~490,000 and ~560,000 nodes (the budget was 300,000: refused before)
+    rig = models.load_rig(*BOXES["lead rig, box x1.5"])
+    cert = certify(rig, get_check("m_circle_peak"), target="complementary", options={})
+    assert cert.certified, cert.reason
+    assert cert.upper - cert.lower <= 0.05 + 1e-9
+    box = rig.box
+
+    def f(u):
+        return -_m_peak_ref(rig, box.from_unit_cube(np.clip(np.asarray(u, float), 0, 1)[None, :])[0])
+
+    axes = [np.linspace(0, 1, n) for n in (5, 7, 5)]
+    u = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    vals = np.array([-f(ui) for ui in u])
+    ref = float(vals.max())
+    for k in np.argsort(-vals)[:2]:
+        r = scipy.optimize.minimize(f, u[k], method="Nelder-Mead", bounds=[(0, 1)] * 3,
+                                    options={"xatol": 1e-6, "fatol": 1e-9, "maxfev": 300})
+        ref = max(ref, float(-r.fun))
+    assert cert.lower - 1e-6 <= ref <= cert.upper, (cert.lower, ref, cert.upper)
+    track = certify(rig, get_check("tracking_envelope"), target="closed_loop", options={})
+    assert track.certified, track.reason

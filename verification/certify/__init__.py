@@ -38,8 +38,10 @@ __all__ = ["Certificate", "certify", "check_consistent", "inconsistent", "INCONS
 
 #: Default width of a certified interval, in the metric's unit.
 DEFAULT_TOLERANCE = 0.05
-#: Node budget of one branch and bound (cells x frequency segments).
-MAX_NODES = 300_000
+#: Node budget of one branch and bound (cells x frequency segments): a cap on the cost, not part of
+#: the proof (the lead-compensated rig with the paper box widened 1.5x needs ~490,000 nodes for the
+#: M-circle peak and ~560,000 for the tracking envelope, ~3 s each; the default rig < 130,000)
+MAX_NODES = 2_000_000
 #: Checks that can be certified: those whose declaration names a certifier (``register(certifier=)``).
 CERTIFIABLE = tuple(name for name, spec in all_checks().items() if spec.certifier)
 

@@ -164,7 +164,7 @@ def maximise(evaluate, nodes: Nodes, *, tol: float, max_nodes: int, incumbent=No
     complete = True
     contradiction = ""
     while len(nodes):
-        ub, val, val_w, axis = evaluate(nodes)
+        ub, val, val_w, axis = _chunked(evaluate, nodes)
         total += len(nodes)
         ok = np.isfinite(val)
         over = ok & (val > ub + _slack(ub))
@@ -192,6 +192,18 @@ def maximise(evaluate, nodes: Nodes, *, tol: float, max_nodes: int, incumbent=No
     cells = np.concatenate(leaves) if leaves else np.zeros((0, 3, 2))
     cells = np.unique(cells.reshape(len(cells), 6), axis=0).reshape(-1, 3, 2) if len(cells) else cells
     return BnBResult(best, bound_done, total, complete, best_x, best_w, cells, contradiction)
+
+
+#: nodes per call of ``evaluate`` (memory: the geometry holds ~45 complex numbers per node at a time)
+CHUNK = 100_000
+
+
+def _chunked(evaluate, nodes: Nodes):
+    """``evaluate(nodes)`` in batches of at most CHUNK nodes, concatenated (the same values)."""
+    if len(nodes) <= CHUNK:
+        return evaluate(nodes)
+    parts = [evaluate(nodes.take(slice(a, a + CHUNK))) for a in range(0, len(nodes), CHUNK)]
+    return tuple(np.concatenate([p[i] for p in parts]) for i in range(4))
 
 
 def _slack(bound):
