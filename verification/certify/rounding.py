@@ -22,6 +22,9 @@ exact one, and ``tests/test_certify_rounding.py`` checks them against 128-bit ba
    in angle.  Widening r by ABS_REL (max|P| + 1) covers the points' error (2.) and this one: every
    bound is monotone in r, and a larger disk contains every point the computed geometry might have
    missed (hull(P_true) ⊕ disk(r_true) ⊆ hull(fl P) ⊕ disk(r + max_i |P_i - fl P_i|)).
+   The segment's midpoint s_m is fl((w1 + w2)/2), off the true midpoint by u w_m: a motion of z by
+   <= |z'| u w_m <= |z| B u w_m ~ n u |z|, inside the same ABS_REL term.  The partition itself is
+   exact: a split gives both halves the same float end point, so the nodes cover the box and band.
 5. The metric's conversion (20 log10, degrees): a few ulps of the value, below the 1e-9 relative
    allowance (``bnb._slack``) with which an attained value is compared to a bound; the final end is
    moved outward by OUT_REL of its size (:func:`outward`).
