@@ -19,9 +19,9 @@ exact one, and ``tests/test_certify_rounding.py`` checks them against 128-bit ba
 4. The planar geometry on P (``valueset``: distances, ranges, arguments): each reported quantity is an
    expression of <= 30 rounded operations on numbers of modulus <= max|P| + 1 (arcsin, angle: a few
    ulps), so its absolute error is <= 60 u (max|P| + 1) in the plane, and <= 60 u (max|P| + 1)/(1 - r)
-   in angle.  Widening r by ABS_REL (max|P| + 1) covers the points' error (2.) and this one: every
-   bound is monotone in r, and a larger disk contains every point the computed geometry might have
-   missed (hull(P_true) ⊕ disk(r_true) ⊆ hull(fl P) ⊕ disk(r + max_i |P_i - fl P_i|)).
+   in angle.  r is widened by point_error (2.) and by ABS_REL (max|P| + 1) (this item): every bound
+   is monotone in r, hull(P_true) ⊕ disk(r_true) ⊆ hull(fl P) ⊕ disk(r_true + max_i |P_i - fl P_i|),
+   and the extra ABS_REL disk contains every point the computed geometry might have missed.
    The segment's midpoint s_m is fl((w1 + w2)/2), off the true midpoint by u w_m: a motion of z by
    <= |z'| u w_m <= |z| B u w_m ~ n u |z|, inside the same ABS_REL term.  The partition itself is
    exact: a split gives both halves the same float end point, so the nodes cover the box and band.
@@ -42,7 +42,7 @@ __all__ = ["UNIT", "ABS_REL", "RADIUS_REL", "OUT_REL", "k_allowance", "tf_allowa
            "outward"]
 
 UNIT = 2.0 ** -53
-#: absolute widening of every radius, relative to max|P| + 1 (covers items 2 and 4)
+#: absolute widening of every radius, relative to max|P| + 1 (covers item 4)
 ABS_REL = 1e-9
 #: relative widening of every radius (item 3)
 RADIUS_REL = 1e-9
