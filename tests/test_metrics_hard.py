@@ -464,7 +464,8 @@ def test_command_overshoot_peak_before_the_first_grid_point():
     # T = F L/(1+L) with F = -1/(s+1), L = (1 - 0.237 s)/(s^2 + s): relative degree 2, so y'(0) = 0 and its
     # float value (-3e-16) has the wrong sign; sup y = 0.0059596 at 0.41172 s lies before the first grid
     # point (0.499 s) and was missed (-99.482 % instead of -99.404 %); 40-digit value from mpmath
-    loop, pre = (np.array([-0.23713737056616555, 1.0]), np.array([1.0, 1.0, 0.0])), (np.array([-1.0]), np.array([1.0, 1.0]))
+    loop = (np.array([-0.23713737056616555, 1.0]), np.array([1.0, 1.0, 0.0]))
+    pre = (np.array([-1.0]), np.array([1.0, 1.0]))
     r = evaluate("overshoot", open_loop=loop, prefilter=pre, reference="command")
     assert r.valid[0] and rel_close(r.value[0], 100 * (0.005959615973688326694 - 1), 1e-9)
     assert rel_close(r.extra["peak_time_s"][0], 0.4117147878762254466, 1e-9)
