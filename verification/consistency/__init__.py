@@ -40,14 +40,15 @@ import numpy as np
 
 from dlsq.models.tf import RationalTF
 from dlsq.verification.consistency.fixed import (ADMISSIBLE_TOLERANCE_DB, FixedSystem, MarginBounds, check_options,
-                                                 envelope_systems, fixed_bandwidth_hz, fixed_metric,
+                                                 envelope_systems, fixed_bandwidth_hz, fixed_metric, fixed_metrics,
                                                  fixed_envelope_excursion_db, fixed_overshoot_percent,
                                                  fixed_steady_state_error_percent, lowest_envelope_bandwidth_hz,
                                                  m_circle_margin_bounds)
 
 __all__ = [
     "analyse", "FixedSystem", "m_circle_margin_bounds", "MarginBounds", "ENCODED_BY_ENVELOPE",
-    "fixed_metric", "fixed_bandwidth_hz", "fixed_steady_state_error_percent", "fixed_overshoot_percent",
+    "fixed_metric", "fixed_metrics", "fixed_bandwidth_hz", "fixed_steady_state_error_percent",
+    "fixed_overshoot_percent",
     "fixed_envelope_excursion_db", "envelope_systems", "lowest_envelope_bandwidth_hz",
     "ADMISSIBLE_TOLERANCE_DB",
 ]
@@ -96,10 +97,9 @@ def _envelope_finding(rig, derived, parent, systems) -> dict:
     crit = _criterion(parent)
     opts = dict(_get(parent, "verification", "options", default={}) or {})
     rows = []
-    for s in systems:
-        if s.tf.dc_gain() < 0 and check != "steady_state_error":
-            continue        # a negative-DC response has no meaningful overshoot or bandwidth ratio
-        v = fixed_metric(check, s.tf, opts)
+    # a negative-DC response has no meaningful overshoot or bandwidth ratio
+    judged = [s for s in systems if not (s.tf.dc_gain() < 0 and check != "steady_state_error")]
+    for s, v in zip(judged, fixed_metrics(check, [s.tf for s in judged], opts)):
         rows.append({"system": s.name, "description": s.description, "value": v,
                      "minimum_phase": s.minimum_phase,
                      "holds": _holds(crit["op"], v, crit["value"]),

@@ -17,7 +17,8 @@ from dlsq.models.tf import RationalTF
 from dlsq.verification.metrics import OPTIONS, evaluate
 
 __all__ = ["FixedSystem", "m_circle_margin_bounds", "MarginBounds", "fixed_metric", "fixed_bandwidth_hz",
-           "fixed_steady_state_error_percent", "fixed_overshoot_percent", "fixed_envelope_excursion_db",
+           "fixed_steady_state_error_percent", "fixed_metrics", "fixed_overshoot_percent",
+           "fixed_envelope_excursion_db",
            "envelope_systems", "lowest_envelope_bandwidth_hz", "ADMISSIBLE_TOLERANCE_DB"]
 
 #: an envelope system counts as admissible if it leaves T_L..T_U by at most this (rounding)
@@ -91,20 +92,41 @@ def _as_loop(tf: RationalTF) -> tuple:
 
 
 def _fixed(metric: str, tf: RationalTF, **kw) -> float:
-    return float(evaluate(metric, open_loop=_as_loop(tf), **kw).value[0])
+    return _fixed_batch(metric, [tf], **kw)[0]
+
+
+def _fixed_batch(metric: str, tfs, **kw) -> list:
+    """The metric of each fixed T of ``tfs``: one kernel call per loop length (the metric's rows
+    are independent, so a batch gives each T the value it gets alone)."""
+    loops = [_as_loop(tf) for tf in tfs]
+    out = [0.0] * len(loops)
+    by_size: dict = {}
+    for i, (n, _) in enumerate(loops):
+        by_size.setdefault(n.size, []).append(i)
+    for idx in by_size.values():
+        num = np.stack([loops[i][0] for i in idx])
+        den = np.stack([loops[i][1] for i in idx])
+        for i, v in zip(idx, evaluate(metric, open_loop=(num, den), **kw).value):
+            out[i] = float(v)
+    return out
 
 
 def fixed_metric(check_name: str, tf: RationalTF, options=None, **pairs) -> float:
     """The registered check's kernel metric (its declaration's ``metric``) on a fixed T, with the
     check's options that the metric takes (defaults from the declaration, overridden by ``options``);
     ``pairs``: further (num, den) inputs of the metric (``lower``/``upper`` of tracking_envelope)."""
+    return fixed_metrics(check_name, [tf], options, **pairs)[0]
+
+
+def fixed_metrics(check_name: str, tfs, options=None, **pairs) -> list:
+    """:func:`fixed_metric` of each fixed T of ``tfs``, batched (one kernel call per loop length)."""
     from dlsq.verification.catalog import get_check
 
     metric = get_check(check_name).metric
     if metric is None:
         raise ValueError(f"check {check_name!r} is not backed by a kernel metric: no fixed-T value")
     o = check_options(check_name, options)
-    return _fixed(metric, tf, **{k: o[k] for k in OPTIONS.get(metric, {})}, **pairs)
+    return _fixed_batch(metric, list(tfs), **{k: o[k] for k in OPTIONS.get(metric, {})}, **pairs)
 
 
 def fixed_bandwidth_hz(tf: RationalTF, options=None) -> float:
@@ -125,8 +147,13 @@ def fixed_overshoot_percent(tf: RationalTF, options=None) -> float:
 def fixed_envelope_excursion_db(tf: RationalTF, lower: RationalTF, upper: RationalTF, options=None) -> float:
     """``tracking_envelope`` check's definition on a fixed T: max over 0 <= w <= 2 pi band_hz of
     max(20log|T_L| - 20log|T|, 20log|T| - 20log|T_U|) (dB)."""
-    return fixed_metric("tracking_envelope", tf, options, lower=(lower.num_array, lower.den_array),
-                        upper=(upper.num_array, upper.den_array))
+    return _excursions([tf], lower, upper, options)[0]
+
+
+def _excursions(tfs, lower: RationalTF, upper: RationalTF, options=None) -> list:
+    """:func:`fixed_envelope_excursion_db` of each fixed T of ``tfs``, batched."""
+    return fixed_metrics("tracking_envelope", tfs, options, lower=(lower.num_array, lower.den_array),
+                         upper=(upper.num_array, upper.den_array))
 
 
 # ----------------------------------------------------------------------------- envelope systems
@@ -166,18 +193,24 @@ def envelope_systems(rig, options=None) -> list:
                                  np.array([1.0, -2 * z * wa, wa * wa]), np.array([1.0, 2 * z * wa, wa * wa])))
     # minimum phase, |T| pushed from T_U down towards T_L: T_U times a non-peaking low-pass
     # wc^2/(s^2 + 2 zeta wc s + wc^2) (zeta >= 0.75 so |R| <= 1), the lowest admissible wc of a grid
-    for z in (0.75, 0.85, 0.95):    # not 1.0: a double pole would need the slow expm fallback
-        for wc in np.geomspace(150.0, 3000.0, 25):
-            name = f"T_U * LP2(wn={wc:.4g}, zeta={z:g})"
-            sys = _mul(name, "T_U times a second-order low-pass: minimum phase, |T| from T_U towards T_L "
-                       "(lowest admissible corner of a 25-point grid)", up, np.array([wc * wc]),
-                       np.array([1.0, 2 * z * wc, wc * wc]))
-            if fixed_envelope_excursion_db(sys[2], lo, up, options) <= ADMISSIBLE_TOLERANCE_DB:
-                cand.append(sys)
-                break
+    # (the 3 x 25 corners in one batched kernel call; per zeta the first admissible corner is kept)
+    grid = [_mul(f"T_U * LP2(wn={wc:.4g}, zeta={z:g})", "T_U times a second-order low-pass: minimum phase, |T| "
+                 "from T_U towards T_L (lowest admissible corner of a 25-point grid)", up, np.array([wc * wc]),
+                 np.array([1.0, 2 * z * wc, wc * wc]))
+            for z in (0.75, 0.85, 0.95)    # not 1.0: a double pole would need the slow expm fallback
+            for wc in np.geomspace(150.0, 3000.0, 25)]
+    grid_e = _excursions([s[2] for s in grid], lo, up, options)
+    known = {}
+    for k in range(0, len(grid), 25):
+        first = next((j for j in range(k, k + 25) if grid_e[j] <= ADMISSIBLE_TOLERANCE_DB), None)
+        if first is not None:
+            cand.append(grid[first])
+            known[len(cand) - 1] = grid_e[first]
+    todo = [i for i in range(len(cand)) if i not in known]
+    known.update(zip(todo, _excursions([cand[i][2] for i in todo], lo, up, options)))
     out = []
-    for name, desc, tf in cand:
-        e = fixed_envelope_excursion_db(tf, lo, up, options)
+    for i, (name, desc, tf) in enumerate(cand):
+        e = known[i]
         if e <= ADMISSIBLE_TOLERANCE_DB and _stable(tf):
             out.append(FixedSystem(name, desc, tf, e))
     return out
