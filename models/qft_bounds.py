@@ -73,16 +73,39 @@ def _minus_one_inside(tpl: Template, phases_deg, gains_db):
     return out
 
 
+def _spread_ok(d, delta):
+    """max_i |T_i| / min_i |T_i| within delta (dB) from d = g^2 / |T_i|^2 along the last axis."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        spread = 10.0 * np.log10(d.max(axis=-1) / d.min(axis=-1))
+    return spread <= delta
+
+
 def _tracking_ok(tpl, dph, dmg, phases, gains, delta):
-    # L_i = L0 r_i with r_i = P_i/P0 (one complex product per point; no exp/log on the K x M grid);
-    # |T_i|^2 = |L_i|^2 / |1 + L_i|^2 and only the extreme ratios are taken to dB
-    r = 10.0 ** (dmg / 20.0) * np.exp(1j * dph)
-    L0 = 10.0 ** (np.asarray(gains, dtype=float) / 20.0) * np.exp(1j * np.radians(phases))
-    L = L0[:, None] * r[None, :]
-    a, b = L.real, L.imag
-    q = (a * a + b * b) / ((1.0 + a) ** 2 + b * b)
-    spread = 10.0 * np.log10(q.max(axis=1) / q.min(axis=1))
-    return (spread <= delta) & ~_minus_one_inside(tpl, phases, gains)
+    # L_i = L0 r_i with r_i = P_i/P0, L0 = g e^{j theta}.  With 1/r_i = e^{-j phi_i}/rho_i,
+    # g / T_i = g (1 + 1/L_i) = g + e^{-j(theta + phi_i)}/rho_i, so |T_i|^-2 g^2 = (g + A)^2 + B^2 with
+    # A, B its real and imaginary parts: the spread max|T_i|/min|T_i| is that of g^2/|T_i|^2
+    # (one positive factor per row), with no complex product and no cancellation in |1 + L|.
+    g = 10.0 ** (np.asarray(gains, dtype=float) / 20.0)
+    ang = np.radians(np.asarray(phases, dtype=float))[:, None] + dph[None, :]
+    inv = 10.0 ** (-dmg / 20.0)
+    a, b = np.cos(ang) * inv, np.sin(ang) * inv
+    a += g[:, None]
+    d = a * a + b * b
+    return _spread_ok(d, delta) & ~_minus_one_inside(tpl, phases, gains)
+
+
+def _tracking_ok_grid(tpl, dph, dmg, phases, gains, delta):
+    """:func:`_tracking_ok` on the grid phases x gains, (K, G): the angle terms once per phase."""
+    g = 10.0 ** (np.asarray(gains, dtype=float) / 20.0)
+    ang = np.radians(np.asarray(phases, dtype=float))[:, None] + dph[None, :]
+    inv = 10.0 ** (-dmg / 20.0)
+    a, b = np.cos(ang) * inv, np.sin(ang) * inv
+    d = a[:, None, :] + g[None, :, None]
+    d *= d
+    d += (b * b)[:, None, :]
+    ok = _spread_ok(d, delta)
+    inside = _minus_one_inside(tpl, np.repeat(phases, g.size), np.tile(gains, len(phases)))
+    return ok & ~inside.reshape(ok.shape)
 
 
 def tracking_bound_result(rig, omega_rad_s, phases_deg, *, template=None,
@@ -101,9 +124,7 @@ def tracking_bound_result(rig, omega_rad_s, phases_deg, *, template=None,
     ok = np.empty((K, g.size), dtype=bool)
     per = max(1, int(4_000_000 // max(1, g.size * dph.size)))   # phases per chunk: bounded memory
     for a in range(0, K, per):
-        pk = np.repeat(phases[a:a + per], g.size)
-        gk = np.tile(g, pk.size // g.size)
-        ok[a:a + per] = _tracking_ok(tpl, dph, dmg, pk, gk, delta).reshape(-1, g.size)
+        ok[a:a + per] = _tracking_ok_grid(tpl, dph, dmg, phases[a:a + per], g, delta)
     if not np.all(ok[:, -1]):
         bad = phases[~ok[:, -1]]
         raise ValueError(f"tracking bound at {w} rad/s lies above {gain_range_db[1]} dB at phases {bad[:5]} deg; "
