@@ -86,7 +86,6 @@ RUN_INFO_END = "</div><!-- run-information -->"
 def _scatter_svgs(rec: dict, views: list, plots) -> dict:
     per = (rec.get("evidence") or {}).get("requirements") or {}
     by_id = {v["id"]: v for v in views}
-    pool = plots.FigurePool()          # one shared figure for every scatter plot of the report
     out = {}
     for rid, data in per.items():
         wc = (by_id.get(rid) or {}).get("worst_case") or {}
@@ -99,7 +98,7 @@ def _scatter_svgs(rec: dict, views: list, plots) -> dict:
                 worst["natural_frequency_hz"] = worst["natural_frequency"] / _TWO_PI
             worst["value"] = wc.get("value")
         try:
-            out[rid] = Markup(plots.scatter_figure(rid, data, worst, pool=pool))
+            out[rid] = Markup(plots.scatter_figure(rid, data, worst))
         except Exception as exc:  # a plot problem must not lose the report; say so where it belongs
             out[rid] = None
             out[f"{rid}:error"] = f"{type(exc).__name__}: {exc}"

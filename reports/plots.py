@@ -16,7 +16,7 @@ import re
 
 import numpy as np
 
-__all__ = ["svg", "FigurePool", "bode_figure", "nichols_figure", "step_figure", "scatter_figure", "VERTEX_STYLES"]
+__all__ = ["svg", "bode_figure", "nichols_figure", "step_figure", "scatter_figure", "VERTEX_STYLES"]
 
 # 8 vertices: colour AND line style differ, so the plots read in black and white too.
 _COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf")
@@ -246,65 +246,11 @@ def step_figure(ev: dict, limits: dict | None = None) -> str:
     return svg(fig, "step")
 
 
-class FigurePool:
-    """Figures shared by the plots of one report: the per-requirement scatter figures all have the
-    same shape, so one figure per panel count is drawn, saved and cleared for the next requirement
-    (its axes and tick objects are reused: creating them is most of a small figure's cost).  The
-    output equals a fresh figure's up to the reuse itself; a report renders its scatters in record
-    order, so the same record still gives the same bytes."""
+def scatter_figure(rid: str, data: dict, worst: dict | None = None) -> str:
+    """The metric against each uncertain parameter, one panel per parameter, with the limit and the
+    worst case; the points as one raster image inside the vector axes.  Written as SVG directly
+    (:mod:`reports.scatter_plot`): a report draws one per sampled requirement, and a matplotlib
+    figure's fixed cost was most of the report's time."""
+    from .scatter_plot import scatter_svg
 
-    def __init__(self):
-        self._figs: dict = {}
-
-    def scatter_axes(self, n: int):
-        if n not in self._figs:
-            self._figs[n] = _figure(7.2, 2.7, ncols=n, top=0.82, bottom=0.18, left=0.09, right=0.98)
-        fig, axes = self._figs[n]
-        from matplotlib.transforms import Bbox
-
-        for ax in axes:                # back to empty axes: artists, legend, labels, data limits
-            for artist in [*ax.collections, *ax.lines]:
-                artist.remove()
-            if ax.get_legend() is not None:
-                ax.get_legend().remove()
-            ax.set_xlabel("")
-            ax.set_ylabel("")
-            ax.dataLim.set(Bbox.null())
-            ax.ignore_existing_data_limits = True
-            ax.set_autoscale_on(True)
-        return fig, axes
-
-
-@_with_rc
-def scatter_figure(rid: str, data: dict, worst: dict | None = None, pool: FigurePool | None = None) -> str:
-    """The metric against each uncertain parameter, one panel per parameter, with the limit: one
-    point collection per panel, rasterized (inside the vector axes) above 150 points.  ``pool``:
-    share the figure with the report's other scatter plots (:class:`FigurePool`)."""
-    params = data["parameters"]
-    v = _f(data["metric"])
-    valid = np.asarray(data["valid"], dtype=bool) & np.isfinite(v)
-    if pool is not None:
-        fig, axes = pool.scatter_axes(len(params))
-    else:
-        fig, axes = _figure(7.2, 2.7, ncols=len(params), top=0.82, bottom=0.18, left=0.09, right=0.98)
-    raster = v.size > 150          # many points: raster markers inside vector axes (size)
-    for ax, p in zip(axes, params):
-        x = _f(p["values"])
-        ax.scatter(x[valid], v[valid], s=6, marker="o", color="#1f77b4", alpha=0.6, linewidths=0,
-                   rasterized=raster, label="sample")
-        if data.get("limit") is not None:
-            ax.axhline(float(data["limit"]), color="black", linestyle="--", linewidth=1.2,
-                       label=f"limit {data.get('op') or ''} {float(data['limit']):g}")
-        if worst and p["name"] in worst and worst.get("value") is not None:
-            ax.plot([worst[p["name"]]], [worst["value"]], marker="*", markersize=11, color="#d62728",
-                    markeredgecolor="black", linestyle="none", label="worst case")
-        ax.set_xlabel(f"{p['label']} ({p['unit']})")
-        ax.autoscale_view()
-    axes[0].set_ylabel(f"{data.get('check') or 'metric'} ({data.get('unit') or ''})")
-    axes[0].legend(loc="upper right", fontsize=6.5)
-    shown, total = data.get("samples_shown"), data.get("samples_total")
-    subset = ""
-    if shown and total and shown < total:
-        subset = f"\n{shown} of {total} samples shown (extremes, failing, even stride)"
-    fig.suptitle(f"{rid}: metric against each uncertain parameter{subset}", fontsize=8.5)
-    return svg(fig, f"scatter-{rid}")
+    return scatter_svg(rid, data, worst, f=_f)

@@ -317,21 +317,56 @@ def test_figures_are_chosen_by_check_then_kind_then_target():
     assert figure_keys_for(None, None, None) == ()
 
 
-def test_shared_scatter_figure_draws_what_a_fresh_one_draws(rig):
-    # the report reuses one figure for every scatter plot (FigurePool): each output must equal the
-    # fresh figure's, whatever was drawn before it (different sizes, limits, worst cases, ranges)
-    from dlsq.reports.plots import FigurePool, scatter_figure
+def _png_alpha(b64: str) -> np.ndarray:
+    """Alpha channel of an 8-bit RGBA PNG without filters (decoded here, independently of the writer)."""
+    import base64
+    import struct
+    import zlib
 
-    rng = np.random.default_rng(5)
-    cases = []
-    for k, (n, crit) in enumerate(((400, (">=", 35.0, "Hz")), (12, ("<=", 2.0, "dB")), (300, ("<", 1.5, "%")))):
-        x = rig.box.from_unit_cube(rng.random((n, 3)))
-        req = _req(f"R-{k}", "t", "bandwidth", "closed_loop", crit)
-        o = _outcome(req, "pass", (k + 1) * 10.0 + x[:, k] * 10 ** k, x)
-        data = E.jsonable(E._per_requirement([], [o])[req.id])
-        worst = {"flow_gain": x[0, 0], "natural_frequency_hz": x[0, 1] / (2 * np.pi), "damping": x[0, 2],
-                 "value": float(data["metric"][0])} if k != 1 else None
-        cases.append((req.id, data, worst))
-    pool = FigurePool()
-    for rid, data, worst in cases + cases[::-1]:
-        assert scatter_figure(rid, data, worst, pool=pool) == scatter_figure(rid, data, worst)
+    raw = base64.b64decode(b64)
+    assert raw[:8] == b"\x89PNG\r\n\x1a\n"
+    pos, idat, size = 8, b"", None
+    while pos < len(raw):
+        n, kind = struct.unpack(">I4s", raw[pos:pos + 8])
+        body = raw[pos + 8:pos + 8 + n]
+        assert struct.unpack(">I", raw[pos + 8 + n:pos + 12 + n])[0] == zlib.crc32(kind + body)
+        if kind == b"IHDR":
+            size = struct.unpack(">II", body[:8])
+            assert body[8:10] == b"\x08\x06"          # 8-bit RGBA
+        elif kind == b"IDAT":
+            idat += body
+        pos += 12 + n
+    w, h = size
+    rows = np.frombuffer(zlib.decompress(idat), np.uint8).reshape(h, 1 + 4 * w)
+    assert np.all(rows[:, 0] == 0)                      # filter type 0
+    return rows[:, 1:].reshape(h, w, 4)[..., 3]
+
+
+def test_scatter_figure_places_the_points_and_is_deterministic():
+    # the scatter plots are written as SVG directly (reports.scatter_plot): the axes are the data
+    # range plus 5 % each side, so a point at the middle of both ranges is drawn at the centre of
+    # each panel's image; the limit and the worst case are in the legend; text is escaped
+    import re as _re
+
+    from dlsq.reports.plots import scatter_figure
+
+    data = {"parameters": [{"name": n, "label": lab, "unit": "1", "values": [0.0, 1.0, 2.0]}
+                           for n, lab in (("flow_gain", "flow gain"), ("natural_frequency_hz", "ω_n"),
+                                          ("damping", "ζ"))],
+            "metric": [10.0, 20.0, 30.0], "valid": [False, True, False], "limit": 25.0, "op": "<=",
+            "unit": "dB", "check": "m_circle_peak", "samples_shown": 3, "samples_total": 9}
+    worst = {"flow_gain": 1.0, "natural_frequency_hz": 1.0, "damping": 1.0, "value": 20.0}
+    svg = scatter_figure("R<&>", data, worst)
+    assert svg == scatter_figure("R<&>", data, worst)
+    assert 'aria-label="scatter-R&lt;&amp;&gt;"' in svg and "R<&>" not in svg
+    assert "limit &lt;= 25" in svg and "worst case" in svg and "3 of 9 samples shown" in svg
+    assert "m_circle_peak (dB)" in svg and svg.count("<image") == 3 and svg.count("<polygon") >= 3
+    for b64 in _re.findall(r"data:image/png;base64,([A-Za-z0-9+/=]+)", svg):
+        a = _png_alpha(b64).astype(float)
+        h, w = a.shape
+        yy, xx = np.mgrid[0:h, 0:w]
+        assert a.max() > 100 and np.count_nonzero(a) < 30          # one disc (the invalid ones not drawn)
+        cx, cy = (a * (xx + 0.5)).sum() / a.sum(), (a * (yy + 0.5)).sum() / a.sum()
+        # x: the lone valid x and the star's, 1 +- 5 % (centre); y: the point 20 and the limit 25 plus
+        # 5 % each side, [19.75, 25.25]: 20 lies 0.25/5.5 of the height above the bottom
+        assert abs(cx - 0.5 * w) < 1.0 and abs(cy - (1 - 0.25 / 5.5) * h) < 1.0, (cx, cy, w, h)
