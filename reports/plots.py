@@ -94,6 +94,29 @@ def _limit_label(lim: dict, what: str) -> str:
     return f"{lim['id']}: {what} {lim.get('op') or ''} {float(lim['value']):g} {lim.get('unit') or ''}".strip()
 
 
+_SUPERSCRIPT = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079")
+
+
+def _decade_label(v: float, _pos=None) -> str:
+    """0.01 .. 1000 as plain numbers, other decades as 10 with a superscript exponent (text, not mathtext)."""
+    if v <= 0 or not math.isfinite(v):
+        return ""
+    e = round(math.log10(v))
+    return f"{v:g}" if -2 <= e <= 3 else "10" + str(e).translate(_SUPERSCRIPT)
+
+
+def _plain_log_ticks(*axes) -> None:
+    """Decade labels of log axes as plain numbers (0.1, 1, 10, 100) instead of 10^n, minor ticks at
+    2 and 5 times each decade: the decades as before, without a mathtext layout per label and
+    without the 8 minor tick objects per decade (most of a log axis's drawing cost)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    for a in axes:
+        a.set_major_formatter(FuncFormatter(_decade_label))
+        a.set_minor_locator(LogLocator(base=10.0, subs=(2.0, 5.0)))
+        a.set_minor_formatter(NullFormatter())
+
+
 @_with_rc
 def bode_figure(ev: dict, limits: dict | None = None) -> str:
     """Closed-loop |T| (dB) vs frequency: vertices, sample envelope, T_L and T_U (paper Fig. 7),
@@ -127,6 +150,7 @@ def bode_figure(ev: dict, limits: dict | None = None) -> str:
     ax.set_ylabel("|T(jω)| (dB)")
     top = ax.secondary_xaxis("top", functions=(lambda f: f * 2 * math.pi, lambda w: w / (2 * math.pi)))
     top.set_xlabel("frequency (rad/s)")
+    _plain_log_ticks(ax.xaxis, top.xaxis)
     fig.suptitle("(a) closed-loop magnitude |T| = |F L/(1+L)|", fontsize=9, y=0.995, va="top")
     ax.legend(loc="lower left", ncol=3, fontsize=6.5)
     # (b) the excursion outside the tracking bounds, on its own scale
@@ -152,6 +176,7 @@ def bode_figure(ev: dict, limits: dict | None = None) -> str:
     ax2.set_xlim(hz[0], hz[-1])
     ax2.set_ylim(min(-6.0, lim_db - 3.0), max(peak, lim_db) + 0.6)
     ax2.set_xlabel("frequency (Hz)")
+    _plain_log_ticks(ax2.xaxis)
     ax2.set_ylabel("outside T_L..T_U (dB)")
     ax2.set_title("(b) excursion outside the tracking bounds: max(T_L − |T|, |T| − T_U), > 0 is outside",
                   fontsize=9)

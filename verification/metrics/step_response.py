@@ -35,6 +35,8 @@ MODAL_AMPLIFICATION_LIMIT = 1e4
 MODAL_Y0_TOLERANCE = 1e-9
 #: a mode bounded by less than this fraction of |T(0)| (times its bound) at a time is skipped there
 NEGLIGIBLE_MODE = 1e-13
+#: points per block of :meth:`ModalStep.at` (a block holds points x modes complex terms)
+_AT_POINTS = 32768
 
 
 def _polyval_rows(coefs: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -90,30 +92,37 @@ class ModalStep:
         rows = np.asarray(rows, dtype=int)
         t = np.asarray(t, dtype=float)
         out = np.zeros(t.shape) if derivative else np.array(self.final_value[rows], dtype=float)
-        for k in range(self.poles.shape[1]):
-            pk, ck = self.poles[rows, k], self.amplitudes[rows, k]
-            m = ck != 0
-            if tau is not None:
-                m &= t < tau[rows, k]
-            if not m.any():
-                continue
-            idx = np.flatnonzero(m)
-            p, c, tt = pk[idx], ck[idx], t[idx]
-            if derivative:
-                c = c * p
-            real = p.imag == 0
-            val = np.empty(idx.size)
-            with np.errstate(under="ignore", over="ignore"):
-                val[real] = c[real].real * np.exp(p[real].real * tt[real])
-                cz = ~real
-                val[cz] = (c[cz] * np.exp(p[cz] * tt[cz])).real
-            out[idx] += val
+        for a in range(0, t.size, _AT_POINTS):
+            self._add_modes(out[a:a + _AT_POINTS], rows[a:a + _AT_POINTS], t[a:a + _AT_POINTS], derivative,
+                            None if tau is None else tau)
         if not derivative:
             out[t == 0] = self.direct[rows[t == 0]]
         fb = self.fallback[rows]
         if fb.any():
             out[fb] = self._expm_points(rows[fb], t[fb], derivative)
         return out
+
+    def _add_modes(self, out, rows, t, derivative, tau):
+        """out += sum_k Re(c_k exp(p_k t)) (c_k p_k for dy/dt), mode by mode in column order, over
+        all points at once: a (points x modes) block instead of one pass per mode.  A real mode's
+        term is c_k exp(p_k t) in real arithmetic; a skipped term (padding, negligible) adds 0."""
+        p, c = self.poles[rows], self.amplitudes[rows]
+        live = c != 0
+        if tau is not None:
+            live &= t[:, None] < tau[rows]
+        if not live.any():
+            return
+        if derivative:
+            c = c * p
+        real = p.imag == 0
+        with np.errstate(under="ignore", over="ignore", invalid="ignore"):
+            term = np.where(real, c.real * np.exp(p.real * t[:, None]), 0.0)
+            cz = live & ~real
+            if cz.any():
+                term[cz] = (c[cz] * np.exp(p[cz] * np.broadcast_to(t[:, None], p.shape)[cz])).real
+        term[~live] = 0.0
+        for k in range(term.shape[1]):      # the modes added in order, as one mode at a time would
+            out += term[:, k]
 
     def _expm_points(self, rows, t, derivative):
         out = np.empty(t.shape)
