@@ -33,6 +33,9 @@ _RC = {
     "lines.linewidth": 1.2,
     "figure.dpi": 100,
     "savefig.dpi": 100,
+    # titles at the top of their axes (no axes here has tick labels on top): a fixed position
+    # spares matplotlib's search for one clear of top decorations at every draw
+    "axes.titley": 1.0,
 }
 
 

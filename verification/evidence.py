@@ -295,6 +295,8 @@ def jsonable(obj):
     if isinstance(obj, np.ndarray):
         if obj.dtype.kind == "c":
             return {"real": jsonable(obj.real), "imag": jsonable(obj.imag)}
+        if obj.dtype.kind in "fiub" and (obj.dtype.kind != "f" or np.isfinite(obj).all()):
+            return obj.tolist()            # already plain floats / ints / bools: nothing to replace
         return jsonable(obj.tolist())
     if isinstance(obj, (np.bool_, bool)):
         return bool(obj)

@@ -77,7 +77,8 @@ def random(rig, n: int, seed: int) -> SampleSet:
     if n < 0:
         raise ValueError(f"random sample count must be >= 0. Found: {n}")
     u = np.random.default_rng(int(seed)).random((n, 3))
-    return SampleSet(rig.box.from_unit_cube(u), tuple(f"random#{i}" for i in range(n)), ("random",) * n, int(seed))
+    labels = tuple(np.char.add("random#", np.arange(n).astype(str)).tolist())     # "random#0", ... (one pass)
+    return SampleSet(rig.box.from_unit_cube(u), labels, ("random",) * n, int(seed))
 
 
 def _flag(scope: dict, key: str) -> bool:
@@ -138,11 +139,14 @@ def _dedupe(s: SampleSet) -> SampleSet:
     if first.size == len(s):
         return s
     keep = np.sort(first)
-    labels = {int(i): [] for i in keep}
-    for i, grp in enumerate(inverse):
-        labels[int(first[grp])].append(s.sources[i])
-    return SampleSet(s.samples[keep], tuple(" = ".join(labels[int(i)]) for i in keep),
-                     tuple(s.kinds[int(i)] for i in keep), s.seed)
+    sources = np.asarray(s.sources, dtype=object)
+    labels = sources[keep]                          # a point met once keeps its own label
+    pos = np.searchsorted(keep, first)              # group -> its position in keep
+    for grp in np.flatnonzero(np.bincount(inverse, minlength=first.size) > 1):
+        members = np.flatnonzero(inverse == grp)    # ascending: the first one is first[grp]
+        labels[pos[grp]] = " = ".join(sources[members])
+    return SampleSet(s.samples[keep], tuple(labels.tolist()), tuple(np.asarray(s.kinds, dtype=object)[keep].tolist()),
+                     s.seed)
 
 
 def display_sample(sample) -> dict:

@@ -126,6 +126,29 @@ def _input_folder(rig, requirements) -> Path:
 _relpath = _identity.relpath
 
 
+def _same_as_declared(rig, requirements):
+    """``requirements`` when it is the rig's declared set read from the very same files (the
+    declared folder holds exactly its files, byte for byte: reading it again gives the same set),
+    else None (``describe`` then reads the declared set itself)."""
+    import hashlib
+
+    from dlsq.models.validation import yaml_files
+    from dlsq.verification.requirements.requirement_set import declared_folder
+
+    folder = declared_folder(rig)
+    files = dict(getattr(requirements, "files", {}) or {})
+    if folder is None or not files or not Path(folder).is_dir():
+        return None
+    try:
+        found, unreadable = yaml_files(folder)
+        if unreadable:
+            return None
+        current = {str(p.resolve()): hashlib.sha256(p.read_bytes()).hexdigest() for p in found}
+    except OSError:
+        return None
+    return requirements if current == {str(Path(p).resolve()): sha for p, sha in files.items()} else None
+
+
 def _summary_of(o: Outcome) -> Outcome:
     """The outcome with its final one-line message (after waivers changed verdicts)."""
     if o.check == "decomposition":
@@ -268,7 +291,7 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     try:
         from dlsq.verification.requirements.requirement_set import describe as _describe_set
 
-        set_block = _describe_set(rig, requirements)
+        set_block = _describe_set(rig, requirements, declared_set=_same_as_declared(rig, requirements))
     except Exception as exc:  # never claims a whole set it could not compare
         set_block = {"error": f"requirement set not described: {type(exc).__name__}: {exc}", "partial": True,
                      "count": n, "declared": {"error": str(exc)}}

@@ -204,7 +204,7 @@ def _plot_subset(x, kinds, values, valid, ok, at, worst: int) -> dict:
     if n <= PLOT_SAMPLES:
         keep = np.arange(n)
     else:
-        fixed = np.flatnonzero(np.asarray([k != "random" for k in kinds]))[:PLOT_SAMPLES // 2]
+        fixed = np.flatnonzero(np.asarray(kinds, dtype=object) != "random")[:PLOT_SAMPLES // 2]
         rest = np.setdiff1d(np.arange(n), fixed)
         room = PLOT_SAMPLES - fixed.size - 1
         spread = rest[np.linspace(0, rest.size - 1, max(room, 0)).astype(int)] if rest.size and room > 0 else rest[:0]

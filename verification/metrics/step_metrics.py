@@ -61,8 +61,8 @@ def _overshoot_rows(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_
         a, j = a[keep], j[keep]
     if a.size:
         ra = rows[a]
-        tp = _bisect_linear(lambda tt, i: _sub(s[a], i) * ms.at(_sub(ra, i), tt, derivative=True), t[a, j],
-                            t[a, j + 1], dz[a, j])
+        dya = ms.points(ra, derivative=True)
+        tp = _bisect_linear(lambda tt, i: _sub(s[a], i) * dya(tt, i), t[a, j], t[a, j + 1], dz[a, j])
         zp = s[a] * ms.at(ra, tp)
         bz, bi = _best_per_row(a, zp, rows.size)
         up = bz > best
@@ -108,7 +108,7 @@ def _settling_rows(ms: ModalStep, rows: np.ndarray, *, band_fraction: float = 0.
     jn = np.where(last >= 0, np.minimum(last + 1, m - 1), 0)               # next grid point
     if a.size:
         ra = rows[a]
-        te = _bisect_linear(lambda tt, i: ms.at(_sub(ra, i), tt, derivative=True), t[a, j], t[a, j + 1], dy[a, j])
+        te = _bisect_linear(ms.points(ra, derivative=True), t[a, j], t[a, j + 1], dy[a, j])
         ge = np.abs(ms.at(ra, te) - final[a]) - band[a]
         o = ge > 0
         if o.any():
@@ -123,8 +123,8 @@ def _settling_rows(ms: ModalStep, rows: np.ndarray, *, band_fraction: float = 0.
         rs = rows[sel]
         glo = np.abs(ms.at(rs, lo) - final[sel]) - band[sel]
         fs, bs = final[sel], band[sel]
-        value[rows[sel]] = _bisect_linear(lambda tt, i: np.abs(ms.at(_sub(rs, i), tt) - _sub(fs, i)) - _sub(bs, i),
-                                          lo, hi, glo)
+        ys = ms.points(rs)
+        value[rows[sel]] = _bisect_linear(lambda tt, i: np.abs(ys(tt, i) - _sub(fs, i)) - _sub(bs, i), lo, hi, glo)
     return value
 
 

@@ -124,6 +124,11 @@ class ModalStep:
         for k in range(term.shape[1]):      # the modes added in order, as one mode at a time would
             out += term[:, k]
 
+    def points(self, rows, *, derivative: bool = False) -> "PointEvaluator":
+        """``f(t, idx=None)`` = :meth:`at` (rows[idx], t) with the rows' modes gathered once: the
+        refinements evaluate the same rows at new times many times."""
+        return PointEvaluator(self, np.asarray(rows, dtype=int), derivative)
+
     def _expm_points(self, rows, t, derivative):
         out = np.empty(t.shape)
         for r in np.unique(rows):
@@ -149,13 +154,44 @@ class ModalStep:
 
     def response(self, t) -> np.ndarray:
         """y(t), (n, m); ``t`` shared (m,) or per row (n, m), seconds."""
+        if np.ndim(t) == 1:
+            return self._shared_grid(np.asarray(t, dtype=float), False)
         rows, tf, shape = self._grid(t)
         return self.at(rows, tf).reshape(shape)
 
     def derivative(self, t) -> np.ndarray:
         """dy/dt (the impulse response for t > 0), (n, m), 1/s."""
+        if np.ndim(t) == 1:
+            return self._shared_grid(np.asarray(t, dtype=float), True)
         rows, tf, shape = self._grid(t)
         return self.at(rows, tf, derivative=True).reshape(shape)
+
+    def _shared_grid(self, t: np.ndarray, derivative: bool) -> np.ndarray:
+        """:meth:`at` on every row at the shared times ``t``, mode by mode on (rows x times) blocks
+        with the same arithmetic as :meth:`at` (the same values), without its flat point lists."""
+        n, m = len(self), t.size
+        out = np.zeros((n, m)) if derivative else np.repeat(np.asarray(self.final_value, float)[:, None], m, axis=1)
+        block = max(1, _AT_POINTS * 8 // max(m, 1))
+        with np.errstate(under="ignore", over="ignore", invalid="ignore"):
+            for a in range(0, n, block):
+                sl = slice(a, min(a + block, n))
+                o = out[sl]
+                for k in range(self.poles.shape[1]):
+                    p, c = self.poles[sl, k], self.amplitudes[sl, k]
+                    if derivative:
+                        c = c * p
+                    live = c != 0
+                    r = np.flatnonzero(live & (p.imag == 0))
+                    z = np.flatnonzero(live & (p.imag != 0))
+                    if r.size:
+                        o[r] += c[r].real[:, None] * np.exp(p[r].real[:, None] * t[None, :])
+                    if z.size:
+                        o[z] += (c[z][:, None] * np.exp(p[z][:, None] * t[None, :])).real
+        if not derivative:
+            out[:, t == 0] = self.direct[:, None]
+        for r in np.flatnonzero(self.fallback):
+            out[r] = self.at(np.full(m, r), t, derivative=derivative)
+        return out
 
     def envelope(self, t) -> np.ndarray:
         """Upper bound on |y(tau) - T(0)| for all tau >= t: sum_k |c_k| exp(Re p_k t), (n, m).
@@ -163,6 +199,42 @@ class ModalStep:
         rows, tf, shape = self._grid(t)
         out = self.bound(rows, tf).reshape(shape)
         out[self.fallback] = np.inf
+        return out
+
+
+class PointEvaluator:
+    """:meth:`ModalStep.at` on fixed rows (one time per row) at changing times: the same values,
+    the per-row mode data (poles, amplitudes, which modes live, which are real) gathered once."""
+
+    def __init__(self, ms: ModalStep, rows: np.ndarray, derivative: bool):
+        self.ms, self.rows, self.derivative = ms, rows, derivative
+        p, c = ms.poles[rows], ms.amplitudes[rows]
+        self.live = c != 0
+        self.p, self.c = p, (c * p if derivative else c)
+        self.real = p.imag == 0
+        self.cplx = self.live & ~self.real
+        self.base = None if derivative else np.asarray(ms.final_value[rows], dtype=float)
+        self.fallback = ms.fallback[rows]
+
+    def __call__(self, t, idx=None) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        sel = (lambda a: a) if idx is None else (lambda a: a[idx])
+        p, c, live, real, cz = sel(self.p), sel(self.c), sel(self.live), sel(self.real), sel(self.cplx)
+        out = np.zeros(t.shape) if self.derivative else np.array(sel(self.base), dtype=float)
+        if live.any():
+            with np.errstate(under="ignore", over="ignore", invalid="ignore"):
+                term = np.where(real, c.real * np.exp(p.real * t[:, None]), 0.0)
+                if cz.any():
+                    term[cz] = (c[cz] * np.exp(p[cz] * np.broadcast_to(t[:, None], p.shape)[cz])).real
+            term[~live] = 0.0
+            for k in range(term.shape[1]):
+                out += term[:, k]
+        rows = sel(self.rows)
+        if not self.derivative:
+            out[t == 0] = self.ms.direct[rows[t == 0]]
+        fb = sel(self.fallback)
+        if fb.any():
+            out[fb] = self.ms._expm_points(rows[fb], t[fb], self.derivative)
         return out
 
 

@@ -35,6 +35,8 @@ def json_safe(obj):
     if isinstance(obj, dict):
         return {str(k): json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple, set, frozenset)):
+        if isinstance(obj, (list, tuple)) and obj and set(map(type, obj)) == {float} and all(map(math.isfinite, obj)):
+            return list(obj)       # a series of finite floats (plot evidence): already plain, one pass
         return [json_safe(v) for v in obj]
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         return {f.name: json_safe(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
