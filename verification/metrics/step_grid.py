@@ -69,34 +69,32 @@ def _dense_eval(ms: ModalStep, rows: np.ndarray, t: np.ndarray, runs: np.ndarray
     y = np.repeat(ms.final_value[rows][:, None], t.shape[1], axis=1)
     dy = np.zeros(t.shape)
     m = t.shape[1]
+    buf, tmp = np.empty(t.shape), np.empty(t.shape)      # reused by every mode (no fresh arrays per term)
     for k in range(p.shape[1]):
         live = np.flatnonzero(c[:, k] != 0)
         if live.size == 0:
             continue
         pk, ck = p[live, k], c[live, k]
         full = live.size == rows.size
+        b, w = buf[:live.size], tmp[:live.size]
         with np.errstate(under="ignore", over="ignore", invalid="ignore"):
             real = bool(np.all(pk.imag == 0))
             step = np.exp((pk.real if real else pk)[:, None] * steps[live])
             one = np.ones((live.size, 1), dtype=step.dtype)
             table = np.concatenate([one, step, one], axis=1)
-            e = np.cumprod(np.repeat(table.ravel(), (runs if full else runs[live]).ravel()).reshape(live.size, m),
-                           axis=1)
+            e = np.repeat(table.ravel(), (runs if full else runs[live]).ravel()).reshape(live.size, m)
+            np.cumprod(e, axis=1, out=e)
             cd = ck * pk
-            if real:
-                add_y, add_d = ck.real[:, None] * e, cd.real[:, None] * e
-            else:
-                er, ei = e.real, e.imag
-                add_y = ck.real[:, None] * er
-                add_y -= ck.imag[:, None] * ei
-                add_d = cd.real[:, None] * er
-                add_d -= cd.imag[:, None] * ei
-            if full:
-                y += add_y
-                dy += add_d
-            else:
-                y[live] += add_y
-                dy[live] += add_d
+            # y += Re(c e), dy += Re(c p e): the products, then the difference, then the sum
+            for coef, acc in ((ck, y), (cd, dy)):
+                np.multiply(coef.real[:, None], e.real if not real else e, out=b)
+                if not real:
+                    np.multiply(coef.imag[:, None], e.imag, out=w)
+                    np.subtract(b, w, out=b)
+                if full:
+                    acc += b
+                else:
+                    acc[live] += b
     y[:, 0] = ms.direct[rows]
     fb = np.flatnonzero(ms.fallback[rows])
     own = m - runs[:, -1]                              # a row's own points; the rest pads with t_end
