@@ -13,7 +13,8 @@ In ONE run (both sides see the same machine load), it times
 2. the python-control reference on the first ``--pc-samples`` of the same random samples
    (``bench_engine.python_control_loop``: feedback, poles, bandwidth, stability_margins, frequency
    response for the M-circle peak, step_info per sample);
-3. the default ``dlsq qualify`` (no overrides; target < 15 s wall).
+3. the default ``dlsq qualify`` (no overrides; target: no more wall time than 300 python-control
+   samples), with its configuration ID.
 
 It prints wall-clock and CPU time of each, the ratio (target >= 300x), the load average before and
 after and the core count: the machine may be shared, so compare the ratio (same load on both sides),
@@ -25,6 +26,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import json
 import os
 import sys
 import tempfile
@@ -83,9 +85,10 @@ def main(argv=None) -> int:
         python_control_loop(rig, x)
         d = _clock()
         size = (tmp / "large" / "results.json").stat().st_size + (tmp / "large" / "report.html").stat().st_size
-        wd = cd = None
+        wd = cd = config = None
         if not args.no_default:
             wd, cd, _ = timed_qualify(tmp / "default")
+            config = json.loads((tmp / "default" / "results.json").read_text(encoding="utf-8"))["configuration_id"]
     n = args.large - args.small
     pc_wall = ((b[0] - a[0]) + (d[0] - c[0])) / (2 * len(x))
     pc_cpu = ((b[1] - a[1]) + (d[1] - c[1])) / (2 * len(x))
@@ -98,7 +101,8 @@ def main(argv=None) -> int:
           f"{1e3 * pc_cpu:.3f} ms/sample CPU")
     print(f"ratio: {pc_wall / q_wall:.0f}x wall, {pc_cpu / q_cpu:.0f}x CPU (target >= 300x)")
     if wd is not None:
-        print(f"default dlsq qualify: {wd:.2f} s wall, {cd:.2f} s CPU (target < 15 s wall)")
+        print(f"default dlsq qualify: {wd:.2f} s wall, {cd:.2f} s CPU = {wd / pc_wall:.0f} python-control samples "
+              f"of wall time (target <= 300); configuration ID {config}")
     print(f"load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     return 0
 
