@@ -164,3 +164,27 @@ def test_informative_and_unapplied_waiver_on_the_command_line(tmp_path):
     doc = json.loads((out / "results.json").read_text())
     info = {e["id"]: e["informative"] for e in doc["requirements"]}
     assert info == {"DLS-TIM-002": True, "DLS-FRQ-002": False}
+
+
+def test_the_engine_reuses_the_declared_set_only_when_it_is_the_same_files(tmp_path):
+    # qualify() hands describe() the set it qualifies as the rig's declared set only when the
+    # declared folder holds exactly those files, byte for byte; the record is the same either way
+    import dataclasses
+
+    from dlsq.verification.engine import _same_as_declared
+
+    rig = load_rig()
+    shipped = load_requirements(SHIPPED_REQUIREMENTS_DIR)
+    assert _same_as_declared(rig, shipped) is shipped
+    assert describe(rig, shipped, declared_set=shipped) == describe(rig, shipped)
+    assert _same_as_declared(rig, load_requirements(_copy_shipped(tmp_path / "copy"))) is None   # another folder
+    folder = _copy_shipped(tmp_path / "own")
+    own = dataclasses.replace(rig, requirements=str(folder))
+    reqs = load_requirements(folder)
+    assert _same_as_declared(own, reqs) is reqs
+    f = folder / "DLS-FRQ-001.yaml"
+    f.write_text(f.read_text().replace("value: 35", "value: 3"))          # changed after it was read
+    assert _same_as_declared(own, reqs) is None
+    (folder / "DLS-FRQ-001.yaml").unlink()
+    assert _same_as_declared(own, reqs) is None
+    assert _same_as_declared(rig, tuple(shipped)) is None                  # no files: nothing to compare
