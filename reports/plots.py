@@ -16,7 +16,7 @@ import re
 
 import numpy as np
 
-__all__ = ["svg", "FigurePool", "bode_figure", "nichols_figure", "step_figure", "scatter_figure", "VERTEX_STYLES"]
+__all__ = ["svg", "bode_figure", "nichols_figure", "step_figure", "scatter_figure", "VERTEX_STYLES"]
 
 # 8 vertices: colour AND line style differ, so the plots read in black and white too.
 _COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf")
@@ -33,6 +33,9 @@ _RC = {
     "lines.linewidth": 1.2,
     "figure.dpi": 100,
     "savefig.dpi": 100,
+    # titles at the top of their axes (no axes here has tick labels on top): a fixed position
+    # spares matplotlib's search for one clear of top decorations at every draw
+    "axes.titley": 1.0,
 }
 
 
@@ -94,6 +97,29 @@ def _limit_label(lim: dict, what: str) -> str:
     return f"{lim['id']}: {what} {lim.get('op') or ''} {float(lim['value']):g} {lim.get('unit') or ''}".strip()
 
 
+_SUPERSCRIPT = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079")
+
+
+def _decade_label(v: float, _pos=None) -> str:
+    """0.01 .. 1000 as plain numbers, other decades as 10 with a superscript exponent (text, not mathtext)."""
+    if v <= 0 or not math.isfinite(v):
+        return ""
+    e = round(math.log10(v))
+    return f"{v:g}" if -2 <= e <= 3 else "10" + str(e).translate(_SUPERSCRIPT)
+
+
+def _plain_log_ticks(*axes) -> None:
+    """Decade labels of log axes as plain numbers (0.1, 1, 10, 100) instead of 10^n, minor ticks at
+    2 and 5 times each decade: the decades as before, without a mathtext layout per label and
+    without the 8 minor tick objects per decade (most of a log axis's drawing cost)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    for a in axes:
+        a.set_major_formatter(FuncFormatter(_decade_label))
+        a.set_minor_locator(LogLocator(base=10.0, subs=(2.0, 5.0)))
+        a.set_minor_formatter(NullFormatter())
+
+
 @_with_rc
 def bode_figure(ev: dict, limits: dict | None = None) -> str:
     """Closed-loop |T| (dB) vs frequency: vertices, sample envelope, T_L and T_U (paper Fig. 7),
@@ -127,6 +153,7 @@ def bode_figure(ev: dict, limits: dict | None = None) -> str:
     ax.set_ylabel("|T(jω)| (dB)")
     top = ax.secondary_xaxis("top", functions=(lambda f: f * 2 * math.pi, lambda w: w / (2 * math.pi)))
     top.set_xlabel("frequency (rad/s)")
+    _plain_log_ticks(ax.xaxis, top.xaxis)
     fig.suptitle("(a) closed-loop magnitude |T| = |F L/(1+L)|", fontsize=9, y=0.995, va="top")
     ax.legend(loc="lower left", ncol=3, fontsize=6.5)
     # (b) the excursion outside the tracking bounds, on its own scale
@@ -152,6 +179,7 @@ def bode_figure(ev: dict, limits: dict | None = None) -> str:
     ax2.set_xlim(hz[0], hz[-1])
     ax2.set_ylim(min(-6.0, lim_db - 3.0), max(peak, lim_db) + 0.6)
     ax2.set_xlabel("frequency (Hz)")
+    _plain_log_ticks(ax2.xaxis)
     ax2.set_ylabel("outside T_L..T_U (dB)")
     ax2.set_title("(b) excursion outside the tracking bounds: max(T_L − |T|, |T| − T_U), > 0 is outside",
                   fontsize=9)
@@ -246,65 +274,11 @@ def step_figure(ev: dict, limits: dict | None = None) -> str:
     return svg(fig, "step")
 
 
-class FigurePool:
-    """Figures shared by the plots of one report: the per-requirement scatter figures all have the
-    same shape, so one figure per panel count is drawn, saved and cleared for the next requirement
-    (its axes and tick objects are reused: creating them is most of a small figure's cost).  The
-    output equals a fresh figure's up to the reuse itself; a report renders its scatters in record
-    order, so the same record still gives the same bytes."""
+def scatter_figure(rid: str, data: dict, worst: dict | None = None) -> str:
+    """The metric against each uncertain parameter, one panel per parameter, with the limit and the
+    worst case; the points as one raster image inside the vector axes.  Written as SVG directly
+    (:mod:`reports.scatter_plot`): a report draws one per sampled requirement, and a matplotlib
+    figure's fixed cost was most of the report's time."""
+    from .scatter_plot import scatter_svg
 
-    def __init__(self):
-        self._figs: dict = {}
-
-    def scatter_axes(self, n: int):
-        if n not in self._figs:
-            self._figs[n] = _figure(7.2, 2.7, ncols=n, top=0.82, bottom=0.18, left=0.09, right=0.98)
-        fig, axes = self._figs[n]
-        from matplotlib.transforms import Bbox
-
-        for ax in axes:                # back to empty axes: artists, legend, labels, data limits
-            for artist in [*ax.collections, *ax.lines]:
-                artist.remove()
-            if ax.get_legend() is not None:
-                ax.get_legend().remove()
-            ax.set_xlabel("")
-            ax.set_ylabel("")
-            ax.dataLim.set(Bbox.null())
-            ax.ignore_existing_data_limits = True
-            ax.set_autoscale_on(True)
-        return fig, axes
-
-
-@_with_rc
-def scatter_figure(rid: str, data: dict, worst: dict | None = None, pool: FigurePool | None = None) -> str:
-    """The metric against each uncertain parameter, one panel per parameter, with the limit: one
-    point collection per panel, rasterized (inside the vector axes) above 150 points.  ``pool``:
-    share the figure with the report's other scatter plots (:class:`FigurePool`)."""
-    params = data["parameters"]
-    v = _f(data["metric"])
-    valid = np.asarray(data["valid"], dtype=bool) & np.isfinite(v)
-    if pool is not None:
-        fig, axes = pool.scatter_axes(len(params))
-    else:
-        fig, axes = _figure(7.2, 2.7, ncols=len(params), top=0.82, bottom=0.18, left=0.09, right=0.98)
-    raster = v.size > 150          # many points: raster markers inside vector axes (size)
-    for ax, p in zip(axes, params):
-        x = _f(p["values"])
-        ax.scatter(x[valid], v[valid], s=6, marker="o", color="#1f77b4", alpha=0.6, linewidths=0,
-                   rasterized=raster, label="sample")
-        if data.get("limit") is not None:
-            ax.axhline(float(data["limit"]), color="black", linestyle="--", linewidth=1.2,
-                       label=f"limit {data.get('op') or ''} {float(data['limit']):g}")
-        if worst and p["name"] in worst and worst.get("value") is not None:
-            ax.plot([worst[p["name"]]], [worst["value"]], marker="*", markersize=11, color="#d62728",
-                    markeredgecolor="black", linestyle="none", label="worst case")
-        ax.set_xlabel(f"{p['label']} ({p['unit']})")
-        ax.autoscale_view()
-    axes[0].set_ylabel(f"{data.get('check') or 'metric'} ({data.get('unit') or ''})")
-    axes[0].legend(loc="upper right", fontsize=6.5)
-    shown, total = data.get("samples_shown"), data.get("samples_total")
-    subset = ""
-    if shown and total and shown < total:
-        subset = f"\n{shown} of {total} samples shown (extremes, failing, even stride)"
-    fig.suptitle(f"{rid}: metric against each uncertain parameter{subset}", fontsize=8.5)
-    return svg(fig, f"scatter-{rid}")
+    return scatter_svg(rid, data, worst, f=_f)

@@ -35,6 +35,8 @@ MODAL_AMPLIFICATION_LIMIT = 1e4
 MODAL_Y0_TOLERANCE = 1e-9
 #: a mode bounded by less than this fraction of |T(0)| (times its bound) at a time is skipped there
 NEGLIGIBLE_MODE = 1e-13
+#: points per block of :meth:`ModalStep.at` (a block holds points x modes complex terms)
+_AT_POINTS = 32768
 
 
 def _polyval_rows(coefs: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -90,30 +92,42 @@ class ModalStep:
         rows = np.asarray(rows, dtype=int)
         t = np.asarray(t, dtype=float)
         out = np.zeros(t.shape) if derivative else np.array(self.final_value[rows], dtype=float)
-        for k in range(self.poles.shape[1]):
-            pk, ck = self.poles[rows, k], self.amplitudes[rows, k]
-            m = ck != 0
-            if tau is not None:
-                m &= t < tau[rows, k]
-            if not m.any():
-                continue
-            idx = np.flatnonzero(m)
-            p, c, tt = pk[idx], ck[idx], t[idx]
-            if derivative:
-                c = c * p
-            real = p.imag == 0
-            val = np.empty(idx.size)
-            with np.errstate(under="ignore", over="ignore"):
-                val[real] = c[real].real * np.exp(p[real].real * tt[real])
-                cz = ~real
-                val[cz] = (c[cz] * np.exp(p[cz] * tt[cz])).real
-            out[idx] += val
+        for a in range(0, t.size, _AT_POINTS):
+            self._add_modes(out[a:a + _AT_POINTS], rows[a:a + _AT_POINTS], t[a:a + _AT_POINTS], derivative,
+                            None if tau is None else tau)
         if not derivative:
             out[t == 0] = self.direct[rows[t == 0]]
         fb = self.fallback[rows]
         if fb.any():
             out[fb] = self._expm_points(rows[fb], t[fb], derivative)
         return out
+
+    def _add_modes(self, out, rows, t, derivative, tau):
+        """out += sum_k Re(c_k exp(p_k t)) (c_k p_k for dy/dt), mode by mode in column order, over
+        all points at once: a (points x modes) block instead of one pass per mode.  A real mode's
+        term is c_k exp(p_k t) in real arithmetic; a skipped term (padding, negligible) adds 0."""
+        p, c = self.poles[rows], self.amplitudes[rows]
+        live = c != 0
+        if tau is not None:
+            live &= t[:, None] < tau[rows]
+        if not live.any():
+            return
+        if derivative:
+            c = c * p
+        real = p.imag == 0
+        with np.errstate(under="ignore", over="ignore", invalid="ignore"):
+            term = np.where(real, c.real * np.exp(p.real * t[:, None]), 0.0)
+            cz = live & ~real
+            if cz.any():
+                term[cz] = (c[cz] * np.exp(p[cz] * np.broadcast_to(t[:, None], p.shape)[cz])).real
+        term[~live] = 0.0
+        for k in range(term.shape[1]):      # the modes added in order, as one mode at a time would
+            out += term[:, k]
+
+    def points(self, rows, *, derivative: bool = False) -> "PointEvaluator":
+        """``f(t, idx=None)`` = :meth:`at` (rows[idx], t) with the rows' modes gathered once: the
+        refinements evaluate the same rows at new times many times."""
+        return PointEvaluator(self, np.asarray(rows, dtype=int), derivative)
 
     def _expm_points(self, rows, t, derivative):
         out = np.empty(t.shape)
@@ -140,13 +154,44 @@ class ModalStep:
 
     def response(self, t) -> np.ndarray:
         """y(t), (n, m); ``t`` shared (m,) or per row (n, m), seconds."""
+        if np.ndim(t) == 1:
+            return self._shared_grid(np.asarray(t, dtype=float), False)
         rows, tf, shape = self._grid(t)
         return self.at(rows, tf).reshape(shape)
 
     def derivative(self, t) -> np.ndarray:
         """dy/dt (the impulse response for t > 0), (n, m), 1/s."""
+        if np.ndim(t) == 1:
+            return self._shared_grid(np.asarray(t, dtype=float), True)
         rows, tf, shape = self._grid(t)
         return self.at(rows, tf, derivative=True).reshape(shape)
+
+    def _shared_grid(self, t: np.ndarray, derivative: bool) -> np.ndarray:
+        """:meth:`at` on every row at the shared times ``t``, mode by mode on (rows x times) blocks
+        with the same arithmetic as :meth:`at` (the same values), without its flat point lists."""
+        n, m = len(self), t.size
+        out = np.zeros((n, m)) if derivative else np.repeat(np.asarray(self.final_value, float)[:, None], m, axis=1)
+        block = max(1, _AT_POINTS * 8 // max(m, 1))
+        with np.errstate(under="ignore", over="ignore", invalid="ignore"):
+            for a in range(0, n, block):
+                sl = slice(a, min(a + block, n))
+                o = out[sl]
+                for k in range(self.poles.shape[1]):
+                    p, c = self.poles[sl, k], self.amplitudes[sl, k]
+                    if derivative:
+                        c = c * p
+                    live = c != 0
+                    r = np.flatnonzero(live & (p.imag == 0))
+                    z = np.flatnonzero(live & (p.imag != 0))
+                    if r.size:
+                        o[r] += c[r].real[:, None] * np.exp(p[r].real[:, None] * t[None, :])
+                    if z.size:
+                        o[z] += (c[z][:, None] * np.exp(p[z][:, None] * t[None, :])).real
+        if not derivative:
+            out[:, t == 0] = self.direct[:, None]
+        for r in np.flatnonzero(self.fallback):
+            out[r] = self.at(np.full(m, r), t, derivative=derivative)
+        return out
 
     def envelope(self, t) -> np.ndarray:
         """Upper bound on |y(tau) - T(0)| for all tau >= t: sum_k |c_k| exp(Re p_k t), (n, m).
@@ -154,6 +199,42 @@ class ModalStep:
         rows, tf, shape = self._grid(t)
         out = self.bound(rows, tf).reshape(shape)
         out[self.fallback] = np.inf
+        return out
+
+
+class PointEvaluator:
+    """:meth:`ModalStep.at` on fixed rows (one time per row) at changing times: the same values,
+    the per-row mode data (poles, amplitudes, which modes live, which are real) gathered once."""
+
+    def __init__(self, ms: ModalStep, rows: np.ndarray, derivative: bool):
+        self.ms, self.rows, self.derivative = ms, rows, derivative
+        p, c = ms.poles[rows], ms.amplitudes[rows]
+        self.live = c != 0
+        self.p, self.c = p, (c * p if derivative else c)
+        self.real = p.imag == 0
+        self.cplx = self.live & ~self.real
+        self.base = None if derivative else np.asarray(ms.final_value[rows], dtype=float)
+        self.fallback = ms.fallback[rows]
+
+    def __call__(self, t, idx=None) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        sel = (lambda a: a) if idx is None else (lambda a: a[idx])
+        p, c, live, real, cz = sel(self.p), sel(self.c), sel(self.live), sel(self.real), sel(self.cplx)
+        out = np.zeros(t.shape) if self.derivative else np.array(sel(self.base), dtype=float)
+        if live.any():
+            with np.errstate(under="ignore", over="ignore", invalid="ignore"):
+                term = np.where(real, c.real * np.exp(p.real * t[:, None]), 0.0)
+                if cz.any():
+                    term[cz] = (c[cz] * np.exp(p[cz] * np.broadcast_to(t[:, None], p.shape)[cz])).real
+            term[~live] = 0.0
+            for k in range(term.shape[1]):
+                out += term[:, k]
+        rows = sel(self.rows)
+        if not self.derivative:
+            out[t == 0] = self.ms.direct[rows[t == 0]]
+        fb = sel(self.fallback)
+        if fb.any():
+            out[fb] = self.ms._expm_points(rows[fb], t[fb], self.derivative)
         return out
 
 
