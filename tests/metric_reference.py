@@ -107,8 +107,8 @@ def _fr_gcd(a, b):
 
 def _fr(x):
     """An mpf as the exact Fraction it is."""
-    man, exp = mp.mpf(x).man_exp
-    return Fraction(man) * Fraction(2) ** exp
+    sign, man, exp, _ = mp.mpf(x)._mpf_               # (man_exp drops the sign)
+    return (-1) ** sign * Fraction(int(man)) * Fraction(2) ** exp
 
 
 def _squarefree(c):

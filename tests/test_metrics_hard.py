@@ -470,3 +470,23 @@ def test_command_overshoot_peak_before_the_first_grid_point():
     assert r.valid[0] and rel_close(r.value[0], 100 * (0.005959615973688326694 - 1), 1e-9)
     assert rel_close(r.extra["peak_time_s"][0], 0.4117147878762254466, 1e-9)
     assert H.check_step(None, None, pre=(loop, pre)) == ([], [])
+
+
+@pytest.mark.parametrize("a,c", [(2, 6), (3, 5), (1, 7), (5, 11)])
+@pytest.mark.parametrize("k,w0", [(0.375, 1.0), (0.375, 8.0), (0.25, 0.25), (0.25, 64.0)])
+def test_phase_with_a_triple_root_at_minus_180(a, c, k, w0):
+    # L = -k (s^2 + a s + 1)(s^2 + c s + 1)/(s^2 + b s + 1)^2 in units of w0, b = 2ac/(a+c) (exact): the
+    # phase passes -180 deg at w0 with zero slope (an inflection: a triple root of the phase-crossing
+    # polynomial) where |L| = k ac/b^2, so the gain margin is -20 log10(k ac/b^2) there, below the
+    # -20 log10 k of w = 0 (k ac/b^2 < 1 for these k); the reference's exact square-free path (Fractions)
+    # must keep the root's sign. A triple root is located to ~eps^(1/3): ``at`` to 1e-4
+    b = 2.0 * a * c / (a + c)
+
+    def sc(p):
+        return np.asarray(p, float) * w0 ** np.arange(len(p))
+    num, den = -k * np.polymul(sc([1, a, 1]), sc([1, c, 1])), np.polymul(sc([1, b, 1]), sc([1, b, 1]))
+    want = -20.0 * math.log10(k * a * c / b ** 2)
+    assert ref.gain_margin(num, den)[0] == pytest.approx(want, rel=1e-12)
+    r = one("gain_margin", (num, den))
+    assert r.valid[0] and rel_close(r.value[0], want, 1e-9) and rel_close(r.at[0], w0, 1e-4)
+    assert H.check_frequency(num, den) == []
