@@ -146,6 +146,24 @@ def cancelled_cluster_loops(draw):
 
 
 @st.composite
+def prefilters(draw):
+    """(fn, fd): a pre-filter F of one of five shapes (lag, lead, resonant pair with damping down to
+    0.003, notch of damping 1e-3..0.1, double lag) at 3-3000 rad/s, DC gain 1, 0.98, 1.02 or -1."""
+    kind = draw(st.sampled_from(["lag", "lead", "pair", "notch", "lag2"]))
+    w = 10 ** draw(st.floats(0.5, 3.5))
+    g = draw(st.sampled_from([1.0, 0.98, 1.02, -1.0]))
+    if kind == "lag":
+        return g * np.array([1.0]), np.array([1.0 / w, 1.0])
+    if kind == "lead":
+        return g * np.array([1.0 / w, 1.0]), np.array([1.0 / (5.0 * w), 1.0])
+    if kind == "pair":
+        return g * np.array([1.0]), pair(w, 10 ** draw(st.floats(-2.5, -0.3)))
+    if kind == "notch":
+        return g * pair(w, 10 ** draw(st.floats(-3.0, -1.0))), pair(w, 0.7)
+    return g * np.array([1.0]), np.polymul([1.0 / w, 1.0], [1.0 / (3.0 * w), 1.0])
+
+
+@st.composite
 def wide_time_scale_closed_loops(draw):
     """(tn, td): a fast pole (1e2-1e4 rad/s) with a slow pair 0.1-30 rad/s, damped either so lightly
     (zeta 1e-7 .. 2e-6) that the kernel must refuse its grid, or zeta 3e-4 .. 0.1 (the reference's

@@ -490,3 +490,18 @@ def test_phase_with_a_triple_root_at_minus_180(a, c, k, w0):
     r = one("gain_margin", (num, den))
     assert r.valid[0] and rel_close(r.value[0], want, 1e-9) and rel_close(r.at[0], w0, 1e-4)
     assert H.check_frequency(num, den) == []
+
+
+@family(10)
+@given(H.resonant_loops(), H.prefilters())
+def test_family_prefiltered_bandwidth_and_tracking(loop, pre):
+    # the factor-wise path of T = F L/(1+L): resonant loops with a lag, lead, resonant, notch or double-lag
+    # pre-filter (DC gain +-1, 0.98, 1.02) against the reference's T built from the exact factors
+    num, den = loop
+    if not H.reference_stable(num, den, pre[1]) or ref.min_relative_damping(num, den, pre[1]) < 1e-6:
+        return
+    for metric, want in (("bandwidth", ref.bandwidth_hz(num, den, pre)),
+                         ("tracking_envelope", ref.envelope_db(num, den, pre, H.LOWER, H.UPPER, 200.0))):
+        kw = {"lower": H.LOWER, "upper": H.UPPER} if metric == "tracking_envelope" else {}
+        r = evaluate(metric, open_loop=(num, den), prefilter=pre, **kw)
+        assert r.valid[0] and H.close(float(r.value[0]), want, H.FREQ_TOL, 1e-6), (metric, r.value[0], want)
