@@ -505,3 +505,14 @@ def test_family_prefiltered_bandwidth_and_tracking(loop, pre):
         kw = {"lower": H.LOWER, "upper": H.UPPER} if metric == "tracking_envelope" else {}
         r = evaluate(metric, open_loop=(num, den), prefilter=pre, **kw)
         assert r.valid[0] and H.close(float(r.value[0]), want, H.FREQ_TOL, 1e-6), (metric, r.value[0], want)
+
+
+def test_a_flat_gain_crossing_far_below_the_poles_is_kept():
+    # L = 31622778.34/((s + 1e4)(s + 3162.3)): |L(0)| = 1 + 5.5e-8, a gain crossing near 1 rad/s where
+    # log|L| has slope 1.1e-7 and its float rounding (~2e-15) moves the float root by ~2e-8: the 40-digit
+    # re-decision of a crossing flat at |L| = 1 must widen its bracket beyond that (it once dropped it: +inf)
+    loop = ([31622778.34093648], [1.0, 1.3162277660168380e+04, 3.1622776601683795e+07])
+    want = ref.phase_margin(*loop)
+    assert want == pytest.approx(179.976151906, abs=1e-8)
+    r = one("phase_margin", loop)
+    assert r.valid[0] and rel_close(r.value[0], want, 1e-9)

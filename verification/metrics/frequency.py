@@ -175,14 +175,18 @@ def _with_touching(num, den, n, cr, modal):
 
 #: relative offset of the probes either side of a gain crossing; a crossing whose probes both have
 #: |log |L|| within FLAT_LOG of 0 (|L| within a few ulps of 1 over that distance) is re-decided in
-#: 40 digits (``frequency_axis._gain_changes_sign``)
+#: 40 digits (``frequency_axis._gain_changes_sign``) over the brackets x (1 -/+ d), d in FLAT_BRACKETS:
+#: where |L| is that flat, the float root itself is uncertain by ~(rounding of log|N|, log|D|)/slope,
+#: which can exceed the first probe offset
 FLAT_PROBE = 1e-8
 FLAT_LOG = 64.0 * np.finfo(float).eps
+FLAT_BRACKETS = (1e-8, 1e-6, 1e-4, 1e-2)
 
 
 def _drop_unresolved(num, den, cr):
     """The gain crossings ``cr`` without those that are not sign changes of |N|^2 - |D|^2 in 40
-    digits, tested only where |L| is flat at 1 to float precision (see FLAT_PROBE)."""
+    digits over any of the brackets FLAT_BRACKETS, tested only where |L| is flat at 1 to float
+    precision (see FLAT_PROBE)."""
     if cr.rows.size == 0:
         return cr
     a, b = cr.w * (1.0 - FLAT_PROBE), cr.w * (1.0 + FLAT_PROBE)
@@ -190,7 +194,9 @@ def _drop_unresolved(num, den, cr):
     lb = _logabs(num, cr.rows, b, True) - _logabs(den, cr.rows, b, True)
     keep = np.ones(cr.rows.size, dtype=bool)
     for k in np.flatnonzero((np.abs(la) <= FLAT_LOG) & (np.abs(lb) <= FLAT_LOG)):
-        keep[k] = _gain_changes_sign(num, den, int(cr.rows[k]), float(a[k]), float(b[k]))
+        x = float(cr.w[k])
+        keep[k] = any(_gain_changes_sign(num, den, int(cr.rows[k]), x * (1.0 - d), x * (1.0 + d))
+                      for d in FLAT_BRACKETS)
     return Crossings(cr.rows[keep], cr.w[keep], cr.rising[keep])
 
 
