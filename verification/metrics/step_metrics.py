@@ -46,12 +46,13 @@ def _start_slope(ms: ModalStep, rows: np.ndarray, s: np.ndarray, dz0: np.ndarray
     todo = np.abs(dz0) <= START_SLOPE_ZERO * np.sum(np.abs(c * p), axis=1)
     todo &= live.any(axis=1)
     pk = p.copy()
-    for _ in range(1, p.shape[1] + 1):
+    for _ in range(2 * p.shape[1]):          # pairs are one mode: the relative degree is <= 2 modes
         if not todo.any():
             break
-        pk = pk * p
-        v = np.sum(c * pk, axis=1).real
-        found = todo & (np.abs(v) > START_SLOPE_ZERO * np.sum(np.abs(c * pk), axis=1))
+        with np.errstate(over="ignore", invalid="ignore"):        # p^m of fast poles may overflow: not found
+            pk = pk * p
+            v = np.sum(c * pk, axis=1).real
+            found = todo & (np.abs(v) > START_SLOPE_ZERO * np.sum(np.abs(c * pk), axis=1))
         out[found] = s[found] * np.sign(v[found]) * np.finfo(float).tiny
         todo &= ~found
     return out
