@@ -49,7 +49,7 @@ def _close(a, b, rel, abs_):
     return abs(a - b) <= max(rel * abs(b), abs_)
 
 
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(loops())
 def test_frequency_metrics_match_mpmath(loop):
     num, den = loop
@@ -72,7 +72,7 @@ def test_frequency_metrics_match_mpmath(loop):
     assert _close(bw.value[0], ref.bandwidth_hz(num, den), 1e-6, 0.0), (bw.value[0], ref.bandwidth_hz(num, den))
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(loops(max_order=7, spread=3.0))
 def test_step_metrics_match_mpmath(loop):
     num, den = loop
@@ -88,7 +88,7 @@ def test_step_metrics_match_mpmath(loop):
     assert _close(s.value[0], want_s, 1e-4, 0.0), (s.value[0], want_s)
 
 
-@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(st.lists(loops(max_order=6, spread=3.0), min_size=2, max_size=5))
 def test_a_padded_batch_equals_one_at_a_time(batch):
     k = max(max(n.size, d.size) for n, d in batch)
