@@ -178,9 +178,9 @@ def _with_touching(num, den, n, cr, modal):
 #: 40 digits (``frequency_axis._gain_changes_sign``) over the brackets x (1 -/+ d), d in FLAT_BRACKETS:
 #: where |L| is that flat, the float root itself is uncertain by ~(rounding of log|N|, log|D|)/slope,
 #: which can exceed the first probe offset
-FLAT_PROBE = 1e-8
-FLAT_LOG = 64.0 * np.finfo(float).eps
 FLAT_BRACKETS = (1e-8, 1e-6, 1e-4, 1e-2)
+FLAT_PROBE = FLAT_BRACKETS[0]
+FLAT_LOG = 64.0 * np.finfo(float).eps
 
 
 def _drop_unresolved(num, den, cr):

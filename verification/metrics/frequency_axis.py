@@ -116,6 +116,14 @@ def _near_axis_phase_crossing(num, den, row, w):
 TOUCH_DIGITS = 30
 
 
+def _gain_gap(cn, cd, x):
+    """(|cn(jx)|^2 - |cd(jx)|^2, |cn(jx)|^2 + |cd(jx)|^2) for mp coefficient lists, at the working
+    precision: the sign of |L| - 1 and its scale."""
+    jx = mp.mpc(0, x)
+    a2, b2 = abs(_mp_ev(cn, jx)) ** 2, abs(_mp_ev(cd, jx)) ** 2
+    return a2 - b2, a2 + b2
+
+
 def _touch_point(num, den, row, w):
     """Decide, in AXIS_DIGITS digits, a stationary point of |L| = |num/den| found near ``w`` (rad/s)
     where |L| = 1 to float precision: the frequency of a double root of g(w) = |num(jw)|^2 -
@@ -128,12 +136,7 @@ def _touch_point(num, den, row, w):
     pair of crossings, the nearer one bisected."""
     with mp.workdps(AXIS_DIGITS):
         cn, cd = _mp_row(num, row), _mp_row(den, row)
-
-        def parts(x):
-            jx = mp.mpc(0, x)
-            a, b = _mp_ev(cn, jx), _mp_ev(cd, jx)
-            return abs(a) ** 2 - abs(b) ** 2, abs(a) ** 2 + abs(b) ** 2
-
+        parts = lambda x: _gain_gap(cn, cd, x)              # noqa: E731
         g = lambda x: parts(x)[0]                            # noqa: E731
         x = mp.mpf(w)
         for _ in range(60):
@@ -177,11 +180,8 @@ def _gain_changes_sign(num, den, row, a, b):
     |L| = 1: a loop with |L| constant a few ulps from 1 has no crossing at all)."""
     with mp.workdps(AXIS_DIGITS):
         cn, cd = _mp_row(num, row), _mp_row(den, row)
-        vals = []
-        for x in (a, b):
-            jx = mp.mpc(0, x)
-            vals.append(abs(_mp_ev(cn, jx)) ** 2 - abs(_mp_ev(cd, jx)) ** 2)
-        return vals[0] != 0 and vals[1] != 0 and (vals[0] > 0) != (vals[1] > 0)
+        ga, gb = _gain_gap(cn, cd, a)[0], _gain_gap(cn, cd, b)[0]
+        return ga != 0 and gb != 0 and (ga > 0) != (gb > 0)
 
 
 def _exact_abs2_u(c):
