@@ -5,29 +5,31 @@
 
 In ONE run (both sides see the same machine load), it times
 
-1. ``dlsq qualify --samples SMALL`` and ``dlsq qualify --samples LARGE`` (the real command, in-process:
-   engine, worst-case searches, integrated simulations, evidence, report.html, results.json,
-   junit.xml, atomic write); the qualification-level cost per sample is
+1. ``dlsq qualify --samples SMALL`` and ``dlsq qualify --samples LARGE``, each as a user runs it:
+   a fresh ``python -m dlsq qualify`` process (imports, engine, certificates, worst-case searches,
+   integrated simulations, evidence, report.html, results.json, junit.xml, atomic write; nothing
+   cached from an earlier run); the qualification-level cost per sample is
    (T(LARGE) - T(SMALL)) / (LARGE - SMALL): every analysis requirement draws that many more samples,
-   everything else (simulations, searches, fixed figures) cancels;
+   everything else (imports, simulations, searches, fixed figures) cancels;
 2. the python-control reference on the first ``--pc-samples`` of the same random samples
    (``bench_engine.python_control_loop``: feedback, poles, bandwidth, stability_margins, frequency
    response for the M-circle peak, step_info per sample);
-3. the default ``dlsq qualify`` (no overrides; target: no more wall time than 300 python-control
-   samples), with its configuration ID.
+3. the default ``dlsq qualify`` (no overrides), also a fresh process (target: no more wall time
+   than 300 python-control samples), with its configuration ID.
 
-It prints wall-clock and CPU time of each, the ratio (target >= 300x), the load average before and
-after and the core count: the machine may be shared, so compare the ratio (same load on both sides),
-not absolute times across runs.  Order: SMALL, reference, LARGE, reference again, default; the
-reference is the mean of its two passes, bracketing the large run in time.
+``--jobs N`` is passed to every ``dlsq qualify`` (default: the command's own default, every
+available core).  It prints wall-clock and CPU time of each (CPU: the process and its workers),
+the ratio (target >= 300x), the load average before and after and the core count: the machine may
+be shared, so compare the ratio (same load on both sides), not absolute times across runs.
+Order: SMALL, reference, LARGE, reference again, default; the reference is the mean of its two
+passes, bracketing the large run in time.
 """
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io
 import json
 import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -40,7 +42,6 @@ from bench_engine import python_control_loop, threads_note  # noqa: E402
 
 from dlsq import models  # noqa: E402
 from dlsq.verification import sampling  # noqa: E402
-from dlsq.cli import main as dlsq_main  # noqa: E402
 
 
 def _clock():
@@ -48,15 +49,17 @@ def _clock():
 
 
 def timed_qualify(out: Path, *extra: str) -> tuple[float, float, int]:
-    """(wall s, CPU s, exit code) of one in-process ``dlsq qualify``."""
-    sink_out, sink_err = io.StringIO(), io.StringIO()
-    a = _clock()
-    with contextlib.redirect_stdout(sink_out), contextlib.redirect_stderr(sink_err):
-        code = dlsq_main(["qualify", "--out", str(out), *extra])
-    b = _clock()
-    if code not in (0, 1):
-        raise SystemExit(f"dlsq qualify {' '.join(extra)} exited {code}:\n{sink_err.getvalue()}")
-    return b[0] - a[0], b[1] - a[1], code
+    """(wall s, CPU s of the process and its workers, exit code) of one fresh ``dlsq qualify`` process."""
+    before = os.times()
+    a = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "dlsq", "qualify", "--quiet", "--out", str(out), *extra],
+                          capture_output=True, text=True)
+    b = time.perf_counter()
+    after = os.times()
+    if done.returncode not in (0, 1):
+        raise SystemExit(f"dlsq qualify {' '.join(extra)} exited {done.returncode}:\n{done.stderr}")
+    cpu = (after.children_user - before.children_user) + (after.children_system - before.children_system)
+    return b - a, cpu, done.returncode
 
 
 def main(argv=None) -> int:
@@ -66,28 +69,31 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--pc-samples", type=int, default=200, help="samples of the python-control reference")
     ap.add_argument("--no-default", action="store_true", help="skip timing the default dlsq qualify")
+    ap.add_argument("--jobs", type=int, default=None, help="passed to dlsq qualify --jobs (default: its own)")
     args = ap.parse_args(argv)
     rig = models.load_rig()
     scope = {"nominal": False, "vertices": False, "grid": 0, "random": args.pc_samples, "seed": args.seed}
     x = np.asarray(sampling.scope_samples(rig, scope).samples, dtype=float)   # = the qualify draws' prefix
-    print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}; {threads_note()}")
+    print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}; {threads_note()}; "
+          f"dlsq qualify --jobs {args.jobs if args.jobs is not None else 'default'}")
     with tempfile.TemporaryDirectory(prefix="bench-qualify-") as tmp:
         tmp = Path(tmp)
         # warm-up, untimed: imports, first-call caches, matplotlib font cache
-        timed_qualify(tmp / "warm", "--samples", "20", "--seed", str(args.seed))
+        jobs = () if args.jobs is None else ("--jobs", str(args.jobs))
+        timed_qualify(tmp / "warm", "--samples", "20", "--seed", str(args.seed), *jobs)
         python_control_loop(rig, x[:10])
-        ws, cs, _ = timed_qualify(tmp / "small", "--samples", str(args.small), "--seed", str(args.seed))
+        ws, cs, _ = timed_qualify(tmp / "small", "--samples", str(args.small), "--seed", str(args.seed), *jobs)
         a = _clock()
         python_control_loop(rig, x)
         b = _clock()
-        wl, cl, _ = timed_qualify(tmp / "large", "--samples", str(args.large), "--seed", str(args.seed))
+        wl, cl, _ = timed_qualify(tmp / "large", "--samples", str(args.large), "--seed", str(args.seed), *jobs)
         c = _clock()
         python_control_loop(rig, x)
         d = _clock()
         size = (tmp / "large" / "results.json").stat().st_size + (tmp / "large" / "report.html").stat().st_size
         wd = cd = config = None
         if not args.no_default:
-            wd, cd, _ = timed_qualify(tmp / "default")
+            wd, cd, _ = timed_qualify(tmp / "default", *jobs)
             config = json.loads((tmp / "default" / "results.json").read_text(encoding="utf-8"))["configuration_id"]
     n = args.large - args.small
     pc_wall = ((b[0] - a[0]) + (d[0] - c[0])) / (2 * len(x))

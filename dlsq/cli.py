@@ -125,6 +125,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "reviewed, approved, distribution); without it the report is an uncontrolled copy")
     q.add_argument("--quiet", action="store_true", help="no progress on stderr (default: live on a terminal, "
                    "a line every 5 s after the first 10 s elsewhere)")
+    q.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
+                   help="worker processes for the requirements, evidence and consistency analysis (default: "
+                   "the cores available; 1: all in this process); the record is the same for any N")
     q.set_defaults(func=_cmd_qualify)
 
     sw = sub.add_parser("sweep", help="qualify every combination of --grid values (rig variants); write "
@@ -195,6 +198,7 @@ def _cmd_qualify(args, argv) -> int:
     from dlsq.models import load_rig
 
     from dlsq.verification.engine import qualify
+    from dlsq.verification.engine.parallel import available_jobs
     from dlsq.verification.record.junit import junit_xml
     from dlsq.output import check_output_dir, sha256_bytes, write_output
     from dlsq.progress import Progress
@@ -246,7 +250,8 @@ def _cmd_qualify(args, argv) -> int:
     q = qualify(rig, reqs, samples=args.samples, seed=args.seed, waivers=waivers,
                 progress=progress.requirement if progress else None,
                 chunk_progress=progress.chunk if progress else None,
-                command_line=["dlsq", *argv], extra_inputs=extra, input_warnings=warnings)
+                command_line=["dlsq", *argv], extra_inputs=extra, input_warnings=warnings,
+                jobs=args.jobs if args.jobs is not None else available_jobs())
     if baseline is not None:
         from dlsq.verification.record.diff import compare
 

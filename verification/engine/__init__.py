@@ -32,6 +32,7 @@ from dlsq.verification import cache as _cache
 from dlsq.verification import consistency as _consistency
 from dlsq.verification import evidence as _evidence
 from dlsq.verification import worst_case as _worst_case
+from dlsq.verification.engine import parallel as _parallel
 from dlsq.verification.engine import requirement
 from dlsq.verification.engine.requirement import (CHUNK_SAMPLES, INDEPENDENCE_RTOL, PLOT_SAMPLES, SEARCH_STARTS,
                                                   display_sample, effective_requirement, evaluate_requirement,
@@ -158,12 +159,93 @@ def _summary_of(o: Outcome) -> Outcome:
     return dataclasses.replace(o, message=_summary.message(o))
 
 
+#: scheduling order of the parallel parts (longest first; the results do not depend on it): the
+#: certified time-domain requirements, the simulation requirements (one part: they share the
+#: simulations), the rig-only evidence, the tracking envelope, the consistency analysis, the rest
+_PART_ORDER = {"time": 0, "simulation": 1, "producer": 2, "tracking_envelope": 3, "analyse": 4}
+
+
+def _parallel_parts(reqs, collect_evidence: bool, default_collect: bool, rig) -> list[tuple]:
+    """(order, kind, payload) parts of a parallel run (see :func:`_evaluate_parallel`)."""
+    from dlsq.verification.catalog import get_check
+
+    parts, sims = [], []
+    for req in reqs:
+        if req.verification.method == "decomposition":
+            continue
+        try:
+            kind = get_check(req.verification.check).kind
+        except Exception:          # an unknown check: evaluate_requirement records the error
+            kind = ""
+        if kind == "simulation":
+            sims.append(req)
+            continue
+        key = req.verification.check if req.verification.check in _PART_ORDER else kind
+        parts.append((_PART_ORDER.get(key, 5), "requirements", (req,)))
+    if sims:
+        parts.append((_PART_ORDER["simulation"], "requirements", tuple(sims)))
+    if collect_evidence and default_collect:
+        for key, (name, producer) in _evidence.default_producers(rig).items():
+            parts.append((_PART_ORDER["producer"], "producer", (key, name, producer)))
+    if collect_evidence:
+        parts.append((_PART_ORDER["analyse"], "analyse", None))
+    return sorted(parts, key=lambda p: p[0])      # stable: the set's order within a class
+
+
+def _evaluate_parallel(rig, reqs, jobs, progress, chunk_progress, collect_evidence, default_collect, analyse,
+                       **kw) -> tuple[dict, dict]:
+    """The requirements' outcomes, and the evidence producers / consistency analysis as computed
+    by ``jobs`` workers: ``{"producers": {key: (name, function returning the worker's result)},
+    "analyse": Done}``."""
+    parts = _parallel_parts(reqs, collect_evidence, default_collect, rig)
+    n = len(reqs)
+    finished = [0]
+
+    def work(part):
+        _, kind, payload = part
+        if kind == "requirements":
+            out = []
+            for req in payload:
+                step = None if chunk_progress is None else (lambda d, t, rid=req.id: chunk_progress(rid, d, t))
+                out.append(evaluate_requirement(rig, req, progress=step, **kw))
+            return out
+        if kind == "producer":
+            return payload[2](rig)
+        return list(analyse(rig, reqs))
+
+    def done(i, d):
+        _, kind, payload = parts[i]
+        if kind == "requirements" and progress is not None:
+            for req in payload:
+                finished[0] += 1
+                progress(finished[0], n, req.id)
+
+    results = _parallel.run(work, parts, jobs, done)
+    outcomes, early, producers = {}, {}, {}
+    for (_, kind, payload), d in zip(parts, results):
+        if kind == "requirements":
+            for req, o in zip(payload, d.value()):
+                outcomes[req.id] = o
+        elif kind == "producer":
+            # evidence.collect records a producer's failure as a note, as if it had raised there
+            producers[payload[0]] = (payload[1], lambda _rig, d=d: d.value())
+        else:
+            early["analyse"] = d
+    if collect_evidence and default_collect:
+        early["producers"] = producers
+    for req in reqs:                  # decomposition requirements: progress as in the sequential run
+        if req.verification.method == "decomposition" and progress is not None:
+            finished[0] += 1
+            progress(finished[0], n, req.id)
+    return outcomes, early
+
+
 def qualify(rig, requirements, *, samples: int | None = None, seed: int | None = None, waivers=(),
             today=None, progress: Callable[[int, int, str], None] | None = None,
             command_line: Iterable[str] | None = None, extra_inputs: dict | None = None,
             collect_evidence: bool = True, search: Callable | None = None,
             collect: Callable | None = None, analyse: Callable | None = None,
-            certify: bool = True,
+            certify: bool = True, jobs: int = 1,
             chunk_progress: Callable[[str, int, int], None] | None = None,
             input_warnings: Iterable = ()) -> Qualification:
     """Qualify ``rig`` against ``requirements`` (a :class:`RequirementSet` or requirements in order).
@@ -187,6 +269,9 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     :func:`verification.evidence.collect`, :func:`verification.consistency.analyse`).
     ``certify=False`` skips the certificates (``verification.certify``): verdicts then rest on
     sampling and search alone.
+    ``jobs`` > 1 evaluates the requirements, the rig-only evidence and the consistency analysis in
+    that many forked worker processes (:mod:`verification.engine.parallel`); the record is the same
+    (``progress`` is then called as each requirement finishes, in the order they finish).
     """
     search = search or _worst_case.search
     collect = collect or _evidence.collect
@@ -196,15 +281,24 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     n = len(reqs)
     if n == 0:                         # an empty set would read "qualified": never a pass
         raise ValueError("qualify: no requirements to evaluate (an empty requirement set is never a pass)")
+    jobs = int(jobs)
+    if jobs < 1:
+        raise ValueError(f"qualify: jobs must be at least 1. Found: {jobs}")
     outcomes: dict[str, Outcome] = {}
+    early: dict = {}                   # evidence producers / consistency computed by the workers
     with _cache.run_cache():           # closed-loop poles / step responses shared by the checks
-        for k, req in enumerate(reqs):
-            if progress is not None:
-                progress(k + 1, n, req.id)
-            if req.verification.method != "decomposition":
-                step = None if chunk_progress is None else (lambda d, t, rid=req.id: chunk_progress(rid, d, t))
-                outcomes[req.id] = evaluate_requirement(rig, req, samples=samples, seed=seed, search=search,
-                                                        certify=certify, progress=step)
+        if jobs > 1 and _parallel.fork_available():
+            outcomes, early = _evaluate_parallel(rig, reqs, jobs, progress, chunk_progress, collect_evidence,
+                                                 collect is _evidence.collect, analyse, samples=samples, seed=seed,
+                                                 search=search, certify=certify)
+        else:
+            for k, req in enumerate(reqs):
+                if progress is not None:
+                    progress(k + 1, n, req.id)
+                if req.verification.method != "decomposition":
+                    step = None if chunk_progress is None else (lambda d, t, rid=req.id: chunk_progress(rid, d, t))
+                    outcomes[req.id] = evaluate_requirement(rig, req, samples=samples, seed=seed, search=search,
+                                                            certify=certify, progress=step)
 
     def children(rid):
         return [r for r in reqs if rid in r.derived_from]
@@ -276,13 +370,17 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     if collect_evidence:
         try:
             # the documents as evaluated: --samples/--seed overrides applied to their scopes
-            evidence = collect(rig, tuple(effective_requirement(r, samples, seed) for r in reqs), ordered)
+            effective = tuple(effective_requirement(r, samples, seed) for r in reqs)
+            if "producers" in early:     # the rig-only producers ran in the workers
+                evidence = collect(rig, effective, ordered, producers=early["producers"])
+            else:
+                evidence = collect(rig, effective, ordered)
         except Exception as exc:  # plot data decides no verdict: record the failure, keep the verdicts
             warnings.append(f"evidence not collected: {type(exc).__name__}: {exc}")
             evidence = {"error": warnings[-1]}
     if collect_evidence:
         try:
-            consistency = list(analyse(rig, reqs))
+            consistency = list(early["analyse"].value()) if "analyse" in early else list(analyse(rig, reqs))
         except Exception as exc:  # findings inform the reader, they decide no verdict
             warnings.append(f"consistency not analysed: {type(exc).__name__}: {exc}")
             consistency = [{"error": warnings[-1]}]

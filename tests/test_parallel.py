@@ -1,0 +1,88 @@
+"""Parallel qualification (verification.engine.parallel): the same record for any number of jobs."""
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from dlsq.models import load_rig
+from dlsq.verification.engine import parallel, qualify
+from dlsq.verification.requirements import SHIPPED_REQUIREMENTS_DIR, load_requirements
+
+needs_fork = pytest.mark.skipif(not parallel.fork_available(), reason="no fork start method on this platform")
+
+
+def _square(x):
+    if x == 3:
+        raise ValueError("three is refused")
+    return x * x, os.getpid()
+
+
+class _Unpicklable(Exception):
+    def __reduce__(self):
+        raise TypeError("not picklable")
+
+
+def _raise_unpicklable(x):
+    raise _Unpicklable(f"part {x}")
+
+
+@pytest.mark.parametrize("jobs", [1, 2, 3])
+def test_results_in_part_order_and_errors_reraised(jobs):
+    seen = []
+    out = parallel.run(_square, list(range(6)), jobs, lambda i, d: seen.append(i))
+    assert sorted(seen) == list(range(6))
+    for i, d in enumerate(out):
+        if i == 3:
+            with pytest.raises(ValueError, match="three is refused"):
+                d.value()
+        else:
+            assert d.value()[0] == i * i
+
+
+@needs_fork
+def test_parts_run_in_forked_workers():
+    pids = {d.value()[1] for d in parallel.run(_square, [0, 1, 2, 4, 5], 2)}
+    assert os.getpid() not in pids
+    assert all(d.value()[1] == os.getpid() for d in parallel.run(_square, [0, 1], 1))
+
+
+@needs_fork
+def test_unpicklable_exception_becomes_runtime_error_with_its_text():
+    (d,) = parallel.run(_raise_unpicklable, [7], 2)[:1]
+    with pytest.raises(RuntimeError, match=r"_Unpicklable: part 7"):
+        d.value()
+
+
+def test_jobs_below_one_is_an_error():
+    with pytest.raises(ValueError, match="jobs must be at least 1"):
+        parallel.run(_square, [1], 0)
+
+
+def _stable(record: dict):
+    """The record without what legitimately differs between two runs (clock times)."""
+    if isinstance(record, dict):
+        return {k: _stable(v) for k, v in record.items() if k not in ("duration_s", "started_at", "finished_at")}
+    if isinstance(record, list):
+        return [_stable(v) for v in record]
+    return record
+
+
+@needs_fork
+def test_qualify_record_is_the_same_for_one_and_two_jobs():
+    """Every verdict, worst value, certificate, evidence and consistency finding: same JSON."""
+    rig, reqs = load_rig(), load_requirements(SHIPPED_REQUIREMENTS_DIR)
+    progress = []
+    one = qualify(rig, reqs, samples=40, seed=3, jobs=1).to_json()
+    two = qualify(rig, reqs, samples=40, seed=3, jobs=2,
+                  progress=lambda i, n, rid: progress.append((i, n, rid))).to_json()
+    assert _stable(one) == _stable(two)
+    assert [p[0] for p in progress] == list(range(1, len(reqs) + 1))
+    assert sorted(p[2] for p in progress) == sorted(r.id for r in reqs)
+    assert any(r.get("certificate") for r in two["requirements"])       # certificates were compared too
+    assert two["evidence"].get("integrated_simulation") and two["consistency"] is not None
+
+
+def test_qualify_rejects_jobs_below_one():
+    with pytest.raises(ValueError, match="jobs must be at least 1"):
+        qualify(load_rig(), load_requirements(SHIPPED_REQUIREMENTS_DIR), jobs=0)
