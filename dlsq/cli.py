@@ -200,7 +200,7 @@ def _cmd_qualify(args, argv) -> int:
     from dlsq.verification.engine import qualify
     from dlsq.verification.engine.parallel import available_jobs
     from dlsq.verification.record.junit import junit_xml
-    from dlsq.output import check_output_dir, sha256_bytes, write_output
+    from dlsq.output import check_output_dir, json_text, sha256_bytes, write_output
     from dlsq.progress import Progress
     from dlsq.verification.requirements import load_requirements
 
@@ -268,7 +268,7 @@ def _cmd_qualify(args, argv) -> int:
     files["report.html"] = _render_html(record).encode("utf-8")
     outputs["report.html"] = sha256_bytes(files["report.html"])
     record["outputs"] = dict(outputs)
-    results = json.dumps(record, indent=2, allow_nan=False) + "\n"
+    results = json_text(record) + "\n"
     files["results.json"] = results.encode("utf-8")
 
     for w in q.configuration.get("warnings", ()):

@@ -8,6 +8,7 @@ and a failure between them restores the previous folder.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import shutil
 import tempfile
@@ -15,7 +16,7 @@ from pathlib import Path
 
 from dlsq.models.errors import InputError
 
-__all__ = ["write_output", "check_output_dir", "sha256_bytes", "OUTPUT_FILES"]
+__all__ = ["write_output", "check_output_dir", "sha256_bytes", "OUTPUT_FILES", "json_text"]
 
 #: The files a qualification writes; a target folder holding anything else is not replaced.
 OUTPUT_FILES = frozenset({"results.json", "junit.xml", "report.html"})
@@ -23,6 +24,50 @@ OUTPUT_FILES = frozenset({"results.json", "junit.xml", "report.html"})
 
 def sha256_bytes(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
+
+
+#: one-line encoder of scalars and flat arrays (the C encoder: ``indent`` would select the slow
+#: pure-Python one for the whole document)
+_LINE = json.JSONEncoder(allow_nan=False, separators=(", ", ": "))
+_NESTED = (dict, list, tuple)
+
+
+def json_text(obj, indent: int = 2) -> str:
+    """``obj`` as JSON (no NaN/inf: ValueError), objects and nested arrays indented ``indent`` per
+    level, each array of scalars on one line.  ``json.loads`` of it equals ``obj`` (keys in order);
+    only the layout differs from ``json.dumps(obj, indent=indent)``, at a tenth of its cost on a
+    results.json of a few MB (most of which is flat arrays of plot evidence)."""
+    out: list[str] = []
+
+    def emit(o, level: int) -> None:
+        if isinstance(o, dict):
+            if not o:
+                out.append("{}")
+                return
+            if not all(isinstance(k, str) for k in o):
+                # json's own key conversion (numbers, booleans, None) for the rare non-string key
+                o = json.loads(_LINE.encode(o))
+            pad = "\n" + " " * (indent * (level + 1))
+            out.append("{")
+            for j, (k, v) in enumerate(o.items()):
+                out.append(("," if j else "") + pad + _LINE.encode(k) + ": ")
+                emit(v, level + 1)
+            out.append("\n" + " " * (indent * level) + "}")
+        elif isinstance(o, (list, tuple)):
+            if not any(isinstance(v, _NESTED) for v in o):
+                out.append(_LINE.encode(o))
+                return
+            pad = "\n" + " " * (indent * (level + 1))
+            out.append("[")
+            for j, v in enumerate(o):
+                out.append(("," if j else "") + pad)
+                emit(v, level + 1)
+            out.append("\n" + " " * (indent * level) + "]")
+        else:
+            out.append(_LINE.encode(o))
+
+    emit(obj, 0)
+    return "".join(out)
 
 
 def _as_bytes(content) -> bytes:

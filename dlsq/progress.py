@@ -51,5 +51,8 @@ class Progress:
         self._emit(f"{label} {done}/{total}", final=self.tty and done >= total)
 
     def chunk(self, rid: str, done: int, total: int) -> None:
+        """A chunk of ``rid`` done; in a parallel run (``--jobs``) it is called in the worker, which
+        does not know the run's count of finished requirements: the line then names ``rid`` alone."""
         i, n, _ = self.where
-        self._emit(f"[{i}/{n}] {rid:<20} {done}/{total} samples", final=self.tty and i == n and done == total)
+        head = f"[{i}/{n}] " if n else ""
+        self._emit(f"{head}{rid:<20} {done}/{total} samples", final=self.tty and n > 0 and i == n and done == total)

@@ -23,9 +23,6 @@ from collections import OrderedDict
 from dataclasses import dataclass, field, fields
 
 import numpy as np
-import scipy.linalg
-import scipy.sparse
-from scipy.integrate import solve_ivp
 
 from .integrated import F, XV, integrated_model
 from .nonlinear import servo_valve_flow, spool_limit
@@ -208,6 +205,8 @@ def simulate_force_source(rig, samples, lag_s: float, *, duration_s: float = DEF
 
 def _propagate(model, steps: int, dt_s: float, command_g: float) -> np.ndarray:
     """Exact ZOH propagation of x' = A x + b n_cmd from x(0) = 0: states (n, steps, N)."""
+    import scipy.linalg        # here, not at import: only the simulations need it (CLI start-up time)
+
     n, N = model.a.shape[0], model.n_states
     aug = np.zeros((n, N + 1, N + 1))
     aug[:, :N, :N] = model.a * dt_s
@@ -257,6 +256,9 @@ def _simulate_nonlinear(rig, x, duration_s, dt_s, command_g, rtol, atol) -> Simu
 
 
 def _radau(rig, model, lin_states, t, command_g, rtol, atol):
+    import scipy.sparse        # here, not at import: scipy.integrate/sparse cost ~0.3 s of every CLI start
+    from scipy.integrate import solve_ivp
+
     act = rig.actuator
     n, N = model.a.shape[0], model.n_states
     a = model.a

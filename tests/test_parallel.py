@@ -86,3 +86,14 @@ def test_qualify_record_is_the_same_for_one_and_two_jobs():
 def test_qualify_rejects_jobs_below_one():
     with pytest.raises(ValueError, match="jobs must be at least 1"):
         qualify(load_rig(), load_requirements(SHIPPED_REQUIREMENTS_DIR), jobs=0)
+
+
+def test_chunk_progress_in_a_worker_names_the_requirement_without_a_stale_count():
+    import io
+
+    from dlsq.progress import Progress
+
+    out = io.StringIO()
+    Progress(out, tty=True).chunk("DLS-FRQ-006", 5000, 10200)       # a worker's copy: no requirement seen
+    assert "DLS-FRQ-006" in out.getvalue() and "5000/10200 samples" in out.getvalue()
+    assert "[0/0]" not in out.getvalue()

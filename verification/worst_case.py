@@ -17,7 +17,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize
 
 from dlsq.models.servo_valve import as_samples
 from dlsq.verification.checks.poles import rightmost_closed_loop_pole
@@ -92,6 +91,8 @@ def search(check, rig, *, target: str, options: dict | None = None, sense: str,
     1e-4 of the box.  The ordering of "worse" is in the module docstring.  Deterministic: same
     inputs, same result.  ``check`` is a ``CheckSpec`` (``verification.registry.get_check``).
     """
+    import scipy.optimize      # here, not at import: ~0.15 s of every CLI start, and most runs never search
+
     if sense not in ("min", "max"):
         raise ValueError(f"search: sense must be 'min' or 'max'. Found: {sense!r}")
     x0 = as_samples(starts)

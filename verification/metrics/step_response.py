@@ -21,7 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from dlsq.verification.metrics.polynomials import as_rows, degrees, pad_pair
 from dlsq.verification.metrics.roots import reference_frequency, roots_rows
@@ -130,6 +129,8 @@ class ModalStep:
         return PointEvaluator(self, np.asarray(rows, dtype=int), derivative)
 
     def _expm_points(self, rows, t, derivative):
+        import scipy.linalg      # here, not at import: only fallback rows need it (~0.2 s of every CLI start)
+
         out = np.empty(t.shape)
         for r in np.unique(rows):
             a, b, c, w0 = self.realisations[int(r)]
