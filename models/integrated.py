@@ -47,11 +47,33 @@ STATE_NAMES = _FIXED
 
 
 def _ss(tf) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """Controllable-canonical realisation of a RationalTF; (A, B, C, D)."""
-    from scipy.signal import tf2ss            # here, not at import: scipy.signal costs ~1 s to import
+    """Controllable-canonical realisation of a RationalTF; (A, B, C, D).
 
-    a, b, c, d = tf2ss(tf.num_array, tf.den_array)
-    return a, b[:, 0], c[0], float(d[0, 0])
+    The realisation of ``scipy.signal.tf2ss`` (controller canonical form after its ``normalize``:
+    leading zeros of the denominator dropped, both divided by its leading coefficient, leading
+    numerator coefficients of magnitude <= 1e-14 dropped), written out here because importing
+    scipy.signal costs ~0.5 s of every qualification that simulates; tests/test_sim_model.py checks
+    it equals tf2ss's output exactly."""
+    num = np.atleast_1d(np.asarray(tf.num_array, dtype=float))
+    den = np.atleast_1d(np.asarray(tf.den_array, dtype=float))
+    if not np.any(den != 0):
+        raise ValueError("Denominator must have at least one nonzero element.")
+    den = den[int(np.argmax(den != 0)):]
+    num, den = num / den[0], den / den[0]
+    lead = 0
+    while lead < num.size - 1 and abs(num[lead]) <= 1e-14:
+        lead += 1
+    num = num[lead:]
+    if num.size > den.size:
+        raise ValueError("Improper transfer function. `num` is longer than `den`.")
+    k = den.size
+    num = np.concatenate([np.zeros(k - num.size), num])
+    if k == 1:
+        return np.zeros((1, 1)), np.zeros(1), np.zeros(1), float(num[0])
+    a = np.vstack([-den[None, 1:], np.eye(k - 2, k - 1)])
+    b = np.eye(k - 1, 1)[:, 0]
+    c = num[1:] - num[0] * den[1:]
+    return a, b, c, float(num[0])
 
 
 @dataclass(frozen=True)

@@ -256,3 +256,44 @@ def test_force_loop_with_the_biproper_lead_controller_is_T():
     np.testing.assert_allclose(got, lead.frequency_response(x, W).closed_loop, rtol=1e-8)
     if lead.aircraft is not None:
         assert lead.aircraft == RIG.aircraft                            # same aircraft, other force loop
+
+
+_coef = st.floats(-1e3, 1e3, allow_nan=False).filter(lambda v: v == 0 or abs(v) > 1e-6)
+
+
+@given(st.lists(_coef, min_size=1, max_size=6), st.lists(_coef, min_size=1, max_size=7))
+@settings(max_examples=200, deadline=None)
+def test_controllable_canonical_realisation_is_scipy_tf2ss(num, den):
+    """models.integrated._ss writes out scipy.signal.tf2ss (not imported by the package for its
+    start-up cost): the same A, B, C, D bit for bit, and the same refusals."""
+    import warnings
+    from types import SimpleNamespace
+
+    from scipy.signal import tf2ss
+
+    from dlsq.models.integrated import _ss
+
+    tf = SimpleNamespace(num_array=np.array(num), den_array=np.array(den))
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ref = tf2ss(tf.num_array, tf.den_array)
+    except ValueError:
+        with pytest.raises(ValueError):
+            _ss(tf)
+        return
+    a, b, c, d = _ss(tf)
+    assert np.array_equal(a, ref[0]) and np.array_equal(b, ref[1][:, 0]) and np.array_equal(c, ref[2][0])
+    assert d == float(ref[3][0, 0])
+
+
+def test_realisation_of_the_rig_controller_and_prefilter_is_tf2ss():
+    from scipy.signal import tf2ss
+
+    from dlsq.models.integrated import _ss
+
+    rig = models.load_rig()
+    for tf in (rig.controller, rig.prefilter):
+        ref = tf2ss(tf.num_array, tf.den_array)
+        a, b, c, d = _ss(tf)
+        assert np.array_equal(a, ref[0]) and np.array_equal(c, ref[2][0]) and d == ref[3][0, 0]

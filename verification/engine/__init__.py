@@ -159,87 +159,6 @@ def _summary_of(o: Outcome) -> Outcome:
     return dataclasses.replace(o, message=_summary.message(o))
 
 
-#: scheduling order of the parallel parts (longest first; the results do not depend on it): the
-#: certified time-domain requirements, the simulation requirements (one part: they share the
-#: simulations), the rig-only evidence, the tracking envelope, the consistency analysis, the rest
-_PART_ORDER = {"time": 0, "simulation": 1, "producer": 2, "tracking_envelope": 3, "analyse": 4}
-
-
-def _parallel_parts(reqs, collect_evidence: bool, default_collect: bool, rig) -> list[tuple]:
-    """(order, kind, payload) parts of a parallel run (see :func:`_evaluate_parallel`)."""
-    from dlsq.verification.catalog import get_check
-
-    parts, sims = [], []
-    for req in reqs:
-        if req.verification.method == "decomposition":
-            continue
-        try:
-            kind = get_check(req.verification.check).kind
-        except Exception:          # an unknown check: evaluate_requirement records the error
-            kind = ""
-        if kind == "simulation":
-            sims.append(req)
-            continue
-        key = req.verification.check if req.verification.check in _PART_ORDER else kind
-        parts.append((_PART_ORDER.get(key, 5), "requirements", (req,)))
-    if sims:
-        parts.append((_PART_ORDER["simulation"], "requirements", tuple(sims)))
-    if collect_evidence and default_collect:
-        for key, (name, producer) in _evidence.default_producers(rig).items():
-            parts.append((_PART_ORDER["producer"], "producer", (key, name, producer)))
-    if collect_evidence:
-        parts.append((_PART_ORDER["analyse"], "analyse", None))
-    return sorted(parts, key=lambda p: p[0])      # stable: the set's order within a class
-
-
-def _evaluate_parallel(rig, reqs, jobs, progress, chunk_progress, collect_evidence, default_collect, analyse,
-                       **kw) -> tuple[dict, dict]:
-    """The requirements' outcomes, and the evidence producers / consistency analysis as computed
-    by ``jobs`` workers: ``{"producers": {key: (name, function returning the worker's result)},
-    "analyse": Done}``."""
-    parts = _parallel_parts(reqs, collect_evidence, default_collect, rig)
-    n = len(reqs)
-    finished = [0]
-
-    def work(part):
-        _, kind, payload = part
-        if kind == "requirements":
-            out = []
-            for req in payload:
-                step = None if chunk_progress is None else (lambda d, t, rid=req.id: chunk_progress(rid, d, t))
-                out.append(evaluate_requirement(rig, req, progress=step, **kw))
-            return out
-        if kind == "producer":
-            return payload[2](rig)
-        return list(analyse(rig, reqs))
-
-    def done(i, d):
-        _, kind, payload = parts[i]
-        if kind == "requirements" and progress is not None:
-            for req in payload:
-                finished[0] += 1
-                progress(finished[0], n, req.id)
-
-    results = _parallel.run(work, parts, jobs, done)
-    outcomes, early, producers = {}, {}, {}
-    for (_, kind, payload), d in zip(parts, results):
-        if kind == "requirements":
-            for req, o in zip(payload, d.value()):
-                outcomes[req.id] = o
-        elif kind == "producer":
-            # evidence.collect records a producer's failure as a note, as if it had raised there
-            producers[payload[0]] = (payload[1], lambda _rig, d=d: d.value())
-        else:
-            early["analyse"] = d
-    if collect_evidence and default_collect:
-        early["producers"] = producers
-    for req in reqs:                  # decomposition requirements: progress as in the sequential run
-        if req.verification.method == "decomposition" and progress is not None:
-            finished[0] += 1
-            progress(finished[0], n, req.id)
-    return outcomes, early
-
-
 def qualify(rig, requirements, *, samples: int | None = None, seed: int | None = None, waivers=(),
             today=None, progress: Callable[[int, int, str], None] | None = None,
             command_line: Iterable[str] | None = None, extra_inputs: dict | None = None,
@@ -288,7 +207,7 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     early: dict = {}                   # evidence producers / consistency computed by the workers
     with _cache.run_cache():           # closed-loop poles / step responses shared by the checks
         if jobs > 1 and _parallel.fork_available():
-            outcomes, early = _evaluate_parallel(rig, reqs, jobs, progress, chunk_progress, collect_evidence,
+            outcomes, early = _parallel.evaluate(rig, reqs, jobs, progress, chunk_progress, collect_evidence,
                                                  collect is _evidence.collect, analyse, samples=samples, seed=seed,
                                                  search=search, certify=certify)
         else:
