@@ -97,3 +97,20 @@ def test_chunk_progress_in_a_worker_names_the_requirement_without_a_stale_count(
     Progress(out, tty=True).chunk("DLS-FRQ-006", 5000, 10200)       # a worker's copy: no requirement seen
     assert "DLS-FRQ-006" in out.getvalue() and "5000/10200 samples" in out.getvalue()
     assert "[0/0]" not in out.getvalue()
+
+
+def test_parts_cover_every_requirement_once_and_keep_cache_sharers_together():
+    from dlsq.verification.engine.parallel import parts_of
+
+    rig, reqs = load_rig(), load_requirements(SHIPPED_REQUIREMENTS_DIR)
+    parts = parts_of(reqs, rig, True, True)
+    ids = [it[1].id for p in parts for it in p if it[0] == "requirement"]
+    expected = [r.id for r in reqs if r.verification.method != "decomposition"]
+    assert sorted(ids) == sorted(expected) and len(ids) == len(set(ids))
+    sims = [p for p in parts if any(it[0] == "requirement" and it[1].id.startswith("DLS-SIM") for it in p)]
+    assert len(sims) == 1                                   # the simulation requirements share one part
+    (qft,) = [p for p in parts if any(it[0] == "producer" and it[1] == "qft" for it in p)]
+    assert any(it[0] == "requirement" and it[1].verification.check == "qft_nominal_design" for it in qft)
+    assert sum(it[0] == "analyse" for p in parts for it in p) == 1
+    bare = parts_of(reqs, rig, False, True)                 # no evidence: requirements only
+    assert all(it[0] == "requirement" for p in bare for it in p)

@@ -108,80 +108,91 @@ def run(fn: Callable, parts: Sequence, jobs: int, on_done: Callable[[int, Done],
     return out
 
 
-#: scheduling order of the parallel parts (longest first; the results do not depend on it): the
-#: certified time-domain requirements, the simulation requirements (one part: they share the
-#: simulations), the rig-only evidence, the tracking envelope, the consistency analysis, the rest
-_PART_ORDER = {"time": 0, "simulation": 1, "producer": 2, "tracking_envelope": 3, "analyse": 4}
+#: Parts that share a cache are evaluated together, in one worker: the simulation requirements
+#: (the simulations of their scope, ``checks.simulation``), and the QFT design requirements with
+#: the report's QFT evidence (the templates, ``models.qft_templates``).  Key: check kind, or
+#: "producer:<evidence key>".
+_SHARED = {"simulation": "simulation", "design": "qft", "producer:qft": "qft"}
+#: scheduling order (longest first; the results do not depend on it): the certified time-domain
+#: requirements, the shared groups, the rig-only evidence, the tracking envelope, the consistency
+#: analysis, the rest
+_ORDER = {"time": 0, "simulation": 1, "qft": 1, "producer": 2, "tracking_envelope": 3, "analyse": 4}
 
 
-def _parallel_parts(reqs, collect_evidence: bool, default_collect: bool, rig) -> list[tuple]:
-    """(order, kind, payload) parts of a parallel run (see :func:`_evaluate_parallel`)."""
+def _kind(req) -> str:
     from dlsq.verification.catalog import get_check
 
-    parts, sims = [], []
-    for req in reqs:
+    try:
+        return get_check(req.verification.check).kind
+    except Exception:              # an unknown check: evaluate_requirement records the error
+        return ""
+
+
+def parts_of(reqs, rig, collect_evidence: bool, default_collect: bool) -> list[tuple]:
+    """The parts of a qualification, longest first: tuples of items ("requirement", req),
+    ("producer", key, name, function of the rig) or ("analyse",)."""
+    groups: dict = {}              # shared key or unique id -> (order, [items])
+
+    def add(key: str, order: int, item) -> None:
+        groups.setdefault(key, (order, []))[1].append(item)
+
+    for k, req in enumerate(reqs):
         if req.verification.method == "decomposition":
             continue
-        try:
-            kind = get_check(req.verification.check).kind
-        except Exception:          # an unknown check: evaluate_requirement records the error
-            kind = ""
-        if kind == "simulation":
-            sims.append(req)
-            continue
-        key = req.verification.check if req.verification.check in _PART_ORDER else kind
-        parts.append((_PART_ORDER.get(key, 5), "requirements", (req,)))
-    if sims:
-        parts.append((_PART_ORDER["simulation"], "requirements", tuple(sims)))
+        kind = _kind(req)
+        shared = _SHARED.get(kind)
+        order = _ORDER.get(shared or req.verification.check, _ORDER.get(kind, 5))
+        add(shared or f"requirement {k}", order, ("requirement", req))
     if collect_evidence and default_collect:
         for key, (name, producer) in evidence.default_producers(rig).items():
-            parts.append((_PART_ORDER["producer"], "producer", (key, name, producer)))
+            shared = _SHARED.get(f"producer:{key}")
+            add(shared or f"producer {key}", _ORDER.get(shared, _ORDER["producer"]), ("producer", key, name, producer))
     if collect_evidence:
-        parts.append((_PART_ORDER["analyse"], "analyse", None))
-    return sorted(parts, key=lambda p: p[0])      # stable: the set's order within a class
+        add("analyse", _ORDER["analyse"], ("analyse",))
+    ordered = sorted(groups.values(), key=lambda g: g[0])        # stable: first seen first within a class
+    return [tuple(items) for _, items in ordered]
 
 
 def evaluate(rig, reqs, jobs, progress, chunk_progress, collect_evidence, default_collect, analyse,
-                       **kw) -> tuple[dict, dict]:
+             **kw) -> tuple[dict, dict]:
     """The requirements' outcomes, and the evidence producers / consistency analysis as computed
     by ``jobs`` workers: ``{"producers": {key: (name, function returning the worker's result)},
-    "analyse": Done}``."""
-    parts = _parallel_parts(reqs, collect_evidence, default_collect, rig)
+    "analyse": Done}`` (producers in ``evidence.default_producers`` order)."""
+    parts = parts_of(reqs, rig, collect_evidence, default_collect)
     n = len(reqs)
     finished = [0]
 
-    def work(part):
-        _, kind, payload = part
-        if kind == "requirements":
-            out = []
-            for req in payload:
-                step = None if chunk_progress is None else (lambda d, t, rid=req.id: chunk_progress(rid, d, t))
-                out.append(requirement.evaluate_requirement(rig, req, progress=step, **kw))
-            return out
-        if kind == "producer":
-            return payload[2](rig)
+    def item(it):
+        if it[0] == "requirement":
+            req = it[1]
+            step = None if chunk_progress is None else (lambda d, t, rid=req.id: chunk_progress(rid, d, t))
+            return requirement.evaluate_requirement(rig, req, progress=step, **kw)
+        if it[0] == "producer":
+            return it[3](rig)
         return list(analyse(rig, reqs))
 
+    def work(part):                # each item's own result or exception
+        return [_capture(item, it) for it in part]
+
     def done(i, d):
-        _, kind, payload = parts[i]
-        if kind == "requirements" and progress is not None:
-            for req in payload:
+        for it in parts[i]:
+            if it[0] == "requirement" and progress is not None:
                 finished[0] += 1
-                progress(finished[0], n, req.id)
+                progress(finished[0], n, it[1].id)
 
     results = run(work, parts, jobs, done)
-    outcomes, early, producers = {}, {}, {}
-    for (_, kind, payload), d in zip(parts, results):
-        if kind == "requirements":
-            for req, o in zip(payload, d.value()):
-                outcomes[req.id] = o
-        elif kind == "producer":
-            # evidence.collect records a producer's failure as a note, as if it had raised there
-            producers[payload[0]] = (payload[1], lambda _rig, d=d: d.value())
-        else:
-            early["analyse"] = d
+    outcomes, early, produced = {}, {}, {}
+    for part, d in zip(parts, results):
+        for it, one in zip(part, d.value()):
+            if it[0] == "requirement":
+                outcomes[it[1].id] = one.value()
+            elif it[0] == "producer":
+                # evidence.collect records a producer's failure as a note, as if it had raised there
+                produced[it[1]] = (it[2], lambda _rig, one=one: one.value())
+            else:
+                early["analyse"] = one
     if collect_evidence and default_collect:
-        early["producers"] = producers
+        early["producers"] = {key: produced[key] for key in evidence.default_producers(rig) if key in produced}
     for req in reqs:                  # decomposition requirements: progress as in the sequential run
         if req.verification.method == "decomposition" and progress is not None:
             finished[0] += 1
