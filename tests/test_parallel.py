@@ -114,3 +114,25 @@ def test_parts_cover_every_requirement_once_and_keep_cache_sharers_together():
     assert sum(it[0] == "analyse" for p in parts for it in p) == 1
     bare = parts_of(reqs, rig, False, True)                 # no evidence: requirements only
     assert all(it[0] == "requirement" for p in bare for it in p)
+
+
+def _nested(x):
+    return [d.value() for d in parallel.run(_square, [x, x + 1], 2)]
+
+
+@needs_fork
+def test_a_run_inside_a_part_stays_in_its_worker():
+    out = [d.value() for d in parallel.run(_nested, [0, 4], 2)]
+    assert [[v for v, _ in r] for r in out] == [[0, 1], [16, 25]]
+    assert all(len({pid for _, pid in r}) == 1 for r in out)        # each nested run in one process
+
+
+def test_no_worker_processes_falls_back_to_one_process_with_a_warning(monkeypatch):
+    def refuse(*a, **k):
+        raise OSError("no semaphores")
+
+    monkeypatch.setattr(parallel, "ProcessPoolExecutor", refuse)
+    monkeypatch.setattr(parallel, "fork_available", lambda: True)
+    with pytest.warns(RuntimeWarning, match="no semaphores"):
+        out = parallel.run(_square, [1, 2], 2)
+    assert [d.value() for d in out] == [(1, os.getpid()), (4, os.getpid())]

@@ -23,6 +23,7 @@ from __future__ import annotations
 import multiprocessing as _mp
 import os
 import pickle
+import warnings
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
@@ -85,18 +86,27 @@ def run(fn: Callable, parts: Sequence, jobs: int, on_done: Callable[[int, Done],
     if jobs < 1:
         raise ValueError(f"jobs must be at least 1. Found: {jobs}")
     out: list[Done | None] = [None] * len(parts)
-    if jobs == 1 or len(parts) <= 1 or not fork_available():
+
+    def sequential() -> list:
         for i, part in enumerate(parts):
             out[i] = _capture(fn, part)
             if on_done is not None:
                 on_done(i, out[i])
         return out
-    if _WORK is not None:
-        raise RuntimeError("verification.engine.parallel.run is not reentrant")
+
+    # a run inside a part (a worker's own nested run) stays in its process
+    if jobs == 1 or len(parts) <= 1 or not fork_available() or _WORK is not None:
+        return sequential()
     _WORK = (fn, tuple(parts))
     try:
-        # the fork context forks every worker up front, before the executor starts its threads
-        with ProcessPoolExecutor(max_workers=min(jobs, len(parts)), mp_context=_mp.get_context("fork")) as ex:
+        try:
+            # the fork context forks every worker up front, before the executor starts its threads
+            pool = ProcessPoolExecutor(max_workers=min(jobs, len(parts)), mp_context=_mp.get_context("fork"))
+        except (OSError, ImportError, NotImplementedError) as exc:     # e.g. no working /dev/shm semaphores
+            warnings.warn(f"worker processes not available ({type(exc).__name__}: {exc}): the {len(parts)} "
+                          "parts run one after another in this process", RuntimeWarning, stacklevel=2)
+            return sequential()
+        with pool as ex:
             futures = {ex.submit(_in_worker, i): i for i in range(len(parts))}
             for f in as_completed(futures):
                 i = futures[f]
