@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .plots import VERTEX_STYLES, _f, _figure, _first, _limit_label, _with_rc, svg
+from .plots import VERTEX_STYLES, _f, _first, _limit_label
+from .svg_axes import Figure
 
 __all__ = ["series_figure", "integrated_figure", "qft_figure"]
 
@@ -37,7 +38,6 @@ def _series_items(data: dict):
     return t, out
 
 
-@_with_rc
 def series_figure(data: dict, title: str, salt: str) -> str | None:
     """Time histories of a loosely structured dict (``time_s`` + arrays of that length, or rows of
     them, e.g. one per vertex); used for the integrated simulation (paper Fig. 9)."""
@@ -48,24 +48,24 @@ def series_figure(data: dict, title: str, salt: str) -> str | None:
     units = data.get("units", {}) if isinstance(data.get("units"), dict) else {}
     labels = data.get("labels") if isinstance(data.get("labels"), list) else None
     h = 1.9 * len(items) + 0.6
-    fig, axes = _figure(7.2, h, nrows=len(items), left=0.12, top=1 - 0.45 / h, bottom=0.5 / h, hspace=0.15)
+    fig = Figure(7.2, h, salt)
+    axes = fig.subplots(len(items), left=0.12, top=1 - 0.45 / h, bottom=0.5 / h, hspace=0.15)
     for ax in axes[1:]:
-        ax.sharex(axes[0])
+        ax.sharex_with = axes[0]
     for ax, (name, rows) in zip(axes, items):
         for i, row in enumerate(rows):
             c, d = VERTEX_STYLES[i % len(VERTEX_STYLES)]
             lab = labels[i] if labels and rows.shape[0] == len(labels) else (None if rows.shape[0] == 1 else f"#{i}")
-            ax.plot(t, row, color=c if rows.shape[0] > 1 else "black", linestyle=d, linewidth=1.0, label=lab)
+            ax.plot(t, row, color=c if rows.shape[0] > 1 else "#000000", dash=d, lw=1.0, label=lab)
         unit = units.get(name.split(".")[-1], units.get(name, ""))
         ax.set_ylabel(f"{name}" + (f" ({unit})" if unit else ""), fontsize=8)
     if any(rows.shape[0] > 1 for _, rows in items) and labels:
         axes[0].legend(loc="best", ncol=4, fontsize=6.5)
     axes[-1].set_xlabel("time (s)")
     fig.suptitle(title, fontsize=9)
-    return svg(fig, salt)
+    return fig.svg()
 
 
-@_with_rc
 def integrated_figure(data: dict, limits: dict | None = None) -> str | None:
     """Aircraft-integrated simulation of ``models.simulate.simulation_evidence`` (paper Fig. 9), one
     colour/line style per extreme valve case: (a) normal load factor with the n_z settling band and
@@ -76,25 +76,26 @@ def integrated_figure(data: dict, limits: dict | None = None) -> str | None:
         return series_figure(data, "Integrated simulation", "integrated")
     t = _f(data["time_s"])
     units = data.get("units") or {}
-    fig, axes = _figure(7.2, 7.6, nrows=3, top=0.95, bottom=0.07, left=0.12, hspace=0.28)
+    fig = Figure(7.2, 7.6, "integrated")
+    axes = fig.subplots(3, top=0.95, bottom=0.07, left=0.12, hspace=0.28)
     for ax in axes[1:]:
-        ax.sharex(axes[0])
+        ax.sharex_with = axes[0]
     for i, c in enumerate(cases):
         col, dash = VERTEX_STYLES[i % len(VERTEX_STYLES)]
         lab = c.get("label", f"#{i}")
         if "nz_g" in c:
-            axes[0].plot(t, _f(c["nz_g"]), color=col, linestyle=dash, linewidth=1.0, label=lab)
+            axes[0].plot(t, _f(c["nz_g"]), color=col, dash=dash, lw=1.0, label=lab)
         if "ddv_deflection_deg" in c:
-            axes[1].plot(t, _f(c["ddv_deflection_deg"]), color=col, linestyle="-", linewidth=1.0)
+            axes[1].plot(t, _f(c["ddv_deflection_deg"]), color=col, dash="-", lw=1.0)
         if "load_actuator_deflection_deg" in c:
-            axes[1].plot(t, _f(c["load_actuator_deflection_deg"]), color=col, linestyle="--", linewidth=1.0)
+            axes[1].plot(t, _f(c["load_actuator_deflection_deg"]), color=col, dash="--", lw=1.0)
         if "moment_replicated_lbf_in" in c:
-            axes[2].plot(t, _f(c["moment_replicated_lbf_in"]), color=col, linestyle=dash, linewidth=1.0)
+            axes[2].plot(t, _f(c["moment_replicated_lbf_in"]), color=col, dash=dash, lw=1.0)
     _simulation_limits(axes, t, cases, data, limits)
     if "moment_demand_lbf_in" in cases[0]:
-        axes[2].plot(t, _f(cases[0]["moment_demand_lbf_in"]), color="black", linewidth=2.2, alpha=0.6,
+        axes[2].plot(t, _f(cases[0]["moment_demand_lbf_in"]), color="#000000", lw=2.2, alpha=0.6,
                      label=f"demanded ({cases[0].get('label', '#0')})")
-    if axes[2].get_legend_handles_labels()[0]:
+    if axes[2].has_entries():
         axes[2].legend(loc="lower right", fontsize=7)
     axes[0].set_ylabel(f"n_z ({units.get('nz_g', 'g')})")
     axes[0].set_title("(a) normal load factor")
@@ -104,7 +105,7 @@ def integrated_figure(data: dict, limits: dict | None = None) -> str | None:
     axes[2].set_ylabel(f"hinge moment ({units.get('moment_replicated_lbf_in', 'lbf*in')})")
     axes[2].set_title("(c) hinge moment: demanded (thick grey) and replicated per case")
     axes[2].set_xlabel("time (s)")
-    return svg(fig, "integrated")
+    return fig.svg()
 
 
 def _simulation_limits(axes, t, cases, data: dict, limits: dict | None) -> None:
@@ -118,31 +119,33 @@ def _simulation_limits(axes, t, cases, data: dict, limits: dict | None) -> None:
         band = float(o.get("band_pct", 5.0)) / 100.0 * abs(cmd)
         other = o.get("variant") not in (None, data.get("variant"))
         note = f" ({o['variant']} variant judged)" if other else ""
-        axes[0].axhspan(cmd - band, cmd + band, color="#2e7d32", alpha=0.12, linewidth=0,
+        axes[0].axhspan(cmd - band, cmd + band, color="#2e7d32", alpha=0.12,
                         label=f"{st['id']}: ±{o.get('band_pct', 5.0):g} % band{note}")
         if st.get("value") is not None:
-            axes[0].axvline(float(st["value"]), color="#2e7d32", linestyle="-.", linewidth=1.4,
+            axes[0].axvline(float(st["value"]), color="#2e7d32", dash="-.", lw=1.4,
                             label=_limit_label(st, "settling time"))
     pk = _first(limits, "hinge_moment_peak_error")
     if pk is not None and pk.get("value") is not None and "moment_demand_lbf_in" in cases[0]:
         dem = _f(cases[0]["moment_demand_lbf_in"])
         tol = float(pk["value"]) / 100.0 * float(np.nanmax(np.abs(dem)))
-        axes[2].fill_between(t, dem - tol, dem + tol, color="#b71c1c", alpha=0.12, linewidth=0,
+        axes[2].fill_between(t, dem - tol, dem + tol, color="#b71c1c", alpha=0.12,
                              label=f"{pk['id']}: ±{float(pk['value']):g} % of the peak demand "
                                    f"({cases[0].get('label', '#0')})")
 
 
+#: matplotlib's tab20 colours
+_TAB20 = ("#1f77b4", "#aec7e8", "#ff7f0e", "#ffbb78", "#2ca02c", "#98df8a", "#d62728", "#ff9896", "#9467bd",
+          "#c5b0d5", "#8c564b", "#c49c94", "#e377c2", "#f7b6d2", "#7f7f7f", "#c7c7c7", "#bcbd22", "#dbdb8d",
+          "#17becf", "#9edae5")
+
+
 def _qft_colours(n: int):
-    """``n`` colours a reader can tell apart (tab20's pairs interleaved: dark tones first), with
-    the line style cycling too; each bound is also labelled with its frequency on the plot."""
-    from matplotlib import colormaps
-
-    cmap = colormaps["tab20"]
+    """``n`` colours a reader can tell apart (tab20's pairs interleaved: dark tones first); each
+    bound is also labelled with its frequency on the plot."""
     order = list(range(0, 20, 2)) + list(range(1, 20, 2))
-    return [cmap(order[i % 20]) for i in range(n)]
+    return [_TAB20[order[i % 20]] for i in range(n)]
 
 
-@_with_rc
 def qft_figure(data: dict) -> str | None:
     """QFT evidence of ``models.qft.qft_evidence`` (paper Fig. 6): top, the plant templates at the
     template frequencies; bottom, the tracking bounds (solid), the 2 dB stability bounds (dashed,
@@ -151,16 +154,17 @@ def qft_figure(data: dict) -> str | None:
     tpls = [t for t in data.get("templates") or [] if isinstance(t, dict) and isinstance(t.get("boundary"), dict)]
     if not tpls:
         return None
-    fig, (ax1, ax2) = _figure(7.2, 8.4, nrows=2, top=0.96, bottom=0.06, hspace=0.22, right=0.93)
+    fig = Figure(7.2, 8.4, "qft")
+    ax1, ax2 = fig.subplots(2, top=0.96, bottom=0.06, hspace=0.22, right=0.93)
     omegas = [float(t.get("omega_rad_s", 0.0)) for t in tpls]
     colours = dict(zip(omegas, _qft_colours(len(omegas))))
     for t, w in zip(tpls, omegas):
         b = t["boundary"]
-        ax1.plot(_f(b.get("phase_deg", [])), _f(b.get("mag_db", [])), color=colours[w], linewidth=1.0,
+        ax1.plot(_f(b.get("phase_deg", [])), _f(b.get("mag_db", [])), color=colours[w], lw=1.0,
                  label=f"{w:g} rad/s")
         nom = t.get("nominal") or {}
         if "phase_deg" in nom:
-            ax1.plot([nom["phase_deg"]], [nom["mag_db"]], marker="o", markersize=3, color=colours[w])
+            ax1.plot([nom["phase_deg"]], [nom["mag_db"]], marker="o", ms=3, color=colours[w], line=False)
     ax1.set_xlabel("phase of P(jω) (deg)")
     ax1.set_ylabel("|P(jω)| (dB)")
     ax1.set_title("Plant templates at the template frequencies (dot: nominal plant)")
@@ -169,7 +173,7 @@ def qft_figure(data: dict) -> str | None:
     for tb in data.get("tracking_bounds") or []:
         w = float(tb.get("omega_rad_s", 0.0))
         ph, bd = _f(tb["phase_deg"]), _f(tb["bound_db"])
-        ax2.plot(ph, bd, color=colours.get(w, "black"), linewidth=1.2)
+        ax2.plot(ph, bd, color=colours.get(w, "#000000"), lw=1.2)
         ok = np.isfinite(ph) & np.isfinite(bd) & (ph >= -360.0) & (ph <= 0.0) & (bd >= -40.0) & (bd <= 50.0)
         if ok.any():                   # where the bound leaves the chart on the right
             i = int(np.flatnonzero(ok)[np.argmax(ph[ok])])
@@ -178,34 +182,32 @@ def qft_figure(data: dict) -> str | None:
     y_prev = -np.inf
     for y, w in sorted(edge):
         y_prev = max(y, y_prev + 2.8)
-        ax2.annotate(f"{w:g}", (0.0, y_prev), xytext=(3, 0), textcoords="offset points", fontsize=6,
-                     color=colours.get(w, "black"), ha="left", va="center", annotation_clip=False)
+        ax2.text(0.0, y_prev, f"{w:g}", dx=3, fontsize=6, color=colours.get(w, "#000000"), ha="left", va="center")
     if edge:
-        ax2.annotate("ω_T, rad/s", (0.0, 50.0), xytext=(3, 2), textcoords="offset points", fontsize=6,
-                     ha="left", va="bottom", annotation_clip=False)
+        ax2.text(0.0, 50.0, "ω_T, rad/s", dx=3, dy=2, fontsize=6, ha="left", va="bottom")
     for sb in data.get("stability_bounds") or []:
         w = float(sb.get("omega_rad_s", 0.0))
         for seg in sb.get("segments") or []:
             ph = _f(seg["phase_deg"])
-            ax2.plot(ph, _f(seg["upper_db"]), color=colours.get(w, "black"), linestyle="--", linewidth=0.9)
-            ax2.plot(ph, _f(seg["lower_db"]), color=colours.get(w, "black"), linestyle="--", linewidth=0.9)
+            ax2.plot(ph, _f(seg["upper_db"]), color=colours.get(w, "#000000"), dash="--", lw=0.9)
+            ax2.plot(ph, _f(seg["lower_db"]), color=colours.get(w, "#000000"), dash="--", lw=0.9)
     mc = data.get("m_circle") or {}
     if "phase_deg" in mc:
-        ax2.plot(_f(mc["phase_deg"]), _f(mc.get("mag_db", mc.get("magnitude_db", []))), color="black",
-                 linestyle=":", linewidth=1.2, label=f"{mc.get('m_db', 2):g} dB M-circle")
+        ax2.plot(_f(mc["phase_deg"]), _f(mc.get("mag_db", mc.get("magnitude_db", []))), color="#000000",
+                 dash=":", lw=1.2, label=f"{mc.get('m_db', 2):g} dB M-circle")
     nl = data.get("nominal_loop") or {}
     if "phase_deg" in nl:
-        ax2.plot(_f(nl["phase_deg"]), _f(nl["mag_db"]), color="black", linewidth=2.0, label="nominal loop L0")
+        ax2.plot(_f(nl["phase_deg"]), _f(nl["mag_db"]), color="#000000", lw=2.0, label="nominal loop L0")
         at = nl.get("at_template_frequencies") or {}
         for w, ph, mg in zip(at.get("omega_rad_s", []), at.get("phase_deg", []), at.get("mag_db", [])):
-            ax2.plot([ph], [mg], marker="s", markersize=4.5, color=colours.get(float(w), "black"),
-                     markeredgecolor="black", linestyle="none")
+            ax2.plot([ph], [mg], marker="s", ms=4.5, color=colours.get(float(w), "#000000"), mec="#000000",
+                     line=False)
     ax2.set_xlim(-360.0, 0.0)
     ax2.set_ylim(-40.0, 50.0)
     ax2.set_xticks(np.arange(-360, 1, 45))
     ax2.set_xlabel("phase of L0(jω) (deg)")
     ax2.set_ylabel("|L0(jω)| (dB)")
     ax2.set_title("Bounds: tracking (solid), 2 dB stability (dashed); squares: L0 at ω_T (colour as above)")
-    if ax2.get_legend_handles_labels()[0]:
+    if ax2.has_entries():
         ax2.legend(loc="upper left", fontsize=7)
-    return svg(fig, "qft")
+    return fig.svg()
