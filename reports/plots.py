@@ -1,92 +1,33 @@
-"""Evidence plots as inline SVG strings (matplotlib, deterministic output).
+"""Evidence plots as inline SVG strings, written directly (:mod:`reports.svg_axes`; deterministic).
 
 Every figure is drawn from the evidence dict of :func:`verification.evidence.collect` (or an
 outcome's per-sample data): the plots compute nothing that decides a verdict.
 
-Determinism: ``svg.hashsalt`` is fixed per figure (ids stay unique across the figures of one HTML
-page), ``svg.fonttype: 'none'`` keeps text as text (no glyph paths, no font files), the ``Date``
-metadata is dropped and the ``<metadata>`` block (which names matplotlib's web site) is removed, as
-are the ``xmlns`` declarations: inline SVG in HTML needs none, and the page must not contain a URL.
+Conventions (all figures of the report): text as text (no glyph paths, no font files), no URL and
+no ``xmlns`` in the page (inline SVG in HTML needs none), ``role="img"`` and an ``aria-label``
+naming the figure on the ``<svg>``, ids salted per figure so that they stay unique across one HTML
+page, and the same data give the same bytes.
 """
 from __future__ import annotations
 
-import io
 import math
-import re
 
 import numpy as np
 
 from .svg_axes import Figure, decade_label
 
-__all__ = ["svg", "bode_figure", "nichols_figure", "step_figure", "scatter_figure", "VERTEX_STYLES"]
+__all__ = ["bode_figure", "nichols_figure", "step_figure", "scatter_figure", "VERTEX_STYLES"]
 
 # 8 vertices: colour AND line style differ, so the plots read in black and white too.
 _COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf")
 _DASHES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (3, 1, 1, 1, 1, 1)), (0, (8, 2)), (0, (1, 2)))
 VERTEX_STYLES = tuple(zip(_COLOURS, _DASHES))
 
-_RC = {
-    "svg.fonttype": "none",
-    "font.size": 9.0,
-    "font.family": "sans-serif",
-    "axes.grid": True,
-    "grid.alpha": 0.35,
-    "legend.fontsize": 7.5,
-    "lines.linewidth": 1.2,
-    "figure.dpi": 100,
-    "savefig.dpi": 100,
-    # titles at the top of their axes (no axes here has tick labels on top): a fixed position
-    # spares matplotlib's search for one clear of top decorations at every draw
-    "axes.titley": 1.0,
-}
-
-
-def _figure(w_in: float, h_in: float, ncols: int = 1, nrows: int = 1, height_ratios=None, **margins):
-    """A figure with fixed margins (fractions of the figure): constrained layout costs more than
-    the whole drawing and the report's figures have known shapes."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(w_in, h_in))
-    adjust = {"left": 0.09, "right": 0.98, "bottom": 0.12, "top": 0.92, "wspace": 0.32, "hspace": 0.3}
-    adjust.update(margins)
-    fig.subplots_adjust(**adjust)
-    axes = fig.subplots(nrows, ncols, squeeze=False,
-                        gridspec_kw={"height_ratios": height_ratios} if height_ratios else None)
-    return fig, (axes[0] if nrows == 1 else axes[:, 0])
-
-
-def svg(fig, salt: str) -> str:
-    """Serialise ``fig`` to an SVG fragment for inlining (see the module docstring)."""
-    import matplotlib
-
-    buf = io.StringIO()
-    with matplotlib.rc_context({**_RC, "svg.hashsalt": f"dlsq-{salt}"}):
-        fig.savefig(buf, format="svg", metadata={"Date": None})
-    text = buf.getvalue()
-    text = re.sub(r"<\?xml[^>]*\?>\s*", "", text)
-    text = re.sub(r"<!DOCTYPE[^>]*>\s*", "", text)
-    text = re.sub(r"<metadata>.*?</metadata>\s*", "", text, flags=re.S)
-    text = re.sub(r'\s+xmlns(:\w+)?="[^"]*"', "", text)
-    text = re.sub(r"<svg ", f'<svg role="img" aria-label="{salt}" class="plot" ', text, count=1)
-    return text.strip()
-
 
 def _f(values) -> np.ndarray:
-    """Evidence lists (None for non-finite) -> float arrays with NaN gaps for matplotlib."""
+    """Evidence lists (None for non-finite) -> float arrays with NaN gaps (breaks in the lines)."""
     return np.array([np.nan if v is None else v for v in np.ravel(np.asarray(values, dtype=object))],
                     dtype=float).reshape(np.shape(values))
-
-
-def _with_rc(draw):
-    import matplotlib
-
-    def wrapped(*args, **kwargs):
-        with matplotlib.rc_context(_RC):
-            return draw(*args, **kwargs)
-
-    wrapped.__doc__ = draw.__doc__
-    wrapped.__name__ = draw.__name__
-    return wrapped
 
 
 def _first(limits: dict | None, check: str) -> dict | None:

@@ -4,9 +4,10 @@ written directly: no matplotlib figure.
 A report has one of these per sampled requirement; through matplotlib each cost ~90 ms of fixed
 per-figure work (tick and text layout, artist tree, raster encoding), more than all of the
 report's shared figures together.  The figure is simple enough to write: per panel a frame, ticks
-at matplotlib's own tick positions (``matplotlib.ticker.MaxNLocator``, steps 1, 2, 2.5, 5, 10),
-a grid, the sample points as one PNG image inside the vector axes (anti-aliased discs, alpha
-composited), the limit as a dashed line and the worst case as a star; a legend and a title.
+at matplotlib's tick positions (``MaxNLocator``'s algorithm with steps 1, 2, 2.5, 5, 10, computed
+by :func:`reports.svg_axes.maxn_ticks`), a grid, the sample points as one PNG image inside the
+vector axes (anti-aliased discs, alpha composited), the limit as a dashed line and the worst
+case as a star; a legend and a title.
 Axis ranges follow matplotlib's autoscaling: the data (points, limit, worst case) plus 5 %.
 Deterministic: the same data give the same bytes.  Conventions as :mod:`reports.plots` (text as
 text, no URL, ``role="img"`` and ``aria-label`` on the ``<svg>``).
@@ -20,6 +21,8 @@ import zlib
 from xml.sax.saxutils import escape
 
 import numpy as np
+
+from .svg_axes import maxn_ticks
 
 __all__ = ["scatter_svg", "png_rgba"]
 
@@ -98,11 +101,7 @@ def _limits(values: list) -> tuple[float, float]:
 
 
 def _ticks(lo: float, hi: float, nbins: int) -> np.ndarray:
-    from matplotlib.ticker import MaxNLocator
-
-    t = MaxNLocator(nbins=nbins, steps=[1, 2, 2.5, 5, 10]).tick_values(lo, hi)
-    span = hi - lo
-    return t[(t >= lo - 1e-9 * span) & (t <= hi + 1e-9 * span)]
+    return maxn_ticks(lo, hi, nbins)
 
 
 def _tick_text(ticks: np.ndarray) -> list[str]:

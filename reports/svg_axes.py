@@ -370,8 +370,9 @@ class Axes:
         self.entries: list = []
         self.title = self.xlabel = self.ylabel = None
         self.title_size = 10.8
-        self.label_size = _FS
+        self.label_size = self.xlabel_size = _FS
         self.tick_size = _FS
+        self.minor = True
         self.xticks_fixed = None
         self.grid = True
         self.legend_spec = None
@@ -394,8 +395,8 @@ class Axes:
     def set_title(self, text: str, fontsize: float = 10.8):
         self.title, self.title_size = text, fontsize
 
-    def set_xlabel(self, text: str):
-        self.xlabel = text
+    def set_xlabel(self, text: str, fontsize: float = _FS):
+        self.xlabel, self.xlabel_size = text, fontsize
 
     def set_ylabel(self, text: str, fontsize: float = _FS):
         self.ylabel, self.label_size = text, fontsize
@@ -544,7 +545,7 @@ class Axes:
         space = int(math.floor(length / (self.tick_size * (3 if axis == "x" else 2))))
         if scale.kind == "log":
             major, minor = log_ticks(lo, hi, int(np.clip(space, 2, 9)))
-            return major, [decade_label(v) for v in major], minor
+            return major, [decade_label(v) for v in major], minor if self.minor else np.array([])
         t = maxn_ticks(lo, hi, int(np.clip(space, 1, 9)))
         return t, tick_labels(t), np.array([])
 
@@ -583,14 +584,18 @@ class Axes:
         if minor:
             out.append(f'<path d="{"".join(minor)}" stroke="#000000" stroke-width="0.6" fill="none"/>')
         fs = self.tick_size
+        tsize = "" if fs == _FS else f' font-size="{_n(fs)}"'
         for p, s in zip(xpix, xl):
-            out.append(f'<text x="{_n(p)}" y="{_n(y0 + h + _TICK + _PAD + fs * 0.76)}" text-anchor="middle">'
+            out.append(f'<text x="{_n(p)}" y="{_n(y0 + h + _TICK + _PAD + fs * 0.76)}" text-anchor="middle"{tsize}>'
                        f'{_q(s)}</text>')
         for p, s in zip(ypix, yl):
-            out.append(f'<text x="{_n(x0 - _TICK - _PAD)}" y="{_n(p + fs * 0.36)}" text-anchor="end">{_q(s)}</text>')
+            out.append(f'<text x="{_n(x0 - _TICK - _PAD)}" y="{_n(p + fs * 0.36)}" text-anchor="end"{tsize}>'
+                       f'{_q(s)}</text>')
         if self.xlabel:
-            out.append(f'<text x="{_n(x0 + w / 2)}" y="{_n(y0 + h + _TICK + _PAD + fs * 1.0 + 4.0 + _FS * 0.76)}" '
-                       f'text-anchor="middle">{_q(self.xlabel)}</text>')
+            xs = "" if self.xlabel_size == _FS else f' font-size="{_n(self.xlabel_size)}"'
+            out.append(f'<text x="{_n(x0 + w / 2)}" '
+                       f'y="{_n(y0 + h + _TICK + _PAD + fs * 1.0 + 4.0 + self.xlabel_size * 0.76)}" '
+                       f'text-anchor="middle"{xs}>{_q(self.xlabel)}</text>')
         if self.ylabel:
             widest = max((text_width(s, fs) for s in yl), default=0.0)
             lx = x0 - _TICK - _PAD - widest - 4.0 - self.label_size * 0.24

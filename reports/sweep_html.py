@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from .plots import svg
+from .svg_axes import Figure
 
 __all__ = ["render_sweep_html"]
 
@@ -128,10 +128,13 @@ def _numeric(values) -> bool:
     return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
 
 
+#: matplotlib's default colour cycle (tab10): one colour per line of a margin panel
+_CYCLE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22",
+          "#17becf")
+
+
 def _margin_figure(doc, axis_i: int, ids) -> str:
     """One panel per requirement with a criterion: margin vs the axis' values."""
-    from matplotlib.figure import Figure
-
     grid = doc["grid"]
     axis = grid[axis_i]
     ids = [r for r in ids if any(v["requirements"].get(r, {}).get("criterion", {}).get("op")
@@ -140,9 +143,9 @@ def _margin_figure(doc, axis_i: int, ids) -> str:
         return ""
     ncols = min(4, len(ids))
     nrows = math.ceil(len(ids) / ncols)
-    fig = Figure(figsize=(2.9 * ncols, 2.3 * nrows))
-    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.14 / nrows + 0.06, top=0.92, wspace=0.38, hspace=0.62)
-    axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False).ravel())
+    fig = Figure(2.9 * ncols, 2.3 * nrows, f"sweep-margin-{axis_i}")
+    axes = fig.subplots(nrows, ncols, left=0.08, right=0.98, bottom=0.14 / nrows + 0.06, top=0.92, wspace=0.38,
+                        hspace=0.62)
     numeric = _numeric(axis["values"])
     xs = list(axis["values"]) if numeric else list(range(len(axis["values"])))
     others = [g["key"] for j, g in enumerate(grid) if j != axis_i]
@@ -150,7 +153,7 @@ def _margin_figure(doc, axis_i: int, ids) -> str:
     for v in doc["variants"]:
         lines.setdefault(tuple(v["set_text"].get(k) for k in others), []).append(v)
     for ax, rid in zip(axes, ids):
-        for label, vs in lines.items():
+        for n, (label, vs) in enumerate(lines.items()):
             by_x = {str(v["set_text"].get(axis["key"])): v for v in vs}
             ys = []
             for t in (str(t) for t in _texts(doc, axis_i)):
@@ -158,22 +161,22 @@ def _margin_figure(doc, axis_i: int, ids) -> str:
                 m = None if r is None else r.get("margin")
                 ys.append(np.nan if m is None else float(m))
             name = ", ".join(f"{k.split('.')[-1]}={t}" for k, t in zip(others, label)) or None
-            ax.plot(xs, ys, marker="o", markersize=3, label=name)
-        ax.axhline(0.0, color="#b71c1c", linestyle="--", linewidth=0.9)
+            ax.plot(xs, ys, color=_CYCLE[n % len(_CYCLE)], lw=1.5, marker="o", ms=3, label=name)
+        ax.axhline(0.0, color="#b71c1c", dash="--", lw=0.9)
         unit = next((v["requirements"][rid].get("unit") for v in doc["variants"] if rid in v["requirements"]), "")
         ax.set_title(rid, fontsize=8.5)
         ax.set_ylabel(f"margin [{unit}]" if unit else "margin", fontsize=7.5)
-        ax.tick_params(labelsize=7)
+        ax.tick_size = 7.0
         if numeric and min(xs) > 0 and max(xs) / min(xs) >= 8:
             ax.set_xscale("log")
-            ax.minorticks_off()
+            ax.minor = False
         ax.set_xticks(xs, [str(t) for t in _texts(doc, axis_i)] if numeric else [str(t) for t in axis["values"]])
         ax.set_xlabel(axis["key"].split(".")[-1], fontsize=7.5)
         if others and len(lines) <= 6 and ax is axes[0]:
             ax.legend(fontsize=6)
     for ax in axes[len(ids):]:
-        ax.set_visible(False)
-    return svg(fig, f"sweep-margin-{axis_i}")
+        fig.axes.remove(ax)
+    return fig.svg()
 
 
 def _texts(doc, axis_i: int) -> list[str]:
