@@ -370,3 +370,63 @@ def test_scatter_figure_places_the_points_and_is_deterministic():
         # x: the lone valid x and the star's, 1 +- 5 % (centre); y: the point 20 and the limit 25 plus
         # 5 % each side, [19.75, 25.25]: 20 lies 0.25/5.5 of the height above the bottom
         assert abs(cx - 0.5 * w) < 1.0 and abs(cy - (1 - 0.25 / 5.5) * h) < 1.0, (cx, cy, w, h)
+
+
+def _figure_svg(page: str, label: str) -> str:
+    s = page[page.index(f'aria-label="{label}"'):]
+    return s[:s.index("</svg>")]
+
+
+def test_each_figure_draws_its_legend_entries_limits_and_labels(q, html):
+    labels = q.evidence["vertices"]["labels"]
+    bode = _figure_svg(html, "bode")
+    for text in (*labels, "T_L (Eq. 9)", "T_U (Eq. 9)", "envelope of ", "DLS-FRQ-001: bandwidth &gt;= 35 Hz",
+                 "-3 dB (bandwidth level)", "worst bandwidth", "DLS-FRQ-006: excursion &lt;= 0 dB",
+                 "judged band ends 200 Hz", "envelope of the random samples", "frequency (rad/s)", "frequency (Hz)",
+                 "|T(jω)| (dB)", "outside T_L..T_U (dB)", "(a) closed-loop magnitude", "(b) excursion outside"):
+        assert text in bode, text
+    # the 8 vertices differ by dash pattern as well as colour (black-and-white print): 7 dash arrays + solid
+    from dlsq.reports.plots import VERTEX_STYLES
+
+    strokes = {re.search(r'stroke-dasharray="([^"]+)"', m).group(1) if "dasharray" in m else None
+               for m in re.findall(r'<path d="[^"]*" fill="none" stroke="(?:' + "|".join(c for c, _ in VERTEX_STYLES)
+                                   + r')" stroke-width="1"[^>]*>', bode)}
+    assert len(strokes) == 8, strokes
+    nichols = _figure_svg(html, "nichols")
+    for text in (*labels, "DLS-FRQ-005: 2 dB M-circle", "nominal plant", "phase of L(jω) (deg)", "|L(jω)| (dB)",
+                 "Nichols chart of the loop L = G P", "\u2212180"):
+        assert text in nichols, text
+    assert "<pattern " in nichols                                        # the hatched M-circle
+    step = _figure_svg(html, "step")
+    for text in (*labels, "step of T_L", "step of T_U", "DLS-TIM-001: overshoot &lt; 1.5 % (final value 1)",
+                 "worst overshoot", "time (ms)", "force / commanded force (1)"):
+        assert text in step, text
+    integrated = _figure_svg(html, "integrated")
+    for text in (*labels[:2], "(a) normal load factor", "(c) hinge moment", "demanded (", "n_z (g)", "time (s)"):
+        assert text in integrated, text
+    qft = _figure_svg(html, "qft")
+    for text in ("10 rad/s", "904 rad/s", "ω_T", "Plant templates"):
+        assert text in qft, text
+    ids = re.findall(r'\bid="([^"]+)"', html)
+    assert len(ids) == len(set(ids))                                      # unique across the page
+    for ref in set(re.findall(r'url\(#([^)]+)\)', html)):
+        assert f'id="{ref}"' in html, ref
+
+
+def test_figures_are_deterministic_and_compact(q):
+    from dlsq.reports import plots, system_plots
+    from dlsq.reports.certificate_plot import partition_figure
+
+    ev = q.evidence
+    for fn in (plots.bode_figure, plots.nichols_figure, plots.step_figure):
+        assert fn(ev, None) == fn(ev, None)
+    assert system_plots.qft_figure(ev["qft"]) == system_plots.qft_figure(ev["qft"])
+    s = plots.bode_figure(ev, None)
+    assert not re.search(r"\d\.\d{3,}", s)                                # coordinates with <= 2 decimals
+    cells = [[[1.0, 2.0], [250.0, 300.0], [0.5, 0.6]], [[1.0, 2.0], [250.0, 300.0], [0.6, 0.7]],
+             [[2.0, 3.0], [250.0, 300.0], [0.5, 0.6]]]
+    p = partition_figure("R<1>", cells, worst=[2.0, 260.0, 0.55])
+    assert p == partition_figure("R<1>", cells, worst=[2.0, 260.0, 0.55])
+    assert 'aria-label="partition-R&lt;1&gt;"' in p and "(3 cells, projections)" in p and "attained worst value" in p
+    # each projection (w_n against damping, w_n against flow gain) has 2 distinct rectangles of the 3
+    assert p.count("Z") == 4
