@@ -57,7 +57,7 @@ def test_results_contract(run):
             "evidence"} <= set(res)
     assert res["rig"]["name"] == "nam-hong-2002"
     assert res["configuration"]["samples"] == SAMPLES and res["configuration"]["seed"] == 7
-    for key in ("python", "numpy", "scipy", "control", "pydantic", "yaml", "jinja2", "matplotlib", "dlsq"):
+    for key in ("python", "numpy", "scipy", "control", "pydantic", "yaml", "jinja2", "mpmath", "flint", "dlsq"):
         assert key in res["software"]
     rig_file = ROOT / "models" / "rigs" / "nam-hong-2002.yaml"
     assert res["inputs"]["models/rigs/nam-hong-2002.yaml"] == hashlib.sha256(rig_file.read_bytes()).hexdigest()

@@ -183,7 +183,7 @@ def test_record_inputs_software_configuration(tmp_path, rig, fake_checks, stub_s
     # the requirement file was read by the loader: its hash is that of its bytes, not the caller's "x"
     assert q.inputs[str(path.resolve())] == hashlib.sha256(path.read_bytes()).hexdigest()
     assert q.inputs["models/rigs/nam-hong-2002.yaml"] == hashlib.sha256(open(rig.file, "rb").read()).hexdigest()
-    assert set(q.software) >= {"python", "numpy", "scipy", "control", "pydantic", "yaml", "jinja2", "matplotlib",
+    assert set(q.software) >= {"python", "numpy", "scipy", "control", "pydantic", "yaml", "jinja2", "mpmath", "flint",
                                "dlsq"}
     c = q.configuration
     assert c["command_line"] == ["dlsq", "qualify"] and c["started_at"].endswith("Z")

@@ -98,12 +98,15 @@ def vertex_records(rig) -> list[dict]:
 
 #: record key -> distribution name of the packages whose versions are recorded
 _DISTRIBUTIONS = {"numpy": "numpy", "scipy": "scipy", "control": "control", "pydantic": "pydantic",
-                  "yaml": "PyYAML", "jinja2": "Jinja2", "matplotlib": "matplotlib"}
+                  "yaml": "PyYAML", "jinja2": "Jinja2", "mpmath": "mpmath", "flint": "python-flint"}
 
 
 def software_versions() -> dict:
     """Versions of Python, the numerical stack and dlsq, from the installed packages' metadata
-    (importing python-control or matplotlib just to read a version string costs seconds)."""
+    (importing python-control just to read a version string costs seconds).  The runtime
+    dependencies that compute or render the record: mpmath (clustered roots) and python-flint
+    (the certificates' ball arithmetic) are among them; matplotlib is not (the report's figures
+    are written as SVG directly)."""
     out = {"python": platform.python_version()}
     for key, dist in _DISTRIBUTIONS.items():
         try:
