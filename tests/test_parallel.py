@@ -111,6 +111,7 @@ def test_parts_cover_every_requirement_once_and_keep_cache_sharers_together():
     assert len(sims) == 1                                   # the simulation requirements share one part
     (qft,) = [p for p in parts if any(it[0] == "producer" and it[1] == "qft" for it in p)]
     assert any(it[0] == "requirement" and it[1].verification.check == "qft_nominal_design" for it in qft)
+    assert any(it[0] == "analyse" for it in qft)           # evaluates the QFT design check too
     assert sum(it[0] == "analyse" for p in parts for it in p) == 1
     bare = parts_of(reqs, rig, False, True)                 # no evidence: requirements only
     assert all(it[0] == "requirement" for p in bare for it in p)

@@ -71,6 +71,18 @@ def _capture(fn, part) -> Done:
         return Done(error=exc)
 
 
+def _one_blas_thread() -> None:
+    """Worker start: one BLAS thread per worker.  ``jobs`` workers already fill the cores, and
+    OpenBLAS's own threads (two per process on a 2-core machine, spinning while they wait) would
+    compete with the other worker: measured, the per-sample CPU cost of a two-worker run rose
+    by half.  ``threadpoolctl`` sets the libraries already loaded, the variables those loaded later."""
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1)
+
+
 def _in_worker(i: int) -> Done:
     fn, parts = _WORK
     return _capture(fn, parts[i])
@@ -101,7 +113,8 @@ def run(fn: Callable, parts: Sequence, jobs: int, on_done: Callable[[int, Done],
     try:
         try:
             # the fork context forks every worker up front, before the executor starts its threads
-            pool = ProcessPoolExecutor(max_workers=min(jobs, len(parts)), mp_context=_mp.get_context("fork"))
+            pool = ProcessPoolExecutor(max_workers=min(jobs, len(parts)), mp_context=_mp.get_context("fork"),
+                                       initializer=_one_blas_thread)
         except (OSError, ImportError, NotImplementedError) as exc:     # e.g. no working /dev/shm semaphores
             warnings.warn(f"worker processes not available ({type(exc).__name__}: {exc}): the {len(parts)} "
                           "parts run one after another in this process", RuntimeWarning, stacklevel=2)
@@ -120,9 +133,10 @@ def run(fn: Callable, parts: Sequence, jobs: int, on_done: Callable[[int, Done],
 
 #: Parts that share a cache are evaluated together, in one worker: the simulation requirements
 #: (the simulations of their scope, ``checks.simulation``), and the QFT design requirements with
-#: the report's QFT evidence (the templates, ``models.qft_templates``).  Key: check kind, or
-#: "producer:<evidence key>".
-_SHARED = {"simulation": "simulation", "design": "qft", "producer:qft": "qft"}
+#: the report's QFT evidence and the consistency analysis, which evaluates the QFT design check
+#: too (the templates, ``models.qft_templates``, and scipy.spatial's import: measured ~0.5 s of
+#: CPU saved).  Key: check kind, "producer:<evidence key>" or "analyse".
+_SHARED = {"simulation": "simulation", "design": "qft", "producer:qft": "qft", "analyse": "qft"}
 #: scheduling order (longest first; the results do not depend on it): the certified time-domain
 #: requirements, the shared groups, the rig-only evidence, the tracking envelope, the consistency
 #: analysis, the rest
@@ -158,7 +172,8 @@ def parts_of(reqs, rig, collect_evidence: bool, default_collect: bool) -> list[t
             shared = _SHARED.get(f"producer:{key}")
             add(shared or f"producer {key}", _ORDER.get(shared, _ORDER["producer"]), ("producer", key, name, producer))
     if collect_evidence:
-        add("analyse", _ORDER["analyse"], ("analyse",))
+        shared = _SHARED.get("analyse")
+        add(shared or "analyse", _ORDER.get(shared, _ORDER["analyse"]), ("analyse",))
     ordered = sorted(groups.values(), key=lambda g: g[0])        # stable: first seen first within a class
     return [tuple(items) for _, items in ordered]
 
