@@ -163,3 +163,37 @@ def test_grid_options_are_ignored_and_unstable_loops_are_invalid():
     for name in ("overshoot", "settling_time"):
         m = get_check(name)(rig, VERTICES, target="closed_loop")
         assert not m.valid[i] and m.reasons[i].startswith("closed loop unstable: rightmost pole +")
+
+
+@given(st.lists(st.tuples(st.floats(0.05, 0.9), st.floats(1.0, 300.0), st.floats(0.2, 20.0),
+                          st.floats(0.1, 60.0)), min_size=1, max_size=12))
+@settings(max_examples=40, deadline=None)
+def test_settling_band_one_per_loop_equals_one_call_per_band(rows):
+    """The settling-time certificate asks for one shrunk band per cell in a single call: each
+    loop's value is then exactly its own single-band value (random loops
+    k wn^2 / ((s + 2 zeta wn)(1 + s / (10 wn))), unlike the rig's)."""
+    from dlsq.verification.metrics import evaluate
+
+    nums, dens, bands = [], [], []
+    for zeta, wn, k, band in rows:
+        nums.append([0.0, 0.0, k * wn * wn])
+        dens.append([1.0 / (10 * wn), 1.0 + 2 * zeta / 10, 2 * zeta * wn])
+        bands.append(band)
+    num, den, bands = np.array(nums), np.array(dens), np.array(bands)
+    per = evaluate("settling_time", open_loop=(num, den), band_percent=bands)
+    for i, b in enumerate(bands):
+        one = evaluate("settling_time", open_loop=(num[i], den[i]), band_percent=float(b))
+        assert one.valid[0] == per.valid[i]
+        assert np.array_equal(one.value, per.value[i:i + 1], equal_nan=True)
+
+
+def test_settling_band_per_loop_is_checked_value_by_value():
+    from dlsq.verification.metrics import evaluate
+
+    num, den = np.array([[0.0, 4.0], [0.0, 9.0]]), np.array([[1.0, 1.0], [1.0, 2.0]])
+    with pytest.raises(ValueError, match=r"one per loop\) has the value 0\.0 outside its domain"):
+        evaluate("settling_time", open_loop=(num, den), band_percent=np.array([2.0, 0.0]))
+    with pytest.raises(ValueError, match="has 3 values for 2 loops"):
+        evaluate("settling_time", open_loop=(num, den), band_percent=np.array([2.0, 1.0, 3.0]))
+    with pytest.raises(ValueError, match="outside its domain"):          # only the settling band takes arrays
+        evaluate("bandwidth", open_loop=(num, den), drop_db=np.array([3.0, 3.0]))

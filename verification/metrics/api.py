@@ -53,6 +53,9 @@ OPTIONS = {
                                             "T_L..T_U, Hz", domain=Domain(gt=0))},
 }
 _OPTIONS = {m: {k: o.default for k, o in opts.items()} for m, opts in OPTIONS.items()}
+#: options that may also be given one value per loop (a 1-D array of length n, each value in the
+#: option's domain): the settling band (the settling-time certificate asks for shrunk bands)
+PER_LOOP = {("settling_time", "band_percent")}
 
 
 def _option_problem(metric: str, name: str, value) -> str | None:
@@ -190,8 +193,8 @@ def _chunk(metric, lp, fd, lower, upper, opts, fn=None):
             value, at, peak, refused = step_metrics.overshoot(ms, rows, reference=opts["reference"])
             extra = {"peak_value": peak, "final_value": ms.final_value, "peak_time_s": at}
         else:
-            value, refused = step_metrics.settling_time(ms, rows,
-                                                        band_fraction=float(opts["band_percent"]) / 100.0)
+            value, refused = step_metrics.settling_time(
+                ms, rows, band_fraction=np.asarray(opts["band_percent"], dtype=float) / 100.0)
             at, extra = value.copy(), {"final_value": ms.final_value}
         for i, why in refused.items():
             valid[i] = False
@@ -213,7 +216,8 @@ def evaluate(metric: str, *, open_loop, prefilter=None, lower=None, upper=None, 
 
     Options (``OPTIONS``, each with its domain; a value outside it is a ``ValueError``): ``drop_db``
     (bandwidth, 3 dB, > 0), ``reference`` ("final_value" | "command", overshoot), ``band_percent``
-    (settling_time, 2 %, 0 < band_percent < 100), ``band_hz`` (tracking_envelope, 200 Hz, > 0; also
+    (settling_time, 2 %, 0 < band_percent < 100; also one value per loop, a 1-D array of length n),
+    ``band_hz`` (tracking_envelope, 200 Hz, > 0; also
     needs ``lower`` and ``upper`` = (num, den) of T_L and T_U).
     """
     if metric not in UNITS:
@@ -223,8 +227,19 @@ def evaluate(metric: str, *, open_loop, prefilter=None, lower=None, upper=None, 
     if bad:
         raise ValueError(f"{metric}: unknown option(s) {', '.join(bad)}; expected {sorted(opts) or 'none'}")
     opts.update(options)
+    per_loop = []
     for k in sorted(options):
-        why = _option_problem(metric, k, options[k])
+        v = options[k]
+        if (metric, k) in PER_LOOP and np.ndim(v) == 1 and not isinstance(v, str):
+            v = np.asarray(v, dtype=float)
+            bad_v = next((float(x) for x in v if _option_problem(metric, k, float(x))), None)
+            if bad_v is not None:
+                raise ValueError(f"{metric}: option {k} (one per loop) has the value {bad_v!r} outside its domain "
+                                 f"({_option_problem(metric, k, bad_v)})")
+            opts[k] = v
+            per_loop.append(k)
+            continue
+        why = _option_problem(metric, k, v)
         if why:   # an empty or meaningless evaluation domain is an error, never a pass
             raise ValueError(f"{metric}: option {k}={options[k]!r} outside its domain ({why})")
     num, den = _pair(open_loop, "open_loop")
@@ -237,9 +252,14 @@ def evaluate(metric: str, *, open_loop, prefilter=None, lower=None, upper=None, 
     n = max(num.shape[0], den.shape[0])
     num = np.broadcast_to(num, (n, num.shape[1]))
     den = np.broadcast_to(den, (n, den.shape[1]))
+    for k in per_loop:
+        if opts[k].shape != (n,):
+            raise ValueError(f"{metric}: option {k} has {opts[k].size} values for {n} loops "
+                             "(one value, or one per loop)")
     parts = []
     for a in range(0, n, CHUNK_ROWS):
-        parts.extend(_guarded(metric, num[a : a + CHUNK_ROWS], den[a : a + CHUNK_ROWS], fn, fd, lower, upper, opts))
+        o = dict(opts, **{k: opts[k][a : a + CHUNK_ROWS] for k in per_loop})
+        parts.extend(_guarded(metric, num[a : a + CHUNK_ROWS], den[a : a + CHUNK_ROWS], fn, fd, lower, upper, o))
     value = np.concatenate([np.asarray(p[0], dtype=float) for p in parts]) if parts else np.zeros(0)
     valid = np.concatenate([np.asarray(p[1], dtype=bool) for p in parts]) if parts else np.zeros(0, dtype=bool)
     at = np.concatenate([np.asarray(p[2], dtype=float) for p in parts]) if parts else np.zeros(0)
@@ -270,8 +290,9 @@ def _guarded(metric, num, den, fn, fd, lower, upper, opts):
     out = []
     for i in range(num.shape[0]):
         try:
+            oi = {k: (v[i : i + 1] if isinstance(v, np.ndarray) and v.ndim == 1 else v) for k, v in opts.items()}
             out.append(_chunk(metric, feedback_loops(num[i : i + 1], den[i : i + 1], fn, fd), fd, lower, upper,
-                              opts, fn))
+                              oi, fn))
         except _ROW_ERRORS as e:
             why = f"{metric} could not be computed for this loop: {type(e).__name__}: {e}"
             out.append((np.array([np.nan]), np.array([False]), np.array([np.nan]), [why], None))

@@ -106,16 +106,18 @@ def _overshoot_rows(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_
     return value, at, peak
 
 
-def _settling_rows(ms: ModalStep, rows: np.ndarray, *, band_fraction: float = 0.02, horizon=None):
-    """Last time |y(t) - T(0)| > band_fraction |T(0)| (s), 0 if never; rows ``rows`` only."""
+def _settling_rows(ms: ModalStep, rows: np.ndarray, *, band_fraction=0.02, horizon=None):
+    """Last time |y(t) - T(0)| > band_fraction |T(0)| (s), 0 if never; rows ``rows`` only.
+    ``band_fraction``: one value, or one per loop (n,)."""
     n = len(ms)
     value = np.full(n, np.nan)
     if rows.size == 0:
         return value
+    bf = np.broadcast_to(np.asarray(band_fraction, dtype=float), (n,))
     final = ms.final_value[rows]
-    band = band_fraction * np.abs(final)
+    band = bf[rows] * np.abs(final)
     t_end = np.zeros(n)
-    t_end[rows] = (_horizon(ms, np.where(band_fraction > 0, band_fraction * np.abs(ms.final_value), 1.0))
+    t_end[rows] = (_horizon(ms, np.where(bf > 0, bf * np.abs(ms.final_value), 1.0))
                    if horizon is None else horizon)[rows]
     t, runs, steps = time_grid(ms, rows, t_end)
     y, dy = _dense_eval(ms, rows, t, runs, steps)
@@ -283,20 +285,22 @@ def overshoot(ms: ModalStep, rows: np.ndarray, *, reference: str = "final_value"
     return value, at, peak, refused
 
 
-def settling_time(ms: ModalStep, rows: np.ndarray, *, band_fraction: float = 0.02):
+def settling_time(ms: ModalStep, rows: np.ndarray, *, band_fraction=0.02):
     """Settling time of the rows ``rows`` (see :func:`_settling_rows`): (value (n,), refused); rows
-    with one slow mode outliving all others as for :func:`overshoot` (:func:`_tail_exit`)."""
+    with one slow mode outliving all others as for :func:`overshoot` (:func:`_tail_exit`).
+    ``band_fraction``: one value, or one per loop (n,) (a row's value depends on its own band only)."""
     n = len(ms)
     value = np.full(n, np.nan)
-    t_end = _horizon(ms, np.maximum(band_fraction * np.abs(ms.final_value), 1e-300))
+    bf = np.broadcast_to(np.asarray(band_fraction, dtype=float), (n,))
+    t_end = _horizon(ms, np.maximum(bf * np.abs(ms.final_value), 1e-300))
     rows, refused = _split_refused(ms, rows, t_end)
     for g in _groups(ms, rows, t_end):
-        value[g] = _settling_rows(ms, g, band_fraction=band_fraction)[g]
+        value[g] = _settling_rows(ms, g, band_fraction=bf)[g]
     tail, t1, col = _single_tail(ms, np.array(sorted(refused), dtype=int))
     for r in tail:
-        band = band_fraction * abs(ms.final_value[r])
+        band = bf[r] * abs(ms.final_value[r])
         te = _tail_exit(ms, int(r), float(t1[r]), int(col[r]), band)
-        value[r] = te if np.isfinite(te) else _settling_rows(ms, np.array([r]), band_fraction=band_fraction,
+        value[r] = te if np.isfinite(te) else _settling_rows(ms, np.array([r]), band_fraction=bf,
                                                              horizon=t1)[r]
         del refused[int(r)]
     return value, refused
