@@ -27,6 +27,7 @@ from pathlib import Path
 import dlsq
 from dlsq.models.errors import InputError, Issue
 
+from dlsq.verification.engine.parallel import WorkerLost
 from dlsq.verification.requirements.model import MAX_RANDOM_SAMPLES
 from dlsq.verification.record.summary import overall_line, summary_line, tally
 
@@ -367,6 +368,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"dlsq {args.command}: interrupted; nothing written", file=sys.stderr)
         return 130
+    except WorkerLost as exc:          # --jobs: a worker died (e.g. killed for memory); no partial record
+        print(f"dlsq {args.command}: {exc}; nothing written", file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":

@@ -137,3 +137,24 @@ def test_no_worker_processes_falls_back_to_one_process_with_a_warning(monkeypatc
     with pytest.warns(RuntimeWarning, match="no semaphores"):
         out = parallel.run(_square, [1, 2], 2)
     assert [d.value() for d in out] == [(1, os.getpid()), (4, os.getpid())]
+
+
+def _die(x):
+    os._exit(9)          # a worker killed mid-part (as by the OOM killer)
+
+
+@needs_fork
+def test_a_worker_that_dies_is_a_clear_error_not_a_hang():
+    with pytest.raises(parallel.WorkerLost, match="rerun with --jobs 1"):
+        parallel.run(_die, [1, 2], 2)
+
+
+@needs_fork
+def test_cli_exit_3_and_nothing_written_when_a_worker_dies(tmp_path, monkeypatch, capsys):
+    from dlsq.cli import main
+
+    monkeypatch.setattr(parallel, "_in_worker", _die)
+    out = tmp_path / "out"
+    assert main(["qualify", "--jobs", "2", "--out", str(out)]) == 3
+    assert "worker process ended" in capsys.readouterr().err
+    assert not out.exists()

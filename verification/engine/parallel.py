@@ -25,15 +25,20 @@ import os
 import pickle
 import warnings
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 from dlsq.verification import evidence
 from dlsq.verification.engine import requirement
 
-__all__ = ["run", "Done", "available_jobs", "fork_available", "evaluate"]
+__all__ = ["run", "Done", "WorkerLost", "available_jobs", "fork_available", "evaluate"]
 
 _WORK: tuple | None = None       # (function, parts) of the run in progress: inherited by the fork
+
+
+class WorkerLost(RuntimeError):
+    """A worker process ended before returning its part (killed by a signal, e.g. out of memory)."""
 
 
 def available_jobs() -> int:
@@ -121,11 +126,16 @@ def run(fn: Callable, parts: Sequence, jobs: int, on_done: Callable[[int, Done],
             return sequential()
         with pool as ex:
             futures = {ex.submit(_in_worker, i): i for i in range(len(parts))}
-            for f in as_completed(futures):
-                i = futures[f]
-                out[i] = f.result()
-                if on_done is not None:
-                    on_done(i, out[i])
+            try:
+                for f in as_completed(futures):
+                    i = futures[f]
+                    out[i] = f.result()
+                    if on_done is not None:
+                        on_done(i, out[i])
+            except BrokenProcessPool as exc:
+                raise WorkerLost(f"a worker process ended before returning its part ({exc}; killed by a "
+                                 "signal, e.g. out of memory?); rerun with --jobs 1 to evaluate in one "
+                                 "process") from exc
     finally:
         _WORK = None
     return out
