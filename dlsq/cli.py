@@ -27,7 +27,6 @@ from pathlib import Path
 import dlsq
 from dlsq.models.errors import InputError, Issue
 
-from dlsq.verification.engine.parallel import WorkerLost
 from dlsq.verification.requirements.model import MAX_RANDOM_SAMPLES
 from dlsq.verification.record.summary import overall_line, summary_line, tally
 
@@ -199,7 +198,7 @@ def _cmd_qualify(args, argv) -> int:
     from dlsq.models import load_rig
 
     from dlsq.verification.engine import qualify
-    from dlsq.verification.engine.parallel import available_jobs
+    from dlsq.verification.engine.parallel import WorkerLost, available_jobs
     from dlsq.verification.record.junit import junit_xml
     from dlsq.output import check_output_dir, json_text, sha256_bytes, write_output
     from dlsq.progress import Progress
@@ -248,11 +247,15 @@ def _cmd_qualify(args, argv) -> int:
     extra = {w: _sha256(w) for w in args.waivers}
     extra.update(document_input)
     progress = None if args.quiet else Progress()
-    q = qualify(rig, reqs, samples=args.samples, seed=args.seed, waivers=waivers,
-                progress=progress.requirement if progress else None,
-                chunk_progress=progress.chunk if progress else None,
-                command_line=["dlsq", *argv], extra_inputs=extra, input_warnings=warnings,
-                jobs=args.jobs if args.jobs is not None else available_jobs())
+    try:
+        q = qualify(rig, reqs, samples=args.samples, seed=args.seed, waivers=waivers,
+                    progress=progress.requirement if progress else None,
+                    chunk_progress=progress.chunk if progress else None,
+                    command_line=["dlsq", *argv], extra_inputs=extra, input_warnings=warnings,
+                    jobs=args.jobs if args.jobs is not None else available_jobs())
+    except WorkerLost as exc:          # a --jobs worker died (e.g. killed for memory): no partial record
+        print(f"dlsq qualify: {exc}; nothing written", file=sys.stderr)
+        return 3
     if baseline is not None:
         from dlsq.verification.record.diff import compare
 
@@ -368,9 +371,6 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"dlsq {args.command}: interrupted; nothing written", file=sys.stderr)
         return 130
-    except WorkerLost as exc:          # --jobs: a worker died (e.g. killed for memory); no partial record
-        print(f"dlsq {args.command}: {exc}; nothing written", file=sys.stderr)
-        return 3
 
 
 if __name__ == "__main__":
