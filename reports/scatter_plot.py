@@ -23,6 +23,8 @@ from xml.sax.saxutils import escape
 import numpy as np
 
 from .svg_axes import maxn_ticks
+from .svg_draw import star_points
+from .svg_ticks import tick_labels
 
 __all__ = ["scatter_svg", "png_rgba"]
 
@@ -105,31 +107,13 @@ def _ticks(lo: float, hi: float, nbins: int) -> np.ndarray:
 
 
 def _tick_text(ticks: np.ndarray) -> list[str]:
-    """Tick labels with the decimals the step needs (plain numbers, as matplotlib's default)."""
-    if ticks.size == 0:
-        return []
-    step = float(np.min(np.diff(ticks))) if ticks.size > 1 else abs(float(ticks[0])) or 1.0
-    big = float(np.max(np.abs(ticks)))
-    if big >= 1e5 or (0 < big < 1e-3):
-        return [f"{t:.3g}" for t in ticks]
-    dec = 0
-    while dec < 10 and abs(round(step * 10 ** dec) - step * 10 ** dec) > 1e-6 * max(1.0, step * 10 ** dec):
-        dec += 1
-    out = []
-    for t in ticks:
-        s = f"{t:.{dec}f}"
-        out.append("0" if float(s) == 0 else s.replace("-", "\u2212"))
-    return out
+    """Tick labels with the decimals the step needs (plain numbers, as matplotlib's default); this
+    figure's conventions: %.3g from 1e5 and below 1e-3 (ASCII minus there), zero as "0"."""
+    return tick_labels(ticks, sci_at=(1e5, 1e-3), sci_minus=False, bare_zero=True)
 
 
 def _star(cx: float, cy: float, size: float) -> str:
-    r_out, r_in = size / 2.0, size / 2.0 * 0.381966
-    pts = []
-    for i in range(10):
-        r = r_out if i % 2 == 0 else r_in
-        a = math.pi / 2 + i * math.pi / 5
-        pts.append(f"{_n(cx + r * math.cos(a))},{_n(cy - r * math.sin(a))}")
-    return (f'<polygon points="{" ".join(pts)}" fill="#d62728" stroke="#000000" stroke-width="0.8" '
+    return (f'<polygon points="{star_points(cx, cy, size)}" fill="#d62728" stroke="#000000" stroke-width="0.8" '
             'stroke-linejoin="miter"/>')
 
 

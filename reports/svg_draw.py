@@ -159,16 +159,21 @@ def _stroke_attrs(color, lw, dash="-", alpha=None, cap=None) -> str:
 # ---------------------------------------------------------------------------------------------
 # markers
 
+def star_points(cx: float, cy: float, size: float) -> str:
+    """The ``points`` of a five-pointed star of diameter ``size`` (pt) centred on (cx, cy)."""
+    r_out, r_in = size / 2.0, size / 2.0 * 0.381966
+    pts = []
+    for i in range(10):
+        r = r_out if i % 2 == 0 else r_in
+        a = math.pi / 2 + i * math.pi / 5
+        pts.append(f"{_n(cx + r * math.cos(a))},{_n(cy - r * math.sin(a))}")
+    return " ".join(pts)
+
+
 def _marker(kind: str, cx: float, cy: float, ms: float, face, edge, mew: float = 1.0) -> str:
     c, e = colour(face), colour(edge)
     if kind == "*":
-        r_out, r_in = ms / 2.0, ms / 2.0 * 0.381966
-        pts = []
-        for i in range(10):
-            r = r_out if i % 2 == 0 else r_in
-            a = math.pi / 2 + i * math.pi / 5
-            pts.append(f"{_n(cx + r * math.cos(a))},{_n(cy - r * math.sin(a))}")
-        return f'<polygon points="{" ".join(pts)}" fill="{c}" stroke="{e}" stroke-width="{_n(mew)}"/>'
+        return f'<polygon points="{star_points(cx, cy, ms)}" fill="{c}" stroke="{e}" stroke-width="{_n(mew)}"/>'
     if kind in ("o", "."):
         r = ms / 2.0 if kind == "o" else ms / 4.0
         return f'<circle cx="{_n(cx)}" cy="{_n(cy)}" r="{_n(r)}" fill="{c}" stroke="{e}" stroke-width="{_n(mew)}"/>'

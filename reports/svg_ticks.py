@@ -117,21 +117,26 @@ def decade_label(v: float) -> str:
     return f"{v:g}" if -2 <= e <= 3 else "10" + str(e).translate(_SUPERSCRIPT)
 
 
-def tick_labels(ticks) -> list[str]:
+def tick_labels(ticks, *, sci_at: tuple = (1e6, 1e-4), sci_minus: bool = True,
+                bare_zero: bool = False) -> list[str]:
     """Labels of linear ticks with the decimals their step needs (plain numbers, a minus sign as
-    matplotlib's default formatter writes it); %.3g for very large or very small values."""
+    matplotlib's default formatter writes it); %.3g when the largest |tick| is >= sci_at[0] or
+    below sci_at[1] (with the typographic minus if ``sci_minus``); zero as "0" if ``bare_zero``,
+    else with the step's decimals.  The scatter figures (``reports.scatter_plot``) keep their own
+    conventions through the keywords."""
     ticks = np.asarray(ticks, dtype=float)
     if ticks.size == 0:
         return []
     step = float(np.min(np.abs(np.diff(ticks)))) if ticks.size > 1 else abs(float(ticks[0])) or 1.0
     big = float(np.max(np.abs(ticks)))
-    if big >= 1e6 or (0 < big < 1e-4):
-        return [f"{t:.3g}".replace("-", "\u2212") for t in ticks]
+    if big >= sci_at[0] or (0 < big < sci_at[1]):
+        return [f"{t:.3g}".replace("-", "\u2212") if sci_minus else f"{t:.3g}" for t in ticks]
     dec = 0
     while dec < 10 and abs(round(step * 10 ** dec) - step * 10 ** dec) > 1e-6 * max(1.0, step * 10 ** dec):
         dec += 1
     out = []
     for t in ticks:
         s = f"{t:.{dec}f}"
-        out.append(f"{0.0:.{dec}f}" if float(s) == 0 else s.replace("-", "\u2212"))
+        zero = "0" if bare_zero else f"{0.0:.{dec}f}"
+        out.append(zero if float(s) == 0 else s.replace("-", "\u2212"))
     return out
