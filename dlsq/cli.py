@@ -187,6 +187,13 @@ def _sha256(path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def _prepare_report() -> None:
+    """The report's imports and template compile, done while a run's workers compute."""
+    from dlsq.reports import html
+
+    html.prepare()
+
+
 def _render_html(record: dict) -> str:
     """The run's report, rendered from its record exactly as ``dlsq report`` renders results.json."""
     from dlsq.report_cli import render_record
@@ -252,7 +259,7 @@ def _cmd_qualify(args, argv) -> int:
                     progress=progress.requirement if progress else None,
                     chunk_progress=progress.chunk if progress else None,
                     command_line=["dlsq", *argv], extra_inputs=extra, input_warnings=warnings,
-                    jobs=args.jobs if args.jobs is not None else available_jobs())
+                    jobs=args.jobs if args.jobs is not None else available_jobs(), idle=_prepare_report)
     except WorkerLost as exc:          # a --jobs worker died (e.g. killed for memory): no partial record
         print(f"dlsq qualify: {exc}; nothing written", file=sys.stderr)
         return 3

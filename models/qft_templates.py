@@ -22,6 +22,7 @@ Templates
 """
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -308,6 +309,9 @@ def template(rig, omega_rad_s, *, tol_db: float = 0.01, tol_deg: float = 0.05) -
 
 
 _TEMPLATE_CACHE: dict = {}
+#: ``template``'s keyword defaults (the tolerances), the one place they are declared
+_TEMPLATE_DEFAULTS = {k: p.default for k, p in inspect.signature(template).parameters.items()
+                      if p.kind is inspect.Parameter.KEYWORD_ONLY}
 _TEMPLATE_CACHE_MAX = 8
 
 
@@ -318,8 +322,11 @@ def templates(rig, omegas_rad_s=TEMPLATE_FREQUENCIES_RAD_S, **kw) -> tuple:
     frequency and the tolerances, so the design check and the chart evidence share one computation.
     The returned arrays are read-only.
     """
+    # the tolerances as ``template`` resolves them: a call that spells out the defaults shares the
+    # computation with one that omits them (the design check passes its options, the evidence none)
+    tols = {**_TEMPLATE_DEFAULTS, **kw}
     key = (rig.actuator, rig.box, rig.nominal_kind, tuple(float(w) for w in omegas_rad_s),
-           tuple(sorted((k, float(v)) for k, v in kw.items())))
+           tuple(sorted((k, float(v)) for k, v in tols.items())))
     hit = _TEMPLATE_CACHE.get(key)
     if hit is None:
         hit = tuple(_frozen_arrays(template(rig, w, **kw)) for w in omegas_rad_s)

@@ -15,6 +15,7 @@ Reproducible: the same record gives the same bytes, except the one run-informati
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
 from pathlib import Path
@@ -38,7 +39,7 @@ from .record_view import (
     summary_view,
 )
 
-__all__ = ["render_html", "as_record", "figure_keys_for", "pytest_node_id", "FIGURES", "RUN_INFO_START",
+__all__ = ["render_html", "prepare", "as_record", "figure_keys_for", "pytest_node_id", "FIGURES", "RUN_INFO_START",
            "RUN_INFO_END", "css_string"]
 
 _TEMPLATES = Path(__file__).resolve().parent / "templates"
@@ -271,11 +272,19 @@ def css_string(text: str) -> Markup:
     return Markup(f'"{out}"')
 
 
+@functools.lru_cache(maxsize=1)
 def _environment() -> Environment:
+    """The one Jinja environment (its compiled templates are kept for the next report)."""
     env = Environment(loader=FileSystemLoader(str(_TEMPLATES)), autoescape=True, undefined=StrictUndefined,
                       trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True)
     env.filters["anchor"] = anchor
     return env
+
+
+def prepare() -> None:
+    """Compile the report's template now (e.g. while a qualification's workers compute), so that
+    :func:`render_html` finds it compiled."""
+    _environment().get_template("report.html.j2")
 
 
 def render_html(record, *, rendered_from: str | None = None) -> str:

@@ -1,6 +1,7 @@
 """Evidence numbers against independent references (python-control, scipy, analytic formulas)."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from types import SimpleNamespace
@@ -181,3 +182,33 @@ def test_template_points_lie_on_the_plotted_curves(rig, ev):
         assert abs(at["phase_deg"][i][0] - curve) < 5.0
         turns = (at["phase_deg"][i][0] - np.degrees(np.angle(l_ref))) / 360.0   # whole turns only
         assert abs(turns - round(turns)) < 1e-9
+
+
+def _same(a, b) -> bool:
+    return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
+def test_rig_evidence_base_gives_the_same_evidence_and_is_used_only_where_its_inputs_match(rig, monkeypatch):
+    vx = rig.box.vertices()
+    outs = [_outcome("R-1", vx, [40.0 + i for i in range(8)], scope={"random": 64, "seed": 7})]
+
+    def req(n, seed):
+        scope = SimpleNamespace(random=n, seed=seed)
+        return SimpleNamespace(id="R-1", title="one", verification=SimpleNamespace(scope=scope))
+
+    reqs = [req(64, 7)]
+    fresh = E.collect(rig, reqs, outs, producers={})
+    base = E.rig_evidence(rig, reqs)
+    assert base["plan"]["n"] == 64 and base["plan"]["seed"] == 7
+    assert _same(E.collect(rig, reqs, outs, producers={}, base=base), fresh)
+    # a base whose inputs differ from the run's is not used: its pieces are recomputed
+    other = E.rig_evidence(rig, [req(16, 1)], duration_s=0.3)
+    assert other["plan"] != base["plan"]
+    assert _same(E.collect(rig, reqs, outs, producers={}, base=other), fresh)
+    # the step duration follows the outcomes (a long settling time): a base drawn for 0.1 s is not used
+    slow = _outcome("R-2", vx[:1], [0.5], scope={"vertices": True})
+    slow = dataclasses.replace(slow, check="settling_time", criterion={"op": "<=", "value": 1.0, "unit": "s"},
+                               worst_case=WorstCase(0.5, 0.5, {}))
+    got = E.collect(rig, reqs, outs + [slow], producers={}, base=base)
+    assert got["step"]["time_s"][-1] == pytest.approx(0.6)
+    assert _same(got, E.collect(rig, reqs, outs + [slow], producers={}))

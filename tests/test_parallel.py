@@ -113,6 +113,9 @@ def test_parts_cover_every_requirement_once_and_keep_cache_sharers_together():
     assert any(it[0] == "requirement" and it[1].verification.check == "qft_nominal_design" for it in qft)
     assert any(it[0] == "analyse" for it in qft)           # evaluates the QFT design check too
     assert sum(it[0] == "analyse" for p in parts for it in p) == 1
+    # the integrated-simulation evidence runs with the simulation requirements (one scipy.integrate import)
+    assert any(it[0] == "producer" and it[1] == "integrated_simulation" for it in sims[0])
+    assert sum(it[0] == "evidence" for p in parts for it in p) == 1      # the rig-only figure data
     bare = parts_of(reqs, rig, False, True)                 # no evidence: requirements only
     assert all(it[0] == "requirement" for p in bare for it in p)
 
@@ -158,3 +161,18 @@ def test_cli_exit_3_and_nothing_written_when_a_worker_dies(tmp_path, monkeypatch
     assert main(["qualify", "--jobs", "2", "--out", str(out)]) == 3
     assert "worker process ended" in capsys.readouterr().err
     assert not out.exists()
+
+
+def _refuse_idle():
+    raise RuntimeError("an early start that fails")
+
+
+@needs_fork
+def test_idle_runs_once_in_the_caller_while_workers_compute_and_cannot_break_the_run():
+    calls = []
+    out = parallel.run(_square, [0, 1, 2], 2, idle=lambda: calls.append(os.getpid()))
+    assert calls == [os.getpid()] and [d.value()[0] for d in out] == [0, 1, 4]
+    out = parallel.run(_square, [0, 1], 2, idle=_refuse_idle)        # ignored: the caller redoes the work
+    assert [d.value()[0] for d in out] == [0, 1]
+    parallel.run(_square, [0, 1], 1, idle=lambda: calls.append("sequential"))
+    assert "sequential" not in calls                                # nothing runs alongside one process

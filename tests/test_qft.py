@@ -322,3 +322,12 @@ def test_evidence_is_json_and_nan_free(rig, tpls):
     assert len(e["templates"]) == 14 and len(e["tracking_bounds"]) == 7 and len(e["stability_bounds"]) == 14
     assert e["m_circle"]["m_db"] == 2.0
     assert any(s["any_forbidden"] for s in e["stability_bounds"])
+
+
+def test_templates_with_the_defaults_spelled_out_are_the_same_computation(rig):
+    """The design check passes its tolerance options, the chart evidence none: one computation."""
+    omegas = qft.TEMPLATE_FREQUENCIES_RAD_S[:2]
+    a = qft.templates(rig, omegas)
+    assert qft.templates(rig, omegas, tol_db=0.01, tol_deg=0.05) is a
+    coarse = qft.templates(rig, omegas, tol_db=0.02)
+    assert coarse is not a and coarse[0].tol_db == 0.02

@@ -38,7 +38,7 @@ from dlsq.models.servo_valve import SAMPLE_COLUMNS
 __all__ = [
     "collect", "frequency_grid", "random_samples", "m_circle", "nichols_phase",
     "DEFAULT_RANDOM_SAMPLES", "DEFAULT_SEED", "PLOT_SAMPLES", "plot_selection", "M_CIRCLE_DB",
-    "STEP_DURATION_S", "MAX_ENVELOPE_SAMPLES", "step_duration_s",
+    "STEP_DURATION_S", "MAX_ENVELOPE_SAMPLES", "step_duration_s", "rig_evidence",
 ]
 
 DEFAULT_RANDOM_SAMPLES = 500
@@ -325,23 +325,42 @@ def default_producers(rig) -> dict:
     return producers
 
 
-def collect(rig, requirements, outcomes, *, producers: dict | None = None) -> dict:
+def rig_evidence(rig, requirements, duration_s: float = STEP_DURATION_S) -> dict:
+    """The figures' data that need the rig and the requirement documents only, not the outcomes:
+    the closed-loop and Nichols series and the step responses over ``duration_s``, each with the
+    inputs it was computed for (the random plan, the duration).  :func:`collect` takes it as
+    ``base`` (a ``--jobs`` worker computes it while the requirements are evaluated) and uses a piece
+    only where its own inputs are the same; otherwise it computes that piece itself."""
+    w = frequency_grid()
+    vertices = rig.box.vertices()
+    plan = _random_plan(requirements, ())
+    rand = random_samples(rig.box, plan["n"], plan["seed"])
+    return {"plan": plan, "closed_loop": _closed_loop(rig, w, vertices, rand), "nichols": _nichols(rig, w, vertices),
+            "step_duration_s": float(duration_s), "step": _steps(rig, vertices, rand, duration_s)}
+
+
+def collect(rig, requirements, outcomes, *, producers: dict | None = None, base: dict | None = None) -> dict:
     """All plot data of the report (see the module docstring).  JSON-serialisable, no NaN.
 
     ``producers`` (key -> (name, function of the rig)) adds optional evidence, by default
-    :func:`default_producers`; a producer that raises is recorded in ``notes``."""
+    :func:`default_producers`; a producer that raises is recorded in ``notes``.  ``base``: what
+    :func:`rig_evidence` computed for the same rig and requirements, used where its random plan
+    and step duration are the ones of this run (the data are then the same)."""
     w = frequency_grid()
     vertices = rig.box.vertices()
     plan = _random_plan(requirements, outcomes)
-    rand = random_samples(rig.box, plan["n"], plan["seed"])
+    duration = step_duration_s(outcomes)
+    same_plan = base is not None and base["plan"] == plan
+    same_steps = same_plan and base["step_duration_s"] == duration
+    rand = None if same_steps else random_samples(rig.box, plan["n"], plan["seed"])
     ev: dict[str, Any] = {
         "frequency": {"omega_rad_s": w, "hz": w / _TWO_PI},
         "vertices": {"labels": list(rig.box.vertex_labels()),
                      "samples": [_human_sample(x) for x in vertices]},
         "random_samples": plan,
-        "closed_loop": _closed_loop(rig, w, vertices, rand),
-        "nichols": _nichols(rig, w, vertices),
-        "step": _steps(rig, vertices, rand, step_duration_s(outcomes)),
+        "closed_loop": base["closed_loop"] if same_plan else _closed_loop(rig, w, vertices, rand),
+        "nichols": base["nichols"] if base is not None else _nichols(rig, w, vertices),
+        "step": base["step"] if same_steps else _steps(rig, vertices, rand, duration),
         "requirements": _per_requirement(requirements, outcomes),
         "notes": [],
     }

@@ -24,7 +24,7 @@ import datetime as _dt
 import importlib.metadata as metadata
 import platform
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import Any, Callable, Iterable
 
 import dlsq
 from dlsq.models.servo_valve import SAMPLE_COLUMNS
@@ -169,7 +169,7 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
             collect: Callable | None = None, analyse: Callable | None = None,
             certify: bool = True, jobs: int = 1,
             chunk_progress: Callable[[str, int, int], None] | None = None,
-            input_warnings: Iterable = ()) -> Qualification:
+            input_warnings: Iterable = (), idle: Callable[[], Any] | None = None) -> Qualification:
     """Qualify ``rig`` against ``requirements`` (a :class:`RequirementSet` or requirements in order).
 
     ``samples``/``seed`` override every scope's random count and seed; ``waivers`` are passed to
@@ -193,7 +193,10 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     sampling and search alone.
     ``jobs`` > 1 evaluates the requirements, the rig-only evidence and the consistency analysis in
     that many forked worker processes (:mod:`verification.engine.parallel`); the record is the same
-    (``progress`` is then called as each requirement finishes, in the order they finish).
+    (``progress`` is then called as each requirement finishes, in the order they finish), and
+    ``idle()``, if given, once in this process while the workers compute: work the caller needs
+    after the run (the CLI prepares the report's template); it decides nothing and what it raises
+    is ignored.
     """
     search = search or _worst_case.search
     collect = collect or _evidence.collect
@@ -211,8 +214,8 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     with _cache.run_cache():           # closed-loop poles / step responses shared by the checks
         if jobs > 1 and _parallel.fork_available():
             outcomes, early = _parallel.evaluate(rig, reqs, jobs, progress, chunk_progress, collect_evidence,
-                                                 collect is _evidence.collect, analyse, samples=samples, seed=seed,
-                                                 search=search, certify=certify)
+                                                 collect is _evidence.collect, analyse, idle, samples=samples,
+                                                 seed=seed, search=search, certify=certify)
         else:
             for k, req in enumerate(reqs):
                 if progress is not None:
@@ -294,7 +297,10 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
             # the documents as evaluated: --samples/--seed overrides applied to their scopes
             effective = tuple(effective_requirement(r, samples, seed) for r in reqs)
             if "producers" in early:     # the rig-only producers ran in the workers
-                evidence = collect(rig, effective, ordered, producers=early["producers"])
+                # the rig-only series too, unless that part raised (collect then meets the error itself)
+                done = early.get("evidence")
+                base = done.result if done is not None and done.error is None else None
+                evidence = collect(rig, effective, ordered, producers=early["producers"], base=base)
             else:
                 evidence = collect(rig, effective, ordered)
         except Exception as exc:  # plot data decides no verdict: record the failure, keep the verdicts

@@ -93,11 +93,16 @@ def _in_worker(i: int) -> Done:
     return _capture(fn, parts[i])
 
 
-def run(fn: Callable, parts: Sequence, jobs: int, on_done: Callable[[int, Done], None] | None = None) -> list[Done]:
+def run(fn: Callable, parts: Sequence, jobs: int, on_done: Callable[[int, Done], None] | None = None,
+        idle: Callable[[], Any] | None = None) -> list[Done]:
     """``[Done(fn(part)) for part in parts]``, computed by up to ``jobs`` forked workers.
 
     ``on_done(i, done)`` is called in the calling process as each part finishes (in completion
-    order).  The parts are handed out in the order given: put the longest first."""
+    order).  The parts are handed out in the order given: put the longest first.  ``idle()`` is
+    called once in the calling process after the workers have started, while they compute: work
+    the caller needs afterwards and may do early (an optimisation only: it is not called when the
+    parts run in this process, and what it raises is ignored, the caller's own later call meeting
+    the error)."""
     global _WORK
     jobs = int(jobs)
     if jobs < 1:
@@ -126,6 +131,11 @@ def run(fn: Callable, parts: Sequence, jobs: int, on_done: Callable[[int, Done],
             return sequential()
         with pool as ex:
             futures = {ex.submit(_in_worker, i): i for i in range(len(parts))}
+            if idle is not None:
+                try:
+                    idle()
+                except Exception:  # an early start only: the caller redoes it and meets the error
+                    pass
             try:
                 for f in as_completed(futures):
                     i = futures[f]
@@ -142,11 +152,13 @@ def run(fn: Callable, parts: Sequence, jobs: int, on_done: Callable[[int, Done],
 
 
 #: Parts that share a cache are evaluated together, in one worker: the simulation requirements
-#: (the simulations of their scope, ``checks.simulation``), and the QFT design requirements with
+#: (the simulations of their scope, ``checks.simulation``) with the report's integrated-simulation
+#: evidence (scipy.integrate's import, ~0.25 s, once), and the QFT design requirements with
 #: the report's QFT evidence and the consistency analysis, which evaluates the QFT design check
 #: too (the templates, ``models.qft_templates``, and scipy.spatial's import: measured ~0.5 s of
 #: CPU saved).  Key: check kind, "producer:<evidence key>" or "analyse".
-_SHARED = {"simulation": "simulation", "design": "qft", "producer:qft": "qft", "analyse": "qft"}
+_SHARED = {"simulation": "simulation", "producer:integrated_simulation": "simulation", "design": "qft",
+           "producer:qft": "qft", "analyse": "qft"}
 #: scheduling order (longest first; the results do not depend on it): the certified time-domain
 #: requirements, the shared groups, the rig-only evidence, the tracking envelope, the consistency
 #: analysis, the rest
@@ -164,7 +176,8 @@ def _kind(req) -> str:
 
 def parts_of(reqs, rig, collect_evidence: bool, default_collect: bool) -> list[tuple]:
     """The parts of a qualification, longest first: tuples of items ("requirement", req),
-    ("producer", key, name, function of the rig) or ("analyse",)."""
+    ("producer", key, name, function of the rig), ("evidence",) (``evidence.rig_evidence``) or
+    ("analyse",)."""
     groups: dict = {}              # shared key or unique id -> (order, [items])
 
     def add(key: str, order: int, item) -> None:
@@ -182,6 +195,8 @@ def parts_of(reqs, rig, collect_evidence: bool, default_collect: bool) -> list[t
             shared = _SHARED.get(f"producer:{key}")
             add(shared or f"producer {key}", _ORDER.get(shared, _ORDER["producer"]), ("producer", key, name, producer))
     if collect_evidence:
+        if default_collect:
+            add("evidence", _ORDER["producer"], ("evidence",))
         shared = _SHARED.get("analyse")
         add(shared or "analyse", _ORDER.get(shared, _ORDER["analyse"]), ("analyse",))
     ordered = sorted(groups.values(), key=lambda g: g[0])        # stable: first seen first within a class
@@ -189,7 +204,7 @@ def parts_of(reqs, rig, collect_evidence: bool, default_collect: bool) -> list[t
 
 
 def evaluate(rig, reqs, jobs, progress, chunk_progress, collect_evidence, default_collect, analyse,
-             **kw) -> tuple[dict, dict]:
+             idle=None, **kw) -> tuple[dict, dict]:
     """The requirements' outcomes, and the evidence producers / consistency analysis as computed
     by ``jobs`` workers: ``{"producers": {key: (name, function returning the worker's result)},
     "analyse": Done}`` (producers in ``evidence.default_producers`` order)."""
@@ -204,6 +219,9 @@ def evaluate(rig, reqs, jobs, progress, chunk_progress, collect_evidence, defaul
             return requirement.evaluate_requirement(rig, req, progress=step, **kw)
         if it[0] == "producer":
             return it[3](rig)
+        if it[0] == "evidence":
+            effective = tuple(requirement.effective_requirement(r, kw.get("samples"), kw.get("seed")) for r in reqs)
+            return evidence.rig_evidence(rig, effective)
         return list(analyse(rig, reqs))
 
     def work(part):                # each item's own result or exception
@@ -215,7 +233,7 @@ def evaluate(rig, reqs, jobs, progress, chunk_progress, collect_evidence, defaul
                 finished[0] += 1
                 progress(finished[0], n, it[1].id)
 
-    results = run(work, parts, jobs, done)
+    results = run(work, parts, jobs, done, idle)
     outcomes, early, produced = {}, {}, {}
     for part, d in zip(parts, results):
         for it, one in zip(part, d.value()):
@@ -224,6 +242,8 @@ def evaluate(rig, reqs, jobs, progress, chunk_progress, collect_evidence, defaul
             elif it[0] == "producer":
                 # evidence.collect records a producer's failure as a note, as if it had raised there
                 produced[it[1]] = (it[2], lambda _rig, one=one: one.value())
+            elif it[0] == "evidence":
+                early["evidence"] = one       # Done: evidence.collect's ``base`` (or what it raised)
             else:
                 early["analyse"] = one
     if collect_evidence and default_collect:
