@@ -158,3 +158,18 @@ def test_max_arg_a_hull_just_below_the_cut_whose_disk_crosses_it():
     bound = valueset.max_arg_in_annulus(p[None, :], np.array([0.356]))[0]
     assert bound == np.pi
     assert np.exp(1j * np.radians(179.0)) - p[5] != 0 and abs(np.exp(1j * np.radians(179.0)) - p[5]) < 0.356
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 40), st.integers(1, 20),
+       st.lists(st.sampled_from([0.0, -0.0, 1.0, -2.5, np.inf, -np.inf, np.nan, 1e-300, 3e300]), max_size=30),
+       st.integers(0, 2 ** 32 - 1))
+def test_row_max_and_min_are_numpys_reductions(rows, cols, specials, seed):
+    """The short-row reductions of the certificates give numpy's values, NaN and infinities included."""
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(rows, cols)) * 10.0 ** rng.integers(-5, 5, size=(rows, cols))
+    flat = a.reshape(-1)
+    for v in specials[: flat.size]:
+        flat[rng.integers(flat.size)] = v
+    for mine, ref in ((valueset.row_max(a), a.max(axis=1)), (valueset.row_min(a), a.min(axis=1))):
+        np.testing.assert_array_equal(mine, ref)

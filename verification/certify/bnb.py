@@ -35,10 +35,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dlsq.verification.certify import rounding
-from dlsq.verification.certify.valueset import cover_points, centre_of, z_at
+from dlsq.verification.certify.valueset import cover_points, centre_of, row_max, z_at
 
-__all__ = ["Nodes", "BnBResult", "node_geometry", "initial_nodes", "split", "maximise", "FREQ_AXIS",
-           "ROUNDING"]
+__all__ = ["Nodes", "BnBResult", "node_geometry", "node_geometry_with_max", "initial_nodes", "split", "maximise",
+           "FREQ_AXIS", "ROUNDING"]
 
 #: split code for "split the frequency segment"
 FREQ_AXIS = 3
@@ -79,6 +79,12 @@ def node_geometry(st, nodes: Nodes, sigma: float = 0.0):
     r includes the floating-point allowances of ``rounding``: the certified roots' eps_K on |G| and B,
     the cover points' rounding (``rounding.point_error``), RADIUS_REL of r and ABS_REL (max|P| + 1)
     for the geometry computed on P."""
+    return node_geometry_with_max(st, nodes, sigma)[:4]
+
+
+def node_geometry_with_max(st, nodes: Nodes, sigma: float = 0.0):
+    """:func:`node_geometry` and max_i |P_i| (n,) per node, which it computes anyway (callers that
+    need it again take it from here)."""
     w1, w2 = nodes.w1, nodes.w2
     wm = 0.5 * (w1 + w2)
     h = 0.5 * (w2 - w1)
@@ -96,9 +102,10 @@ def node_geometry(st, nodes: Nodes, sigma: float = 0.0):
         ag = np.abs(gm) * (1.0 + 2.0 * eps + 4.0 * (st.k.roots.size + 1) * rounding.UNIT)
         r = (1.0 / nodes.cells[:, 0, 0]) * (dn * ag * e + nmax * ag * np.expm1(bh))
         r = np.where(np.isfinite(r), r, np.inf)
-        r = (r * (1.0 + ROUNDING) + rounding.point_error(st, nodes.cells, sm, gm, pts, sigma)
-             + rounding.ABS_REL * (np.abs(pts).max(axis=1) + 1.0))
-    return pts, r, sm, gm
+        pmax = row_max(np.abs(pts))
+        r = (r * (1.0 + ROUNDING) + rounding.point_error(st, nodes.cells, sm, gm, pts, sigma, pmax)
+             + rounding.ABS_REL * (pmax + 1.0))
+    return pts, r, sm, gm, pmax
 
 
 def initial_nodes(box_low, box_high, w_lo: float, w_hi: float, per_decade: int = 12) -> Nodes:

@@ -75,15 +75,18 @@ def tf_allowance(st, which: str) -> float:
     return c[key]
 
 
-def point_error(st, cells: np.ndarray, s: np.ndarray, g: np.ndarray, pts: np.ndarray, sigma: float) -> np.ndarray:
-    """Upper bound of max_i |fl(P_i) - P_i| per node (item 2)."""
+def point_error(st, cells: np.ndarray, s: np.ndarray, g: np.ndarray, pts: np.ndarray, sigma: float,
+                pts_max: np.ndarray | None = None) -> np.ndarray:
+    """Upper bound of max_i |fl(P_i) - P_i| per node (item 2); ``pts_max``: max_i |P_i| if the
+    caller has it."""
     eps = k_allowance(st, sigma)
     n = st.k.roots.size
     u2 = 1.0 / cells[:, 1, 0]
     terms = 1.0 + 2.0 * cells[:, 2, 1] * u2 * np.abs(s) + u2 * u2 * np.abs(s) ** 2
     gam = 1.0 / cells[:, 0, 0]
     ops = 2.0 * (12 + 2 * n) * UNIT
-    return (ops * (1.0 + 2.0 * eps) * gam * np.abs(g) * terms + 2.0 * eps * np.abs(pts).max(axis=1)) * (1.0 + 1e-6)
+    pmax = np.abs(pts).max(axis=1) if pts_max is None else pts_max
+    return (ops * (1.0 + 2.0 * eps) * gam * np.abs(g) * terms + 2.0 * eps * pmax) * (1.0 + 1e-6)
 
 
 def magnitude_rel(st, which: str) -> float:

@@ -9,9 +9,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dlsq.verification.certify.bnb import Nodes, node_geometry
+from dlsq.verification.certify.bnb import Nodes, node_geometry, node_geometry_with_max
 from dlsq.verification.certify.structure import NotCertifiable
-from dlsq.verification.certify.valueset import centre_of, hull_distance, z_at
+from dlsq.verification.certify.valueset import centre_of, hull_distance, row_max, z_at
 
 #: the kernel's overshoot may miss an excursion beyond its horizon of at most 1e-7 % (docs/metrics.md);
 #: 10x that is added to every centre value used in an upper bound
@@ -299,14 +299,14 @@ def _segment_constants(st, w1, w2, g0, sigma: float = 0.0, allow: tuple = (0.0, 
                  st.g(sigma + 1j * 0.5 * (w1 + w2)), st.k.log_derivative_bound(sigma, w1, w2), float(sigma))
 
 
-def _distance_lower(pts, r, zc):
+def _distance_lower(pts, r, zc, pts_max=None):
     """Lower bound of |1 + z| over a node (cover hull(P) + disk(r), zc = z at the cell centre and the
     segment midpoint): max of |1 + zc| - max_i |P_i - zc| - r (z(s_m) lies in hull(P), whose farthest
     point from zc is a vertex) and, where that is weak, dist(-1, hull(P)) - r.  Each is lowered by
     8 ulps of the largest modulus involved (rounding of the few operations behind it)."""
-    ulp = 8.0 * 2.2205e-16 * (np.abs(pts).max(axis=1) + 1.0 + r)
+    ulp = 8.0 * 2.2205e-16 * ((row_max(np.abs(pts)) if pts_max is None else pts_max) + 1.0 + r)
     a = np.abs(1.0 + zc)
-    cheap = a - np.abs(pts - zc[:, None]).max(axis=1) - r - ulp
+    cheap = a - row_max(np.abs(pts - zc[:, None])) - r - ulp
     weak = ~(cheap >= 0.5 * a)
     out = cheap
     if weak.any():
@@ -330,8 +330,8 @@ def cell_error_bounds(st, cells, segs: _Segs, g0: float, tail: float):
         b = min(n, a + per)
         nc = b - a
         nodes = Nodes(np.repeat(cells[a:b], m, axis=0), np.tile(segs.w1, nc), np.tile(segs.w2, nc))
-        pts, r, sm, gm = node_geometry(_Tiled(st, segs, nc), nodes, segs.sigma)
-        dlow = _distance_lower(pts, r, z_at(centre_of(nodes.cells), sm, gm)).reshape(nc, m)
+        pts, r, sm, gm, pmax = node_geometry_with_max(_Tiled(st, segs, nc), nodes, segs.sigma)
+        dlow = _distance_lower(pts, r, z_at(centre_of(nodes.cells), sm, gm), pmax).reshape(nc, m)
         w2 = segs.w2[None, :]
         ab = np.hypot(amax[a:b, None] + abs(segs.sigma) * bmax[a:b, None], w2 * bmax[a:b, None])  # |A + B s|
         num = _up(segs.f_hi[None, :] * (delta[a:b, None] * segs.r_hi[None, :] + segs.g_hi[None, :] * ab))

@@ -28,7 +28,32 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["pentagon", "cover_points", "centre_of", "z_at", "hull_distance", "max_modulus",
-           "real_axis_range", "max_arg_in_annulus", "PAIRS"]
+           "real_axis_range", "max_arg_in_annulus", "PAIRS", "row_max", "row_min"]
+
+
+#: rows at most this long are reduced column by column: numpy's reduction along a short last axis
+#: pays a per-row cost (measured ~5x slower for 5 columns, ~1.3x for 10; faster from ~16)
+_SHORT_ROWS = 12
+
+
+def row_max(a: np.ndarray) -> np.ndarray:
+    """``a.max(axis=1)`` of a 2-D array, the same values (NaN propagates), faster for short rows."""
+    if a.shape[1] > _SHORT_ROWS or a.shape[1] == 0:
+        return a.max(axis=1)
+    out = a[:, 0].copy()
+    for j in range(1, a.shape[1]):
+        np.maximum(out, a[:, j], out=out)
+    return out
+
+
+def row_min(a: np.ndarray) -> np.ndarray:
+    """``a.min(axis=1)`` of a 2-D array, the same values (NaN propagates), faster for short rows."""
+    if a.shape[1] > _SHORT_ROWS or a.shape[1] == 0:
+        return a.min(axis=1)
+    out = a[:, 0].copy()
+    for j in range(1, a.shape[1]):
+        np.minimum(out, a[:, j], out=out)
+    return out
 
 
 def _pairs(m: int):
@@ -59,7 +84,7 @@ def cover_points(cells: np.ndarray, s: np.ndarray, g: np.ndarray):
     nq = 1.0 + beta * s + alpha * s * s                     # (n, 5)
     gam = 1.0 / cells[:, 0, ::-1]                           # (n, 2): 1/k2, 1/k1
     pts = (gam[:, :, None] * (nq * g[:, None])[:, None, :]).reshape(len(cells), 10)
-    return pts, np.abs(nq).max(axis=1)
+    return pts, row_max(np.abs(nq))
 
 
 def centre_of(cells: np.ndarray) -> np.ndarray:
@@ -91,14 +116,14 @@ def hull_distance(p: np.ndarray, x) -> np.ndarray:
     # inside: the angles of the points seen from x leave no gap larger than pi
     ang = np.sort(np.angle(q), axis=1)
     gaps = np.diff(np.concatenate([ang, ang[:, :1] + 2 * np.pi], axis=1), axis=1)
-    inside = (gaps.max(axis=1) <= np.pi) | (np.abs(q).min(axis=1) == 0.0)
+    inside = (row_max(gaps) <= np.pi) | (row_min(np.abs(q)) == 0.0)
     return np.where(inside, 0.0, dist)
 
 
 def max_modulus(p: np.ndarray, x=0.0) -> np.ndarray:
     """max over hull(P) of |z - x| (attained at a point of P)."""
     q = p - np.asarray(x)[..., None] if np.ndim(x) else p - x
-    return np.abs(q).max(axis=1)
+    return row_max(np.abs(q))
 
 
 def real_axis_range(p: np.ndarray, r: np.ndarray):
