@@ -151,18 +151,31 @@ def run(fn: Callable, parts: Sequence, jobs: int, on_done: Callable[[int, Done],
     return out
 
 
-#: Parts that share a cache are evaluated together, in one worker: the simulation requirements
-#: (the simulations of their scope, ``checks.simulation``) with the report's integrated-simulation
-#: evidence (scipy.integrate's import, ~0.25 s, once), and the QFT design requirements with
-#: the report's QFT evidence and the consistency analysis, which evaluates the QFT design check
-#: too (the templates, ``models.qft_templates``, and scipy.spatial's import: measured ~0.5 s of
-#: CPU saved).  Key: check kind, "producer:<evidence key>" or "analyse".
-_SHARED = {"simulation": "simulation", "producer:integrated_simulation": "simulation", "design": "qft",
-           "producer:qft": "qft", "analyse": "qft"}
-#: scheduling order (longest first; the results do not depend on it): the certified time-domain
-#: requirements, the shared groups, the rig-only evidence, the tracking envelope, the consistency
-#: analysis, the rest
-_ORDER = {"time": 0, "simulation": 1, "qft": 1, "producer": 2, "tracking_envelope": 3, "analyse": 4}
+#: Parts that share a cache or scipy's heavy imports are evaluated together, in one worker: the
+#: simulation requirements (the simulations of their scope, ``checks.simulation``) with the
+#: report's integrated-simulation evidence; the QFT design requirements with the report's QFT
+#: evidence and the consistency analysis, which evaluates the QFT design check too (the templates,
+#: ``models.qft_templates``); and the requirements that will run a worst-case search because their
+#: check has no certificate procedure (``scipy.optimize``).  scipy.integrate imports scipy.optimize
+#: and scipy.spatial (the templates' k-d tree) with scipy's linalg, sparse and special: ~0.3-0.5 s
+#: of CPU that a second worker would spend again.  Key: check kind, "producer:<evidence key>",
+#: "analyse" or "search".
+_SHARED = {"simulation": "scipy", "producer:integrated_simulation": "scipy", "design": "scipy",
+           "producer:qft": "scipy", "analyse": "scipy", "search": "scipy"}
+#: scheduling order (longest first; the results do not depend on it): the shared group, the
+#: certified time-domain requirements, the rig-only evidence, the tracking envelope, the
+#: consistency analysis, the rest
+_ORDER = {"scipy": 0, "time": 1, "producer": 2, "tracking_envelope": 3, "analyse": 4}
+
+
+def _searches(req, kind: str) -> bool:
+    """Will the requirement's evaluation run the worst-case search whatever its certificate? (Its
+    check has no certificate procedure; a certificate that is refused at run time also leads to a
+    search, which then imports scipy.optimize in whichever worker it runs.)"""
+    from dlsq.verification.certify import CERTIFIABLE
+
+    return (kind not in ("simulation", "design") and bool(getattr(req.verification.scope, "worst_case_search", False))
+            and req.verification.check not in CERTIFIABLE)
 
 
 def _kind(req) -> str:
@@ -187,7 +200,7 @@ def parts_of(reqs, rig, collect_evidence: bool, default_collect: bool) -> list[t
         if req.verification.method == "decomposition":
             continue
         kind = _kind(req)
-        shared = _SHARED.get(kind)
+        shared = _SHARED.get("search" if _searches(req, kind) else kind)
         order = _ORDER.get(shared or req.verification.check, _ORDER.get(kind, 5))
         add(shared or f"requirement {k}", order, ("requirement", req))
     if collect_evidence and default_collect:
