@@ -1,7 +1,7 @@
 """Benchmark: per-sample cost of a whole qualification vs a per-sample python-control loop.
 
     python3 benchmarks/bench_qualify.py [--small 200] [--large 10200] [--seed 1] [--pc-samples 200]
-                                        [--no-default]
+                                        [--no-default] [--jobs N] [--repeat 3]
 
 In ONE run (both sides see the same machine load), it times
 
@@ -21,8 +21,10 @@ In ONE run (both sides see the same machine load), it times
 available core).  It prints wall-clock and CPU time of each (CPU: the process and its workers),
 the ratio (target >= 300x), the load average before and after and the core count: the machine may
 be shared, so compare the ratio (same load on both sides), not absolute times across runs.
-Order: SMALL, reference, LARGE, reference again, default; the reference is the mean of its two
-passes, bracketing the large run in time.
+``--repeat R`` (default 3) repeats the whole sequence R times -- SMALL, reference, LARGE,
+reference, default, reference -- each repetition with its own reference (the mean of its three
+passes, bracketing the runs in time), and prints every repetition and the medians: on a shared or
+throttled virtual machine one run's speed moves by +-20 %.
 """
 from __future__ import annotations
 
@@ -70,47 +72,75 @@ def main(argv=None) -> int:
     ap.add_argument("--pc-samples", type=int, default=200, help="samples of the python-control reference")
     ap.add_argument("--no-default", action="store_true", help="skip timing the default dlsq qualify")
     ap.add_argument("--jobs", type=int, default=None, help="passed to dlsq qualify --jobs (default: its own)")
+    ap.add_argument("--repeat", type=int, default=3, help="repetitions of the whole sequence (medians printed)")
     args = ap.parse_args(argv)
+    if args.repeat < 1 or args.large <= args.small:
+        ap.error("--repeat must be >= 1 and --large greater than --small")
     rig = models.load_rig()
     scope = {"nominal": False, "vertices": False, "grid": 0, "random": args.pc_samples, "seed": args.seed}
     x = np.asarray(sampling.scope_samples(rig, scope).samples, dtype=float)   # = the qualify draws' prefix
     print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}; {threads_note()}; "
-          f"dlsq qualify --jobs {args.jobs if args.jobs is not None else 'default'}")
-    with tempfile.TemporaryDirectory(prefix="bench-qualify-") as tmp:
-        tmp = Path(tmp)
-        # warm-up, untimed: imports, first-call caches, matplotlib font cache
-        jobs = () if args.jobs is None else ("--jobs", str(args.jobs))
-        timed_qualify(tmp / "warm", "--samples", "20", "--seed", str(args.seed), *jobs)
-        python_control_loop(rig, x[:10])
-        ws, cs, _ = timed_qualify(tmp / "small", "--samples", str(args.small), "--seed", str(args.seed), *jobs)
+          f"dlsq qualify --jobs {args.jobs if args.jobs is not None else 'default'}; {args.repeat} repetitions")
+    n = args.large - args.small
+    jobs = () if args.jobs is None else ("--jobs", str(args.jobs))
+    rows = []
+    config = None
+
+    def reference() -> tuple[float, float]:
         a = _clock()
         python_control_loop(rig, x)
         b = _clock()
-        wl, cl, _ = timed_qualify(tmp / "large", "--samples", str(args.large), "--seed", str(args.seed), *jobs)
-        c = _clock()
-        python_control_loop(rig, x)
-        d = _clock()
-        size = (tmp / "large" / "results.json").stat().st_size + (tmp / "large" / "report.html").stat().st_size
-        wd = cd = config = None
-        if not args.no_default:
-            wd, cd, _ = timed_qualify(tmp / "default", *jobs)
-            config = json.loads((tmp / "default" / "results.json").read_text(encoding="utf-8"))["configuration_id"]
-    n = args.large - args.small
-    pc_wall = ((b[0] - a[0]) + (d[0] - c[0])) / (2 * len(x))
-    pc_cpu = ((b[1] - a[1]) + (d[1] - c[1])) / (2 * len(x))
-    q_wall, q_cpu = (wl - ws) / n, (cl - cs) / n
-    print(f"dlsq qualify --samples {args.small}: {ws:.2f} s wall, {cs:.2f} s CPU")
-    print(f"dlsq qualify --samples {args.large}: {wl:.2f} s wall, {cl:.2f} s CPU "
-          f"(results.json + report.html {size / 1e6:.1f} MB)")
-    print(f"qualification level, per sample: {1e3 * q_wall:.4f} ms wall, {1e3 * q_cpu:.4f} ms CPU")
-    print(f"python-control loop ({len(x)} samples, 2 passes): {1e3 * pc_wall:.3f} ms/sample wall, "
-          f"{1e3 * pc_cpu:.3f} ms/sample CPU")
-    print(f"ratio: {pc_wall / q_wall:.0f}x wall, {pc_cpu / q_cpu:.0f}x CPU (target >= 300x)")
-    if wd is not None:
-        print(f"default dlsq qualify: {wd:.2f} s wall, {cd:.2f} s CPU = {wd / pc_wall:.0f} python-control samples "
-              f"of wall time (target <= 300); configuration ID {config}")
+        return (b[0] - a[0]) / len(x), (b[1] - a[1]) / len(x)
+
+    with tempfile.TemporaryDirectory(prefix="bench-qualify-") as tmp:
+        tmp = Path(tmp)
+        # warm-up, untimed: the OS file cache, first-call caches
+        timed_qualify(tmp / "warm", "--samples", "20", "--seed", str(args.seed), *jobs)
+        python_control_loop(rig, x[:10])
+        for _ in range(args.repeat):
+            ref = []
+            ws, cs, _ = timed_qualify(tmp / "small", "--samples", str(args.small), "--seed", str(args.seed), *jobs)
+            ref.append(reference())
+            wl, cl, _ = timed_qualify(tmp / "large", "--samples", str(args.large), "--seed", str(args.seed), *jobs)
+            ref.append(reference())
+            wd = cd = None
+            if not args.no_default:
+                wd, cd, _ = timed_qualify(tmp / "default", *jobs)
+                config = json.loads((tmp / "default" / "results.json").read_text(encoding="utf-8"))["configuration_id"]
+                ref.append(reference())
+            size = (tmp / "large" / "results.json").stat().st_size + (tmp / "large" / "report.html").stat().st_size
+            pc_wall, pc_cpu = float(np.mean([r[0] for r in ref])), float(np.mean([r[1] for r in ref]))
+            row = {"ws": ws, "cs": cs, "wl": wl, "cl": cl, "wd": wd, "cd": cd, "pc_wall": pc_wall, "pc_cpu": pc_cpu,
+                   "q_wall": (wl - ws) / n, "q_cpu": (cl - cs) / n, "size": size}
+            rows.append(row)
+            _print_row(len(rows), row, args, len(x))
+    med = {k: float(np.median([r[k] for r in rows])) for k in ("q_wall", "q_cpu", "pc_wall", "pc_cpu")}
+    ratio_w = [r["pc_wall"] / r["q_wall"] for r in rows]
+    ratio_c = [r["pc_cpu"] / r["q_cpu"] for r in rows]
+    print(f"median over {len(rows)}: per sample {1e3 * med['q_wall']:.4f} ms wall, {1e3 * med['q_cpu']:.4f} ms CPU; "
+          f"python-control {1e3 * med['pc_wall']:.3f} ms/sample wall; ratio {np.median(ratio_w):.0f}x wall "
+          f"(range {min(ratio_w):.0f}-{max(ratio_w):.0f}), {np.median(ratio_c):.0f}x CPU (target >= 300x)")
+    if not args.no_default:
+        wd = [r["wd"] for r in rows]
+        samples = [r["wd"] / r["pc_wall"] for r in rows]
+        print(f"median over {len(rows)}: default dlsq qualify {np.median(wd):.2f} s wall "
+              f"(range {min(wd):.2f}-{max(wd):.2f}) = {np.median(samples):.0f} python-control samples of wall time "
+              f"(range {min(samples):.0f}-{max(samples):.0f}; target <= 300); configuration ID {config}")
     print(f"load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     return 0
+
+
+def _print_row(k: int, r: dict, args, pc_n: int) -> None:
+    print(f"[{k}] dlsq qualify --samples {args.small}: {r['ws']:.2f} s wall, {r['cs']:.2f} s CPU; "
+          f"--samples {args.large}: {r['wl']:.2f} s wall, {r['cl']:.2f} s CPU "
+          f"(results.json + report.html {r['size'] / 1e6:.1f} MB)")
+    print(f"[{k}] qualification level, per sample: {1e3 * r['q_wall']:.4f} ms wall, {1e3 * r['q_cpu']:.4f} ms CPU; "
+          f"python-control loop ({pc_n} samples, bracketing passes): {1e3 * r['pc_wall']:.3f} ms/sample wall, "
+          f"{1e3 * r['pc_cpu']:.3f} ms/sample CPU; ratio {r['pc_wall'] / r['q_wall']:.0f}x wall, "
+          f"{r['pc_cpu'] / r['q_cpu']:.0f}x CPU (target >= 300x)")
+    if r["wd"] is not None:
+        print(f"[{k}] default dlsq qualify: {r['wd']:.2f} s wall, {r['cd']:.2f} s CPU = "
+              f"{r['wd'] / r['pc_wall']:.0f} python-control samples of wall time (target <= 300)")
 
 
 if __name__ == "__main__":
