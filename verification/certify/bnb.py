@@ -82,15 +82,15 @@ def node_geometry(st, nodes: Nodes, sigma: float = 0.0):
     return node_geometry_with_max(st, nodes, sigma)[:4]
 
 
-def node_geometry_with_max(st, nodes: Nodes, sigma: float = 0.0):
+def node_geometry_with_max(st, nodes: Nodes, sigma: float = 0.0, pent=None):
     """:func:`node_geometry` and max_i |P_i| (n,) per node, which it computes anyway (callers that
-    need it again take it from here)."""
+    need it again take it from here); ``pent``: ``valueset.pentagon(nodes.cells)`` if known."""
     w1, w2 = nodes.w1, nodes.w2
     wm = 0.5 * (w1 + w2)
     h = 0.5 * (w2 - w1)
     sm = sigma + 1j * wm
     gm = st.g(sm)
-    pts, nmax = cover_points(nodes.cells, sm, gm)
+    pts, nmax = cover_points(nodes.cells, sm, gm, pent)
     u2 = 1.0 / nodes.cells[:, 1, 0]
     beta_max = 2.0 * nodes.cells[:, 2, 1] * u2
     alpha_max = u2 * u2

@@ -11,7 +11,7 @@ import numpy as np
 
 from dlsq.verification.certify.bnb import Nodes, node_geometry, node_geometry_with_max
 from dlsq.verification.certify.structure import NotCertifiable
-from dlsq.verification.certify.valueset import centre_of, hull_distance, row_max, z_at
+from dlsq.verification.certify.valueset import centre_of, hull_distance, pentagon, row_max, z_at
 
 #: the kernel's overshoot may miss an excursion beyond its horizon of at most 1e-7 % (docs/metrics.md);
 #: 10x that is added to every centre value used in an upper bound
@@ -330,7 +330,8 @@ def cell_error_bounds(st, cells, segs: _Segs, g0: float, tail: float):
         b = min(n, a + per)
         nc = b - a
         nodes = Nodes(np.repeat(cells[a:b], m, axis=0), np.tile(segs.w1, nc), np.tile(segs.w2, nc))
-        pts, r, sm, gm, pmax = node_geometry_with_max(_Tiled(st, segs, nc), nodes, segs.sigma)
+        pent = tuple(np.repeat(v, m, axis=0) for v in pentagon(cells[a:b]))     # per cell, not per node
+        pts, r, sm, gm, pmax = node_geometry_with_max(_Tiled(st, segs, nc), nodes, segs.sigma, pent)
         dlow = _distance_lower(pts, r, z_at(centre_of(nodes.cells), sm, gm), pmax).reshape(nc, m)
         w2 = segs.w2[None, :]
         ab = np.hypot(amax[a:b, None] + abs(segs.sigma) * bmax[a:b, None], w2 * bmax[a:b, None])  # |A + B s|

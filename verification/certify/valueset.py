@@ -75,11 +75,12 @@ def pentagon(cells: np.ndarray):
     return alpha, beta
 
 
-def cover_points(cells: np.ndarray, s: np.ndarray, g: np.ndarray):
+def cover_points(cells: np.ndarray, s: np.ndarray, g: np.ndarray, pent=None):
     """Vertex images of z over each cell at s (n,), with g = 1/K(s) (n,): (P (n, 10), Nmax (n,)).
 
-    ``Nmax`` = max over the pentagon of |1 + beta' s + alpha' s^2| (a bound for the true cell)."""
-    alpha, beta = pentagon(cells)
+    ``Nmax`` = max over the pentagon of |1 + beta' s + alpha' s^2| (a bound for the true cell).
+    ``pent``: ``pentagon(cells)`` if the caller has it (e.g. one cell's repeated over segments)."""
+    alpha, beta = pentagon(cells) if pent is None else pent
     s = s[:, None]
     nq = 1.0 + beta * s + alpha * s * s                     # (n, 5)
     gam = 1.0 / cells[:, 0, ::-1]                           # (n, 2): 1/k2, 1/k1

@@ -5,7 +5,7 @@ first-order (Wilkinson) error bound of the computed roots, re-solved in extended
 """
 from __future__ import annotations
 
-import mpmath as mp
+from dlsq.verification.metrics.extended import mp
 import numpy as np
 
 from dlsq.verification.metrics.polynomials import as_rows

@@ -4,7 +4,7 @@ Split from :mod:`dlsq.verification.metrics.frequency`, which uses these function
 """
 from __future__ import annotations
 
-import mpmath as mp
+from dlsq.verification.metrics.extended import mp
 import numpy as np
 
 __all__ = ["AXIS_DIGITS"]
