@@ -207,7 +207,7 @@ def _cmd_qualify(args, argv) -> int:
     from dlsq.verification.engine import qualify
     from dlsq.verification.engine.parallel import WorkerLost, available_jobs
     from dlsq.verification.record.junit import junit_xml
-    from dlsq.output import check_output_dir, json_text, sha256_bytes, write_output
+    from dlsq.output import check_output_dir, json_text_awaiting, sha256_bytes, write_output
     from dlsq.progress import Progress
     from dlsq.verification.requirements import load_requirements
 
@@ -276,10 +276,14 @@ def _cmd_qualify(args, argv) -> int:
     files["junit.xml"] = junit
     outputs = {"junit.xml": sha256_bytes(junit)}
     record = q.to_json(outputs=outputs)     # results.json, less the report's own SHA-256
-    files["report.html"] = _render_html(record).encode("utf-8")
+    pending = json_text_awaiting(record, "report.html")     # encoded beside the report's rendering
+    try:
+        files["report.html"] = _render_html(record).encode("utf-8")
+    except BaseException:
+        pending.cancel()
+        raise
     outputs["report.html"] = sha256_bytes(files["report.html"])
-    record["outputs"] = dict(outputs)
-    results = json_text(record) + "\n"
+    results = pending.finish(outputs["report.html"]) + "\n"
     files["results.json"] = results.encode("utf-8")
 
     for w in q.configuration.get("warnings", ()):

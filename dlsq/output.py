@@ -16,7 +16,8 @@ from pathlib import Path
 
 from dlsq.models.errors import InputError
 
-__all__ = ["write_output", "check_output_dir", "sha256_bytes", "OUTPUT_FILES", "json_text"]
+__all__ = ["write_output", "check_output_dir", "sha256_bytes", "OUTPUT_FILES", "json_text", "json_text_awaiting",
+           "AwaitedJson"]
 
 #: The files a qualification writes; a target folder holding anything else is not replaced.
 OUTPUT_FILES = frozenset({"results.json", "junit.xml", "report.html"})
@@ -68,6 +69,76 @@ def json_text(obj, indent: int = 2) -> str:
 
     emit(obj, 0)
     return "".join(out)
+
+
+#: the stand-in for an output's SHA-256 while its content is being made (:func:`json_text_awaiting`)
+_AWAITED = "0" * 64
+
+
+def json_text_awaiting(record: dict, name: str) -> "AwaitedJson":
+    """Start encoding ``record`` while this process makes the output ``name`` (the report, whose
+    own SHA-256 the record then carries): a forked child encodes the record with a stand-in
+    digest; :meth:`AwaitedJson.finish` puts the digest in the stand-in's one place.  The same text
+    as ``json_text`` of the finished record; where fork is unavailable, the child fails or the
+    stand-in is not found exactly once, ``finish`` encodes the finished record itself.  ``record``
+    must not change until ``finish`` (but for the digest it sets)."""
+    return AwaitedJson(record, name)
+
+
+class AwaitedJson:
+    """See :func:`json_text_awaiting`; :meth:`cancel` ends the child when the output is not made."""
+
+    def __init__(self, record: dict, name: str):
+        self.record, self.name = record, name
+        self.pid = self.read_end = None
+        staged = dict(record)
+        staged["outputs"] = {**record.get("outputs", {}), name: _AWAITED}
+        try:
+            read_end, write_end = os.pipe()
+            pid = os.fork()
+        except (AttributeError, OSError):
+            return
+        if pid == 0:                              # the child: encode, send, leave without cleanup
+            code = 1
+            try:
+                os.close(read_end)
+                view = memoryview(json_text(staged).encode("utf-8"))
+                while view:
+                    view = view[os.write(write_end, view):]
+                code = 0
+            finally:
+                os._exit(code)
+        os.close(write_end)
+        self.pid, self.read_end = pid, read_end
+
+    def _settle(self) -> str:
+        """The child's text ("" if none), the child reaped."""
+        if self.pid is None:
+            return ""
+        chunks = []
+        with os.fdopen(self.read_end, "rb") as pipe:
+            while chunk := pipe.read(1 << 20):
+                chunks.append(chunk)
+        _, status = os.waitpid(self.pid, 0)
+        self.pid = None
+        return b"".join(chunks).decode("utf-8") if status == 0 else ""
+
+    def finish(self, sha: str) -> str:
+        """``json_text`` of the record with ``record["outputs"][name] = sha`` (set on the record)."""
+        text = self._settle()
+        self.record["outputs"] = {**self.record.get("outputs", {}), self.name: sha}
+        stand_in = _LINE.encode(_AWAITED)
+        if text.count(stand_in) != 1:
+            return json_text(self.record)
+        return text.replace(stand_in, _LINE.encode(sha))
+
+    def cancel(self) -> None:
+        """The output will not be made: end the child (it may be blocked writing) and reap it."""
+        if self.pid is None:
+            return
+        os.close(self.read_end)                   # its next write fails: it leaves
+        os.waitpid(self.pid, 0)
+        self.pid = None
 
 
 def _as_bytes(content) -> bytes:

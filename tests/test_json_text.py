@@ -5,10 +5,10 @@ import json
 import math
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dlsq.output import json_text
+from dlsq.output import json_text, json_text_awaiting
 
 _scalars = st.none() | st.booleans() | st.integers(-10**20, 10**20) | st.text(max_size=8) \
     | st.floats(allow_nan=False, allow_infinity=False)
@@ -42,3 +42,40 @@ def test_non_finite_numbers_are_refused(bad):
         json_text({"x": [1.0, bad]})
     with pytest.raises(ValueError):
         json_text({"x": {"y": bad}})
+
+
+_records = st.dictionaries(st.text(max_size=6).filter(lambda k: k != "outputs"), _json, max_size=6).map(
+    lambda d: {**d, "outputs": {"junit.xml": "ab" * 32}})
+_digest = st.text(alphabet="0123456789abcdef", min_size=64, max_size=64)
+
+
+@settings(max_examples=40, deadline=None)
+@given(_records, _digest)
+def test_text_encoded_beside_the_report_is_the_finished_records_text(record, sha):
+    """The forked encoding with the report's digest put in afterwards equals encoding the finished
+    record (the stand-in of 64 zeros may even occur elsewhere: then the record is encoded again)."""
+    expected = json_text({**record, "outputs": {"junit.xml": "ab" * 32, "report.html": sha}})
+    got = json_text_awaiting(record, "report.html").finish(sha)
+    assert got == expected
+    assert record["outputs"] == {"junit.xml": "ab" * 32, "report.html": sha}
+
+
+def test_awaited_text_falls_back_without_fork_and_when_the_stand_in_is_not_unique(monkeypatch):
+    rec = {"a": [1.5, None], "outputs": {"junit.xml": "1" * 64}, "b": "0" * 64}    # a second stand-in
+    want = json_text({**rec, "outputs": {"junit.xml": "1" * 64, "report.html": "f" * 64}})
+    assert json_text_awaiting(dict(rec), "report.html").finish("f" * 64) == want
+    monkeypatch.delattr("os.fork")
+    plain = {"a": [1.5], "outputs": {}}
+    assert json_text_awaiting(plain, "report.html").finish("e" * 64) == json_text(
+        {"a": [1.5], "outputs": {"report.html": "e" * 64}})
+
+
+def test_cancelled_awaited_text_leaves_no_child():
+    import os
+
+    big = {"x": [float(i) for i in range(300_000)], "outputs": {}}    # more than a pipe holds
+    pending = json_text_awaiting(big, "report.html")
+    pid = pending.pid
+    pending.cancel()
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pid, os.WNOHANG)                                     # reaped: no such child
