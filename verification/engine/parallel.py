@@ -162,10 +162,15 @@ def run(fn: Callable, parts: Sequence, jobs: int, on_done: Callable[[int, Done],
 #: "analyse" or "search".
 _SHARED = {"simulation": "scipy", "producer:integrated_simulation": "scipy", "design": "scipy",
            "producer:qft": "scipy", "analyse": "scipy", "search": "scipy"}
-#: scheduling order (longest first; the results do not depend on it): the shared group, the
-#: certified time-domain requirements, the rig-only evidence, the tracking envelope, the
+#: scheduling order, longest first, so that the last parts handed out are the shortest and the
+#: workers finish together (the results do not depend on it): the shared group, the certified
+#: time-domain requirements, the rig-only evidence, then the frequency checks by their measured
+#: cost on the paper's rig (sampling and certificate: tracking envelope ~0.55 s of CPU, phase
+#: margin ~0.35, M-circle ~0.2, gain margin ~0.15, steady-state error and stability ~0.03), the
 #: consistency analysis, the rest
-_ORDER = {"scipy": 0, "time": 1, "producer": 2, "tracking_envelope": 3, "analyse": 4}
+_ORDER = {"scipy": 0, "time": 1, "producer": 2, "tracking_envelope": 3, "phase_margin": 4, "m_circle_peak": 5,
+          "gain_margin": 6, "analyse": 7, "bandwidth": 7}
+_LAST = 8
 
 
 def _searches(req, kind: str) -> bool:
@@ -201,7 +206,7 @@ def parts_of(reqs, rig, collect_evidence: bool, default_collect: bool) -> list[t
             continue
         kind = _kind(req)
         shared = _SHARED.get("search" if _searches(req, kind) else kind)
-        order = _ORDER.get(shared or req.verification.check, _ORDER.get(kind, 5))
+        order = _ORDER.get(shared or req.verification.check, _ORDER.get(kind, _LAST))
         add(shared or f"requirement {k}", order, ("requirement", req))
     if collect_evidence and default_collect:
         for key, (name, producer) in evidence.default_producers(rig).items():
