@@ -89,43 +89,16 @@ class AwaitedJson:
     """See :func:`json_text_awaiting`; :meth:`cancel` ends the child when the output is not made."""
 
     def __init__(self, record: dict, name: str):
+        from dlsq.forked import Forked
+
         self.record, self.name = record, name
-        self.pid = self.read_end = None
         staged = dict(record)
         staged["outputs"] = {**record.get("outputs", {}), name: _AWAITED}
-        try:
-            read_end, write_end = os.pipe()
-            pid = os.fork()
-        except (AttributeError, OSError):
-            return
-        if pid == 0:                              # the child: encode, send, leave without cleanup
-            code = 1
-            try:
-                os.close(read_end)
-                view = memoryview(json_text(staged).encode("utf-8"))
-                while view:
-                    view = view[os.write(write_end, view):]
-                code = 0
-            finally:
-                os._exit(code)
-        os.close(write_end)
-        self.pid, self.read_end = pid, read_end
-
-    def _settle(self) -> str:
-        """The child's text ("" if none), the child reaped."""
-        if self.pid is None:
-            return ""
-        chunks = []
-        with os.fdopen(self.read_end, "rb") as pipe:
-            while chunk := pipe.read(1 << 20):
-                chunks.append(chunk)
-        _, status = os.waitpid(self.pid, 0)
-        self.pid = None
-        return b"".join(chunks).decode("utf-8") if status == 0 else ""
+        self._job = Forked(lambda: json_text(staged))
 
     def finish(self, sha: str) -> str:
         """``json_text`` of the record with ``record["outputs"][name] = sha`` (set on the record)."""
-        text = self._settle()
+        text = self._job.result()
         self.record["outputs"] = {**self.record.get("outputs", {}), self.name: sha}
         stand_in = _LINE.encode(_AWAITED)
         if text.count(stand_in) != 1:
@@ -133,12 +106,7 @@ class AwaitedJson:
         return text.replace(stand_in, _LINE.encode(sha))
 
     def cancel(self) -> None:
-        """The output will not be made: end the child (it may be blocked writing) and reap it."""
-        if self.pid is None:
-            return
-        os.close(self.read_end)                   # its next write fails: it leaves
-        os.waitpid(self.pid, 0)
-        self.pid = None
+        self._job.cancel()
 
 
 def _as_bytes(content) -> bytes:

@@ -23,6 +23,8 @@ from pathlib import Path
 from jinja2 import Environment, FileSystemLoader, StrictUndefined
 from markupsafe import Markup
 
+from dlsq.forked import Forked
+
 from .changes import baseline_view
 from .record_view import (
     anchor,
@@ -85,6 +87,8 @@ RUN_INFO_END = "</div><!-- run-information -->"
 
 
 def _scatter_svgs(rec: dict, views: list, plots) -> dict:
+    """rid -> the scatter figure's SVG (a str; None and "rid:error" if it failed), plain strings:
+    :func:`_context` draws them in a forked child (``dlsq.forked``) and marks them safe."""
     per = (rec.get("evidence") or {}).get("requirements") or {}
     by_id = {v["id"]: v for v in views}
     out = {}
@@ -99,7 +103,7 @@ def _scatter_svgs(rec: dict, views: list, plots) -> dict:
                 worst["natural_frequency_hz"] = worst["natural_frequency"] / _TWO_PI
             worst["value"] = wc.get("value")
         try:
-            out[rid] = Markup(plots.scatter_figure(rid, data, worst))
+            out[rid] = str(plots.scatter_figure(rid, data, worst))
         except Exception as exc:  # a plot problem must not lose the report; say so where it belongs
             out[rid] = None
             out[f"{rid}:error"] = f"{type(exc).__name__}: {exc}"
@@ -234,7 +238,15 @@ def _context(rec: dict, rendered_from: str | None) -> dict:
 
     ev = rec.get("evidence") or {}
     views = requirement_views(rec, set(FIGURES))
-    figs, problems = _shared_figures(ev, _limits(views), plots)
+    # the per-requirement figures drawn by a forked child while this process draws the shared ones
+    scatter_job = Forked(lambda: _scatter_svgs(rec, views, plots))
+    try:
+        figs, problems = _shared_figures(ev, _limits(views), plots)
+    except BaseException:
+        scatter_job.cancel()
+        raise
+    scatters = {k: (Markup(v) if isinstance(v, str) and not k.endswith(":error") else v)
+                for k, v in scatter_job.result().items()}
     for v in views:
         v["figures"] = [k for k in v["figures"] if k in figs]
     number = {k: i + 1 for i, k in enumerate(k for k in FIGURES if k in figs)}
@@ -249,7 +261,7 @@ def _context(rec: dict, rendered_from: str | None) -> dict:
         "requirements": views, "figures": [(k, number[k], FIGURES[k][0], FIGURES[k][1], figs[k], used_by[k])
                                            for k in FIGURES if k in figs],
         "figure_number": number, "figure_title": {k: FIGURES[k][0] for k in FIGURES},
-        "scatters": _scatter_svgs(rec, views, plots), "measured": _measured_svgs(rec),
+        "scatters": scatters, "measured": _measured_svgs(rec),
         "trace": _traceability(rec, views), "consistency": _consistency(rec),
         "configuration": configuration_view(rec), "inputs": inputs_view(rec),
         "software": [(k, plain_text(v) if v is not None else "not installed")

@@ -75,7 +75,7 @@ def test_cancelled_awaited_text_leaves_no_child():
 
     big = {"x": [float(i) for i in range(300_000)], "outputs": {}}    # more than a pipe holds
     pending = json_text_awaiting(big, "report.html")
-    pid = pending.pid
+    pid = pending._job.pid
     pending.cancel()
     with pytest.raises(ChildProcessError):
         os.waitpid(pid, os.WNOHANG)                                     # reaped: no such child

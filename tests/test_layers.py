@@ -20,8 +20,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 #: below every layer: the input limits the console screens with before anything is imported
-#: (dlsq/input_limits.py imports only the standard library and yaml)
-BASE = ("input_limits",)
+#: (dlsq/input_limits.py imports only the standard library and yaml), and the forked-child helper
+#: (dlsq/forked.py, the standard library only)
+BASE = ("input_limits", "forked")
 #: the application layer: the other modules of the dlsq/ folder itself
 APP = tuple(f"dlsq.{p.stem}" for p in (ROOT / "dlsq").glob("*.py")
             if p.stem not in ("__init__", "__main__", *BASE))
@@ -95,3 +96,16 @@ def test_verification_keeps_at_most_a_dozen_top_level_modules():
     for pkg in (p for p in (ROOT / "verification").iterdir() if (p / "__init__.py").is_file()):
         doc = ast.get_docstring(ast.parse((pkg / "__init__.py").read_text(encoding="utf-8")))
         assert doc, f"verification/{pkg.name}/ says what it owns in its docstring"
+
+
+def test_base_modules_import_only_the_standard_library_and_yaml():
+    import sys
+
+    for stem in BASE:
+        tree = ast.parse((ROOT / "dlsq" / f"{stem}.py").read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else []
+            for name in names:
+                top = name.split(".")[0]
+                assert top in sys.stdlib_module_names or top in ("yaml", "__future__"), f"dlsq/{stem}.py imports {name}"
