@@ -9,7 +9,7 @@ import numpy as np
 
 from dlsq.verification.cache import shared
 from dlsq.verification.metrics.polynomials import (abs2_u, degrees, deriv_s, deriv_u, leading, polyadd_rows,
-                                                   polymul_rows, polyval_jw_accurate, polyval_rows)
+                                                   polymul_rows, polyval_jw, polyval_jw_accurate)
 from dlsq.verification.metrics.roots import positive_crossings, reference_frequency, roots_rows
 
 __all__ = ["dc_gain", "AXIS_ZERO_ULPS", "MODAL_OFFSETS"]
@@ -20,7 +20,7 @@ def _at_jw(p, rows, w, acc=False):
     points and the values there (the scan only needs signs)."""
     if acc:
         return polyval_jw_accurate(p, rows, w)
-    return polyval_rows(p, rows, 1j * np.asarray(w, dtype=float))
+    return polyval_jw(p, rows, w)
 
 
 def _logabs(p, rows, w, acc=False):

@@ -18,7 +18,8 @@ import numpy as np
 from dlsq.models.tf import polymul_batch
 
 __all__ = ["as_rows", "pad_pair", "desc_to_asc", "asc_to_desc", "polymul_rows", "polyadd_rows",
-           "jw_parts", "abs2_u", "cross_u", "deriv_u", "deriv_s", "polyval_rows", "polyval_jw_accurate",
+           "jw_parts", "abs2_u", "cross_u", "deriv_u", "deriv_s", "polyval_rows", "polyval_jw",
+           "polyval_jw_accurate", "SCALAR_POINTS",
            "leading", "degrees"]
 
 
@@ -117,6 +118,35 @@ def deriv_s(p_desc: np.ndarray) -> np.ndarray:
     return p_desc[:, :-1] * np.arange(k - 1, 0, -1)[None, :]
 
 
+#: at most this many points are evaluated one by one in Python floats by :func:`polyval_jw` and
+#: :func:`polyval_jw_accurate` (the same IEEE operations in the same order, so the same bits):
+#: below it numpy's per-call cost exceeds the arithmetic (single-loop calls of the searches, the
+#: certificates' centre values, the refinement of a few roots)
+SCALAR_POINTS = 4
+
+
+def polyval_jw(p_desc: np.ndarray, rows: np.ndarray, w) -> np.ndarray:
+    """``polyval_rows(p_desc, rows, 1j * w)`` for real w (the values on the jw axis), bit for bit.
+
+    Up to :data:`SCALAR_POINTS` points Horner's rule runs on Python complex numbers: with
+    s = 0 + jw (what ``1j * w`` is) every step (a + jb) s + c is (a 0 - b w + c) + j (a w + b 0 + 0),
+    the same roundings as numpy's complex product and sum, fused or not (the products with the
+    zero real part are exact zeros)."""
+    w = np.asarray(w, dtype=float)
+    if w.ndim != 1 or w.size > SCALAR_POINTS:
+        return polyval_rows(p_desc, rows, 1j * w)
+    one = p_desc.shape[0] == 1
+    out = np.empty(w.size, dtype=complex)
+    for i in range(w.size):
+        coef = p_desc[0] if one else p_desc[int(rows[i])]
+        s = 1j * float(w[i])
+        v = 0j
+        for c in coef.tolist():
+            v = v * s + c
+        out[i] = v
+    return out
+
+
 def polyval_rows(p_desc: np.ndarray, rows: np.ndarray, s) -> np.ndarray:
     """p_rows[r](s_r) by Horner: ``rows`` (m,) row indices (into a 1-row batch: all 0), ``s`` (m,)."""
     s = np.asarray(s)
@@ -135,6 +165,8 @@ def polyval_jw_accurate(p_desc: np.ndarray, rows: np.ndarray, w) -> np.ndarray:
     error ~ eps + cond eps^2 instead of cond eps, for the values at refined points near an
     ill-conditioned feature (a lightly damped resonance of a high-order loop)."""
     w = np.asarray(w, dtype=float)
+    if w.ndim == 1 and w.size <= SCALAR_POINTS:
+        return _accurate_points(p_desc, rows, w)
     one = p_desc.shape[0] == 1
     rows = np.asarray(rows, dtype=np.intp)
     k = p_desc.shape[1]
@@ -158,6 +190,41 @@ def polyval_jw_accurate(p_desc: np.ndarray, rows: np.ndarray, w) -> np.ndarray:
             e = e * w + ((pe + (prod - (s - bb))) + (c - bb))
         out = s + e
     return out[0] + 1j * out[1]
+
+
+_SIGN_RE = (1.0, 0.0, -1.0, 0.0)
+_SIGN_IM = (0.0, 1.0, 0.0, -1.0)
+
+
+def _accurate_points(p_desc: np.ndarray, rows, w: np.ndarray) -> np.ndarray:
+    """:func:`polyval_jw_accurate` point by point in Python floats: the same operations in the same
+    order on the real and the imaginary part (IEEE arithmetic, so the same bits)."""
+    one = p_desc.shape[0] == 1
+    k = p_desc.shape[1]
+    power = [(k - 1 - j) % 4 for j in range(k)]
+    out = np.empty(w.size, dtype=complex)
+    for i in range(w.size):
+        coef = (p_desc[0] if one else p_desc[int(rows[i])]).tolist()
+        x = float(w[i])
+        xh = 134217729.0 * x
+        xh = xh - (xh - x)
+        xl = x - xh
+        parts = []
+        for sign in (_SIGN_RE, _SIGN_IM):
+            s = e = 0.0
+            for j in range(k):
+                c = sign[power[j]] * coef[j]
+                prod = s * x
+                sh = 134217729.0 * s
+                sh = sh - (sh - s)
+                sl = s - sh
+                pe = sl * xl - (((prod - sh * xh) - sl * xh) - sh * xl)
+                s = prod + c
+                bb = s - prod
+                e = e * x + ((pe + (prod - (s - bb))) + (c - bb))
+            parts.append(s + e)
+        out[i] = parts[0] + 1j * parts[1]
+    return out
 
 
 def degrees(p_desc: np.ndarray) -> np.ndarray:
