@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -73,14 +74,52 @@ def main(argv=None) -> int:
     ap.add_argument("--no-default", action="store_true", help="skip timing the default dlsq qualify")
     ap.add_argument("--jobs", type=int, default=None, help="passed to dlsq qualify --jobs (default: its own)")
     ap.add_argument("--repeat", type=int, default=3, help="repetitions of the whole sequence (medians printed)")
+    ap.add_argument("--bytecode", choices=("as-is", "cached"), default="as-is",
+                    help="cached: byte-compile dlsq's sources first (what Python's own cache or a non-editable "
+                         "pip install gives), removed afterwards; as-is: whatever this environment does")
     args = ap.parse_args(argv)
     if args.repeat < 1 or args.large <= args.small:
         ap.error("--repeat must be >= 1 and --large greater than --small")
     rig = models.load_rig()
     scope = {"nominal": False, "vertices": False, "grid": 0, "random": args.pc_samples, "seed": args.seed}
     x = np.asarray(sampling.scope_samples(rig, scope).samples, dtype=float)   # = the qualify draws' prefix
+    created = _byte_compile() if args.bytecode == "cached" else []
     print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}; {threads_note()}; "
-          f"dlsq qualify --jobs {args.jobs if args.jobs is not None else 'default'}; {args.repeat} repetitions")
+          f"dlsq qualify --jobs {args.jobs if args.jobs is not None else 'default'}; {args.repeat} repetitions; "
+          f"{_bytecode_note(args.bytecode)}")
+    try:
+        return _run(args, rig, x)
+    finally:
+        for d in created:
+            shutil.rmtree(d, ignore_errors=True)
+
+
+def _package_dirs() -> list[Path]:
+    import dlsq.models
+    import dlsq.reports
+    import dlsq.verification
+
+    return [Path(m.__path__[0]) for m in (dlsq, dlsq.models, dlsq.verification, dlsq.reports)]
+
+
+def _byte_compile() -> list[Path]:
+    """Byte-compile dlsq's sources into their __pycache__ folders; the folders this created."""
+    before = {p for d in _package_dirs() for p in d.rglob("__pycache__")}
+    subprocess.run([sys.executable, "-m", "compileall", "-q", *map(str, _package_dirs())], check=True,
+                   capture_output=True)
+    return sorted({p for d in _package_dirs() for p in d.rglob("__pycache__")} - before)
+
+
+def _bytecode_note(mode: str) -> str:
+    if mode == "cached":
+        return "bytecode: dlsq's sources byte-compiled beforehand"
+    if sys.flags.dont_write_bytecode or os.environ.get("PYTHONDONTWRITEBYTECODE"):
+        return ("bytecode: not cached (PYTHONDONTWRITEBYTECODE is set): every dlsq start compiles dlsq's "
+                "sources, ~0.1 s (--bytecode cached measures without that)")
+    return "bytecode: Python's own cache"
+
+
+def _run(args, rig, x) -> int:
     n = args.large - args.small
     jobs = () if args.jobs is None else ("--jobs", str(args.jobs))
     rows = []
