@@ -32,28 +32,28 @@ __all__ = ["pentagon", "cover_points", "centre_of", "z_at", "hull_distance", "ma
 
 
 #: rows at most this long are reduced column by column: numpy's reduction along a short last axis
-#: pays a per-row cost (measured ~5x slower for 5 columns, ~1.3x for 10; faster from ~16)
+#: pays a per-row cost (measured: ~5x slower than the column loop for 5 columns, ~1.3x for 10;
+#: faster for 45, the segments of a 10-point cover)
 _SHORT_ROWS = 12
+
+
+def _reduce_rows(a: np.ndarray, ufunc) -> np.ndarray:
+    if a.shape[1] > _SHORT_ROWS or a.shape[1] == 0:
+        return ufunc.reduce(a, axis=1)
+    out = a[:, 0].copy()
+    for j in range(1, a.shape[1]):
+        ufunc(out, a[:, j], out=out)
+    return out
 
 
 def row_max(a: np.ndarray) -> np.ndarray:
     """``a.max(axis=1)`` of a 2-D array, the same values (NaN propagates), faster for short rows."""
-    if a.shape[1] > _SHORT_ROWS or a.shape[1] == 0:
-        return a.max(axis=1)
-    out = a[:, 0].copy()
-    for j in range(1, a.shape[1]):
-        np.maximum(out, a[:, j], out=out)
-    return out
+    return _reduce_rows(a, np.maximum)
 
 
 def row_min(a: np.ndarray) -> np.ndarray:
     """``a.min(axis=1)`` of a 2-D array, the same values (NaN propagates), faster for short rows."""
-    if a.shape[1] > _SHORT_ROWS or a.shape[1] == 0:
-        return a.min(axis=1)
-    out = a[:, 0].copy()
-    for j in range(1, a.shape[1]):
-        np.minimum(out, a[:, j], out=out)
-    return out
+    return _reduce_rows(a, np.minimum)
 
 
 def _pairs(m: int):
