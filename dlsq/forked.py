@@ -2,7 +2,8 @@
 
 ``Forked(fn)`` forks at once; the child computes ``fn()`` on its copy of this process's memory
 (nothing is pickled on the way in) and sends the pickled result back through a pipe.
-``result()`` waits for it.  Where fork is not available, or the child fails (``fn`` raised, it was
+``result()`` waits for it.  Where fork is not available, other threads run in this process, or
+the child fails (``fn`` raised, it was
 killed, its result does not unpickle), ``result()`` calls ``fn()`` in this process instead, so
 the value -- or the exception -- is the one ``fn()`` gives here.  ``cancel()`` ends a child whose
 result is no longer wanted.  Used for the serial end of ``dlsq qualify``: results.json is
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import os
 import pickle
+import threading
 from typing import Any, Callable
 
 __all__ = ["Forked"]
@@ -23,6 +25,10 @@ class Forked:
         self._fn = fn
         self.pid: int | None = None
         self._read: int | None = None
+        if threading.active_count() > 1:
+            # a fork copies other threads' locks (the import lock, a logging handler's) held: the
+            # child could wait on them forever, so a threaded host computes here
+            return
         try:
             read_end, write_end = os.pipe()
             pid = os.fork()

@@ -45,3 +45,17 @@ def test_cancel_reaps_a_child_blocked_on_a_full_pipe():
     job.cancel()
     with pytest.raises(ChildProcessError):
         os.waitpid(pid, os.WNOHANG)
+
+
+def test_a_process_with_other_threads_computes_here():
+    import threading
+
+    stop = threading.Event()
+    t = threading.Thread(target=stop.wait)
+    t.start()
+    try:
+        job = Forked(lambda: os.getpid())
+        assert job.pid is None and job.result() == os.getpid()
+    finally:
+        stop.set()
+        t.join()
