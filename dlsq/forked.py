@@ -5,10 +5,9 @@
 ``result()`` waits for it.  Where fork is not available, other threads run in this process, or
 the child fails (``fn`` raised, it was killed, its result does not unpickle), ``result()`` calls
 ``fn()`` in this process instead, so the value -- or the exception -- is the one ``fn()`` gives
-here.  ``cancel()`` ends a child whose
-result is no longer wanted.  Used for the serial end of ``dlsq qualify``: results.json is
-encoded while the report renders, and the report's per-requirement figures are drawn while its
-shared figures are.
+here.  ``cancel()`` ends a child whose result is no longer wanted.  Used for the serial end of
+``dlsq qualify``: results.json is encoded while the report renders, and the report's
+per-requirement figures are drawn while its shared figures are.
 """
 from __future__ import annotations
 

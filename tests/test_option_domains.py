@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from dlsq.models import load_rig
+from dlsq.models.errors import InputError
 from dlsq.verification.catalog import all_checks
 from dlsq.verification.engine import evaluate_requirement
 from dlsq.verification.registry import Domain
@@ -123,3 +124,27 @@ def test_an_empty_requirement_set_is_never_qualified():
 
     with pytest.raises(ValueError, match="empty requirement set"):
         qualify(load_rig(), ())
+
+
+def test_a_per_loop_option_is_checked_value_by_value_and_a_document_cannot_give_one(tmp_path):
+    """The settling band may be one value per sample (the settling certificate's shrunk bands):
+    every value must lie in the domain, and each sample gets its own band's value."""
+    spec = all_checks()["settling_time"]
+    rig = load_rig()
+    x = np.asarray([rig.nominal(), rig.box.low_array])
+    with pytest.raises(ValueError, match=r"band_percent=150.0 outside its domain"):
+        spec(rig, x, target="closed_loop", options={"band_percent": np.array([2.0, 150.0])})
+    both = spec(rig, x, target="closed_loop", options={"band_percent": np.array([2.0, 5.0])}).values
+    one = [spec(rig, x[i:i + 1], target="closed_loop", options={"band_percent": b}).values[0]
+           for i, b in enumerate((2.0, 5.0))]
+    assert both.tolist() == one
+    assert not all_checks()["bandwidth"].options["drop_db"].per_loop     # only the declared ones
+    reqs = tmp_path / "requirements"
+    shutil.copytree(SHIPPED_REQUIREMENTS_DIR, reqs)
+    doc = reqs / "DLS-TIM-002.yaml"
+    src = doc.read_text(encoding="utf-8")
+    assert "band_percent: 2.0" in src
+    doc.write_text(src.replace("band_percent: 2.0", "band_percent: [2.0, 5.0]"), encoding="utf-8")
+    with pytest.raises(InputError) as err:                  # a document's option is one number
+        load_requirements(reqs)
+    assert any("band_percent" in i.field and i.expected == "a finite number" for i in err.value.issues)

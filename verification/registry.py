@@ -123,6 +123,9 @@ class Option:
     choices: tuple | None = None
     #: the values the option may take (every numeric option declares one; tests/test_option_domains.py)
     domain: Domain | None = None
+    #: a caller (not a requirement document) may give one value per sample: a 1-D array, every value
+    #: in the domain (the settling band: the settling-time certificate asks for shrunk bands)
+    per_loop: bool = False
 
     def problem(self, name: str, value) -> str | None:
         """None when ``value`` is inside the option's domain, else the domain in words."""
@@ -179,9 +182,15 @@ class CheckSpec:
         out = []
         for k, v in options.items():
             opt = self.options.get(k)
-            why = opt.problem(k, v) if opt is not None else None
-            if why:
-                out.append(f"option {k}={v!r} outside its domain ({why})")
+            if opt is None:
+                continue
+            each = v if opt.per_loop and np.ndim(v) == 1 and not isinstance(v, str) else [v]
+            for x in each:
+                x = x.item() if isinstance(x, np.generic) else x
+                why = opt.problem(k, x)
+                if why:
+                    out.append(f"option {k}={x!r} outside its domain ({why})")
+                    break
         return out
 
     def __call__(self, rig, samples, *, target: str, options: dict | None = None, data=None) -> Metric:

@@ -283,10 +283,10 @@ def _shrunk_settling(rig, spec, opts, c, b, rel, sigma, t_from, levels):
     idx = np.searchsorted(levels, shrunk, side="right") - 1      # largest level <= shrunk band
     sel = np.flatnonzero(np.isfinite(shrunk) & (shrunk > 0) & (idx >= 0))
     if sel.size:
-        # one call, one band per cell (never above its level); the registry's guard takes one value
-        # per call, so the check's own function is called, and the metric kernel checks every band
+        # one call, one band per cell (never above its level; the band is a per-loop option, each
+        # value checked against its domain)
         o = dict(opts, band_percent=100.0 * levels[idx[sel]] * (1.0 - 1e-12))
-        mm = spec.func(rig, c[sel], target="closed_loop", options=o)
+        mm = spec(rig, c[sel], target="closed_loop", options=o)
         v = np.where(mm.valid, np.asarray(mm.values, float), np.inf)
         ub[sel] = v * (1.0 + 1e-9) + 1e-12
     return ub

@@ -48,14 +48,14 @@ OPTIONS = {
     "overshoot": {"reference": Option(str, "final_value", "what the peak is compared with: the final value T(0) "
                                       "or the unit command 1.0", choices=("final_value", "command"))},
     "settling_time": {"band_percent": Option(float, 2.0, "settling band about the final value, % of T(0)",
-                                             domain=Domain(gt=0, lt=100))},
+                                             domain=Domain(gt=0, lt=100), per_loop=True)},
     "tracking_envelope": {"band_hz": Option(float, 200.0, "upper end of the band where T must lie within "
                                             "T_L..T_U, Hz", domain=Domain(gt=0))},
 }
 _OPTIONS = {m: {k: o.default for k, o in opts.items()} for m, opts in OPTIONS.items()}
 #: options that may also be given one value per loop (a 1-D array of length n, each value in the
-#: option's domain): the settling band (the settling-time certificate asks for shrunk bands)
-PER_LOOP = {("settling_time", "band_percent")}
+#: option's domain): those declared ``per_loop`` (the settling band)
+PER_LOOP = {(m, k) for m, opts in OPTIONS.items() for k, o in opts.items() if o.per_loop}
 
 
 def _option_problem(metric: str, name: str, value) -> str | None:
