@@ -24,7 +24,7 @@ from dlsq.models.loop import Loops, feedback_loops
 from dlsq.verification.cache import shared
 from dlsq.verification.metrics import frequency, step_metrics
 from dlsq.verification.metrics.polynomials import as_rows, degrees
-from dlsq.verification.metrics.roots import pole_text, refine_clusters, rightmost, roots_rows
+from dlsq.verification.metrics.roots import batch_roots, pole_text, refine_clusters, rightmost, roots_rows
 from dlsq.verification.metrics.step_response import modal_step
 from dlsq.verification.registry import Domain, Option
 
@@ -86,7 +86,8 @@ class Result:
 
 def closed_loop_poles(lp: Loops, pre_den) -> np.ndarray:
     """Poles of T: roots of char = den L + num L and of den F, (n, d) complex (NaN padding)."""
-    roots = _exact_origin(lp.char_poly, refine_clusters(lp.char_poly, roots_rows(lp.char_poly),
+    # the plain roots of char are also the modal sample points of the frequency metrics (batch_roots)
+    roots = _exact_origin(lp.char_poly, refine_clusters(lp.char_poly, batch_roots(lp.char_poly),
                                                         parts=(lp.open_den, lp.open_num)))
     if pre_den is not None and degrees(as_rows(pre_den)).max() > 0:
         fp = _exact_origin(as_rows(pre_den), refine_clusters(as_rows(pre_den), roots_rows(as_rows(pre_den))))

@@ -7,10 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from dlsq.verification.cache import shared
 from dlsq.verification.metrics.polynomials import (abs2_u, degrees, deriv_s, deriv_u, leading, polyadd_rows,
                                                    polymul_rows, polyval_jw, polyval_jw_accurate)
-from dlsq.verification.metrics.roots import positive_crossings, reference_frequency, roots_rows
+from dlsq.verification.metrics.roots import batch_roots, positive_crossings, reference_frequency
 
 __all__ = ["dc_gain", "AXIS_ZERO_ULPS", "MODAL_OFFSETS"]
 
@@ -84,9 +83,7 @@ def _modal_points(n, *polys):
     resonance or notch puts a narrow feature.  (rows, w)."""
     rows_l, w_l = [], []
     for p in polys:
-        # a single row (a bound, the pre-filter) once, for every row; a batch's rows once per run
-        # (num L, den L and char serve several metrics: verification.cache.shared, bit-identical)
-        r = roots_rows(p) if p.shape[0] == 1 else shared("poly_roots", None, (p,), lambda p=p: roots_rows(p))
+        r = batch_roots(p)      # a single row once, for every row; a batch's rows once per run
         with np.errstate(invalid="ignore"):
             ok = np.isfinite(r) & (r.imag >= 0)
         ri, ci = np.nonzero(ok)

@@ -28,10 +28,11 @@ import numpy as np
 
 from dlsq.verification.metrics.clusters import (BACKWARD_ERROR, CLUSTER_CONDITION,  # noqa: F401 (re-exported)
                                              CLUSTER_DIGITS, CLUSTER_EXTRA_BITS, CLUSTER_LINK, refine_clusters)
+from dlsq.verification.cache import shared
 from dlsq.verification.metrics.polynomials import as_rows, degrees
 
-__all__ = ["reference_frequency", "scaled_roots", "roots_rows", "refine_clusters", "rightmost", "pole_text",
-           "Crossings", "positive_crossings", "LADDER",
+__all__ = ["reference_frequency", "scaled_roots", "roots_rows", "batch_roots", "refine_clusters", "rightmost",
+           "pole_text", "Crossings", "positive_crossings", "LADDER",
            "SCAN_PER_DECADE", "CONVERGED"]
 
 
@@ -106,6 +107,14 @@ def roots_rows(poly) -> np.ndarray:
         rows = np.flatnonzero(deg == d)
         out[rows, :d] = scaled_roots(p[rows, k - 1 - d:])
     return out
+
+
+def batch_roots(poly) -> np.ndarray:
+    """:func:`roots_rows` of a batch's rows, computed once per run (``verification.cache.shared``,
+    read-only): num L, den L and char serve several metrics and the closed-loop poles.  A single
+    row (a bound, the pre-filter) is solved at each call."""
+    p = as_rows(poly)
+    return roots_rows(p) if p.shape[0] == 1 else shared("poly_roots", None, (p,), lambda: roots_rows(p))
 
 
 def rightmost(roots) -> np.ndarray:
