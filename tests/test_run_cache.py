@@ -29,10 +29,14 @@ def _poles_of(rig, x):
 def test_results_computed_once_per_input_arrays_and_read_only(rig):
     x = _samples(rig, 30)
     calls = []
+    poles = {}                     # computed outside the run (closed_loop_poles uses the cache itself)
+    for seed in (0, 1):
+        xx = _samples(rig, 30, seed=seed)
+        poles[xx.tobytes()] = _poles_of(rig, xx)
 
     def compute(xx):
         calls.append(1)
-        return _poles_of(rig, xx)
+        return poles[xx.tobytes()].copy()
 
     with cache.run_cache() as c:
         a = cache.shared("poles", rig, x, lambda: compute(x))
