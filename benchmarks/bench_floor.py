@@ -40,10 +40,6 @@ from dlsq.verification import sampling  # noqa: E402
 from dlsq.verification.cache import run_cache  # noqa: E402
 from dlsq.verification.metrics import METRICS, evaluate  # noqa: E402
 
-_CALLERS = ("tracking_envelope", "m_circle_peak", "phase_margin", "gain_margin", "bandwidth",
-            "closed_loop_poles", "overshoot", "settling_time")
-
-
 def _pair(tf):
     return None if tf is None else (tf.num_array, tf.den_array)
 
@@ -62,12 +58,14 @@ class _EigTimer:
             out = self._orig(a)
             dt = time.process_time() - t
             names = [f.name for f in traceback.extract_stack(limit=12)]
-            where = next((n for n in reversed(names) if n in _CALLERS and n != self.metric), None)
-            what = self.metric if where is None else f"{self.metric} / {where}"
-            if "_modal_points" in names:
-                what += " (modal points)"
-            elif "closed_loop_poles" in names:
-                what = "closed-loop poles"
+            if "closed_loop_poles" in names:
+                what = "closed-loop poles (char)"
+            elif "_modal_points" in names:
+                what = f"{self.metric}: modal sample points (roots of its polynomials)"
+            elif "_stationary" in names:
+                what = f"{self.metric}: stationary points (seeds)"
+            else:
+                what = f"{self.metric}: crossings (seeds)"
             entry = self.by[(a.shape[-1], what)]
             entry[0] += a.shape[0]
             entry[1] += dt
