@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -17,7 +18,7 @@ from pathlib import Path
 from dlsq.models.errors import InputError
 
 __all__ = ["write_output", "check_output_dir", "sha256_bytes", "OUTPUT_FILES", "json_text", "json_text_awaiting",
-           "AwaitedJson"]
+           "AwaitedJson", "read_back"]
 
 #: The files a qualification writes; a target folder holding anything else is not replaced.
 OUTPUT_FILES = frozenset({"results.json", "junit.xml", "report.html"})
@@ -69,6 +70,62 @@ def json_text(obj, indent: int = 2) -> str:
 
     emit(obj, 0)
     return "".join(out)
+
+
+class _NotPlain(Exception):
+    """A value :func:`read_back` does not copy itself (the JSON round trip decides it)."""
+
+
+_SCALARS = frozenset({str, int, float, bool, type(None)})
+_FLOATS = frozenset({float})
+
+
+def _plain_copy(o):
+    t = type(o)
+    if t is dict:
+        out = {}
+        for k, v in o.items():
+            if type(k) is not str:
+                raise _NotPlain
+            out[k] = _plain_copy(v)
+        return out
+    if t is list or t is tuple:
+        kinds = set(map(type, o))
+        if kinds == _FLOATS:                           # a flat float array, the bulk of a record
+            if not math.isfinite(sum(o)):              # a NaN or inf (or an overflowing sum): decided below
+                raise _NotPlain
+            return list(o)
+        if kinds <= _SCALARS:
+            if float in kinds and not all(math.isfinite(x) for x in o if type(x) is float):
+                raise _NotPlain
+            return list(o)
+        return [_plain_copy(v) for v in o]
+    if t is float:
+        if not math.isfinite(o):
+            raise _NotPlain
+        return o
+    if t in _SCALARS:
+        return o
+    if isinstance(o, float):                           # numpy.float64: JSON writes float's own repr
+        v = float(float.__repr__(o))
+        if not math.isfinite(v):
+            raise _NotPlain
+        return v
+    raise _NotPlain
+
+
+def read_back(obj):
+    """``json.loads(json.dumps(obj, allow_nan=False))``: what reading ``obj`` back from its JSON file
+    gives (tuples as lists, every container a new one), without writing and parsing the text where
+    the result is the same: containers of plain ``str``/``int``/``float``/``bool``/``None`` with
+    string keys and finite floats are copied directly (float text round-trips exactly; a float
+    subclass such as ``numpy.float64`` becomes the float its repr reads back as).  Anything else (a
+    non-string key, a NaN or inf, another subclass, a cycle) takes the round trip itself, with its
+    result or its error."""
+    try:
+        return _plain_copy(obj)
+    except (_NotPlain, RecursionError):
+        return json.loads(json.dumps(obj, allow_nan=False))
 
 
 #: the stand-in for an output's SHA-256 while its content is being made (:func:`json_text_awaiting`)

@@ -11,7 +11,6 @@ run's own outside the run-information block.  Also here: ``dlsq qualify --docume
 from __future__ import annotations
 
 import hashlib
-import json
 import sys
 from pathlib import Path
 
@@ -22,10 +21,10 @@ __all__ = ["add_parsers", "render_record", "load_document_option"]
 
 def render_record(record: dict, *, rendered_from: str | None = None) -> str:
     """report.html of a results.json document, exactly as read back from the file."""
+    from dlsq.output import read_back
     from dlsq.reports import render_html
 
-    doc = json.loads(json.dumps(record, allow_nan=False))
-    return render_html(doc, rendered_from=rendered_from)
+    return render_html(read_back(record), rendered_from=rendered_from)
 
 
 def load_document_option(path, issues: list, warnings: list) -> tuple[dict | None, dict]:
