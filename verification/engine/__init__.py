@@ -117,6 +117,37 @@ def software_versions() -> dict:
     return out
 
 
+def _inputs_of(rig, requirements, waivers, extra_inputs) -> tuple[dict, dict]:
+    """(path -> SHA-256, path -> role) of every file the run's verdicts rest on: the rig, the
+    requirement documents, their measured data, the waivers and any further input."""
+    inputs, roles = {}, {}
+
+    def add(path, sha, role):
+        inputs[_relpath(path)] = sha
+        roles[_relpath(path)] = role
+
+    if getattr(rig, "file", None):
+        add(rig.file, rig.sha256, "rig")
+    for path, sha in dict(getattr(requirements, "files", {}) or {}).items():
+        add(path, sha, "requirement")
+    # measured-data files the requirements read (RequirementSet.data_files: path -> SHA-256)
+    for path, sha in dict(getattr(requirements, "data_files", {}) or {}).items():
+        add(path, sha, "data")
+    waiver_files = {_relpath(w.file) for w in waivers if getattr(w, "file", "")}
+    for path, sha in dict(extra_inputs or {}).items():
+        if _relpath(path) not in inputs:   # a file the engine read itself keeps the hash of the bytes it read
+            add(path, sha, "waiver" if _relpath(path) in waiver_files else "input")
+    return inputs, roles
+
+
+def _run_facts(rig, requirements, inputs) -> tuple[dict, dict, dict]:
+    """(software versions, the inputs' version states, the git state of the input folder): package
+    metadata and git subprocesses, independent of the evaluation (a parallel run gathers them in
+    the calling process while its workers compute)."""
+    return (software_versions(), _identity.input_versions(list(inputs)),
+            git_state(_input_folder(rig, requirements)))
+
+
 def _input_folder(rig, requirements) -> Path:
     """The folder whose version state is recorded: the requirement set's, else the rig file's."""
     files = list(dict(getattr(requirements, "files", {}) or {}))
@@ -196,7 +227,8 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     (``progress`` is then called as each requirement finishes, in the order they finish), and
     ``idle()``, if given, once in this process while the workers compute: work the caller needs
     after the run (the CLI prepares the report's template); it decides nothing and what it raises
-    is ignored.
+    is ignored.  The software versions and the inputs' version and git states are gathered then
+    too (after the run where it runs in one process).
     """
     search = search or _worst_case.search
     collect = collect or _evidence.collect
@@ -209,12 +241,23 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     jobs = int(jobs)
     if jobs < 1:
         raise ValueError(f"qualify: jobs must be at least 1. Found: {jobs}")
+    waivers = tuple(waivers)
+    inputs, roles = _inputs_of(rig, requirements, waivers, extra_inputs)
+    facts: dict = {}                   # the run's software and version facts, gathered while workers compute
+
+    def meanwhile():                   # what it raises is met again after the run (run() ignores it)
+        try:
+            facts["run"] = _run_facts(rig, requirements, inputs)
+        finally:
+            if idle is not None:
+                idle()
+
     outcomes: dict[str, Outcome] = {}
     early: dict = {}                   # evidence producers / consistency computed by the workers
     with _cache.run_cache():           # closed-loop poles / step responses shared by the checks
         if jobs > 1 and _parallel.fork_available():
             outcomes, early = _parallel.evaluate(rig, reqs, jobs, progress, chunk_progress, collect_evidence,
-                                                 collect is _evidence.collect, analyse, idle, samples=samples,
+                                                 collect is _evidence.collect, analyse, meanwhile, samples=samples,
                                                  seed=seed, search=search, certify=certify)
         else:
             for k, req in enumerate(reqs):
@@ -252,29 +295,10 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
     ordered = tuple(dataclasses.replace(_summary_of(o), fingerprint=prints.get(o.requirement_id, ""))
                     for o in ordered)
 
-    inputs, roles = {}, {}
-
-    def add(path, sha, role):
-        inputs[_relpath(path)] = sha
-        roles[_relpath(path)] = role
-
-    if getattr(rig, "file", None):
-        add(rig.file, rig.sha256, "rig")
-    for path, sha in dict(getattr(requirements, "files", {}) or {}).items():
-        add(path, sha, "requirement")
-    # measured-data files the requirements read (RequirementSet.data_files: path -> SHA-256)
-    for path, sha in dict(getattr(requirements, "data_files", {}) or {}).items():
-        add(path, sha, "data")
-    waiver_files = {_relpath(w.file) for w in waivers if getattr(w, "file", "")}
-    for path, sha in dict(extra_inputs or {}).items():
-        if _relpath(path) not in inputs:   # a file the engine read itself keeps the hash of the bytes it read
-            add(path, sha, "waiver" if _relpath(path) in waiver_files else "input")
-    software = software_versions()
+    software, versions, git = facts.get("run") or _run_facts(rig, requirements, inputs)
     overrides = [[k, v] for k, v in getattr(rig, "overrides", ())]
     payload = _identity.configuration_payload(inputs=inputs, roles=roles, overrides=overrides, samples=samples,
                                               seed=seed, software=software)
-    versions = _identity.input_versions(list(inputs))
-    git = git_state(_input_folder(rig, requirements))
     configuration = {
         "command_line": list(command_line) if command_line is not None else None,
         "samples": samples,
