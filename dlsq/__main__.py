@@ -1,6 +1,4 @@
 """``python -m dlsq`` is the ``dlsq`` command."""
-import sys
+from dlsq.console import entry
 
-from dlsq.console import main
-
-sys.exit(main())
+entry()

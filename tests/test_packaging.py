@@ -106,3 +106,15 @@ def test_wheel_holds_exactly_one_top_level_package(tmp_path):
                    "dlsq/paper_requirements/DLS-FRQ-001.yaml", "dlsq/paper_requirements/schema.json",
                    "dlsq/verification/catalog.py", "dlsq/__init__.py"):
         assert needed in names, needed
+
+
+def test_console_entry_exits_with_the_commands_code_after_freezing(monkeypatch):
+    """The console script's entry: main's exit code, objects frozen first (the process ends)."""
+    from dlsq import console
+
+    frozen = []
+    monkeypatch.setattr(console, "main", lambda: 5)
+    monkeypatch.setattr(console.gc, "freeze", lambda: frozen.append(True))
+    with pytest.raises(SystemExit) as exc:
+        console.entry()
+    assert exc.value.code == 5 and frozen == [True]

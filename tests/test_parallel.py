@@ -179,3 +179,27 @@ def test_idle_runs_once_in_the_caller_while_workers_compute_and_cannot_break_the
     assert [d.value()[0] for d in out] == [0, 1]
     parallel.run(_square, [0, 1], 1, idle=lambda: calls.append("sequential"))
     assert "sequential" not in calls                                # nothing runs alongside one process
+
+
+def _frozen_in_worker(x):
+    import gc
+
+    return gc.get_freeze_count() > 0, os.getpid()
+
+
+@needs_fork
+def test_workers_inherit_frozen_objects_and_the_callers_gc_state_is_restored():
+    """The objects alive at the fork are frozen for the workers (their collections skip them);
+    the calling process unfreezes after the fork, and a caller's own freeze is left alone."""
+    import gc
+
+    assert gc.get_freeze_count() == 0
+    out = parallel.run(_frozen_in_worker, [0, 1], 2)
+    assert all(d.value()[0] for d in out) and all(d.value()[1] != os.getpid() for d in out)
+    assert gc.get_freeze_count() == 0
+    gc.freeze()
+    try:
+        parallel.run(_square, [0, 1], 2)
+        assert gc.get_freeze_count() > 0            # not unfrozen by the run
+    finally:
+        gc.unfreeze()

@@ -20,6 +20,7 @@ of ``jobs`` parts at once.
 """
 from __future__ import annotations
 
+import gc
 import multiprocessing as _mp
 import os
 import pickle
@@ -130,7 +131,17 @@ def run(fn: Callable, parts: Sequence, jobs: int, on_done: Callable[[int, Done],
                           "parts run one after another in this process", RuntimeWarning, stacklevel=2)
             return sequential()
         with pool as ex:
-            futures = {ex.submit(_in_worker, i): i for i in range(len(parts))}
+            # every object alive now is inherited by the workers: frozen at the fork (gc.freeze's
+            # documented use), their collections skip them and leave their pages shared; the
+            # fork context forks every worker at the first submit, so this process unfreezes after it
+            freeze = gc.get_freeze_count() == 0
+            if freeze:
+                gc.freeze()
+            try:
+                futures = {ex.submit(_in_worker, i): i for i in range(len(parts))}
+            finally:
+                if freeze:
+                    gc.unfreeze()
             if idle is not None:
                 try:
                     idle()
