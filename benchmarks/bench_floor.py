@@ -84,32 +84,25 @@ def _reference(rig, x) -> tuple[float, float]:
     return (time.perf_counter() - a) / len(x), (time.process_time() - ca) / len(x)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--samples", type=int, default=10_000)
-    ap.add_argument("--pc-samples", type=int, default=100)
-    ap.add_argument("--cores", type=int, default=None, help="cores sharing the work (default: those available)")
-    args = ap.parse_args(argv)
-    if args.samples < 1 or args.pc_samples < 1:
-        ap.error("--samples and --pc-samples must be at least 1")
+def cores_available() -> int:
     try:
-        cores = args.cores or len(os.sched_getaffinity(0))
+        return len(os.sched_getaffinity(0))
     except AttributeError:
-        cores = args.cores or os.cpu_count() or 1
+        return os.cpu_count() or 1
+
+
+def kernel_profile(rig, samples: int) -> dict:
+    """The nine metrics on ``samples`` loops of ``rig`` (seeded random draws of its box) in one
+    per-run cache with one BLAS thread: CPU seconds per sample in all (``kernel``), per metric,
+    and in the eigenvalue calls (``eig``; ``by``: (degree, role) -> [matrices, seconds])."""
     from threadpoolctl import threadpool_limits
 
-    rig = models.load_rig()
-    scope = {"nominal": False, "vertices": False, "grid": 0, "random": args.samples, "seed": 1}
+    scope = {"nominal": False, "vertices": False, "grid": 0, "random": samples, "seed": 1}
     x = np.asarray(sampling.scope_samples(rig, scope).samples, dtype=float)
     lp = rig.loops(x)
     pre = _pair(rig.prefilter)
     bounds = {"lower": _pair(rig.lower_bound), "upper": _pair(rig.upper_bound)}
-    print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}; {args.samples} loops of the "
-          f"default rig, all nine metrics in one per-run cache, one BLAS thread; python-control on the first "
-          f"{args.pc_samples}; cores {cores}")
-    python_control_loop(rig, x[:5])                                   # warm-up, untimed
-    evaluate("stability", open_loop=(lp.open_num[:50], lp.open_den[:50]), prefilter=pre)
-    ref = [_reference(rig, x[:args.pc_samples])]
+    evaluate("stability", open_loop=(lp.open_num[:50], lp.open_den[:50]), prefilter=pre)   # warm-up
     per_metric = {}
     with threadpool_limits(limits=1), run_cache(), _EigTimer() as eig:
         t0 = time.process_time()
@@ -118,23 +111,51 @@ def main(argv=None) -> int:
             t = time.process_time()
             evaluate(metric, open_loop=(lp.open_num, lp.open_den), prefilter=pre,
                      **(bounds if metric == "tracking_envelope" else {}))
-            per_metric[metric] = (time.process_time() - t) / args.samples
-        kernel = (time.process_time() - t0) / args.samples
-    ref.append(_reference(rig, x[:args.pc_samples]))
+            per_metric[metric] = (time.process_time() - t) / samples
+        kernel = (time.process_time() - t0) / samples
+    return {"kernel": kernel, "per_metric": per_metric, "by": dict(eig.by),
+            "eig": sum(v[1] for v in eig.by.values()) / samples, "samples": samples}
+
+
+def ceiling(pc_wall: float, eig: float, cores: int) -> float:
+    """The per-sample ratio the eigenvalue calls alone allow: python-control's wall time per sample
+    over the eigenvalue CPU per sample shared perfectly by ``cores``."""
+    return pc_wall / (eig / cores)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--samples", type=int, default=10_000)
+    ap.add_argument("--pc-samples", type=int, default=100)
+    ap.add_argument("--cores", type=int, default=None, help="cores sharing the work (default: those available)")
+    args = ap.parse_args(argv)
+    if args.samples < 1 or args.pc_samples < 1:
+        ap.error("--samples and --pc-samples must be at least 1")
+    cores = args.cores or cores_available()
+    rig = models.load_rig()
+    scope = {"nominal": False, "vertices": False, "grid": 0, "random": args.pc_samples, "seed": 1}
+    x = np.asarray(sampling.scope_samples(rig, scope).samples, dtype=float)   # the profile's first draws
+    print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}; {args.samples} loops of the "
+          f"default rig, all nine metrics in one per-run cache, one BLAS thread; python-control on the first "
+          f"{args.pc_samples}; cores {cores}")
+    python_control_loop(rig, x[:5])                                   # warm-up, untimed
+    ref = [_reference(rig, x)]
+    prof = kernel_profile(rig, args.samples)
+    ref.append(_reference(rig, x))
     pc_wall, pc_cpu = float(np.mean([r[0] for r in ref])), float(np.mean([r[1] for r in ref]))
-    eig_total = sum(v[1] for v in eig.by.values()) / args.samples
+    kernel, eig_total, n = prof["kernel"], prof["eig"], prof["samples"]
     print("eigenvalue problems per sample (CPU):")
-    for (deg, what), (mats, dt) in sorted(eig.by.items(), key=lambda kv: -kv[1][1]):
-        print(f"  degree {deg:3d}  {1e6 * dt / args.samples:7.1f} us  ({mats / args.samples:.2f} per sample)  {what}")
+    for (deg, what), (mats, dt) in sorted(prof["by"].items(), key=lambda kv: -kv[1][1]):
+        print(f"  degree {deg:3d}  {1e6 * dt / n:7.1f} us  ({mats / n:.2f} per sample)  {what}")
     print("metrics, CPU per sample (in this order, sharing the run cache): "
-          + ", ".join(f"{m} {1e6 * v:.1f} us" for m, v in per_metric.items()))
+          + ", ".join(f"{m} {1e6 * v:.1f} us" for m, v in prof["per_metric"].items()))
     print(f"kernel: {1e6 * kernel:.1f} us CPU per sample, of which eigenvalues {1e6 * eig_total:.1f} us "
           f"({100 * eig_total / kernel:.0f} %)")
     print(f"python-control: {1e3 * pc_wall:.3f} ms/sample wall, {1e3 * pc_cpu:.3f} ms/sample CPU (bracketing passes)")
     print(f"ratio of the kernel alone, one process: {pc_cpu / kernel:.0f}x CPU")
     print(f"ceiling left by the eigenvalues alone on {cores} cores: python-control wall / (eigenvalue CPU / {cores}) "
-          f"= {pc_wall / (eig_total / cores):.0f}x (everything else free); 300x needs the eigenvalue calls at most "
-          f"{1e6 * pc_wall / 300 * cores:.1f} us CPU per sample")
+          f"= {ceiling(pc_wall, eig_total, cores):.0f}x (everything else free); 300x needs the eigenvalue calls at "
+          f"most {1e6 * pc_wall / 300 * cores:.1f} us CPU per sample")
     print(f"load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     return 0
 

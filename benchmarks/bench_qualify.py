@@ -15,7 +15,10 @@ In ONE run (both sides see the same machine load), it times
    (``bench_engine.python_control_loop``: feedback, poles, bandwidth, stability_margins, frequency
    response for the M-circle peak, step_info per sample);
 3. the default ``dlsq qualify`` (no overrides), also a fresh process (target: no more wall time
-   than 300 python-control samples), with its configuration ID.
+   than 300 python-control samples), with its configuration ID;
+4. at the end, the eigenvalue floor (``bench_floor.kernel_profile``, ``--floor-samples``, 0 to
+   skip): the ceiling the companion-matrix eigenvalue calls alone leave on the per-sample ratio
+   against this run's python-control reference.
 
 ``--jobs N`` is passed to every ``dlsq qualify`` (default: the command's own default, every
 available core).  It prints wall-clock and CPU time of each (CPU: the process and its workers),
@@ -42,6 +45,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_engine import python_control_loop, threads_note  # noqa: E402
+from bench_floor import ceiling, cores_available, kernel_profile  # noqa: E402
 
 from dlsq import models  # noqa: E402
 from dlsq.verification import sampling  # noqa: E402
@@ -74,6 +78,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-default", action="store_true", help="skip timing the default dlsq qualify")
     ap.add_argument("--jobs", type=int, default=None, help="passed to dlsq qualify --jobs (default: its own)")
     ap.add_argument("--repeat", type=int, default=3, help="repetitions of the whole sequence (medians printed)")
+    ap.add_argument("--floor-samples", type=int, default=10_000,
+                    help="loops of the eigenvalue-floor profile at the end (bench_floor.py; 0: skip)")
     ap.add_argument("--bytecode", choices=("as-is", "cached"), default="as-is",
                     help="cached: byte-compile dlsq's sources first (what Python's own cache or a non-editable "
                          "pip install gives), removed afterwards; as-is: whatever this environment does")
@@ -165,6 +171,13 @@ def _run(args, rig, x) -> int:
         print(f"median over {len(rows)}: default dlsq qualify {np.median(wd):.2f} s wall "
               f"(range {min(wd):.2f}-{max(wd):.2f}) = {np.median(samples):.0f} python-control samples of wall time "
               f"(range {min(samples):.0f}-{max(samples):.0f}; target <= 300); configuration ID {config}")
+    if args.floor_samples > 0:
+        prof = kernel_profile(rig, args.floor_samples)
+        cores = cores_available() if args.jobs is None else min(args.jobs, cores_available())
+        print(f"floor (bench_floor.py, {args.floor_samples} loops in this process, one BLAS thread): the kernel "
+              f"{1e6 * prof['kernel']:.0f} us CPU per sample, its eigenvalue calls {1e6 * prof['eig']:.0f} us; "
+              f"those alone allow at most {ceiling(med['pc_wall'], prof['eig'], cores):.0f}x on {cores} cores "
+              f"against this run's median python-control wall time")
     print(f"load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     return 0
 
