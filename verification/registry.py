@@ -127,6 +127,13 @@ class Option:
     #: in the domain (the settling band: the settling-time certificate asks for shrunk bands)
     per_loop: bool = False
 
+    def per_loop_values(self, value) -> list | None:
+        """The values of a one-per-sample ``value`` (a 1-D array given to a ``per_loop`` option), as
+        Python scalars; None for a single value."""
+        if self.per_loop and np.ndim(value) == 1 and not isinstance(value, str):
+            return [x.item() if isinstance(x, np.generic) else x for x in value]
+        return None
+
     def problem(self, name: str, value) -> str | None:
         """None when ``value`` is inside the option's domain, else the domain in words."""
         if self.domain is not None and not self.domain.contains(value):
@@ -184,9 +191,8 @@ class CheckSpec:
             opt = self.options.get(k)
             if opt is None:
                 continue
-            each = v if opt.per_loop and np.ndim(v) == 1 and not isinstance(v, str) else [v]
-            for x in each:
-                x = x.item() if isinstance(x, np.generic) else x
+            each = opt.per_loop_values(v)
+            for x in [v.item() if isinstance(v, np.generic) else v] if each is None else each:
                 why = opt.problem(k, x)
                 if why:
                     out.append(f"option {k}={x!r} outside its domain ({why})")

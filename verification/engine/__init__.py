@@ -304,7 +304,7 @@ def qualify(rig, requirements, *, samples: int | None = None, seed: int | None =
         "samples": samples,
         "seed": seed,
         "rig_overrides": overrides,
-        "waivers": len(tuple(waivers)),
+        "waivers": len(waivers),
         "certificates": bool(certify),
         "today": str(today) if today else None,
         "started_at": started.isoformat(timespec="seconds").replace("+00:00", "Z"),

@@ -53,9 +53,6 @@ OPTIONS = {
                                             "T_L..T_U, Hz", domain=Domain(gt=0))},
 }
 _OPTIONS = {m: {k: o.default for k, o in opts.items()} for m, opts in OPTIONS.items()}
-#: options that may also be given one value per loop (a 1-D array of length n, each value in the
-#: option's domain): those declared ``per_loop`` (the settling band)
-PER_LOOP = {(m, k) for m, opts in OPTIONS.items() for k, o in opts.items() if o.per_loop}
 
 
 def _option_problem(metric: str, name: str, value) -> str | None:
@@ -231,9 +228,10 @@ def evaluate(metric: str, *, open_loop, prefilter=None, lower=None, upper=None, 
     per_loop = []
     for k in sorted(options):
         v = options[k]
-        if (metric, k) in PER_LOOP and np.ndim(v) == 1 and not isinstance(v, str):
+        each = OPTIONS[metric][k].per_loop_values(v)       # one value per loop (a per_loop option)
+        if each is not None:
             v = np.asarray(v, dtype=float)
-            bad_v = next((float(x) for x in v if _option_problem(metric, k, float(x))), None)
+            bad_v = next((float(x) for x in each if _option_problem(metric, k, float(x))), None)
             if bad_v is not None:
                 raise ValueError(f"{metric}: option {k} (one per loop) has the value {bad_v!r} outside its domain "
                                  f"({_option_problem(metric, k, bad_v)})")
