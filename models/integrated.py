@@ -30,6 +30,7 @@ import numpy as np
 from .aircraft import DEG_PER_RAD
 from .aircraft_section import AircraftConfig
 from .servo_valve import as_samples
+from .tf import controllable_canonical
 
 __all__ = [
     "IntegratedModel", "ForceLoop", "force_loop", "integrated_model",
@@ -49,31 +50,23 @@ STATE_NAMES = _FIXED
 def _ss(tf) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Controllable-canonical realisation of a RationalTF; (A, B, C, D).
 
-    The realisation of ``scipy.signal.tf2ss`` (controller canonical form after its ``normalize``:
-    leading zeros of the denominator dropped, both divided by its leading coefficient, leading
-    numerator coefficients of magnitude <= 1e-14 dropped), written out here because importing
-    scipy.signal costs ~0.5 s of every qualification that simulates; tests/test_sim_model.py checks
-    it equals tf2ss's output exactly."""
+    The realisation of ``scipy.signal.tf2ss``: its ``normalize`` (leading zeros of the denominator
+    dropped, leading numerator coefficients of magnitude <= 1e-14 after division by the
+    denominator's lead dropped), then ``models.tf.controllable_canonical``; written out because
+    importing scipy.signal costs ~0.5 s of every qualification that simulates.
+    tests/test_sim_model.py checks it equals tf2ss's output exactly."""
     num = np.atleast_1d(np.asarray(tf.num_array, dtype=float))
     den = np.atleast_1d(np.asarray(tf.den_array, dtype=float))
     if not np.any(den != 0):
         raise ValueError("Denominator must have at least one nonzero element.")
     den = den[int(np.argmax(den != 0)):]
-    num, den = num / den[0], den / den[0]
     lead = 0
-    while lead < num.size - 1 and abs(num[lead]) <= 1e-14:
+    while lead < num.size - 1 and abs(num[lead] / den[0]) <= 1e-14:
         lead += 1
-    num = num[lead:]
-    if num.size > den.size:
-        raise ValueError("Improper transfer function. `num` is longer than `den`.")
-    k = den.size
-    num = np.concatenate([np.zeros(k - num.size), num])
-    if k == 1:
-        return np.zeros((1, 1)), np.zeros(1), np.zeros(1), float(num[0])
-    a = np.vstack([-den[None, 1:], np.eye(k - 2, k - 1)])
-    b = np.eye(k - 1, 1)[:, 0]
-    c = num[1:] - num[0] * den[1:]
-    return a, b, c, float(num[0])
+    a, b, c, d = controllable_canonical(num[lead:], den)
+    if den.size == 1:                  # tf2ss gives a static gain one zero state
+        return np.zeros((1, 1)), np.zeros(1), np.zeros(1), d
+    return a, b, c, d
 
 
 @dataclass(frozen=True)

@@ -39,7 +39,7 @@ import numpy as np
 
 from .load_actuator import LoadActuator
 from .servo_valve import as_samples
-from .tf import RationalTF
+from .tf import RationalTF, controllable_canonical
 
 __all__ = [
     "servo_valve_flow", "spool_limit", "STATE_NAMES", "force_loop_rhs", "load_force",
@@ -155,20 +155,10 @@ def _realise(tf: RationalTF | None):
     """Controllable-canonical (A, B, C, D) of a proper RationalTF (identity when None)."""
     if tf is None:
         return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.ones((1, 1))
-    den = tf.den_array
-    num = np.concatenate([np.zeros(den.size - tf.num_array.size), tf.num_array])
-    if num.size != den.size:
+    if tf.num_array.size > tf.den_array.size:
         raise ValueError(f"{tf.name or 'transfer function'} must be proper. Found num degree > den degree")
-    num, den = num / den[0], den / den[0]
-    n = den.size - 1
-    a = np.zeros((n, n))
-    a[0, :] = -den[1:]
-    a[1:, :-1] = np.eye(n - 1)
-    b = np.zeros((n, 1))
-    b[0, 0] = 1.0
-    d = np.array([[num[0]]])
-    c = (num[1:] - num[0] * den[1:])[None, :]
-    return a, b, c, d
+    a, b, c, d = controllable_canonical(tf.num_array, tf.den_array)
+    return a, b[:, None], c[None, :], np.array([[d]])
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ import numpy as np
 
 __all__ = [
     "RationalTF", "first_order", "second_order", "poly_from_factors",
-    "polyval_batch", "polymul_batch", "polyadd_batch",
+    "polyval_batch", "polymul_batch", "polyadd_batch", "controllable_canonical",
 ]
 
 
@@ -66,6 +66,25 @@ class RationalTF:
         import control
 
         return control.tf(list(self.num), list(self.den))
+
+
+def controllable_canonical(num, den) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """(A, b, c, d) of the controllable canonical form of the proper num/den (descending powers,
+    den[0] != 0): both divided by den[0], num then padded to den's length; A's first row -den[1:],
+    ones below its diagonal; b = e_1; c = num[1:] - num[0] den[1:]; d = num[0].  b and c are 1-D;
+    a constant den gives no states (A is 0 x 0)."""
+    num, den = np.asarray(num, dtype=float), np.asarray(den, dtype=float)
+    if num.size > den.size:
+        raise ValueError("Improper transfer function. `num` is longer than `den`.")
+    num, den = num / den[0], den / den[0]
+    num = np.concatenate([np.zeros(den.size - num.size), num])
+    n = den.size - 1
+    a, b = np.zeros((n, n)), np.zeros(n)
+    if n:
+        a[0, :] = -den[1:]
+        a[1:, :-1] = np.eye(n - 1)
+        b[0] = 1.0
+    return a, b, num[1:] - num[0] * den[1:], float(num[0])
 
 
 def _as2d(c) -> np.ndarray:
