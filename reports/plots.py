@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from .svg_axes import Figure, decade_label
+from .svg_axes import Figure
 
 __all__ = ["bode_figure", "nichols_figure", "step_figure", "scatter_figure", "VERTEX_STYLES"]
 
@@ -38,10 +38,6 @@ def _first(limits: dict | None, check: str) -> dict | None:
 
 def _limit_label(lim: dict, what: str) -> str:
     return f"{lim['id']}: {what} {lim.get('op') or ''} {float(lim['value']):g} {lim.get('unit') or ''}".strip()
-
-
-#: decade labels of log axes (plain numbers 0.01 .. 1000, else 10 with a superscript exponent)
-_decade_label = decade_label
 
 
 def bode_figure(ev: dict, limits: dict | None = None) -> str:

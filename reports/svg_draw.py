@@ -10,9 +10,14 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
-__all__ = ["text_width", "colour", "simplify_mask", "DASHES", "FONT"]
+__all__ = ["text_width", "colour", "simplify_mask", "DASHES", "FONT", "TAB20", "TAB10"]
 
 FONT = "DejaVu Sans, Bitstream Vera Sans, Arial, sans-serif"
+#: matplotlib's tab20 colours, and its default colour cycle tab10 (tab20's darker tone of each pair)
+TAB20 = ("#1f77b4", "#aec7e8", "#ff7f0e", "#ffbb78", "#2ca02c", "#98df8a", "#d62728", "#ff9896", "#9467bd",
+         "#c5b0d5", "#8c564b", "#c49c94", "#e377c2", "#f7b6d2", "#7f7f7f", "#c7c7c7", "#bcbd22", "#dbdb8d",
+         "#17becf", "#9edae5")
+TAB10 = TAB20[::2]
 _SIMPLIFY_PT = 0.05           # the polylines' simplification tolerance (pt)
 
 #: matplotlib's dash patterns (lines.dashed_pattern etc.), in units of the line width

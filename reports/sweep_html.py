@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from .svg_axes import Figure
+from .svg_draw import TAB10
 
 __all__ = ["render_sweep_html"]
 
@@ -128,11 +129,6 @@ def _numeric(values) -> bool:
     return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
 
 
-#: matplotlib's default colour cycle (tab10): one colour per line of a margin panel
-_CYCLE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22",
-          "#17becf")
-
-
 def _margin_figure(doc, axis_i: int, ids) -> str:
     """One panel per requirement with a criterion: margin vs the axis' values."""
     grid = doc["grid"]
@@ -161,7 +157,7 @@ def _margin_figure(doc, axis_i: int, ids) -> str:
                 m = None if r is None else r.get("margin")
                 ys.append(np.nan if m is None else float(m))
             name = ", ".join(f"{k.split('.')[-1]}={t}" for k, t in zip(others, label)) or None
-            ax.plot(xs, ys, color=_CYCLE[n % len(_CYCLE)], lw=1.5, marker="o", ms=3, label=name)
+            ax.plot(xs, ys, color=TAB10[n % len(TAB10)], lw=1.5, marker="o", ms=3, label=name)
         ax.axhline(0.0, color="#b71c1c", dash="--", lw=0.9)
         unit = next((v["requirements"][rid].get("unit") for v in doc["variants"] if rid in v["requirements"]), "")
         ax.set_title(rid, fontsize=8.5)

@@ -7,6 +7,7 @@ import numpy as np
 
 from .plots import VERTEX_STYLES, _f, _first, _limit_label
 from .svg_axes import Figure
+from .svg_draw import TAB20
 
 __all__ = ["series_figure", "integrated_figure", "qft_figure"]
 
@@ -133,17 +134,11 @@ def _simulation_limits(axes, t, cases, data: dict, limits: dict | None) -> None:
                                    f"({cases[0].get('label', '#0')})")
 
 
-#: matplotlib's tab20 colours
-_TAB20 = ("#1f77b4", "#aec7e8", "#ff7f0e", "#ffbb78", "#2ca02c", "#98df8a", "#d62728", "#ff9896", "#9467bd",
-          "#c5b0d5", "#8c564b", "#c49c94", "#e377c2", "#f7b6d2", "#7f7f7f", "#c7c7c7", "#bcbd22", "#dbdb8d",
-          "#17becf", "#9edae5")
-
-
 def _qft_colours(n: int):
     """``n`` colours a reader can tell apart (tab20's pairs interleaved: dark tones first); each
     bound is also labelled with its frequency on the plot."""
     order = list(range(0, 20, 2)) + list(range(1, 20, 2))
-    return [_TAB20[order[i % 20]] for i in range(n)]
+    return [TAB20[order[i % 20]] for i in range(n)]
 
 
 def qft_figure(data: dict) -> str | None:
