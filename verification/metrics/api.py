@@ -257,8 +257,9 @@ def evaluate(metric: str, *, open_loop, prefilter=None, lower=None, upper=None, 
                              "(one value, or one per loop)")
     parts = []
     for a in range(0, n, CHUNK_ROWS):
-        o = dict(opts, **{k: opts[k][a : a + CHUNK_ROWS] for k in per_loop})
-        parts.extend(_guarded(metric, num[a : a + CHUNK_ROWS], den[a : a + CHUNK_ROWS], fn, fd, lower, upper, o))
+        rows = slice(a, a + CHUNK_ROWS)
+        parts.extend(_guarded(metric, num[rows], den[rows], fn, fd, lower, upper, _options_of(opts, per_loop, rows),
+                              per_loop))
     value = np.concatenate([np.asarray(p[0], dtype=float) for p in parts]) if parts else np.zeros(0)
     valid = np.concatenate([np.asarray(p[1], dtype=bool) for p in parts]) if parts else np.zeros(0, dtype=bool)
     at = np.concatenate([np.asarray(p[2], dtype=float) for p in parts]) if parts else np.zeros(0)
@@ -279,9 +280,15 @@ def _extra_column(part, key):
     return np.full(len(part[0]), np.nan)            # a failed row: no evidence
 
 
-def _guarded(metric, num, den, fn, fd, lower, upper, opts):
+def _options_of(opts: dict, per_loop, rows: slice) -> dict:
+    """``opts`` for the loops ``rows``: the one-per-loop options (names ``per_loop``) sliced."""
+    return dict(opts, **{k: opts[k][rows] for k in per_loop})
+
+
+def _guarded(metric, num, den, fn, fd, lower, upper, opts, per_loop=()):
     """The chunk's parts; if the chunk raises, every row alone, and a row that still raises is
-    invalid with the error as its reason: one awkward row never aborts the batch."""
+    invalid with the error as its reason: one awkward row never aborts the batch.  ``per_loop``:
+    the options given one value per loop (sliced with the rows)."""
     try:
         return [_chunk(metric, feedback_loops(num, den, fn, fd), fd, lower, upper, opts, fn)]
     except _ROW_ERRORS:
@@ -289,9 +296,8 @@ def _guarded(metric, num, den, fn, fd, lower, upper, opts):
     out = []
     for i in range(num.shape[0]):
         try:
-            oi = {k: (v[i : i + 1] if isinstance(v, np.ndarray) and v.ndim == 1 else v) for k, v in opts.items()}
             out.append(_chunk(metric, feedback_loops(num[i : i + 1], den[i : i + 1], fn, fd), fd, lower, upper,
-                              oi, fn))
+                              _options_of(opts, per_loop, slice(i, i + 1)), fn))
         except _ROW_ERRORS as e:
             why = f"{metric} could not be computed for this loop: {type(e).__name__}: {e}"
             out.append((np.array([np.nan]), np.array([False]), np.array([np.nan]), [why], None))
