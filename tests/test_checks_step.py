@@ -197,3 +197,24 @@ def test_settling_band_per_loop_is_checked_value_by_value():
         evaluate("settling_time", open_loop=(num, den), band_percent=np.array([2.0, 1.0, 3.0]))
     with pytest.raises(ValueError, match="outside its domain"):          # only the settling band takes arrays
         evaluate("bandwidth", open_loop=(num, den), drop_db=np.array([3.0, 3.0]))
+
+
+def test_settling_band_per_loop_reaches_each_row_of_the_row_by_row_fallback(monkeypatch):
+    """A chunk that raises is evaluated row by row: each row then gets its own band (the same
+    values as the chunk gives when it does not raise)."""
+    from dlsq.verification.metrics import api, evaluate
+
+    num = np.array([[0.0, 0.0, k * w * w] for k, w in ((1.0, 20.0), (2.0, 35.0), (0.5, 60.0))])
+    den = np.array([[1.0 / (10 * w), 1.0 + 2 * z / 10, 2 * z * w] for z, w in ((0.3, 20.0), (0.6, 35.0), (0.2, 60.0))])
+    bands = np.array([1.0, 5.0, 2.0])
+    whole = evaluate("settling_time", open_loop=(num, den), band_percent=bands)
+    chunk = api._chunk
+
+    def refuse_batches(metric, lp, *a, **k):
+        if lp.char_poly.shape[0] > 1:
+            raise ValueError("a batch this method cannot handle")
+        return chunk(metric, lp, *a, **k)
+
+    monkeypatch.setattr(api, "_chunk", refuse_batches)
+    rows = evaluate("settling_time", open_loop=(num, den), band_percent=bands)
+    assert np.array_equal(rows.value, whole.value) and rows.valid.all()
