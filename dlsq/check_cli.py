@@ -14,17 +14,36 @@ from pathlib import Path
 from dlsq.models.errors import InputError, Issue
 from dlsq.verification.requirements import default_requirements_dir
 
-__all__ = ["cmd_check", "cmd_list", "print_warnings", "requirements_dir"]
+__all__ = ["cmd_check", "cmd_list", "print_warnings", "requirements_dir", "rig_or_none"]
 
 
-def requirements_dir(args) -> Path:
-    """``--requirements`` when given; else ``./requirements`` or the shipped set (said on stderr)."""
+def requirements_dir(args, rig=None) -> Path:
+    """The requirement set a command reads: ``--requirements`` when given; else the set ``rig``
+    declares (``requirements:`` in the rig file); else, for a rig that declares none (or no rig),
+    ``./requirements`` or the shipped set.  Said on stderr unless given."""
     if args.requirements is not None:
         return Path(args.requirements)
+    from dlsq.verification.requirements.requirement_set import declared_folder
+
+    folder = declared_folder(rig) if rig is not None else None
+    if folder is not None:
+        print(f"dlsq: requirements from the set the rig declares ({folder})", file=sys.stderr)
+        return folder
     folder, why = default_requirements_dir()
     print(f"dlsq: requirements from {why} ({folder})", file=sys.stderr)
     return folder
 
+
+
+def rig_or_none(rig_file):
+    """The rig of ``rig_file`` (a path or a name), or None when it does not load (the command that
+    loads it again reports why)."""
+    from dlsq.models import load_rig
+
+    try:
+        return load_rig(rig_file)
+    except InputError:
+        return None
 
 
 def print_warnings(command: str, warnings) -> None:
@@ -46,9 +65,10 @@ def _kind_of(data) -> str | None:
     return None
 
 
-def _check_files(raw_paths) -> tuple[dict, list[Issue]]:
+def _check_files(raw_paths, ignored: list) -> tuple[dict, list[Issue]]:
     """Every YAML file named or inside a named folder (recursively, ``models.validation.yaml_files``),
-    sorted by kind (recognised by content); dangling links and link loops are issues."""
+    sorted by kind (recognised by content); dangling links and link loops are issues; a folder's
+    other files are named in ``ignored`` (warnings)."""
     from dlsq.models.validation import yaml_files
     from dlsq.models.yamlsrc import load_yaml
 
@@ -57,7 +77,7 @@ def _check_files(raw_paths) -> tuple[dict, list[Issue]]:
     for raw in raw_paths:
         p = Path(raw)
         if p.is_dir():
-            files, unreadable = yaml_files(p)
+            files, unreadable = yaml_files(p, ignored)
             issues += unreadable
             if not files and not unreadable:
                 issues.append(Issue(str(p), None, "<folder>", "no YAML files in the folder", str(p),
@@ -110,11 +130,13 @@ def _context_siblings(folders, scanned: set) -> list[Path]:
 
 
 def _check_requirements(given: list[Path], context: Path | None,
-                        scanned: set | None = None, warnings: list | None = None) -> tuple[int, list[Issue], tuple]:
+                        scanned: set | None = None, warnings: list | None = None,
+                        data_files: set | None = None) -> tuple[int, list[Issue], tuple]:
     """Validate requirement files in the context of a requirement set: ``context`` (--requirements)
     or each file's own folder (recursively).  Files already checked (``scanned``) are not loaded
     again as context; an error in a context file is reported at that file, said to be context.
-    Returns (count, issues, IDs known in the set)."""
+    Returns (count, issues, IDs known in the set); the measured-data files the requirements read
+    are added to ``data_files``."""
     from dlsq.models.validation import real_path
 
     from dlsq.verification.requirements import load_requirements
@@ -135,6 +157,8 @@ def _check_requirements(given: list[Path], context: Path | None,
         return 0, own + ctx, ()
     if warnings is not None:           # the same warnings as `dlsq qualify`, for the files checked
         warnings.extend(w for w in found if real_path(Path(w.file)) not in sib)
+    if data_files is not None:
+        data_files.update(real_path(Path(f)) for f in loaded.data_files)
     n = sum(1 for path in loaded.locations.values() if real_path(Path(path)) not in sib)
     return n, [], loaded.ids
 
@@ -143,26 +167,41 @@ def cmd_check(args, argv) -> int:
     from dlsq.models import load_rig
     from dlsq.models.validation import real_path
 
+    from dlsq.verification.requirements.requirement_set import declared_folder
     from dlsq.verification.requirements.waivers import load_waivers
 
-    kinds, issues = _check_files(args.paths)
+    ignored: list[Issue] = []
+    kinds, issues = _check_files(args.paths, ignored)
     warnings: list[Issue] = []
+    data_files: set = set()
     context = Path(args.requirements) if args.requirements else None
     if context is not None and not context.is_dir():
         issues.append(Issue(str(context), None, "--requirements", "requirement folder not found", str(context),
                             "an existing folder of requirement files"))
         context = None
     n_rigs = 0
+    declared: list[Path] = []
     for f in kinds["rig"]:
         try:
-            load_rig(f, warnings=warnings)
+            rig = load_rig(f, warnings=warnings)
             n_rigs += 1
         except InputError as exc:
             issues += exc.issues
+            continue
+        folder = declared_folder(rig)
+        if folder is not None and real_path(folder) not in {real_path(d) for d in declared}:
+            declared.append(folder)
+    # a rig is checked with the requirement set it declares -- the default, as for qualify: when no
+    # requirement file or --requirements is given
+    if declared and not kinds["requirement"] and context is None:
+        more, more_issues = _check_files(declared, ignored)
+        issues += more_issues
+        have = {real_path(f) for f in kinds["requirement"]}
+        kinds["requirement"] += [f for f in more["requirement"] if real_path(f) not in have]
     n_reqs, ids = 0, None
     if kinds["requirement"]:
         scanned = {real_path(f) for fs in kinds.values() for f in fs} | {real_path(i.file) for i in issues}
-        n_reqs, found, ids = _check_requirements(kinds["requirement"], context, scanned, warnings)
+        n_reqs, found, ids = _check_requirements(kinds["requirement"], context, scanned, warnings, data_files)
         issues += found
     elif context is not None:
         try:
@@ -177,6 +216,7 @@ def cmd_check(args, argv) -> int:
             issues += exc.issues
     if issues:
         raise InputError(issues)
+    warnings[:0] = [w for w in ignored if real_path(Path(w.file)) not in data_files]
     print_warnings("check", warnings)
     extra = f", {n_waivers} waiver(s)" if kinds["waiver"] else ""
     print(f"ok: {n_reqs} requirement(s), {n_rigs} rig file(s){extra} valid")
@@ -192,7 +232,13 @@ def _requirements_set_ids(folder: Path) -> tuple:
 def cmd_list(args, argv) -> int:
     from dlsq.verification.requirements import load_requirements
 
-    reqs = load_requirements(requirements_dir(args))
+    from dlsq.models import load_rig
+    from dlsq.models.rig import rig_path
+
+    rig = None
+    if args.requirements is None:
+        rig = load_rig(rig_path(args.rig))     # a bad rig is bad input here as for qualify
+    reqs = load_requirements(requirements_dir(args, rig))
     for r in reqs:
         v = r.verification
         print(f"{r.id}  {r.title}")

@@ -151,8 +151,11 @@ def build_parser() -> argparse.ArgumentParser:
     sw.set_defaults(func=_cmd_sweep)
 
     ls = sub.add_parser("list", help="print the requirements with IDs, titles, sources and links")
+    ls.add_argument("--rig", default=DEFAULT_RIG, help=f"rig name or YAML path whose declared requirement set is "
+                    f"listed when --requirements is not given (default {DEFAULT_RIG})")
     ls.add_argument("--requirements", default=None, metavar="DIR",
-                    help="requirement folder (default: ./requirements when it exists, else the shipped set)")
+                    help="requirement folder (default: the set the rig declares; for a rig that declares none, "
+                    "./requirements when it exists, else the shipped set)")
     ls.set_defaults(func=cmd_list)
 
     ck = sub.add_parser("check", help="validate requirement, rig and waiver files or folders (exit 0 or 2)")
@@ -223,7 +226,7 @@ def _cmd_qualify(args, argv) -> int:
     except InputError as exc:
         issues += exc.issues
     try:
-        reqs = load_requirements(requirements_dir(args), warnings=warnings)
+        reqs = load_requirements(requirements_dir(args, rig), warnings=warnings)
     except InputError as exc:
         issues += exc.issues
     waivers: tuple = ()
@@ -331,8 +334,10 @@ def _print_unapplied_waivers(q) -> None:
 def _cmd_sweep(args, argv) -> int:
     from dlsq.sweep_cli import run_sweep
 
+    from dlsq.check_cli import rig_or_none
+
     args.rig = _rig_source(args)
-    return run_sweep(args, requirements_dir(args))
+    return run_sweep(args, requirements_dir(args, rig_or_none(args.rig)))
 
 
 def _cmd_diff(args, argv) -> int:

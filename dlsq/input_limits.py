@@ -17,7 +17,7 @@ import os
 from pathlib import Path
 
 __all__ = ["MAX_YAML_BYTES", "MAX_ALIAS_NODES", "size_problem", "alias_problem", "screen", "HOSTILE_MESSAGES",
-           "SKIPPED_FOLDERS"]
+           "SKIPPED_FOLDERS", "YAML_SUFFIXES", "is_yaml_name"]
 
 #: Largest YAML input file read (bytes): the shipped rig files are about 10 kB, requirement
 #: documents about 1 kB; a larger file is refused unread.
@@ -28,6 +28,13 @@ MAX_ALIAS_NODES = 10_000
 #: Folders never read as part of an input folder (here and in ``models.validation.yaml_files``):
 #: version-control metadata and Python caches; hidden folders are read.
 SKIPPED_FOLDERS = (".git", ".hg", ".svn", "__pycache__")
+#: What a YAML input file's name ends with, in any letter case (``ACME-GM-001.YAML`` is read).
+YAML_SUFFIXES = (".yaml", ".yml")
+
+
+def is_yaml_name(name) -> bool:
+    """Whether a file name (or path) ends with a YAML extension, in any letter case."""
+    return str(name).lower().endswith(YAML_SUFFIXES)
 #: How the refusals begin (``message`` of the issue).
 HOSTILE_MESSAGES = ("file too large", "YAML aliases expand", "recursive YAML alias", "YAML nested too deeply")
 
@@ -86,11 +93,11 @@ def alias_problem(root):
 
 def _yaml_under(p: Path) -> list[Path]:
     if p.is_file():
-        return [p] if p.suffix in (".yaml", ".yml") else []
+        return [p] if is_yaml_name(p.name) else []
     out = []
     for d, dirs, files in os.walk(p):           # links are not followed here (the loaders name loops)
         dirs[:] = sorted(x for x in dirs if x not in SKIPPED_FOLDERS)
-        out += [Path(d) / f for f in sorted(files) if f.endswith((".yaml", ".yml"))]
+        out += [Path(d) / f for f in sorted(files) if is_yaml_name(f)]
     return out
 
 

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import pytest
 
+from dlsq.input_limits import is_yaml_name
 from dlsq.models.errors import InputError
 
 from dlsq.verification.record import identity as _identity
@@ -108,7 +109,7 @@ def _roots(config) -> dict:
     for a in _arg_paths(config):
         if a.is_dir() and _holds_requirements(a):
             roots[a] = None
-        elif a.is_file() and a.suffix in (".yaml", ".yml") and _is_requirement_doc(a):
+        elif a.is_file() and is_yaml_name(a.name) and _is_requirement_doc(a):
             if roots.get(a.parent, ()) is not None:
                 roots.setdefault(a.parent, set()).add(a)
     if config.getoption("qualify") and (config.getoption("qualify_requirements") or not roots):
@@ -139,7 +140,7 @@ def pytest_configure(config):
 def _wanted(file_path: Path, config) -> bool:
     """A requirement document (by content) inside a requirement set that was asked for: a folder
     given on the command line that holds requirements, a file given, or ``--qualify``."""
-    if file_path.suffix not in (".yaml", ".yml"):
+    if not is_yaml_name(file_path.name):
         return False
     return _root_of(config, file_path) is not None and _is_requirement_doc(file_path)
 

@@ -12,7 +12,9 @@ from pathlib import Path
 from typing import Any
 
 
-from .errors import InputError
+from dlsq.input_limits import is_yaml_name
+
+from .errors import InputError, Issue
 from .aircraft_section import parse_aircraft_section
 from .load_actuator import LoadActuator
 from .loop import FrequencyResponse, Loops, build_loops, frequency_response
@@ -189,6 +191,25 @@ def _apply_override(data: dict, parts: list[str], value, file: str):
     return copy.deepcopy(old)
 
 
+def _refuse_repeated_overrides(parsed) -> None:
+    """A rig field set twice (``--set X=1 --set X=2``), or a field and a part of it
+    (``--set a.b=... --set a.b.value=...``), is an error naming both: which one would win is not
+    something a record should have to say."""
+    issues = []
+    for i, ((parts_i, _), ov_i) in enumerate(parsed):
+        for (parts_j, _), ov_j in parsed[:i]:
+            n = min(len(parts_i), len(parts_j))
+            if [str(p) for p in parts_i[:n]] == [str(p) for p in parts_j[:n]]:
+                text_i = ov_i if isinstance(ov_i, str) else ".".join(map(str, parts_i))
+                text_j = ov_j if isinstance(ov_j, str) else ".".join(map(str, parts_j))
+                issues.append(Issue("--set", None, ".".join(map(str, parts_i)),
+                                    f"the same rig field is set twice: --set {text_j} and --set {text_i}",
+                                    None, "each rig field set at most once"))
+                break
+    if issues:
+        raise InputError(issues)
+
+
 def _rig_dirs(cwd: Path | None = None) -> list[tuple[Path, str]]:
     """Folders a rig name is looked up in, with how to say where a rig came from."""
     local = (cwd or Path.cwd()) / WORKING_TREE_RIGS
@@ -209,7 +230,7 @@ def resolve_rig(name_or_path, cwd: Path | None = None) -> tuple[Path, str]:
     ``./models/rigs`` of the working folder first (a checkout: the working tree's file, so its
     version state is the checkout's), then in the installed package."""
     p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") or p.exists():
+    if is_yaml_name(p.name) or p.exists():
         if not p.exists():
             raise InputError.single(p, None, "--rig", "rig file not found", str(p), "an existing YAML file")
         return p, "the path given"
@@ -270,9 +291,10 @@ def load_rig(name_or_path="nam-hong-2002", overrides=(), *, warnings: list | Non
     data, lines = load_yaml(path)
     sha = hashlib.sha256(path.read_bytes()).hexdigest()
     applied, file_values = [], []
+    parsed = [(parse_override(ov) if isinstance(ov, str) else ov, ov) for ov in overrides]
+    _refuse_repeated_overrides(parsed)
     if isinstance(data, dict):
-        for ov in overrides:
-            parts, value = parse_override(ov) if isinstance(ov, str) else ov
+        for (parts, value), ov in parsed:
             file_values.append((".".join(parts), _apply_override(data, parts, value, str(path))))
             applied.append((".".join(parts), value, ov if isinstance(ov, str) else f"{'.'.join(parts)}={value}"))
     ctx = IssueCollector(lines)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["DIMENSIONS", "convert", "units_for"]
+__all__ = ["DIMENSIONS", "convert", "units_for", "internal_unit"]
 
 _G0_IN_S2 = 386.08858  # standard gravity, in/s^2 (lbm -> lbf*s^2/in)
 _IN = 0.0254
@@ -41,6 +41,12 @@ DIMENSIONS: dict[str, dict[str, float]] = {
     "rate_per_deflection": {"(rad/s)/deg": 1.0, "(rad/s)/rad": math.pi / 180.0},
     "acceleration_per_deflection": {"(rad/s^2)/deg": 1.0, "(rad/s^2)/rad": math.pi / 180.0},
 }
+
+
+def internal_unit(dimension: str) -> str:
+    """The suite's internal unit of ``dimension`` (the one whose factor is 1): what a parameter's
+    ``value``/``low``/``high`` are in."""
+    return next(u for u, f in DIMENSIONS[dimension].items() if f == 1.0)
 
 
 def units_for(dimension: str) -> list[str]:

@@ -26,16 +26,18 @@ import math
 from pathlib import Path
 from typing import Iterable
 
-from dlsq.input_limits import SKIPPED_FOLDERS   # folders never read as part of an input folder
+from dlsq.input_limits import SKIPPED_FOLDERS, YAML_SUFFIXES, is_yaml_name   # one definition of both
 
 from .errors import SEVERITIES, InputError, Issue
 from .yamlsrc import LineMap, load_yaml
 
 __all__ = ["IssueCollector", "open_input", "issues_json", "split_issues", "SEVERITIES", "yaml_files", "real_path",
-           "YAML_SUFFIXES"]
+           "YAML_SUFFIXES", "is_yaml_name", "COMPANION_FILES"]
 
-#: What a YAML input file's name ends with.
-YAML_SUFFIXES = (".yaml", ".yml")
+#: Files of an input folder that are not inputs and are passed over without a word: the shipped
+#: requirement set's package marker and its published JSON Schema (``requirements/schema.json``).
+#: Any other file that is not YAML is named in an "ignored" warning.
+COMPANION_FILES = ("__init__.py", "schema.json")
 
 
 def split_issues(issues: Iterable[Issue]) -> tuple[list[Issue], list[Issue]]:
@@ -179,12 +181,17 @@ def real_path(path) -> Path:
     return Path(os.path.realpath(path))
 
 
-def yaml_files(folder) -> tuple[list[Path], list[Issue]]:
-    """Every ``*.yaml`` / ``*.yml`` file in ``folder`` and, recursively, its subfolders (folders
-    :data:`SKIPPED_FOLDERS` -- version-control metadata, ``__pycache__`` -- are skipped; hidden
-    folders are read), sorted by path; and an issue for
-    each entry that cannot be read as one: a dangling symbolic link, a symbolic-link loop (a link
-    to a folder above it, or a link cycle).  Symbolic links to folders are followed once."""
+def yaml_files(folder, ignored: list | None = None) -> tuple[list[Path], list[Issue]]:
+    """Every ``*.yaml`` / ``*.yml`` file (extension in any letter case: ``X.YAML``, ``X.Yml``) in
+    ``folder`` and, recursively, its subfolders (folders :data:`SKIPPED_FOLDERS` -- version-control
+    metadata, ``__pycache__`` -- are skipped; hidden folders are read), sorted by path; and an
+    issue for each entry that cannot be read as one: a dangling symbolic link, a symbolic-link
+    loop (a link to a folder above it, or a link cycle).  Symbolic links to folders are followed
+    once.
+
+    ``ignored``: when given, a warning is appended to it for every other file of the folder (not
+    YAML, not one of :data:`COMPANION_FILES`), so nothing in an input folder is passed over
+    silently."""
     import os
 
     root = Path(folder)
@@ -215,7 +222,7 @@ def yaml_files(folder) -> tuple[list[Path], list[Issue]]:
                 try:
                     target = p.resolve(strict=True)
                 except FileNotFoundError:
-                    if p.suffix in YAML_SUFFIXES or not p.suffix:
+                    if is_yaml_name(p.name) or not p.suffix:
                         issues.append(Issue(str(p), None, "<file>", "dangling symbolic link",
                                             os.readlink(p), "a link to an existing file or folder"))
                     continue
@@ -225,13 +232,23 @@ def yaml_files(folder) -> tuple[list[Path], list[Issue]]:
                     continue
                 if target.is_dir():
                     walk(p)
-                elif p.suffix in YAML_SUFFIXES:
+                elif is_yaml_name(p.name):
                     files.append(p)
+                else:
+                    skip(p)
             elif e.is_dir():
                 if e.name not in SKIPPED_FOLDERS:
                     walk(p)
-            elif p.suffix in YAML_SUFFIXES and e.is_file():
+            elif is_yaml_name(p.name) and e.is_file():
                 files.append(p)
+            else:
+                skip(p)
+
+    def skip(p: Path) -> None:
+        if ignored is not None and p.name not in COMPANION_FILES:
+            ignored.append(Issue(str(p), None, "<file>", "not a YAML file: ignored", p.name,
+                                 "a YAML document (.yaml or .yml, any letter case): nothing else in an input "
+                                 "folder is read", severity="warning"))
 
     walk(root)
     return sorted(files), issues

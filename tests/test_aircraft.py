@@ -160,7 +160,10 @@ def test_aircraft_derivatives_carry_their_source_units(rig_name):
 
     expected = {"z_w": "1/s", "m_alpha": "1/s^2", "m_q": "1/s", "z_delta_over_v": "(rad/s)/deg",
                 "m_delta": "(rad/s^2)/deg"}
-    raw = yaml.safe_load((RIGS_DIR / f"{rig_name}.yaml").read_text())["aircraft"]["short_period"]
+    doc = yaml.safe_load((RIGS_DIR / f"{rig_name}.yaml").read_text())
+    if "aircraft" not in doc:          # a user's rig without the integrated simulation (README)
+        pytest.skip(f"{rig_name} has no aircraft section")
+    raw = doc["aircraft"]["short_period"]
     params = {p.name.rsplit(".", 1)[-1]: p for p in load_rig(rig_name).parameters if "short_period" in p.name}
     for key, unit in expected.items():
         assert params[key].unit == unit and raw[key]["unit"] == unit

@@ -75,9 +75,18 @@ def test_samples_beyond_the_limit_exit_2(capsys):
 
 
 def test_check_folders_recognised_by_content(tmp_path, capsys):
-    n_rigs = len(list(RIGS_DIR.glob("*.yaml")))
+    from dlsq.models import load_rig
+    from dlsq.verification.requirements import load_requirements
+    from dlsq.verification.requirements.requirement_set import declared_folder
+
+    rigs = sorted(RIGS_DIR.glob("*.yaml"))
+    n_rigs = len(rigs)
+    # a rig is checked with the requirement set it declares: the union of the rigs' sets
+    declared = {declared_folder(load_rig(f)) for f in rigs} - {None}
+    n_reqs = len({i for d in declared for i in load_requirements(d).ids})
+    assert n_reqs >= 16
     assert main(["check", str(RIGS_DIR)]) == 0
-    assert f"ok: 0 requirement(s), {n_rigs} rig file(s) valid" in capsys.readouterr().out
+    assert f"ok: {n_reqs} requirement(s), {n_rigs} rig file(s) valid" in capsys.readouterr().out
     assert main(["check", str(PINNED_REQUIREMENTS), str(RIGS_DIR)]) == 0
     out = capsys.readouterr().out
     assert out.startswith("ok:") and f"{n_rigs} rig file(s)" in out

@@ -110,7 +110,8 @@ def test_subfolder_files_are_read_and_enter_the_configuration(tmp_path):
     (folder / "more").mkdir()
     shutil.move(folder / "DLS-TIM-002.yaml", folder / "more" / "DLS-TIM-002.yaml")
     reqs = load_requirements(folder)
-    assert "DLS-TIM-002" in reqs.ids and len(reqs) == 16
+    # as many as the shipped set holds (a user may have added to it, README "Adding a requirement")
+    assert "DLS-TIM-002" in reqs.ids and len(reqs) == len(load_requirements(SHIPPED_REQUIREMENTS_DIR))
     assert any(Path(p).parent.name == "more" for p in reqs.files)
 
 

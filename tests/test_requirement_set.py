@@ -29,8 +29,9 @@ def _copy_shipped(dst: Path) -> Path:
 
 
 def test_shipped_rigs_declare_the_shipped_set():
-    for f in sorted(RIGS_DIR.glob("*.yaml")):
-        assert load_rig(f).requirements == "shipped", f.name
+    # the rigs the package ships (a user's own rig in models/rigs may declare its own set)
+    for name in ("nam-hong-2002", "nam-hong-2002-lead", "nam-hong-2002-on-bound", "nam-hong-2002-on-bound-lead"):
+        assert load_rig(RIGS_DIR / f"{name}.yaml").requirements == "shipped", name
 
 
 def test_partial_words_count_the_rigs_requirements(tmp_path):
@@ -44,14 +45,15 @@ def test_partial_words_count_the_rigs_requirements(tmp_path):
     part = load_requirements(folder, external_ids=["DLS-SYS-001"])
     assert len(part) == 2
     block = describe(rig, part)
-    assert block["partial"] and block["of_declared"] == 2 and block["declared"]["count"] == len(full) == 16
-    assert "partial: 2 of the rig's 16 requirements" in qualifiers(block)
+    n = len(full)            # 16 as shipped; more when a user has added to the set (README)
+    assert block["partial"] and block["of_declared"] == 2 and block["declared"]["count"] == n >= 16
+    assert f"partial: 2 of the rig's {n} requirements" in qualifiers(block)
     line = overall_line("qualified", {"pass": 2}, 0, block)
-    assert line.startswith("Overall: QUALIFIED (partial: 2 of the rig's 16 requirements) (2 pass); exit 0")
+    assert line.startswith(f"Overall: QUALIFIED (partial: 2 of the rig's {n} requirements) (2 pass); exit 0")
     assert block["fingerprint"][:12] in line and "2 requirements" in line
     whole = describe(rig, load_requirements(_copy_shipped(tmp_path / "w")))
     assert not whole["partial"] and whole["fingerprint"] == set_fingerprint(full)   # wherever the files lie
-    assert "complete: all 16 of the rig's requirements" in qualifiers(whole)
+    assert f"complete: all {n} of the rig's requirements" in qualifiers(whole)
 
 
 def test_a_changed_limit_is_partial_too(tmp_path):
@@ -90,7 +92,8 @@ def test_measured_example_says_partial_and_synthetic(tmp_path):
     r, out = _qualify(tmp_path, "--requirements", str(MEASURED))
     assert r.returncode == 0, r.stderr
     overall = [ln for ln in r.stdout.splitlines() if ln.startswith("Overall:")][0]
-    assert overall.startswith("Overall: QUALIFIED (partial: 0 of the rig's 16 requirements")
+    n = len(load_requirements(SHIPPED_REQUIREMENTS_DIR))
+    assert overall.startswith(f"Overall: QUALIFIED (partial: 0 of the rig's {n} requirements")
     assert "synthetic data: DLS-VAL-001" in overall
     doc = json.loads((out / "results.json").read_text())
     rs = doc["requirement_set"]

@@ -16,6 +16,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from dlsq.models.units import internal_unit
+
 __all__ = ["VERDICTS", "OVERRIDE_SOURCE", "WorstCase", "Outcome", "Qualification", "json_safe",
            "RESULTS_SCHEMA_VERSION", "input_paths"]
 
@@ -224,9 +226,10 @@ class Qualification:
 
     def provenance(self) -> list:
         """The rig's parameters with their provenance, one dict each: ``name, unit, given, source,
-        value, low, high, overridden``; a parameter set by ``--set`` has ``overridden`` True, the
-        overriding value as ``given``, :data:`OVERRIDE_SOURCE` as ``source`` and the file's value
-        and source as ``file_value`` / ``file_source``."""
+        value, low, high, internal_unit, overridden`` (``given`` in ``unit``, as the file gives it;
+        ``value``/``low``/``high`` converted to ``internal_unit``); a parameter set by ``--set`` has
+        ``overridden`` True, the overriding value as ``given``, :data:`OVERRIDE_SOURCE` as
+        ``source`` and the file's value and source as ``file_value`` / ``file_source``."""
         rig = self.rig
         if rig is None:
             return []
@@ -235,7 +238,8 @@ class Qualification:
         rows = []
         for p in getattr(rig, "parameters", ()):
             row = {"name": p.name, "unit": p.unit, "given": p.given, "source": p.source,
-                   "value": p.value, "low": p.low, "high": p.high, "overridden": p.name in set_to}
+                   "value": p.value, "low": p.low, "high": p.high, "internal_unit": internal_unit(p.dimension),
+                   "overridden": p.name in set_to}
             if row["overridden"]:
                 row.update(source=OVERRIDE_SOURCE, file_value=in_file.get(p.name), file_source=p.source)
             rows.append(row)

@@ -6,8 +6,13 @@
 - per requirement: the verdict change (``pass -> fail``), the worst value and margin before and
   after, whether its content changed (``fingerprint``) and how (text, criterion, links,
   verification block), and requirements added or removed;
-- the changed rig parameters (given value or source), ``--set`` overrides, input files, software
-  versions, and whether the ``configuration_id`` changed;
+- the evidence behind each requirement, before and after (samples evaluated, the recorded scope,
+  certified or not), and which requirements now rest on less of it (``evidence_reduced``);
+- every changed rig parameter, compared in one unit (the internal unit the record states;
+  a value only restated in another unit is said to be unchanged), and the controller, pre-filter
+  and tracking bounds by their coefficients; the requirement set (name, count, fingerprint,
+  partial); ``--set`` overrides, input files, software versions, and whether the
+  ``configuration_id`` changed;
 - ``regressions``: a verdict got worse (pass < waived < fail < error), a requirement disappeared,
   a requirement was added with verdict fail or error, or -- only with ``margin_tolerance`` -- a
   margin shrank by more than the tolerance (in the criterion's unit); ``exit_code`` is 1 when
@@ -23,7 +28,7 @@ from pathlib import Path
 
 from dlsq.models.errors import InputError, Issue
 
-from dlsq.verification.record.summary import word
+from dlsq.verification.record.diff_text import TRANSFER_FUNCTIONS, format_text, same_number
 
 __all__ = ["load_results", "compare", "format_text", "VERDICT_ORDER"]
 
@@ -109,7 +114,8 @@ def _requirement(rid: str, a: dict | None, b: dict | None, tol: float | None) ->
                      "new": b and b["verdict"]}, verdict_change=None, content_changed=None, content=[],
                      value={"old": _wc(a or {}, "value"), "new": _wc(b or {}, "value")},
                      margin={"old": _wc(a or {}, "margin"), "new": _wc(b or {}, "margin")},
-                     fingerprint={"old": (a or {}).get("fingerprint"), "new": (b or {}).get("fingerprint")})
+                     fingerprint={"old": (a or {}).get("fingerprint"), "new": (b or {}).get("fingerprint")},
+                     evidence=[], evidence_reduced=False)
         worse = a is not None or VERDICT_ORDER[r["verdict"]] >= VERDICT_ORDER["fail"]
         entry.update(worse=worse, regression=(f"{rid}: removed (was {a['verdict']})" if b is None else
                                               f"{rid}: new requirement, verdict {b['verdict']}" if worse else None))
@@ -120,7 +126,9 @@ def _requirement(rid: str, a: dict | None, b: dict | None, tol: float | None) ->
     changed_content = (fa != fb) if (fa and fb) else (bool(content) if content else None)
     m_old, m_new = _wc(a, "margin"), _wc(b, "margin")
     dm = _delta(m_old, m_new)
+    evidence = _evidence_changes(a, b)
     entry.update(verdict={"old": va, "new": vb}, verdict_change=f"{va} -> {vb}" if va != vb else None,
+                 evidence=evidence, evidence_reduced=any(e["reduced"] for e in evidence),
                  value={"old": _wc(a, "value"), "new": _wc(b, "value"),
                         "delta": _delta(_wc(a, "value"), _wc(b, "value"))},
                  margin={"old": m_old, "new": m_new, "delta": dm},
@@ -131,7 +139,8 @@ def _requirement(rid: str, a: dict | None, b: dict | None, tol: float | None) ->
         reasons.append(f"{rid}: verdict {va} -> {vb}")
     if tol is not None and dm is not None and -dm > tol:
         reasons.append(f"{rid}: margin shrank by {-dm:.4g} {entry['unit'] or ''} (tolerance {tol:g})")
-    moved = va != vb or changed_content or (entry["value"]["delta"] not in (None, 0, 0.0)) or dm not in (None, 0, 0.0)
+    moved = (va != vb or changed_content or (entry["value"]["delta"] not in (None, 0, 0.0))
+             or dm not in (None, 0, 0.0) or bool(evidence))
     entry.update(change="changed" if moved else "unchanged", worse=bool(reasons), regression="; ".join(reasons) or None)
     return entry
 
@@ -140,19 +149,107 @@ def _parameters(doc: dict) -> dict:
     return {p.get("name"): p for p in ((doc.get("rig") or {}).get("parameters") or []) if isinstance(p, dict)}
 
 
+def _internal(p: dict):
+    """A parameter row's value in its internal unit: a number, or [low, high] for a range."""
+    if p.get("low") is not None or p.get("high") is not None:
+        return [p.get("low"), p.get("high")]
+    return p.get("value")
+
+
+def _parameter_change(name: str, x: dict, y: dict) -> dict | None:
+    """How one parameter changed, compared in one unit: the internal one (``internal_unit`` of
+    the record; a record without it is compared as given when both give the same unit)."""
+    unit_x, unit_y = x.get("internal_unit"), y.get("internal_unit")
+    given = (x.get("given"), x.get("unit")) != (y.get("given"), y.get("unit"))
+    source = x.get("source") != y.get("source")
+    if unit_x is not None and unit_x == unit_y:
+        old, new, unit = _internal(x), _internal(y), unit_x
+        comparable = True
+    elif x.get("unit") == y.get("unit"):
+        old, new, unit = x.get("given"), y.get("given"), y.get("unit")
+        comparable = True
+    else:                              # old records, different units: no common unit to state
+        old, new, unit = f"{x.get('given')} {x.get('unit')}", f"{y.get('given')} {y.get('unit')}", None
+        comparable = False
+    value_changed = not same_number(old, new) if comparable else True
+    if not (value_changed or given or source):
+        return None
+    out = {"name": name, "old": old, "new": new, "unit": unit, "value_changed": value_changed,
+           "old_source": x.get("source"), "new_source": y.get("source"), "change": "changed"}
+    if given:
+        out["given"] = {"old": [x.get("given"), x.get("unit")], "new": [y.get("given"), y.get("unit")]}
+    return out
+
+
 def _rig_changes(a: dict, b: dict) -> list:
+    """Every rig parameter that changed: the parameters with provenance, then the controller, the
+    pre-filter and the tracking bounds (transfer-function coefficients)."""
     pa, pb = _parameters(a), _parameters(b)
     out = []
     for name in sorted(set(pa) | set(pb), key=str):
         x, y = pa.get(name), pb.get(name)
         if x is None or y is None:
-            out.append({"name": name, "old": None if x is None else x.get("given"),
-                        "new": None if y is None else y.get("given"), "change": "added" if x is None else "removed"})
+            r = x if y is None else y
+            unit = r.get("internal_unit") or r.get("unit")
+            value = _internal(r) if r.get("internal_unit") else r.get("given")
+            out.append({"name": name, "old": None if x is None else value, "new": None if y is None else value,
+                        "unit": unit, "value_changed": True, "change": "added" if x is None else "removed"})
             continue
-        if (x.get("given"), x.get("source"), x.get("unit")) != (y.get("given"), y.get("source"), y.get("unit")):
-            out.append({"name": name, "old": x.get("given"), "new": y.get("given"), "unit": y.get("unit"),
-                        "old_source": x.get("source"), "new_source": y.get("source"), "change": "changed"})
+        change = _parameter_change(name, x, y)
+        if change is not None:
+            out.append(change)
+    rig_a, rig_b = a.get("rig") or {}, b.get("rig") or {}
+    for key in TRANSFER_FUNCTIONS:
+        x, y = rig_a.get(key), rig_b.get(key)
+        if x == y:
+            continue
+        x, y = x or {}, y or {}
+        changed = [k for k in ("num", "den") if not same_number(list(x.get(k) or []), list(y.get(k) or []))]
+        entry = {"name": key, "old": {k: x.get(k) for k in ("num", "den")} if x else None,
+                 "new": {k: y.get(k) for k in ("num", "den")} if y else None, "unit": "descending powers of s (rad/s)",
+                 "value_changed": bool(changed) or not x or not y, "coefficients": changed,
+                 "old_source": x.get("source"), "new_source": y.get("source"),
+                 "change": "added" if not x else "removed" if not y else "changed"}
+        if entry["value_changed"] or entry["old_source"] != entry["new_source"]:
+            out.append(entry)
     return out
+
+
+def _evidence_changes(a: dict, b: dict) -> list:
+    """How much evidence a requirement rests on, before and after: the samples evaluated, the
+    recorded scope (--samples/--seed applied) and whether its worst value is certified."""
+    out = []
+    na, nb = a.get("samples_evaluated"), b.get("samples_evaluated")
+    if isinstance(na, int) and isinstance(nb, int) and na != nb:
+        out.append({"field": "samples_evaluated", "old": na, "new": nb, "reduced": nb < na})
+    if (a.get("scope") or {}) != (b.get("scope") or {}):
+        out.append({"field": "scope", "old": a.get("scope"), "new": b.get("scope"),
+                    "reduced": _scope_reduced(a.get("scope") or {}, b.get("scope") or {})})
+    ca, cb = a.get("certified"), b.get("certified")
+    if isinstance(ca, bool) and isinstance(cb, bool) and ca != cb:
+        out.append({"field": "certified", "old": ca, "new": cb, "reduced": ca and not cb})
+    return out
+
+
+def _scope_reduced(a: dict, b: dict) -> bool:
+    """Whether scope ``b`` evaluates less than ``a``: fewer random or grid samples, or a part
+    (nominal, vertices, worst-case search) dropped."""
+    for k in ("random", "grid"):
+        if isinstance(a.get(k), int) and isinstance(b.get(k), int) and b[k] < a[k]:
+            return True
+    return any(a.get(k) is True and b.get(k) is not True for k in ("nominal", "vertices", "worst_case_search"))
+
+
+def _set_changes(a: dict, b: dict) -> dict | None:
+    """The requirement set qualified, before and after (name, count, fingerprint, complete or
+    partial), when any of it changed."""
+    sa, sb = a.get("requirement_set") or {}, b.get("requirement_set") or {}
+    keys = ("name", "path", "count", "fingerprint", "partial", "of_declared")
+    if all(sa.get(k) == sb.get(k) for k in keys):
+        return None
+    return {"old": {k: sa.get(k) for k in keys}, "new": {k: sb.get(k) for k in keys},
+            "reduced": bool(sb.get("partial")) and not sa.get("partial")
+            or (isinstance(sa.get("count"), int) and isinstance(sb.get("count"), int) and sb["count"] < sa["count"])}
 
 
 def _mapping_changes(a: dict, b: dict) -> dict:
@@ -181,6 +278,8 @@ def compare(old: dict, new: dict, *, margin_tolerance: float | None = None) -> d
         "requirements": reqs,
         "changed": [r["id"] for r in reqs if r["change"] != "unchanged"],
         "rig_parameters": _rig_changes(old, new),
+        "requirement_set": _set_changes(old, new),
+        "evidence_reduced": [r["id"] for r in reqs if r.get("evidence_reduced")],
         "rig_overrides": None if ov_a == ov_b else {"old": ov_a, "new": ov_b},
         "inputs": _mapping_changes(old.get("inputs"), new.get("inputs")),
         "software": [{"name": k, "old": soft_a.get(k), "new": soft_b.get(k)}
@@ -190,63 +289,3 @@ def compare(old: dict, new: dict, *, margin_tolerance: float | None = None) -> d
         "exit_code": 1 if regressions else 0,
     }
 
-
-def _n(x, unit=None) -> str:
-    if x is None:
-        return "—"
-    text = f"{x:.4g}" if isinstance(x, float) else str(x)
-    return f"{text} {unit}" if unit else text
-
-
-def _requirement_line(r: dict) -> str:
-    unit = r.get("unit")
-    if r["change"] == "added":
-        return f"  + {r['id']:<12} added ({word(r['verdict']['new'])}, worst {_n(r['value']['new'], unit)})"
-    if r["change"] == "removed":
-        return f"  - {r['id']:<12} removed (was {word(r['verdict']['old'])})"
-    parts = []
-    if r["verdict_change"]:
-        parts.append(r["verdict_change"])
-    if r["value"].get("delta") not in (None, 0, 0.0):
-        parts.append(f"worst {_n(r['value']['old'], unit)} -> {_n(r['value']['new'], unit)}")
-    if r["margin"].get("delta") not in (None, 0, 0.0):
-        parts.append(f"margin {_n(r['margin']['old'], unit)} -> {_n(r['margin']['new'], unit)}")
-    if r["content_changed"]:
-        fp = r["fingerprint"]
-        how = f": {', '.join(r['content'])}" if r["content"] else ""
-        parts.append(f"content changed (fingerprint {str(fp['old'])[:12]} -> {str(fp['new'])[:12]}){how}")
-    mark = "!" if r["worse"] else "~"
-    return f"  {mark} {r['id']:<12} " + "; ".join(parts)
-
-
-def format_text(d: dict, old_name: str = "OLD", new_name: str = "NEW") -> str:
-    """The human-readable diff (``dlsq diff`` without ``--json``)."""
-    cid_a, cid_b = d["old"]["configuration_id"] or "—", d["new"]["configuration_id"] or "—"
-    lines = [f"dlsq diff: {old_name} -> {new_name}"]
-    if d["configuration_id_changed"]:
-        lines.append(f"configuration_id: {cid_a} -> {cid_b}")
-    else:
-        lines.append(f"configuration_id: {cid_b} (unchanged)")
-    lines.append(f"overall: {d['old']['overall']} -> {d['new']['overall']}")
-    changed = [r for r in d["requirements"] if r["change"] != "unchanged"]
-    lines.append(f"requirements: {len(changed)} changed of {len(d['requirements'])}")
-    lines += [_requirement_line(r) for r in changed]
-    if d["rig_parameters"]:
-        lines.append("rig parameters:")
-        for p in d["rig_parameters"]:
-            src = "" if p.get("old_source") == p.get("new_source") else f" (source {p.get('old_source')!r} -> " \
-                f"{p.get('new_source')!r})"
-            lines.append(f"  {p['name']}: {p['old']} -> {p['new']}{(' ' + p['unit']) if p.get('unit') else ''}{src}")
-    if d["rig_overrides"]:
-        lines.append(f"--set overrides: {d['rig_overrides']['old']} -> {d['rig_overrides']['new']}")
-    ins = d["inputs"]
-    for k in ("added", "removed", "changed"):
-        if ins[k]:
-            lines.append(f"input files {k}: {', '.join(ins[k])}")
-    for s in d["software"]:
-        lines.append(f"software {s['name']}: {s['old']} -> {s['new']}")
-    if d["regressions"]:
-        lines.append(f"WORSE: {len(d['regressions'])} regression(s): " + "; ".join(d["regressions"]))
-    else:
-        lines.append("nothing got worse")
-    return "\n".join(lines)

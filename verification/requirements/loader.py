@@ -26,7 +26,7 @@ from pydantic import BaseModel, ValidationError
 
 from dlsq import paper_requirements as _shipped
 from dlsq.models.errors import InputError, Issue
-from dlsq.models.validation import IssueCollector, open_input, yaml_files
+from dlsq.models.validation import IssueCollector, open_input, real_path, yaml_files
 from dlsq.models.yamlsrc import LineMap
 
 from dlsq.verification.catalog import all_checks
@@ -180,7 +180,7 @@ def _semantic_issues(req: Requirement, lines: LineMap, checks: dict) -> tuple[li
     return issues, req.model_copy(update={"verification": new_v})
 
 
-def _collect_paths(folder_or_files) -> tuple[list[Path], list[Issue]]:
+def _collect_paths(folder_or_files, ignored: list) -> tuple[list[Path], list[Issue]]:
     if isinstance(folder_or_files, (str, Path)):
         items = [Path(folder_or_files)]
     else:
@@ -189,7 +189,7 @@ def _collect_paths(folder_or_files) -> tuple[list[Path], list[Issue]]:
     issues: list[Issue] = []
     for p in items:
         if p.is_dir():
-            found, unreadable = yaml_files(p)     # recursive: a folder is read whole or refused
+            found, unreadable = yaml_files(p, ignored)     # recursive: a folder is read whole or refused
             issues.extend(unreadable)
             if not found and not unreadable:
                 issues.append(Issue(str(p), None, "<folder>", "no requirement files", str(p),
@@ -272,17 +272,19 @@ def load_requirements(folder_or_files, *, external_ids: Iterable[str] = (),
                       warnings: list | None = None) -> RequirementSet:
     """Read and validate requirement documents.
 
-    ``folder_or_files``: a folder (every ``*.yaml`` / ``*.yml`` in it and, recursively, in its
-    subfolders: ``models.validation.yaml_files``) or a list of files and folders.  Every file read
-    is part of the set (and of its configuration ID); an ID given twice anywhere is an error
-    naming both files.
+    ``folder_or_files``: a folder (every ``*.yaml`` / ``*.yml`` in it, extension in any letter case,
+    and, recursively, in its subfolders: ``models.validation.yaml_files``) or a list of files and
+    folders.  Every file read is part of the set (and of its configuration ID); an ID given twice
+    anywhere is an error naming both files; every other file of a folder is named in an "ignored"
+    warning (unless it is a measured-data file of a requirement).
     ``external_ids``: IDs that ``derived_from`` may name without being loaded (``dlsq check`` on
     single files).  Raises :class:`models.InputError` with every error found; warnings are
     appended to ``warnings`` when given.
     """
 
     checks = all_checks()
-    paths, issues = _collect_paths(folder_or_files)
+    ignored: list[Issue] = []
+    paths, issues = _collect_paths(folder_or_files, ignored)
     loaded: dict[str, tuple[Requirement, IssueCollector, Path]] = {}
     collectors: list[IssueCollector] = []
     hashes: dict[str, str] = {}
@@ -341,6 +343,8 @@ def load_requirements(folder_or_files, *, external_ids: Iterable[str] = (),
     if issues:
         raise InputError(issues)
     if warnings is not None:
+        data = {real_path(f) for f in data_hashes}
+        warnings.extend(w for w in ignored if real_path(w.file) not in data)
         warnings.extend(w for ctx in collectors for w in ctx.warnings)
     order = _order(reqs)
     return RequirementSet(
