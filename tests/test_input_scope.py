@@ -225,3 +225,43 @@ def test_record_states_each_parameters_internal_unit():
     for row in rows:
         table = DIMENSIONS[by_name[row["name"]].dimension]
         assert table[row["internal_unit"]] == 1.0       # value/low/high are in it
+
+
+# -- a criterion that admits what its check exists to exclude ---------------------------------------
+
+def _stability_doc(folder: Path, op: str, value) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    text = (PINNED_REQUIREMENTS / "DLS-STB-001.yaml").read_text(encoding="utf-8")
+    assert 'criterion: {op: "<", value: 0, unit: rad/s}' in text
+    text = text.replace("derived_from: [DLS-SYS-001]", "derived_from: []").replace(
+        'criterion: {op: "<", value: 0, unit: rad/s}', f'criterion: {{op: "{op}", value: {value}, unit: rad/s}}')
+    (folder / "DLS-STB-001.yaml").write_text(text, encoding="utf-8")
+    return folder
+
+
+@pytest.mark.parametrize("op, value", [("<", 600), ("<=", "1.0e-9"), ("<", 0.5)])
+def test_a_positive_stability_limit_is_refused(tmp_path, capsys, op, value):
+    folder = _stability_doc(tmp_path / "reqs", op, value)
+    with pytest.raises(InputError) as exc:
+        load_requirements(folder)
+    (issue,) = exc.value.issues
+    assert issue.field == "verification.criterion.value" and issue.line == 15 and "limit <= 0 rad/s" in issue.expected
+    out = tmp_path / "out"
+    assert main(["qualify", "--requirements", str(folder), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "outside its domain" in err and "right half-plane" in err and "Traceback" not in err
+    assert not out.exists()
+    assert main(["check", str(folder)]) == 2
+
+
+@pytest.mark.parametrize("op, value", [("<", 0), ("<=", 0), ("<", -50)])
+def test_a_stability_limit_at_or_below_zero_is_accepted(tmp_path, op, value):
+    assert load_requirements(_stability_doc(tmp_path / "reqs", op, value)).ids == ("DLS-STB-001",)
+
+
+def test_the_stability_limit_domain_is_in_the_schema():
+    from dlsq.verification.requirements import json_schema
+
+    (rule,) = [r for r in json_schema()["$defs"]["Verification"]["allOf"]
+               if r["if"]["properties"]["check"]["const"] == "stability"]
+    assert rule["then"]["properties"]["criterion"]["properties"]["value"]["maximum"] == 0

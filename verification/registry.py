@@ -15,8 +15,10 @@ The declaration is the check's only one: ``metric`` names the kernel metric behi
 backed by ``verification.metrics`` is declared with ``checks.adapter.metric_check``, which takes
 the unit and the metric's options from the kernel's table instead of restating them),
 ``certifier`` the certificate procedure (``verification.certify``; None: sampling and search
-evidence only) and ``figures`` the report's shared figures that show its evidence (keys of
-``reports.html.FIGURES``; a tuple, or a mapping target -> tuple when they depend on ``of``).
+evidence only), ``limit`` the values a criterion's limit may take (a :class:`Domain`, with
+``limit_reason``; the loader refuses a limit outside it) and ``figures`` the report's shared
+figures that show its evidence (keys of ``reports.html.FIGURES``; a tuple, or a mapping
+target -> tuple when they depend on ``of``).
 ``certify.CERTIFIABLE``, the JSON Schema, the record's traceability rows (their ``figures``) and
 consistency's fixed-T metrics all derive from it; tests/test_registry_meta.py checks they agree.
 
@@ -173,6 +175,18 @@ class CheckSpec:
     metric: str | None = None         # the ``verification.metrics`` metric behind it (None: its own code)
     certifier: str | None = None      # the ``verification.certify`` procedure (None: not certifiable)
     figures: Any = ()                 # report figure keys: a tuple, or target -> tuple
+    #: the values a criterion's limit may take (None: any number), with the reason; a limit outside
+    #: would admit what the check exists to exclude (``stability < 600`` passes a pole at +514 rad/s)
+    limit: Domain | None = None
+    limit_reason: str = ""
+
+    def limit_problem(self, value) -> str | None:
+        """None when a criterion limit ``value`` is inside the declared :attr:`limit` domain, else
+        the domain in words with its reason."""
+        if self.limit is None or self.limit.contains(value):
+            return None
+        text = f"{self.limit.text('limit')} {self.unit}".rstrip()
+        return f"{text} ({self.limit_reason})" if self.limit_reason else text
 
     def figures_for(self, target: str | None) -> tuple:
         """The report's shared figures for a requirement applying the check to ``target``."""
@@ -214,7 +228,7 @@ _REGISTRY: dict[str, CheckSpec] = {}
 
 def register(name: str, *, unit: str, targets: tuple, kind: str, options: dict | None = None,
              data: bool = False, metric: str | None = None, certifier: str | None = None,
-             figures: tuple | dict = ()):
+             figures: tuple | dict = (), limit: Domain | None = None, limit_reason: str = ""):
     """Class-free decorator that adds a check to the registry (see module docstring)."""
     bad = [t for t in targets if t not in TARGETS]
     if bad:
@@ -235,7 +249,8 @@ def register(name: str, *, unit: str, targets: tuple, kind: str, options: dict |
         if name in _REGISTRY and _REGISTRY[name].func is not func:
             raise ValueError(f"check {name!r} registered twice")
         _REGISTRY[name] = CheckSpec(name, func, unit, tuple(targets), kind, dict(options or {}),
-                                    inspect.getdoc(func) or "", bool(data), metric, certifier, figures)
+                                    inspect.getdoc(func) or "", bool(data), metric, certifier, figures,
+                                    limit, limit_reason)
         return func
 
     return deco

@@ -21,7 +21,7 @@ DEPRECATED_GRID_NOTE = ("ignored (kept so existing requirement files stay valid)
 
 
 def metric_check(name: str, *, targets: tuple, kind: str, options: dict | None = None, metric: str | None = None,
-                 certifier: str | None = None, figures: tuple | dict = ()):
+                 certifier: str | None = None, figures: tuple | dict = (), limit=None, limit_reason: str = ""):
     """``registry.register`` for a check backed by the kernel metric ``metric`` (default: ``name``):
     unit ``metrics.UNITS[metric]``, options ``metrics.OPTIONS[metric]`` plus the check's own
     ``options`` (which may not redeclare a kernel option)."""
@@ -33,7 +33,8 @@ def metric_check(name: str, *, targets: tuple, kind: str, options: dict | None =
     if clash:
         raise ValueError(f"metric_check({name!r}): options {clash} are the metric's: declared in metrics.OPTIONS")
     return register(name, unit=UNITS[metric], targets=targets, kind=kind,
-                    options={**OPTIONS.get(metric, {}), **own}, metric=metric, certifier=certifier, figures=figures)
+                    options={**OPTIONS.get(metric, {}), **own}, metric=metric, certifier=certifier, figures=figures,
+                    limit=limit, limit_reason=limit_reason)
 
 
 def kernel_options(metric: str, options: dict) -> dict:

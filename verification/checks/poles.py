@@ -7,7 +7,7 @@ from dlsq.models.servo_valve import as_samples
 from dlsq.verification.checks.adapter import metric_check, rig_metric, tf_pair
 from dlsq.verification.metrics import closed_loop_poles as _poles
 from dlsq.verification.metrics.roots import pole_text, rightmost
-from dlsq.verification.registry import Metric
+from dlsq.verification.registry import Domain, Metric
 
 __all__ = ["closed_loop_poles", "rightmost_closed_loop_pole", "instability_reasons", "stability"]
 
@@ -35,7 +35,9 @@ def instability_reasons(pole: np.ndarray) -> tuple:
                  for p in pole)
 
 
-@metric_check("stability", targets=("closed_loop",), kind="poles", certifier="stability", figures=("nichols",))
+@metric_check("stability", targets=("closed_loop",), kind="poles", certifier="stability", figures=("nichols",),
+              limit=Domain(le=0), limit_reason="a limit above 0 rad/s admits a closed-loop pole in the open right "
+              "half-plane, which the check exists to exclude")
 def stability(rig, samples, *, target, options) -> Metric:
     """Real part of the rightmost closed-loop pole (rad/s); the loop is stable if it is negative.
 

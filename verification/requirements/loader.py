@@ -159,6 +159,10 @@ def _semantic_issues(req: Requirement, lines: LineMap, checks: dict) -> tuple[li
             err("verification.criterion.unit", "unknown unit", unit, f"'{spec.unit}' (the unit of check '{v.check}')")
         elif unit != spec.unit:
             err("verification.criterion.unit", f"unit does not match check '{v.check}'", unit, f"'{spec.unit}'")
+        outside = spec.limit_problem(v.criterion.value)
+        if outside:
+            err("verification.criterion.value", f"limit of check '{v.check}' outside its domain",
+                v.criterion.value, outside)
     opts = {}
     for key, value in v.options.items():
         if key not in spec.options:

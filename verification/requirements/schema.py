@@ -50,7 +50,11 @@ def json_schema() -> dict:
             "if": {"properties": {"check": {"const": name}}, "required": ["check"]},
             "then": {"properties": {
                 "of": {"enum": list(spec.targets)},
-                "criterion": {"properties": {"unit": {"const": spec.unit}}},
+                "criterion": {"properties": {"unit": {"const": spec.unit},
+                                             **({"value": {**spec.limit.json_schema(),
+                                                           "description": f"the limit: {spec.limit.text('value')}"
+                                                                          f" ({spec.limit_reason})"}}
+                                                if spec.limit is not None else {})}},
                 "options": {"type": "object", "additionalProperties": False,
                             "properties": {k: _option_schema(o) for k, o in sorted(spec.options.items())}},
             }},
