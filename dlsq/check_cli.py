@@ -18,15 +18,18 @@ __all__ = ["cmd_check", "cmd_list", "print_warnings", "requirements_dir", "rig_o
 
 
 def requirements_dir(args, rig=None) -> Path:
-    """The requirement set a command reads: ``--requirements`` when given; else the set ``rig``
-    declares (``requirements:`` in the rig file); else, for a rig that declares none (or no rig),
-    ``./requirements`` or the shipped set.  Said on stderr unless given."""
+    """The requirement set a command reads: ``--requirements`` when given; else the folder ``rig``
+    declares (``requirements: <folder>`` in the rig file); else -- a rig that declares
+    ``shipped`` or none, or no rig -- ``./requirements`` of the working folder when there is one
+    (a checkout's copy of the shipped set, or a project's own set: the record then says how much
+    of the rig's declared set it covers), else the shipped set.  Said on stderr unless given."""
     if args.requirements is not None:
         return Path(args.requirements)
-    from dlsq.verification.requirements.requirement_set import declared_folder
+    from dlsq.models.rig import SHIPPED_SET
 
-    folder = declared_folder(rig) if rig is not None else None
-    if folder is not None:
+    declared = getattr(rig, "requirements", None)
+    if declared is not None and declared != SHIPPED_SET:
+        folder = Path(declared)
         print(f"dlsq: requirements from the set the rig declares ({folder})", file=sys.stderr)
         return folder
     folder, why = default_requirements_dir()

@@ -42,13 +42,7 @@ def set_fingerprint(requirements) -> str:
 
 
 def declared_folder(rig) -> Path | None:
-    """The folder of the requirement set ``rig`` declares (None: it declares none).
-
-    ``requirements: shipped`` is the shipped Nam & Hong (2002) set.  A rig file that lies in a
-    checkout's ``models/rigs/`` (``<root>/models/rigs/<name>.yaml`` beside ``<root>/requirements/``
-    holding the shipped set's package marker) reads the checkout's own copy of that set, so a clean
-    checkout's record is tracked-clean also after a non-editable install; elsewhere the installed
-    package's copy."""
+    """The folder of the requirement set ``rig`` declares (None: it declares none)."""
     from dlsq.models.rig import SHIPPED_SET
 
     declared = getattr(rig, "requirements", None)
@@ -57,11 +51,6 @@ def declared_folder(rig) -> Path | None:
     if declared == SHIPPED_SET:
         from dlsq.verification.requirements.loader import SHIPPED_REQUIREMENTS_DIR
 
-        rig_file = Path(getattr(rig, "file", "") or "")
-        root = rig_file.resolve().parent.parent.parent if rig_file.name else None
-        if (root is not None and rig_file.resolve().parent.parts[-2:] == ("models", "rigs")
-                and (root / "requirements" / "__init__.py").is_file()):
-            return (root / "requirements").resolve()
         return SHIPPED_REQUIREMENTS_DIR
     return Path(declared)
 
