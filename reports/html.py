@@ -29,7 +29,6 @@ from .changes import baseline_view
 from .record_view import (
     anchor,
     configuration_view,
-    counts,
     document_view,
     figure_keys_for,
     inputs_view,
@@ -39,6 +38,7 @@ from .record_view import (
     requirement_views,
     rig_view,
     summary_view,
+    tally_view,
 )
 
 __all__ = ["render_html", "prepare", "as_record", "figure_keys_for", "pytest_node_id", "FIGURES", "RUN_INFO_START",
@@ -183,8 +183,8 @@ def _integrated_table(ev: dict) -> list:
     rows = []
     for c in (ev.get("integrated_simulation") or {}).get("cases", []) or []:
         if isinstance(c, dict) and ("replication_peak_error_pct" in c or "replication_rms_error_pct" in c):
-            rows.append((str(c.get("label", "")), num(c.get("replication_peak_error_pct")),
-                         num(c.get("replication_rms_error_pct"))))
+            label = str(c.get("label", "")) + (" (coupled loop unstable: no value)" if c.get("stable") is False else "")
+            rows.append((label, num(c.get("replication_peak_error_pct")), num(c.get("replication_rms_error_pct"))))
     return rows
 
 
@@ -255,7 +255,7 @@ def _context(rec: dict, rendered_from: str | None) -> dict:
     doc = document_view(rec)
     return {
         "overall": overall, "overall_class": overall.replace(" ", "-"),
-        "rig": rig_view(rec), "counts": counts(rec), "config_id": rec.get("configuration_id") or "—",
+        "rig": rig_view(rec), "tally": tally_view(rec), "config_id": rec.get("configuration_id") or "—",
         "dirty": bool(rec.get("dirty", True)), "baseline": baseline_view(rec.get("baseline")),
         "run_info": (RUN_INFO_START, RUN_INFO_END), "rendered_from": rendered_from,
         "requirements": views, "figures": [(k, number[k], FIGURES[k][0], FIGURES[k][1], figs[k], used_by[k])

@@ -11,12 +11,12 @@ import math
 import re
 from pathlib import Path
 
-__all__ = ["num", "anchor", "plain_text", "pytest_node_id", "figure_keys_for", "requirement_views", "counts",
+__all__ = ["num", "anchor", "plain_text", "pytest_node_id", "figure_keys_for", "requirement_views", "tally_view",
            "configuration_view", "rig_view", "inputs_view", "method_text", "summary_view", "document_view",
            "VERDICT_ORDER"]
 
 _TWO_PI = 2.0 * math.pi
-#: verdict order of the counts (the record's ``counts`` carries the values)
+#: verdict order of the counts of a record written before its ``tally``
 VERDICT_ORDER = ("pass", "fail", "waived", "error")
 
 # Which shared figures show the evidence for a check.  The record says it: each traceability row's
@@ -226,7 +226,9 @@ def requirement_views(rec: dict, figures_present: set) -> list:
             "definition": (spec or {}).get("definition", "") or "", "check_known": bool(row.get("check_known")),
             "fingerprint": str(e.get("fingerprint") or ""),
             "scope": _kv_text(e.get("scope")), "options": _kv_text(e.get("options") or {}),
-            "verdict": verdict, "verdict_text": w.get(verdict, "—" if verdict == "none" else verdict.upper()),
+            "verdict": verdict, "word_key": str(e.get("word_key") or verdict),
+            "verdict_text": str(e.get("word") or row.get("verdict_word")
+                                or w.get(verdict, "—" if verdict == "none" else verdict.upper())),
             "value": f"{num(value)} {unit}".strip() if value is not None else "—",
             "limit": limit, "criterion": crit,
             "margin": f"{num(margin)} {unit}".strip() if margin is not None else "—",
@@ -247,14 +249,24 @@ def requirement_views(rec: dict, figures_present: set) -> list:
     return out
 
 
-def counts(rec: dict) -> list:
+def tally_view(rec: dict) -> dict:
+    """The record's tally (``tally``: requirements and decompositions counted apart, by their words,
+    and its text) as ``{"requirements": [(key, word, n)], "decompositions": [...], "text"}``; a record
+    written before the tally shows its ``counts`` by verdict, with no text."""
     w = words(rec)
+    t = rec.get("tally")
+    if isinstance(t, dict) and isinstance(t.get("requirements"), dict):
+        def rows(d):
+            return [(k, w.get(k, str(k).upper()), n) for k, n in (d or {}).items() if n]
+        return {"requirements": rows(t["requirements"]), "decompositions": rows(t.get("decompositions")),
+                "text": str(t.get("text") or "")}
     c = dict(rec.get("counts") or {})
     if not c:
         for e in rec.get("requirements") or ():
             c[e.get("verdict")] = c.get(e.get("verdict"), 0) + 1
     keys = list(VERDICT_ORDER) + [k for k in c if k not in VERDICT_ORDER]
-    return [(k, w.get(k, str(k).upper()), c.get(k, 0)) for k in keys]
+    return {"requirements": [(k, w.get(k, str(k).upper()), c.get(k, 0)) for k in keys], "decompositions": [],
+            "text": ""}
 
 
 _RUN_KEYS = ("started_at", "finished_at", "today", "command_line")

@@ -7,8 +7,10 @@ with the ``reqif`` package and validates it against the schema that package ship
 
 Content: one SPEC-OBJECT per requirement (type "dlsq requirement") with string attributes
 ``ReqIF.ForeignID`` (the requirement ID), ``ReqIF.Name`` (title), ``ReqIF.Text`` (the "shall"
-text), source, rationale, method (with certified / sampled), check, criterion, verdict, worst
-value, margin, fingerprint and configuration ID; one SPEC-RELATION "derived from" per trace link
+text), source, rationale, method (with certified / sampled), check, criterion, verdict (the word
+the console and the report show: PASS, INFO, FAIL, WAIVED, ERROR), worst value, margin, fingerprint
+and configuration ID; the header's COMMENT gives the overall verdict and the record's tally; one
+SPEC-RELATION "derived from" per trace link
 (source: the derived requirement, target: its parent); one SPECIFICATION holding the hierarchy
 (each requirement under its first parent).  Deterministic: LAST-CHANGE and CREATION-TIME are the
 run's finish time from the record, identifiers are derived from the requirement IDs.
@@ -67,7 +69,7 @@ def _values(rec: dict, e: dict, method: str) -> dict:
         str(check or ""),
         "attr-criterion": (f"{crit.get('op')} {num(crit.get('value'), 12)} {unit}".strip()
                            if crit.get("op") is not None else "informative"),
-        "attr-verdict": str(e.get("verdict") or ""),
+        "attr-verdict": str(e.get("word") or (e.get("verdict") or "").upper()),
         "attr-worst": f"{num(wc.get('value'), 12)} {unit}".strip() if wc.get("value") is not None else "",
         "attr-margin": f"{num(wc.get('margin'), 12)} {unit}".strip() if wc.get("margin") is not None else "",
         "attr-fingerprint": e.get("fingerprint") or "",
@@ -94,8 +96,9 @@ def reqif_document(record: dict) -> str:
     doc = record.get("document") or {}
     title = doc.get("title") or rs.get("name") or "dlsq requirement set"
     header = el(el(root, "THE-HEADER"), "REQ-IF-HEADER", IDENTIFIER="header")
+    tally = (record.get("tally") or {}).get("text")
     el(header, "COMMENT", f"dlsq qualification record, configuration ID {record.get('configuration_id') or '-'}; "
-       f"overall: {record.get('overall') or '-'}")
+       f"overall: {record.get('overall') or '-'}" + (f"; tally: {tally}" if tally else ""))
     el(header, "CREATION-TIME", stamp)
     el(header, "REQ-IF-TOOL-ID", "dlsq")
     el(header, "REQ-IF-VERSION", "1.0")

@@ -131,9 +131,13 @@ def test_summary_counts_configuration_id_and_version_state(q, html):
     assert "<strong>DIRTY</strong>" in summary                 # one input is untracked
     conf = html[html.index('id="configuration"'):]
     assert "<td><strong>untracked</strong></td>" in conf and "<td>tracked-clean</td>" in conf
-    # 2 fail (overshoot, tracking: expired waiver) + decomposition fail, 1 waived, 1 pass
-    assert re.search(r'v-fail">FAIL</span> 3', html) and re.search(r'v-waived">WAIVED</span> 1', html)
-    assert re.search(r'v-pass">PASS</span> 1', html)
+    # 2 fail (overshoot, tracking: expired waiver), 1 waived, 1 pass; the decomposition apart
+    tally = summary[summary.index('id="tally"'):]
+    tally = tally[:tally.index("</td>")]
+    own, _, dec = tally.partition("decompositions:")
+    assert re.search(r'v-fail">FAIL</span> 2', own) and re.search(r'v-waived">WAIVED</span> 1', own)
+    assert re.search(r'v-pass">PASS</span> 1', own) and re.search(r'v-fail">FAIL</span> 1', dec)
+    assert f'<span class="tally-text">{q.tally()["text"]}</span>' in tally
 
 
 def test_requirement_table_links_every_row_to_its_section(q, html):

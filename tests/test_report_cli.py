@@ -202,7 +202,7 @@ def test_summary_names_the_requirement_set_and_the_method_column(runs):
     summary = page[page.index('id="summary"'):page.index('id="requirements"')]
     assert "Nam &amp; Hong 2002" in summary and "ab" * 32 in summary and "PARTIAL" in summary
     assert "shipped set: 16 requirements, fingerprint " + "cd" * 32 in summary and "3 of them" in summary
-    assert "</strong> (partial: 3 of 16; synthetic evidence)</p>" in summary
+    assert f"</strong> (partial: 3 of 16; synthetic evidence) ({res['tally']['text']})</p>" in summary
     assert "changed from it</strong>: DLS-FRQ-001" in summary and "DLS-MEA-001</strong> rest on" in summary
     complete = render_html(dict(res, requirement_set=dict(named["requirement_set"], partial=False)))
     assert "<strong>complete</strong>" in complete[complete.index('id="summary"'):complete.index('id="requirements"')]
@@ -272,7 +272,7 @@ def test_reqif_export_parses_back_with_ids_texts_verdicts_and_links(runs, tmp_pa
     assert list(got) == [r["id"] for r in res["requirements"]]
     for r in res["requirements"]:
         g = got[r["id"]]
-        assert g["ReqIF.Name"] == r["title"] and g["ReqIF.Text"] == r["text"] and g["Verdict"] == r["verdict"]
+        assert g["ReqIF.Name"] == r["title"] and g["ReqIF.Text"] == r["text"] and g["Verdict"] == r["word"]
         assert g["Fingerprint"] == r["fingerprint"] and g["Configuration ID"] == res["configuration_id"]
     assert bundle.core_content.req_if_content.specifications[0].long_name == res["document"]["title"]
 

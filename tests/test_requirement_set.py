@@ -47,7 +47,7 @@ def test_partial_words_count_the_rigs_requirements(tmp_path):
     assert block["partial"] and block["of_declared"] == 2 and block["declared"]["count"] == len(full) == 16
     assert "partial: 2 of the rig's 16 requirements" in qualifiers(block)
     line = overall_line("qualified", {"pass": 2}, 0, block)
-    assert line.startswith("Overall: QUALIFIED (partial: 2 of the rig's 16 requirements) (2 pass); exit 0")
+    assert line.startswith("Overall: QUALIFIED (partial: 2 of the rig's 16 requirements) (2 PASS); exit 0")
     assert block["fingerprint"][:12] in line and "2 requirements" in line
     whole = describe(rig, load_requirements(_copy_shipped(tmp_path / "w")))
     assert not whole["partial"] and whole["fingerprint"] == set_fingerprint(full)   # wherever the files lie

@@ -16,6 +16,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from . import summary as _summary
+
 __all__ = ["VERDICTS", "OVERRIDE_SOURCE", "WorstCase", "Outcome", "Qualification", "json_safe",
            "RESULTS_SCHEMA_VERSION", "input_paths"]
 
@@ -155,7 +157,9 @@ class Outcome:
             "certified": self.certified,
             "statistics": dict(self.statistics),
             # a check with no limit: measured and shown, PASS only in that its metric is defined
-            "informative": self.check != "decomposition" and not (self.criterion or {}).get("op"),
+            "informative": _summary.is_informative(self),
+            # the word every view shows for it (verification.record.summary.VERDICT_WORDS) and its key
+            "word": _summary.outcome_word(self), "word_key": _summary.word_key(self),
         }
         if per_sample:
             out["per_sample"] = self.per_sample
@@ -220,7 +224,14 @@ class Qualification:
         return 1 if self.overall == "not qualified" else 0
 
     def counts(self) -> dict:
+        """Outcomes per verdict (decompositions included, informative requirements as pass): the
+        record's ``counts``; the views show :meth:`tally`."""
         return {v: sum(o.verdict == v for o in self.outcomes) for v in VERDICTS}
+
+    def tally(self) -> dict:
+        """The tally every view shows (``summary.tally_counts``): requirements and decompositions
+        counted apart, by their words, and the text."""
+        return _summary.tally_counts(self.outcomes)
 
     def provenance(self) -> list:
         """The rig's parameters with their provenance, one dict each: ``name, unit, given, source,
@@ -281,6 +292,7 @@ class Qualification:
             "overall": self.overall,
             "exit_code": self.exit_code,
             "counts": self.counts(),
+            "tally": self.tally(),
             "rig": self._rig_json(),
             "inputs": dict(self.inputs),
             "input_versions": dict(self.input_versions),

@@ -1,15 +1,20 @@
 """junit.xml: one ``<testcase>`` per requirement, so CI dashboards show the qualification.
 
 The suite's ``<properties>`` carry the ``configuration_id`` (verification.identity), whether the
-run is ``dirty`` (an input not tracked-clean), the rig, overall verdict, git commit, seed and
-samples.  Each test case carries ``<properties>`` ``id``, ``value`` (worst value), ``limit``, ``op``,
-``unit``, ``margin``, ``verdict`` and ``worst_sample``; a ``fail`` is a ``<failure>`` and an
-``error`` an ``<error>`` whose message is the outcome's one-line message.  A ``waived`` requirement
-is not a failure (the contract: exit code 0) and says so in its properties and ``<system-out>``.
+run is ``dirty`` (an input not tracked-clean), the rig, overall verdict, the ``tally`` (the words
+the console and the report show, ``summary.tally_counts``), git commit, seed and samples.  Each test
+case carries ``<properties>`` ``id``, ``value`` (worst value), ``limit``, ``op``, ``unit``,
+``margin``, ``verdict``, ``word`` (the shown word: INFO for a passing informative requirement) and
+``worst_sample``; the suite's ``tests``/``failures``/``errors`` count test cases, as JUnit does;
+a ``fail`` is a ``<failure>`` and an ``error`` an ``<error>`` whose message is the outcome's
+one-line message.  A ``waived`` requirement is not a failure (the contract: exit code 0) and says
+so in its properties and ``<system-out>``.
 """
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+
+from .summary import outcome_word
 
 __all__ = ["junit_xml"]
 
@@ -58,7 +63,8 @@ def junit_xml(qualification) -> str:
                           skipped="0", time=f"{total_time:.3f}",
                           timestamp=str(q.configuration.get("started_at", "")))
     _properties(suite, {"configuration_id": q.configuration_id, "dirty": "yes" if q.dirty else "no",
-                        "rig": rig_name, "overall": q.overall, "git_commit": q.configuration.get("git_commit"),
+                        "rig": rig_name, "overall": q.overall, "tally": q.tally()["text"],
+                        "git_commit": q.configuration.get("git_commit"),
                         "seed": q.configuration.get("seed"), "samples": q.configuration.get("samples"),
                         **_set_properties(getattr(q, "requirement_set", None) or {})})
     for o in q.outcomes:
@@ -69,6 +75,7 @@ def junit_xml(qualification) -> str:
         props = {
             "id": o.requirement_id,
             "verdict": o.verdict,
+            "word": outcome_word(o),
             "check": o.check,
             "value": None if wc is None else wc.value,
             "limit": o.criterion.get("value"),

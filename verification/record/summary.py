@@ -17,21 +17,30 @@ import math
 
 __all__ = ["certificate_note", "VERDICT_WORDS", "VERDICT_MEANINGS", "word", "detail", "message", "summary_line",
            "decomposition_message", "error_message", "overall_line", "outcome_word", "is_informative",
-           "INFORMATIVE_WORD", "tally"]
+           "INFORMATIVE_WORD", "TALLY_KEYS", "word_key", "tally_counts", "tally_text", "tally"]
 
-#: The word shown for each verdict ("unverified": a requirement without an outcome in the record).
-VERDICT_WORDS = {"pass": "PASS", "fail": "FAIL", "waived": "WAIVED", "error": "ERROR", "unverified": "UNVERIFIED"}
-#: The word shown for a passing *informative* requirement (a check with no limit: measured and
-#: shown, judged only on whether the metric is defined): not PASS, which would claim a limit was met.
-INFORMATIVE_WORD = "INFO"
-#: What each verdict means (the report's legend).
+#: The word shown for each verdict ("unverified": a requirement without an outcome in the record;
+#: "informative": a passing *informative* requirement, a check with no limit, measured and shown and
+#: judged only on whether its metric is defined: not PASS, which would claim a limit was met).
+#: The one vocabulary of every view: the console, the report, junit.xml and the ReqIF export show
+#: these words (the record carries them: each requirement's ``word``, the ``tally``, the
+#: traceability block's ``verdicts``), and the tally counts requirements by them.
+VERDICT_WORDS = {"pass": "PASS", "informative": "INFO", "fail": "FAIL", "waived": "WAIVED", "error": "ERROR",
+                 "unverified": "UNVERIFIED"}
+INFORMATIVE_WORD = VERDICT_WORDS["informative"]
+#: What each word means (the report's legend).
 VERDICT_MEANINGS = {
     "pass": "every evaluated sample meets the criterion",
+    "informative": "informative requirement (no limit): its metric is defined on every evaluated sample and "
+                   "is shown; no limit is judged",
     "fail": "at least one sample does not (or its metric is undefined, e.g. an unstable loop)",
     "waived": "failed, covered by a recorded deviation; the measured value is still shown",
     "error": "the check could not be evaluated",
     "unverified": "no outcome in the record (no executable check, or not evaluated)",
 }
+#: The tally's categories, in the order the tally lists them (the keys of :data:`VERDICT_WORDS`
+#: an outcome can have).
+TALLY_KEYS = ("pass", "informative", "waived", "fail", "error")
 
 
 def word(verdict: str) -> str:
@@ -43,10 +52,16 @@ def is_informative(o) -> bool:
     return o.check != "decomposition" and not (o.criterion or {}).get("op")
 
 
+def word_key(o) -> str:
+    """The key of an outcome's word: ``informative`` for a passing informative requirement, else its
+    verdict."""
+    return "informative" if o.verdict == "pass" and is_informative(o) else o.verdict
+
+
 def outcome_word(o) -> str:
     """The word of an outcome: :data:`INFORMATIVE_WORD` for a passing informative requirement, else
     :func:`word` of its verdict."""
-    return INFORMATIVE_WORD if o.verdict == "pass" and is_informative(o) else word(o.verdict)
+    return word(word_key(o))
 
 
 def _num(x) -> str:
@@ -109,49 +124,64 @@ def summary_line(o) -> str:
 
 
 def decomposition_message(requirement_id: str, verdict: str, children) -> str:
-    """The message of a decomposition: the worst of its children, naming the ones that set it."""
+    """The message of a decomposition: the worst of its children, naming the ones that set it, and
+    the children's tally (:func:`tally_text`)."""
     kids = list(children)
     if not kids:
         return f"{requirement_id} {word(verdict)}: no children to decompose into"
     bad = [o.requirement_id for o in kids if o.verdict == verdict and verdict != "pass"]
     named = f" ({', '.join(bad)})" if bad else ""
-    counts = {k: sum(o.verdict == k for o in kids) for k in ("pass", "waived", "fail", "error")}
-    tally = ", ".join(f"{n} {k}" for k, n in counts.items() if n)
-    return f"{requirement_id} {word(verdict)}: worst of {len(kids)} children{named}; {tally}"
+    return f"{requirement_id} {word(verdict)}: worst of {len(kids)} children{named}; {_count_text(_count(kids))}"
+
+
+def _count(items) -> dict:
+    return {k: sum(word_key(o) == k for o in items) for k in TALLY_KEYS}
+
+
+def _count_text(counts: dict) -> str:
+    return ", ".join(f"{n} {word(k)}" for k, n in counts.items() if n) or "none"
+
+
+def tally_counts(outcomes) -> dict:
+    """The tally of a qualification, the one every view shows (the record's ``tally``):
+    ``{"requirements": {key: n}, "decompositions": {key: n}, "text": ...}`` with the keys of
+    :data:`TALLY_KEYS`.  The requirements with a check of their own are counted apart from the
+    decompositions (whose verdict is their children's, so one waiver does not read as two), each
+    by its word (a passing informative requirement is INFO, not PASS)."""
+    own = [o for o in outcomes if o.check != "decomposition"]
+    dec = [o for o in outcomes if o.check == "decomposition"]
+    out = {"requirements": _count(own), "decompositions": _count(dec)}
+    out["text"] = tally_text(out)
+    return out
+
+
+def tally_text(counts: dict) -> str:
+    """``9 PASS, 1 INFO, 5 FAIL; decompositions: 1 FAIL`` from :func:`tally_counts`' counts."""
+    if "requirements" not in counts:            # plain counts by verdict or word key
+        return _count_text(counts)
+    text = _count_text(counts.get("requirements") or {})
+    dec = counts.get("decompositions") or {}
+    if any(dec.values()):
+        text += f"; decompositions: {_count_text(dec)}"
+    return text
 
 
 def tally(outcomes) -> str:
-    """``9 pass (1 informative), 1 waived, 5 fail; decompositions: 1 waived``: the requirements with a
-    check of their own counted apart from the decompositions (whose verdict is their children's,
-    so one waiver does not read as two)."""
-    own = [o for o in outcomes if o.check != "decomposition"]
-    dec = [o for o in outcomes if o.check == "decomposition"]
-
-    def count(items, info=False):
-        parts = []
-        for k in ("pass", "waived", "fail", "error"):
-            n = sum(o.verdict == k for o in items)
-            if n:
-                extra = sum(o.verdict == k and is_informative(o) for o in items) if info and k == "pass" else 0
-                parts.append(f"{n} {k}" + (f" ({extra} informative)" if extra else ""))
-        return ", ".join(parts)
-
-    text = count(own, info=True)
-    if dec:
-        text += f"; decompositions: {count(dec)}"
-    return text
+    """The tally's text (:func:`tally_counts`)."""
+    return tally_counts(outcomes)["text"]
 
 
 def error_message(requirement_id: str, check: str, error: str) -> str:
     return f"{requirement_id} {word('error')}: check {check!r} raised {error}"
 
 
-def overall_line(overall: str, counts: dict, exit_code: int, requirement_set: dict | None = None) -> str:
+def overall_line(overall: str, counts, exit_code: int, requirement_set: dict | None = None) -> str:
     """``Overall: VERDICT (qualifiers) (tally); exit N; requirement set NAME (n, fingerprint)``: the
-    qualifiers say *partial* / *synthetic* (``verification.requirement_set.qualifiers``)."""
+    qualifiers say *partial* / *synthetic* (``verification.requirement_set.qualifiers``); ``counts``:
+    the tally's text (:func:`tally`) or its counts (:func:`tally_counts`)."""
     from dlsq.verification.requirements.requirement_set import qualifiers, set_text
 
-    tally = ", ".join(f"{n} {k}" for k, n in counts.items() if n) if isinstance(counts, dict) else str(counts)
+    tally = tally_text(counts) if isinstance(counts, dict) else str(counts)
     words = qualifiers(requirement_set)
     said = f" ({'; '.join(words)})" if words else ""
     where = f"; {set_text(requirement_set)}" if requirement_set else ""

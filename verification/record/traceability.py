@@ -12,12 +12,12 @@ and the report see the same coverage, and the report asks nothing of the check r
   requirements with the reason (no executable check, unregistered check, decomposition without
   children, no outcome), orphan checks (registered, used by no requirement), and the counts;
 - ``checks``: name -> definition, first line, unit, kind and targets of every check the set uses;
-- ``verdicts``: verdict -> word and meaning (:mod:`verification.summary`).
+- ``verdicts``: verdict (and ``informative``) -> word and meaning (:mod:`verification.record.summary`).
 """
 from __future__ import annotations
 
 from dlsq.verification.catalog import all_checks
-from dlsq.verification.record.summary import VERDICT_MEANINGS, VERDICT_WORDS, word
+from dlsq.verification.record.summary import VERDICT_MEANINGS, VERDICT_WORDS, outcome_word, word
 
 __all__ = ["build", "MAX_DEPTH"]
 
@@ -83,7 +83,8 @@ def build(requirements, outcomes, checks: dict | None = None) -> dict:
             "kind": getattr(spec, "kind", None), "check_known": spec is not None, "verified_by": verified_by,
             # the report's shared figures for it, from the check's declaration (register(figures=))
             "figures": list(spec.figures_for(target)) if spec is not None else [],
-            "verdict": verdict, "verdict_word": word(verdict), "summary": o.message if o is not None else "",
+            "verdict": verdict, "verdict_word": outcome_word(o) if o is not None else word(verdict),
+            "summary": o.message if o is not None else "",
         })
     orphans = [{"name": name, "summary": spec.summary} for name, spec in checks.items() if name not in used]
     return {
