@@ -29,12 +29,20 @@ class ReplicationError:
     at_time_s: np.ndarray         # time of the peak error
 
 
+#: The metrics below are per sample row; the row of an unstable loop diverges (its histories
+#: overflow to inf, inf - inf is NaN), so its metric is not finite.  That is expected and handled
+#: by the caller (the simulation checks mark such a sample invalid, the evidence marks the case
+#: unstable), hence the local ``np.errstate`` rather than a warning per diverging run.
+_DIVERGING_ROWS = dict(over="ignore", invalid="ignore", divide="ignore")
+
+
 def replication_error(res: SimulationResult) -> ReplicationError:
-    err = res.moment_replicated_lbf_in - res.moment_demand_lbf_in
-    peak = np.abs(res.moment_demand_lbf_in).max(axis=1)
-    k = np.abs(err).argmax(axis=1)
-    return ReplicationError(100.0 * np.abs(err).max(axis=1) / peak, 100.0 * np.sqrt(np.mean(err**2, axis=1)) / peak,
-                            peak, res.time_s[k])
+    with np.errstate(**_DIVERGING_ROWS):
+        err = res.moment_replicated_lbf_in - res.moment_demand_lbf_in
+        peak = np.abs(res.moment_demand_lbf_in).max(axis=1)
+        k = np.abs(err).argmax(axis=1)
+        return ReplicationError(100.0 * np.abs(err).max(axis=1) / peak,
+                                100.0 * np.sqrt(np.mean(err**2, axis=1)) / peak, peak, res.time_s[k])
 
 
 def replication_spread(res: SimulationResult, reference: SimulationResult) -> np.ndarray:
@@ -42,8 +50,9 @@ def replication_spread(res: SimulationResult, reference: SimulationResult) -> np
     if reference.time_s.shape != res.time_s.shape or not np.allclose(reference.time_s, res.time_s):
         raise ValueError("reference and result must share the time grid")
     ref = reference.moment_replicated_lbf_in[0]
-    peak = np.abs(reference.moment_demand_lbf_in[0]).max()
-    return 100.0 * np.abs(res.moment_replicated_lbf_in - ref[None, :]).max(axis=1) / peak
+    with np.errstate(**_DIVERGING_ROWS):
+        peak = np.abs(reference.moment_demand_lbf_in[0]).max()
+        return 100.0 * np.abs(res.moment_replicated_lbf_in - ref[None, :]).max(axis=1) / peak
 
 
 @dataclass(frozen=True)
@@ -60,18 +69,20 @@ def nz_settling_time(res: SimulationResult, band: float = 0.05) -> SettlingTime:
     c = res.command_g
     if c == 0:
         raise ValueError("settling time needs a non-zero command_g")
-    out = np.abs(res.nz_g - c) > band * abs(c)
-    settled = ~out[:, -1]
-    last = np.where(out.any(axis=1), out.shape[1] - 1 - np.argmax(out[:, ::-1], axis=1), -1)
-    t = np.where(last >= 0, res.time_s[np.minimum(last + 1, res.time_s.size - 1)], 0.0)
-    return SettlingTime(t, settled, 100.0 * (res.nz_g[:, -1] - c) / c)
+    with np.errstate(**_DIVERGING_ROWS):
+        out = ~(np.abs(res.nz_g - c) <= band * abs(c))          # a NaN (diverged) sample is outside
+        settled = ~out[:, -1]
+        last = np.where(out.any(axis=1), out.shape[1] - 1 - np.argmax(out[:, ::-1], axis=1), -1)
+        t = np.where(last >= 0, res.time_s[np.minimum(last + 1, res.time_s.size - 1)], 0.0)
+        return SettlingTime(t, settled, 100.0 * (res.nz_g[:, -1] - c) / c)
 
 
 def travel_mismatch(res: SimulationResult) -> np.ndarray:
     """100 max_t |Y_P + x_A| / max_t |Y_P|: the load actuator's horn travel x_A (its sign, Fig. 4B)
     against the DDV ram travel Y_P, relative to the peak DDV travel (the second plot of Fig. 9)."""
-    diff = res.ddv_travel_in + res.load_travel_in
-    return 100.0 * np.abs(diff).max(axis=1) / np.abs(res.ddv_travel_in).max(axis=1)
+    with np.errstate(**_DIVERGING_ROWS):
+        diff = res.ddv_travel_in + res.load_travel_in
+        return 100.0 * np.abs(diff).max(axis=1) / np.abs(res.ddv_travel_in).max(axis=1)
 
 
 # --- Fig. 9 evidence for the report -----------------------------------------------------------
@@ -99,8 +110,10 @@ def simulation_evidence(rig, *, variant: str = "nonlinear", max_points: int = 40
             "load_actuator_deflection_deg": tr(-res.load_travel_in[i] * deg),
             "moment_demand_lbf_in": tr(res.moment_demand_lbf_in[i]),
             "moment_replicated_lbf_in": tr(res.moment_replicated_lbf_in[i]),
-            "replication_peak_error_pct": float(rep.peak_pct[i]),
-            "replication_rms_error_pct": float(rep.rms_pct[i]),
+            # an unstable case diverges: no replication error (None in the record), and it says so
+            "stable": bool(res.stable[i]), "max_pole_real_rad_s": float(res.max_pole_real[i]),
+            "replication_peak_error_pct": float(rep.peak_pct[i]) if res.stable[i] else math.nan,
+            "replication_rms_error_pct": float(rep.rms_pct[i]) if res.stable[i] else math.nan,
         })
     return {
         "figure": "Nam & Hong 2002, Fig. 9: 1 g normal-load-factor command",

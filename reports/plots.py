@@ -149,17 +149,31 @@ def _envelope_label(ev: dict) -> str:
     return f"envelope of {n} random samples" if total == n else f"envelope of the first {n} of {total} random samples"
 
 
+#: |force / commanded force| beyond which a unit-step response is drawn as diverging (axes clipped)
+STEP_DIVERGED = 10.0
+
+
 def step_figure(ev: dict, limits: dict | None = None) -> str:
     """Unit-step responses of T for the vertices, the sample envelope, and of T_L, T_U (paper
     Fig. 8), with the overshoot limit and the settling band (and time limit, when there is one)."""
     st = ev["step"]
     t_ms = _f(st["time_s"]) * 1e3
+    shown = np.concatenate([_f(st["envelope_min"]), _f(st["envelope_max"]), *(_f(r) for r in st["vertices"])])
+    shown = shown[np.isfinite(shown)]
+    # an unstable loop's response diverges (to ~1e307): drawn on the axes of a unit step, its
+    # values clipped to a range the axes' transform holds (the plot area clips them again)
+    diverged = bool(shown.size and np.abs(shown).max() > STEP_DIVERGED)
+
+    def y(values):
+        v = _f(values)
+        return np.clip(v, -100.0 * STEP_DIVERGED, 100.0 * STEP_DIVERGED) if diverged else v
+
     fig = Figure(7.2, 4.2, "step")
     (ax,) = fig.subplots(top=0.93, bottom=0.11)
-    ax.fill_between(t_ms, _f(st["envelope_min"]), _f(st["envelope_max"]), color="0.82", hatch="...",
+    ax.fill_between(t_ms, y(st["envelope_min"]), y(st["envelope_max"]), color="0.82", hatch="...",
                     edgecolor="0.6", label=_envelope_label(ev))
     for (c, d), lab, row in zip(VERTEX_STYLES, ev["vertices"]["labels"], st["vertices"]):
-        ax.plot(t_ms, _f(row), color=c, dash=d, lw=1.0, label=lab)
+        ax.plot(t_ms, y(row), color=c, dash=d, lw=1.0, label=lab)
     ax.plot(t_ms, _f(st["lower_bound"]), color="#000000", dash="--", lw=2.0, label="step of T_L")
     ax.plot(t_ms, _f(st["upper_bound"]), color="#000000", dash="-", lw=2.0, label="step of T_U")
     ov = _first(limits, "overshoot")
@@ -183,9 +197,13 @@ def step_figure(ev: dict, limits: dict | None = None) -> str:
             ax.axvline(float(wv) * 1e3, color="#2e7d32", lw=0.9, dash=":",
                        label=f"worst settling time {float(wv) * 1e3:.4g} ms")
     ax.set_xlim(t_ms[0], t_ms[-1])
+    title = "Force step responses of T"
+    if diverged:
+        ax.set_ylim(-1.0, 3.0)
+        title += " (diverging responses clipped: a loop is unstable)"
     ax.set_xlabel("time (ms)")
     ax.set_ylabel("force / commanded force (1)")
-    ax.set_title("Force step responses of T")
+    ax.set_title(title)
     ax.legend(loc="lower right", ncol=2, fontsize=6.5)
     return fig.svg()
 

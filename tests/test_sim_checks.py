@@ -117,4 +117,9 @@ def test_unstable_vertex_fails_the_nonlinear_check_without_crashing():
     rig = dataclasses.replace(RIG, controller=dataclasses.replace(g, num=tuple(2.0 * c for c in g.num)))
     m = _run("hinge_moment_peak_error", rig=rig, duration_s=1.0)
     assert list(np.flatnonzero(~m.valid)) == [6]
-    assert "unstable" in m.reasons[6] and np.all(np.isfinite(m.values))
+    # the force loop itself is unstable there: the reason says so with its pole; its value is
+    # undefined (NaN, shown as "undefined"), the seven stable vertices keep finite values
+    assert m.reasons[6].startswith("force loop unstable: rightmost closed-loop pole +")
+    assert np.isnan(m.values[6]) and np.all(np.isfinite(np.delete(m.values, 6)))
+    force = m.extra["force_loop_max_pole_real_rad_s"]
+    assert force[6] > 0 > np.delete(force, 6).max()
