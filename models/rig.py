@@ -14,6 +14,7 @@ from typing import Any
 
 from .errors import InputError
 from .aircraft_section import parse_aircraft_section
+from .references import parse_references
 from .load_actuator import LoadActuator
 from .loop import FrequencyResponse, Loops, build_loops, frequency_response
 from .tf import RationalTF, first_order, second_order
@@ -58,7 +59,7 @@ SHIPPED_SET = "shipped"
 #: the installed package's ``RIGS_DIR``.
 WORKING_TREE_RIGS = Path("models") / "rigs"
 #: Optional sections and their parsers: (raw, ctx: IssueCollector, prefix: str) -> frozen object or None.
-OPTIONAL_SECTIONS = {"aircraft": parse_aircraft_section}
+OPTIONAL_SECTIONS = {"aircraft": parse_aircraft_section, "references": parse_references}
 
 
 @dataclass(frozen=True)
@@ -82,6 +83,9 @@ class Rig:
     #: the requirement set the rig declares (``requirements:``): SHIPPED_SET, an absolute folder
     #: path, or None (the rig declares none)
     requirements: str | None = None
+    #: the rig's source and its numbering of the report's figures and cited equations
+    #: (``references:``, models.references.References), or None: the report then cites none
+    references: Any = None
 
     def nominal(self):
         return self.box.nominal_qft() if self.nominal_kind == "min" else self.box.nominal_mid()
@@ -346,5 +350,5 @@ def load_rig(name_or_path="nam-hong-2002", overrides=(), *, warnings: list | Non
         file=str(path), nominal_kind=nominal, box=box, actuator=actuator, controller=controller,
         prefilter=prefilter, lower_bound=lower, upper_bound=upper, parameters=tuple(params),
         overrides=tuple(a[:2] for a in applied), override_file_values=tuple(file_values),
-        aircraft=extras.get("aircraft"), sha256=sha, requirements=declared,
+        aircraft=extras.get("aircraft"), sha256=sha, requirements=declared, references=extras.get("references"),
     )

@@ -116,7 +116,6 @@ def simulation_evidence(rig, *, variant: str = "nonlinear", max_points: int = 40
             "replication_rms_error_pct": float(rep.rms_pct[i]) if res.stable[i] else math.nan,
         })
     return {
-        "figure": "Nam & Hong 2002, Fig. 9: 1 g normal-load-factor command",
         "variant": variant,
         "command_g": res.command_g,
         "time_s": tr(res.time_s),

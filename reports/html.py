@@ -41,44 +41,61 @@ from .record_view import (
     tally_view,
 )
 
-__all__ = ["render_html", "prepare", "as_record", "figure_keys_for", "pytest_node_id", "FIGURES", "RUN_INFO_START",
-           "RUN_INFO_END", "css_string"]
+__all__ = ["render_html", "prepare", "as_record", "figure_keys_for", "pytest_node_id", "FIGURES", "figure_texts",
+           "RUN_INFO_START", "RUN_INFO_END", "css_string"]
 
 _TEMPLATES = Path(__file__).resolve().parent / "templates"
 _TWO_PI = 2.0 * math.pi
 
-#: Shared evidence figures: key -> (number, title, caption).
+#: Shared evidence figures: key -> (title, caption), in the order they are numbered.  The rig's
+#: source's numbers enter through the placeholders of :func:`figure_texts` (``{ref}``, ``{box}``,
+#: ``{bounds}``, ``{template}``): a rig that declares no ``references`` cites none.
 FIGURES = {
-    "bode": ("Closed-loop Bode magnitude (paper Fig. 7)",
-             "|T(jω)| in dB of the 8 extreme valve cases (vertices of the Eq. 7 box; colour and line style "
+    "bode": ("Closed-loop Bode magnitude{ref}",
+             "|T(jω)| in dB of the 8 extreme valve cases (vertices of the {box} box; colour and line style "
              "per vertex), the grey hatched envelope (min/max) over the seeded random samples, and the "
-             "tracking bounds T_L (dashed) and T_U (solid) of Eq. 9, with the bandwidth requirement's limit "
+             "tracking bounds T_L (dashed) and T_U (solid){bounds}, with the bandwidth requirement's limit "
              "(dash-dot) at its -3 dB level (dotted) and the worst bandwidth (star). Bottom axis Hz, top axis "
              "rad/s. Panel (b), on its own scale so a small violation shows: how far |T| lies outside "
              "T_L..T_U (dB, positive outside), the tracking requirement's limit (dash-dot), the end of its "
              "judged band (dotted) and its recorded worst case (star)."),
-    "nichols": ("Nichols chart of the loop L = G P (paper Fig. 6)",
+    "nichols": ("Nichols chart of the loop L = G P{ref}",
                 "Phase (deg) and magnitude (dB) of L(jω) for the 8 vertices and the nominal plant (thick), "
                 "with the 2 dB M-circle (hatched): points inside have |L/(1+L)| > 2 dB. "
-                "Open circles: the vertices at 904 rad/s, the template the paper reports as slightly "
-                "penetrating the circle (Sec. 3.2). + marks the critical point (-180 deg, 0 dB). Thick "
+                "{template}+ marks the critical point (-180 deg, 0 dB). Thick "
                 "segments: the gain-margin limit (L must cross -180 deg below it) and the phase-margin "
                 "limit (L must cross 0 dB to the right of it), when those requirements are in the set."),
-    "step": ("Force step responses (paper Fig. 8)",
+    "step": ("Force step responses{ref}",
              "Unit-step responses of T = F L/(1+L) (force normalised by the commanded force) of the 8 vertices, "
              "the envelope over the seeded random samples (grey hatched), and the step responses of T_L "
              "(dashed) and T_U (solid), with the overshoot limit (dash-dot) and the worst overshoot (dotted), "
              "the settling band (shaded) and the worst settling time (dotted)."),
-    "integrated_simulation": ("Aircraft-integrated simulation (paper Fig. 9)",
+    "integrated_simulation": ("Aircraft-integrated simulation{ref}",
                               "Time histories of the integrated pitch-axis simulation (as provided by "
                               "models.integrated.simulation_evidence), one row per signal; shaded: the n_z "
                               "settling band and (c) the peak replication-error tolerance around the "
                               "demanded moment, dash-dot: the settling-time limit. The RMS-error, spread "
                               "and travel-following limits are single numbers, not lines: their values "
                               "are in the requirement sections."),
-    "qft": ("QFT templates and bounds (paper Sec. 3.2)",
+    "qft": ("QFT templates and bounds{ref}",
             "Plant templates and bounds on the Nichols plane (as provided by models.qft.qft_evidence)."),
 }
+
+
+def figure_texts(references: dict | None) -> dict:
+    """key -> (title, caption) of :data:`FIGURES` for a rig with these ``references`` (the
+    record's ``rig.references``: its source's figure and equation numbers, models.references).
+    Without them (a user's own rig) no figure or equation number of a publication is cited."""
+    refs = references if isinstance(references, dict) else {}
+    figs, eqs = refs.get("figures") or {}, refs.get("equations") or {}
+    box, bounds, template = eqs.get("uncertainty_box"), eqs.get("tracking_bounds"), eqs.get("templates")
+    fill = {"box": box or "uncertainty", "bounds": f" of {bounds}" if bounds else "",
+            "template": (f"Open circles: the vertices at 904 rad/s, the template the paper reports as slightly "
+                         f"penetrating the circle ({template}). " if template else
+                         "Open circles: the vertices at the template frequency of the legend. ")}
+    return {k: (title.format(ref=f" (paper {figs[k]})" if figs.get(k) else ""), caption.format(**fill))
+            for k, (title, caption) in FIGURES.items()}
+
 
 #: The run-information block (timestamps, timings, command line): the only part of the report that
 #: differs between two runs of the same configuration.
@@ -137,13 +154,15 @@ def _limits(views: list) -> dict:
     return out
 
 
-def _shared_figures(ev: dict, limits: dict, plots) -> tuple[dict, list]:
+def _shared_figures(ev: dict, limits: dict, plots, wanted, refs: dict | None = None) -> tuple[dict, list]:
+    """The shared figures in ``wanted`` (the keys the set's requirements use) that the evidence
+    holds data for; ``refs``: the record's ``rig.references``."""
     figs, problems = {}, []
-    makers = {"bode": (("closed_loop", "frequency"), plots.bode_figure),
-              "nichols": (("nichols",), plots.nichols_figure),
+    makers = {"bode": (("closed_loop", "frequency"), lambda e, lim: plots.bode_figure(e, lim, refs)),
+              "nichols": (("nichols",), lambda e, lim: plots.nichols_figure(e, lim, refs)),
               "step": (("step",), plots.step_figure)}
     for key, (needs, fn) in makers.items():
-        if all(n in ev for n in needs):
+        if key in wanted and all(n in ev for n in needs):
             try:
                 figs[key] = Markup(fn(ev, limits))
             except Exception as exc:
@@ -152,7 +171,7 @@ def _shared_figures(ev: dict, limits: dict, plots) -> tuple[dict, list]:
 
     for key, fn in (("integrated_simulation", lambda d: system_plots.integrated_figure(d, limits)),
                     ("qft", system_plots.qft_figure)):
-        if isinstance(ev.get(key), dict):
+        if key in wanted and isinstance(ev.get(key), dict):
             try:
                 s = fn(ev[key])
             except Exception as exc:
@@ -238,10 +257,14 @@ def _context(rec: dict, rendered_from: str | None) -> dict:
 
     ev = rec.get("evidence") or {}
     views = requirement_views(rec, set(FIGURES))
+    # a shared figure is drawn only when a requirement of the set uses it (its check's declaration)
+    wanted = {k for v in views for k in v["figures"]}
+    refs = (rec.get("rig") or {}).get("references")
+    texts = figure_texts(refs)
     # the per-requirement figures drawn by a forked child while this process draws the shared ones
     scatter_job = Forked(lambda: _scatter_svgs(rec, views, plots))
     try:
-        figs, problems = _shared_figures(ev, _limits(views), plots)
+        figs, problems = _shared_figures(ev, _limits(views), plots, wanted, refs)
     except BaseException:
         scatter_job.cancel()
         raise
@@ -258,9 +281,10 @@ def _context(rec: dict, rendered_from: str | None) -> dict:
         "rig": rig_view(rec), "tally": tally_view(rec), "config_id": rec.get("configuration_id") or "—",
         "dirty": bool(rec.get("dirty", True)), "baseline": baseline_view(rec.get("baseline")),
         "run_info": (RUN_INFO_START, RUN_INFO_END), "rendered_from": rendered_from,
-        "requirements": views, "figures": [(k, number[k], FIGURES[k][0], FIGURES[k][1], figs[k], used_by[k])
+        "requirements": views, "figures": [(k, number[k], texts[k][0], texts[k][1], figs[k], used_by[k])
                                            for k in FIGURES if k in figs],
-        "figure_number": number, "figure_title": {k: FIGURES[k][0] for k in FIGURES},
+        "figure_number": number, "figure_title": {k: texts[k][0] for k in FIGURES},
+        "references_source": str((refs or {}).get("source") or "") if isinstance(refs, dict) else "",
         "scatters": scatters, "measured": _measured_svgs(rec),
         "trace": _traceability(rec, views), "consistency": _consistency(rec),
         "configuration": configuration_view(rec), "inputs": inputs_view(rec),

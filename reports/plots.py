@@ -40,10 +40,18 @@ def _limit_label(lim: dict, what: str) -> str:
     return f"{lim['id']}: {what} {lim.get('op') or ''} {float(lim['value']):g} {lim.get('unit') or ''}".strip()
 
 
-def bode_figure(ev: dict, limits: dict | None = None) -> str:
+def _cited(refs: dict | None, key: str, what: str = "") -> str:
+    """`` (Eq. 9)`` (`` (Sec. 3.2 template)`` with ``what``): the rig's source's number of ``key``
+    (the record's ``rig.references`` ``equations``), or nothing for a rig that declares none."""
+    label = ((refs or {}).get("equations") or {}).get(key)
+    return f" ({label}{' ' + what if what else ''})" if label else ""
+
+
+def bode_figure(ev: dict, limits: dict | None = None, refs: dict | None = None) -> str:
     """Closed-loop |T| (dB) vs frequency: vertices, sample envelope, T_L and T_U (paper Fig. 7),
     the bandwidth limit and its -drop dB line; below, the excursion outside T_L..T_U (dB, > 0:
-    outside) with the tracking requirement's limit and band, so a small violation is visible."""
+    outside) with the tracking requirement's limit and band, so a small violation is visible.
+    ``refs``: the record's ``rig.references`` (the legend cites the tracking bounds' equation)."""
     hz = _f(ev["frequency"]["hz"])
     cl = ev["closed_loop"]
     track = _first(limits, "tracking_envelope")
@@ -56,8 +64,8 @@ def bode_figure(ev: dict, limits: dict | None = None) -> str:
     for (c, d), lab, row in zip(VERTEX_STYLES, ev["vertices"]["labels"], cl["vertices_db"]):
         ax.plot(hz, _f(row), color=c, dash=d, lw=1.0, label=lab)
     lo, up = _f(cl["lower_bound_db"]), _f(cl["upper_bound_db"])
-    ax.plot(hz, lo, color="#000000", lw=2.0, dash="--", label="T_L (Eq. 9)")
-    ax.plot(hz, up, color="#000000", lw=2.0, dash="-", label="T_U (Eq. 9)")
+    ax.plot(hz, lo, color="#000000", lw=2.0, dash="--", label="T_L" + _cited(refs, "tracking_bounds"))
+    ax.plot(hz, up, color="#000000", lw=2.0, dash="-", label="T_U" + _cited(refs, "tracking_bounds"))
     bw = _first(limits, "bandwidth")
     if bw is not None and bw.get("value") is not None:
         drop = float((bw.get("options") or {}).get("drop_db", 3.0))
@@ -104,9 +112,10 @@ def bode_figure(ev: dict, limits: dict | None = None) -> str:
     return fig.svg()
 
 
-def nichols_figure(ev: dict, limits: dict | None = None) -> str:
+def nichols_figure(ev: dict, limits: dict | None = None, refs: dict | None = None) -> str:
     """Nichols chart of L: vertices, nominal, the 2 dB M-circle (paper Fig. 6) and the gain- and
-    phase-margin limits (segments the loop must pass below / to the right of)."""
+    phase-margin limits (segments the loop must pass below / to the right of).  ``refs``: the
+    record's ``rig.references`` (the legend cites where the source gives the template)."""
     ni = ev["nichols"]
     fig = Figure(7.2, 5.0, "nichols")
     (ax,) = fig.subplots(top=0.94, bottom=0.09)
@@ -123,7 +132,7 @@ def nichols_figure(ev: dict, limits: dict | None = None) -> str:
     if at:
         w0 = at["omega_rad_s"][0]
         ax.plot(_f(at["phase_deg"])[:, 0], _f(at["magnitude_db"])[:, 0], marker="o", ms=6, mfc="#ffffff",
-                mec="#000000", line=False, label=f"vertices at {w0:g} rad/s (Sec. 3.2 template)")
+                mec="#000000", line=False, label=f"vertices at {w0:g} rad/s" + _cited(refs, "templates", "template"))
     gm = _first(limits, "gain_margin")
     if gm is not None and gm.get("value") is not None:
         ax.plot([-180.0, -180.0], [0.0, -float(gm["value"])], color="#b71c1c", lw=3.0, cap="butt",

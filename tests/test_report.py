@@ -50,7 +50,9 @@ def _outcome(req, verdict, values, samples, freq=None):
                                "valid": [True] * len(v), "passed": [verdict == "pass"] * len(v)}, duration_s=0.01)
 
 
-def _build(rig, started="2026-01-02T03:04:05Z", finished="2026-01-02T03:04:09Z"):
+def _build(rig, started="2026-01-02T03:04:05Z", finished="2026-01-02T03:04:09Z", systems=False):
+    """A record of a small set; ``systems``: with a QFT and a simulation requirement (whose figures
+    are drawn only then)."""
     rng = np.random.default_rng(0)
     x = np.vstack([rig.box.vertices(), rig.box.from_unit_cube(rng.random((24, 3)))])
     sys_ = _req("DLS-SYS-001", "Hinge moment", method="decomposition")
@@ -79,6 +81,13 @@ def _build(rig, started="2026-01-02T03:04:05Z", finished="2026-01-02T03:04:09Z")
                     message="DLS-SYS-001 FAIL: worst of children")
     reqs = (sys_, bw, mc, ov, tr, ins)
     outcomes = (o_sys, *outs)
+    if systems:
+        qft = _req("DLS-QFT-001", "QFT design", "qft_nominal_design", "nominal_loop", (">=", 0.0, "dB"),
+                   ["DLS-SYS-001"])
+        sim = _req("DLS-SIM-002", "Peak replication", "hinge_moment_peak_error", "integrated_simulation",
+                   ("<=", 10.0, "%"), ["DLS-SYS-001"])
+        reqs += (qft, sim)
+        outcomes += (_outcome(qft, "pass", 1.0 + x[:, 0], x), _outcome(sim, "pass", 2.0 + x[:, 2], x))
     ev = E.collect(rig, reqs, outcomes, producers={})     # without the slow QFT/simulation producers
     ev["qft"] = {"templates": [{"omega_rad_s": w, "boundary": {"phase_deg": [-100.0, -90.0, -95.0, -100.0],
                                                                "mag_db": [10.0, 12.0, 8.0, 10.0]},
@@ -195,7 +204,9 @@ def test_requirement_section_has_definition_scope_worst_case_and_links(html):
     assert "143.88 Hz (904 rad/s)" in m_sec                                 # worst frequency in both units
 
 
-def test_each_shared_figure_embedded_once(q, html):
+def test_each_shared_figure_embedded_once(rig):
+    q = _build(rig, systems=True)
+    html = render_html(q)
     for key, label in (("bode", "bode"), ("nichols", "nichols"), ("step", "step"), ("qft", "qft"),
                        ("integrated_simulation", "integrated")):
         assert html.count(f'<figure id="fig-{key}"') == 1
@@ -204,6 +215,14 @@ def test_each_shared_figure_embedded_once(q, html):
     assert html.count("<svg") == 5 + n_scatter
     assert "<td>Kq-/wn-/z+</td><td class=\"num\">4.25</td>" in html        # replication error per case
     assert html.count('href="#fig-nichols"') >= 2                           # referenced, not re-embedded
+
+
+def test_a_figure_no_requirement_uses_is_not_drawn(q, html):
+    # the record holds QFT and simulation evidence, but no requirement of the set uses either
+    assert "qft" in q.evidence and "integrated_simulation" in q.evidence
+    for key in ("qft", "integrated_simulation"):
+        assert f'id="fig-{key}"' not in html and f'href="#fig-{key}"' not in html
+    assert html.count("<svg") == 3 + len(q.evidence["requirements"])
 
 
 def test_deviations_show_waivers_with_flags_and_measured_values(html):
@@ -297,7 +316,7 @@ def test_record_without_evidence_or_outcomes_still_renders(rig, q):
     bare = dataclasses.replace(q, outcomes=q.outcomes[:2], evidence={}, consistency=[],
                                traceability=build_traceability(q.requirements, q.outcomes[:2]))
     out = render_html(bare)
-    assert "No evidence data in the record." in out and "<svg" not in out
+    assert "No shared evidence figure" in out and "<svg" not in out
     assert "UNVERIFIED" in out and "no outcome in the record" in out
     assert "No consistency findings in the record." in out
 
@@ -381,7 +400,9 @@ def _figure_svg(page: str, label: str) -> str:
     return s[:s.index("</svg>")]
 
 
-def test_each_figure_draws_its_legend_entries_limits_and_labels(q, html):
+def test_each_figure_draws_its_legend_entries_limits_and_labels(rig):
+    q = _build(rig, systems=True)            # with the QFT and simulation requirements: every figure
+    html = render_html(q)
     labels = q.evidence["vertices"]["labels"]
     bode = _figure_svg(html, "bode")
     for text in (*labels, "T_L (Eq. 9)", "T_U (Eq. 9)", "envelope of ", "DLS-FRQ-001: bandwidth &gt;= 35 Hz",

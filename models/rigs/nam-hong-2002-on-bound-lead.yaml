@@ -9,6 +9,13 @@ description: >-
 nominal: mid          # Sec. 4.1: the lead design was made on the plant with mid values of K_qi, omega_n, zeta
 requirements: shipped  # the rig's requirement set: the shipped Nam & Hong (2002) set (dlsq.paper_requirements)
 
+# Where the report's figures and cited equations are numbered in the paper (models/references.py):
+# the report cites them only for a rig that declares them.
+references:
+  source: "Nam & Hong 2002"
+  figures: {bode: "Fig. 7", nichols: "Fig. 6", step: "Fig. 8", integrated_simulation: "Fig. 9", qft: "Sec. 3.2"}
+  equations: {uncertainty_box: "Eq. 7", tracking_bounds: "Eq. 9", templates: "Sec. 3.2"}
+
 servo_valve:
   flow_gain: {range: [1.8308, 2.2376], unit: in^3/s/mA, source: "Nam & Hong 2002, Eq. 7 (MOOG D761 catalogue spread)"}
   natural_frequency: {range: [40, 75], unit: Hz, source: "Nam & Hong 2002, Eq. 7"}

@@ -263,6 +263,10 @@ class Qualification:
                "nominal": getattr(rig, "nominal_kind", None),
                "overrides": [list(o) for o in getattr(rig, "overrides", ())],
                "parameters": params}
+        refs = getattr(rig, "references", None)
+        # the rig's source and its numbering of the report's figures and cited equations (the
+        # captions cite them only when the rig declares them: models.references)
+        out["references"] = refs.to_json() if refs is not None else None
         for key in ("controller", "prefilter", "lower_bound", "upper_bound"):
             tf = getattr(rig, key, None)
             out[key] = None if tf is None else {"name": tf.name, "source": tf.source,
