@@ -215,6 +215,19 @@ def test_a_users_rig_gets_no_paper_figure_or_equation_numbers(tmp_path):
     assert "vertices of the uncertainty box" in figures
 
 
+def test_the_measured_data_caption_cites_the_paper_only_for_its_rig(runs):
+    from dlsq.reports import render_html
+
+    def caption(html):
+        fig = html[html.index('<figure class="measured">'):]
+        return fig[fig.index("<figcaption>"):fig.index("</figcaption>")]
+
+    rec = runs["measured"]["record"]
+    assert "the paper's two extreme analytic cases" in caption(runs["measured"]["html"])
+    mine = caption(render_html(dict(rec, rig=dict(rec["rig"], references=None))))
+    assert "the two extreme analytic cases" in mine and "paper" not in mine
+
+
 def test_figure_texts_cite_only_what_the_rig_declares():
     bare = figure_texts(None)
     assert set(bare) == set(FIGURES) == set(FIGURE_KEYS)
