@@ -288,3 +288,10 @@ def test_an_unstable_force_loop_fails_the_simulation_requirements_with_the_reaso
         row = re.search(rf'<a href="#req-{e["id"]}">{e["id"]}</a>.*?</tr>', html).group(0)
         assert '<td class="num">—</td>' in row and "v-fail" in row
     assert rec["overall"] == "not qualified"
+    # the same for every check: an invalid worst sample has no value and no frequency, only its reason
+    unstable = [e for e in rec["requirements"] if (e["worst_case"] or {}).get("note")]
+    assert {e["check"] for e in unstable} >= {"bandwidth", "gain_margin", "m_circle_peak", "overshoot"}
+    for e in unstable:
+        assert e["worst_case"]["value"] is None and e["worst_case"]["frequency_rad_s"] is None, e["id"]
+    stb = next(e for e in rec["requirements"] if e["check"] == "stability")
+    assert stb["verdict"] == "fail" and stb["worst_case"]["value"] > 0      # the pole itself is the metric

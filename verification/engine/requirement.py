@@ -325,12 +325,15 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
             passed = False                  # the proved worst side decides (a straddle fails)
         w_x, w_val, w_ok, w_at, w_reason = worst.x, worst.value, worst.ok, worst.at, worst.reason
         w_source, w_label = worst.source, worst.label
-        value = _finite(w_val)
+        # an invalid worst sample (its metric undefined, e.g. an unstable loop) has no value: the
+        # record and every view say "undefined" with the reason, never a number (nor where it is)
+        value = _finite(w_val) if w_ok else None
         margin = crit.margin(value) if (crit is not None and value is not None and w_ok) else None
         shown = display_sample(rig, w_x)
         indep = independent_parameters(spec, rig, v, w_x, w_val) if w_ok else ()
-        worst = WorstCase(value=value, margin=_finite(margin), sample=shown, frequency_rad_s=_finite(w_at),
-                          source=str(w_source), note=str(w_reason) if (w_reason and not w_ok) else "",
+        worst = WorstCase(value=value, margin=_finite(margin), sample=shown,
+                          frequency_rad_s=_finite(w_at) if w_ok else None, source=str(w_source),
+                          note=str(w_reason) if (w_reason and not w_ok) else "",
                           label=str(w_label), independent_of=indep)
         # a proof contradicted by a value of the run is a defect of the proof machinery: the
         # requirement is an error (never a pass resting on the samples alone), with the reason
