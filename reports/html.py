@@ -42,7 +42,7 @@ from .record_view import (
 )
 
 __all__ = ["render_html", "prepare", "as_record", "figure_keys_for", "pytest_node_id", "FIGURES", "figure_texts",
-           "RUN_INFO_START", "RUN_INFO_END", "css_string"]
+           "LEGACY_REFERENCES", "record_references", "RUN_INFO_START", "RUN_INFO_END", "css_string"]
 
 _TEMPLATES = Path(__file__).resolve().parent / "templates"
 _TWO_PI = 2.0 * math.pi
@@ -80,6 +80,24 @@ FIGURES = {
     "qft": ("QFT templates and bounds{ref}",
             "Plant templates and bounds on the Nichols plane (as provided by models.qft.qft_evidence)."),
 }
+
+
+#: The references a record written before results.json's ``rig.references`` is rendered with (such
+#: records come from the shipped rigs' era, whose captions always cited the paper), so an old
+#: record renders as it did; tests/test_words.py keeps it equal to the shipped rigs' declaration.
+LEGACY_REFERENCES = {
+    "source": "Nam & Hong 2002",
+    "figures": {"bode": "Fig. 7", "nichols": "Fig. 6", "step": "Fig. 8", "integrated_simulation": "Fig. 9",
+                "qft": "Sec. 3.2"},
+    "equations": {"uncertainty_box": "Eq. 7", "tracking_bounds": "Eq. 9", "templates": "Sec. 3.2"},
+}
+
+
+def record_references(rec: dict) -> dict | None:
+    """The rig's references of a record (``rig.references``; None: the rig declares none), or
+    :data:`LEGACY_REFERENCES` for a record written before that field."""
+    rig = rec.get("rig") or {}
+    return rig.get("references") if "references" in rig else LEGACY_REFERENCES
 
 
 def figure_texts(references: dict | None) -> dict:
@@ -259,7 +277,7 @@ def _context(rec: dict, rendered_from: str | None) -> dict:
     views = requirement_views(rec, set(FIGURES))
     # a shared figure is drawn only when a requirement of the set uses it (its check's declaration)
     wanted = {k for v in views for k in v["figures"]}
-    refs = (rec.get("rig") or {}).get("references")
+    refs = record_references(rec)
     texts = figure_texts(refs)
     # the per-requirement figures drawn by a forked child while this process draws the shared ones
     scatter_job = Forked(lambda: _scatter_svgs(rec, views, plots))

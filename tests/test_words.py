@@ -28,7 +28,7 @@ from dlsq.cli import main
 from dlsq.models import load_rig
 from dlsq.models.errors import InputError
 from dlsq.models.references import EQUATION_KEYS, FIGURE_KEYS
-from dlsq.reports.html import FIGURES, figure_texts
+from dlsq.reports.html import FIGURES, LEGACY_REFERENCES, figure_texts, record_references
 from dlsq.reports.reqif import REQIF_NS
 from dlsq.verification.record.summary import VERDICT_WORDS
 
@@ -236,6 +236,16 @@ def test_figure_texts_cite_only_what_the_rig_declares():
     assert some["step"][0] == "Force step responses (paper Fig. 3)" and some["bode"][0] == "Closed-loop Bode magnitude"
     assert "T_U (solid) of (4)" in some["bode"][1] and "uncertainty box" in some["bode"][1]
     assert set(load_rig().references.to_json()["equations"]) == set(EQUATION_KEYS)
+
+
+def test_a_record_from_before_the_references_renders_as_it_did(runs):
+    rec = runs["default"]["record"]
+    assert rec["rig"]["references"] == LEGACY_REFERENCES           # the shipped rigs' declaration
+    for name in ("nam-hong-2002-lead", "nam-hong-2002-on-bound", "nam-hong-2002-on-bound-lead"):
+        assert load_rig(name).references.to_json() == LEGACY_REFERENCES, name
+    old = dict(rec, rig={k: v for k, v in rec["rig"].items() if k != "references"})
+    assert figure_texts(record_references(old)) == figure_texts(LEGACY_REFERENCES)
+    assert record_references(dict(rec, rig=dict(rec["rig"], references=None))) is None
 
 
 def test_a_bad_references_section_names_the_field(tmp_path):
