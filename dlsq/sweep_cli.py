@@ -35,8 +35,7 @@ def _progress(res: dict, done: int, total: int) -> None:
     if res["error"]:
         what = f"ERROR {res['error']}"
     else:
-        c = res["counts"]
-        what = f"{res['overall']} ({', '.join(f'{n} {k}' for k, n in c.items() if n)})"
+        what = f"{res['overall']} ({res['tally']['text']})"     # the words qualify prints
     print(f"dlsq sweep: [{done}/{total}] {label}: {what} in {res['duration_s']:.1f} s", file=sys.stderr, flush=True)
 
 

@@ -186,3 +186,16 @@ def test_two_axis_page_has_a_pass_fail_map_and_margin_plots():
     text = sweep_csv(doc)
     assert text.splitlines()[0].startswith("variant,load_actuator.rod_stiffness,load_actuator.piston_area,")
     assert len(text.splitlines()) == 1 + 4
+
+
+def test_a_variants_progress_line_speaks_the_tally_qualify_prints(subset, capsys, no_evidence):
+    from dlsq.sweep_cli import _progress
+    from dlsq.verification.record.summary import tally_text
+
+    (spec,) = build_variants(parse_grid(["load_actuator.rod_stiffness=50000"]), rig=rig_path("nam-hong-2002"),
+                             requirements=subset, samples=int(SAMPLES), seed=int(SEED))
+    res = run_variant(spec)
+    assert res["tally"]["text"] == tally_text(res["tally"])
+    assert "decompositions: 1 " in res["tally"]["text"]        # DLS-SYS-001 counted apart, as by qualify
+    _progress(res, 1, 1)
+    assert f"({res['tally']['text']})" in capsys.readouterr().err

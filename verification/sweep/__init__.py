@@ -199,7 +199,7 @@ def summarise(q, spec: VariantSpec, duration_s: float) -> dict:
         }
     return {"index": spec.index, "set": {k: parse_override(f"{k}={v}")[1] for k, v in spec.sets},
             "set_text": dict(spec.sets), "configuration_id": variant_identity(q), "overall": q.overall,
-            "exit_code": q.exit_code, "counts": q.counts(), "duration_s": round(duration_s, 3),
+            "exit_code": q.exit_code, "counts": q.counts(), "tally": q.tally(), "duration_s": round(duration_s, 3),
             "error": None, "requirements": reqs}
 
 
@@ -207,7 +207,7 @@ def error_summary(spec: VariantSpec, error: str, duration_s: float = 0.0) -> dic
     """The sweep.json entry of a variant whose qualification raised (the other variants go on)."""
     return {"index": spec.index, "set": {k: parse_override(f"{k}={v}")[1] for k, v in spec.sets},
             "set_text": dict(spec.sets), "configuration_id": None, "overall": "error", "exit_code": 1,
-            "counts": {}, "duration_s": round(duration_s, 3), "error": error, "requirements": {}}
+            "counts": {}, "tally": None, "duration_s": round(duration_s, 3), "error": error, "requirements": {}}
 
 
 def run_variant(spec: VariantSpec) -> dict:

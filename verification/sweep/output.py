@@ -6,7 +6,7 @@
      "grid": [{"key", "values"}], "fixed_set": [...], "rig", "rig_name", "requirements", "samples", "seed",
      "waivers", "software", "started_at", "finished_at", "duration_s", "counts",
      "variants": [{"index", "set": {key: value}, "set_text", "configuration_id", "overall",
-                   "exit_code", "counts", "duration_s", "error",
+                   "exit_code", "counts", "tally" (the words qualify prints), "duration_s", "error",
                    "requirements": {id: {"verdict", "worst_value", "margin", "unit", "criterion", "error"}}}]}
 
 ``sweep.csv`` is the same per-requirement data in long form, one row per variant and requirement:
