@@ -186,11 +186,9 @@ def test_refuses_when_the_node_budget_is_spent():
 
 
 def test_simulation_and_unknown_checks_are_not_certified():
-    # overshoot and settling_time are certified (tests/test_certify_timedomain.py); the
-    # aircraft-integrated simulation and the bandwidth are not
+    # overshoot and settling_time are certified (tests/test_certify_timedomain.py), the bandwidth too
+    # (tests/test_certify_bandwidth.py); the aircraft-integrated simulation is not
     rig = models.load_rig()
-    cert = certify(rig, get_check("bandwidth"), target="closed_loop")
-    assert not cert.certified and "no certificate procedure" in cert.reason
     sim = get_check("nz_command_settling")
     cert = certify(rig, sim, target=sim.targets[0])
     assert not cert.certified and "simulation" in cert.reason

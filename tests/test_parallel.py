@@ -114,9 +114,9 @@ def test_parts_cover_every_requirement_once_and_keep_cache_sharers_together():
     assert any(it[0] == "analyse" for it in qft)           # evaluates the QFT design check too
     assert sum(it[0] == "analyse" for p in parts for it in p) == 1
     # the integrated-simulation evidence runs with the simulation requirements, and with them the QFT
-    # group and the requirement searched for want of a certificate (bandwidth): scipy imported once
+    # group (scipy imported once); the bandwidth is certified, so it is not searched there
     assert any(it[0] == "producer" and it[1] == "integrated_simulation" for it in sims[0])
-    assert sims[0] is qft and any(it[0] == "requirement" and it[1].verification.check == "bandwidth" for it in qft)
+    assert sims[0] is qft and not any(it[0] == "requirement" and it[1].verification.check == "bandwidth" for it in qft)
     assert not any(it[0] == "requirement" and it[1].verification.check in ("overshoot", "gain_margin") for it in qft)
     assert sum(it[0] == "evidence" for p in parts for it in p) == 1      # the rig-only figure data
     bare = parts_of(reqs, rig, False, True)                 # no evidence: requirements only

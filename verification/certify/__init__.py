@@ -11,11 +11,13 @@ an interval straddling the limit fails, with the reason).
     tracking_envelope     | value sets of z = 1/L on parameter cells x frequency segments,
     gain_margin           | branch and bound (``bnb``, ``frequency``)
     phase_margin         /
+    bandwidth            value sets of R = (1 + 1/L)/(1 + 1/L(0)) (|T|/|T(0)| = |F|/|F(0)|/|R|) on the same
+                         nodes: every member stays at or above the level below the proved end (``bandwidth``)
     steady_state_error   exact: T(0) depends on K_qi only, monotonically
     overshoot            \\ step-response difference |y_p - k y_c| <= (1/pi) int |E(jw)| dw over
     settling_time        / each cell, from the same value sets; exact centre values (``timedomain``)
 
-``lower`` (``upper`` for the margins) is a value the metric attains at an evaluated point of the
+``lower`` (``upper`` for the margins and the bandwidth) is a value the metric attains at an evaluated point of the
 box; the other end is the proof.  Anything the machinery cannot cover -- a rig whose loop does not
 factor as ``structure`` requires, a loop the box destabilises, a node budget spent before the
 tolerance is met, a simulation metric -- gives ``certified: false`` with the reason, never a
@@ -30,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dlsq.verification.catalog import all_checks
-from dlsq.verification.certify import bnb, frequency, rounding, stability, timedomain
+from dlsq.verification.certify import bandwidth, bnb, frequency, rounding, stability, timedomain
 from dlsq.verification.certify.structure import NotCertifiable, loop_structure, tail_bound
 
 __all__ = ["Certificate", "certify", "check_consistent", "inconsistent", "INCONSISTENT", "CERTIFIABLE",
@@ -56,6 +58,9 @@ _METHOD = {
     "tracking_envelope": "value-set polygons of 1/L on parameter cells x frequency segments, branch and bound" + _FP,
     "gain_margin": "value-set polygons of 1/L meeting the negative real axis, branch and bound" + _FP,
     "phase_margin": "value-set polygons of 1/L meeting the unit circle, branch and bound" + _FP,
+    "bandwidth": ("value-set polygons of (1 + 1/L)/(1 + 1/L(0)) on parameter cells x frequency segments: "
+                  "|T|/|T(0)| proved at or above the level below the lower end, branch and bound; the upper end "
+                  "is the exact metric at an evaluated point" + _FP),
     "steady_state_error": "exact: T(0) is monotone in K_qi (endpoints of its range)" + _FP,
     "overshoot": ("step-response difference bound (1/pi) int |E(jw)| dw over value-set polygons of parameter "
                   "cells x frequency segments + exact centre overshoot, branch and bound; floating point with "
@@ -260,6 +265,8 @@ def _certify(rig, spec, *, target, options, criterion, tolerance, max_nodes, inc
             verdict, why = _decide(lo, hi, criterion, "max")
             return Certificate(True, method, lo, hi, tolerance, 1, 2, (0.0, 0.0), verdict, why, tuple(x),
                                box_cells(rig.box)[None])
+        if name == "bandwidth":
+            return _bandwidth(st, rig, spec, target, options, criterion, tolerance, max_nodes, incumbent)
         if name in timedomain.METRICS:
             return _time_domain(st, rig, spec, name, options, criterion, tolerance, max_nodes, incumbent, stab.upper)
         return _frequency(st, rig, spec, name, options, criterion, tolerance, max_nodes, incumbent)
@@ -347,4 +354,28 @@ def _frequency(st, rig, spec, name, options, criterion, tol, max_nodes, incumben
                            res.leaves)
     verdict, why = _decide(lower, upper, criterion, sense)
     return Certificate(True, method, lower, upper, tol, len(res.leaves), res.nodes, band, verdict,
+                       why, x, res.leaves)
+
+
+def _bandwidth(st, rig, spec, target, options, criterion, tol, max_nodes, incumbent) -> Certificate:
+    """The smallest -drop_db bandwidth (Hz) over the box (``bandwidth``): lower proved, upper attained."""
+    method = _METHOD["bandwidth"]
+    res = bandwidth.certify_bandwidth(st, rig, spec, options, tol=tol, max_nodes=max_nodes, incumbent=incumbent,
+                                      target=target)
+    if res.contradiction:
+        return inconsistent(method, res.contradiction, tol, res.nodes)
+    x = tuple(res.best_x) if res.best_x is not None else None
+    if res.lower > res.upper + 1e-9 * max(1.0, abs(res.upper)):
+        return inconsistent(method, f"the bandwidth attained {res.upper:.9g} Hz (sampled, searched or at a node "
+                                    f"centre) lies below the proved bound {res.lower:.9g} Hz", tol, res.nodes)
+    if not res.complete or res.upper - res.lower > tol * (1 + 1e-9):
+        why = (f"node budget ({max_nodes}) spent before the interval reached the tolerance"
+               if not res.complete else "the interval is wider than the tolerance")
+        return Certificate(False, method, res.lower, res.upper, tol, len(res.leaves), res.nodes, res.band, None,
+                           f"{why}: [{res.lower:.6g}, {res.upper:.6g}] Hz is proved but {res.upper - res.lower:.3g} "
+                           "wide (where |T| comes within the bounds' resolution of the level without falling "
+                           "below it -- a tangency below the attained end -- no node can be cleared)",
+                           x, res.leaves)
+    verdict, why = _decide(res.lower, res.upper, criterion, "min")
+    return Certificate(True, method, res.lower, res.upper, tol, len(res.leaves), res.nodes, res.band, verdict,
                        why, x, res.leaves)

@@ -24,7 +24,8 @@ def _grid_options(points: int = 2000) -> dict:
 
 
 # ---------------------------------------------------------------------------------------------
-@metric_check("bandwidth", targets=("closed_loop",), kind="frequency", options=_grid_options(), figures=("bode",))
+@metric_check("bandwidth", targets=("closed_loop",), kind="frequency", options=_grid_options(), certifier="bandwidth",
+              figures=("bode",))
 def bandwidth(rig, samples, *, target, options) -> Metric:
     """Closed-loop bandwidth: first frequency where |T(jw)| has dropped drop_db below |T(0)| (Hz).
 
