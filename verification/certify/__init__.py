@@ -373,8 +373,9 @@ def _bandwidth(st, rig, spec, target, options, criterion, tol, max_nodes, incumb
                if not res.complete else "the interval is wider than the tolerance")
         return Certificate(False, method, res.lower, res.upper, tol, len(res.leaves), res.nodes, res.band, None,
                            f"{why}: [{res.lower:.6g}, {res.upper:.6g}] Hz is proved but {res.upper - res.lower:.3g} "
-                           "wide (where |T| comes within the bounds' resolution of the level without falling "
-                           "below it -- a tangency below the attained end -- no node can be cleared)",
+                           "wide (a node where |T| comes within the bounds' resolution of the level without "
+                           "falling below it -- a tangency below the attained end -- is never cleared, whatever "
+                           "the budget)",
                            x, res.leaves)
     verdict, why = _decide(res.lower, res.upper, criterion, "min")
     return Certificate(True, method, res.lower, res.upper, tol, len(res.leaves), res.nodes, res.band, verdict,

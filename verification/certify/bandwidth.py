@@ -62,7 +62,7 @@ from dlsq.verification.certify.bnb import FREQ_AXIS, node_geometry_with_max, spl
 from dlsq.verification.certify.structure import NotCertifiable
 from dlsq.verification.certify.valueset import centre_of, row_max, z_at
 
-__all__ = ["BandwidthResult", "certify_bandwidth", "level_of", "normalised_magnitude"]
+__all__ = ["BandwidthResult", "certify_bandwidth", "level_of", "node_lower_bound", "normalised_magnitude"]
 
 TWO_PI = 2.0 * np.pi
 #: relative margin of the cleared test (the level c and the last few operations: a few ulps)
@@ -121,29 +121,37 @@ def normalised_magnitude(st, g0: float, f0: float, x: np.ndarray, w: np.ndarray)
     return f * np.abs(1.0 + g0 / x[:, 0]) / np.abs(1.0 + z)
 
 
-def _evaluator(st, c: float, g0: float, g0_err: float, f0: float, f0_hi: float, margin: float):
+def node_lower_bound(st, nodes, g0: float, g0_err: float, f0_hi: float):
+    """A proved lower bound of |T(jw, p)| / |T(0, p)| over every member p of each node's cell and every
+    w of its segment (module docstring), and the geometry it used: (bound (n,), r, s_m, g_m)."""
     u = rounding.UNIT
+    pts, r, sm, gm, pmax = node_geometry_with_max(st, nodes)
+    k1, k2 = nodes.cells[:, 0, 0], nodes.cells[:, 0, 1]
+    gam1, gam2 = 1.0 / k2, 1.0 / k1                 # cover_points: pts[:, :5] at 1/k2, pts[:, 5:] at 1/k1
+    d1, d2 = 1.0 + gam1 * g0, 1.0 + gam2 * g0
+    # |d_true - fl d| for both ends: G0's error, the rounding of gamma, the product and the sum
+    dd = gam2 * (g0_err + 4.0 * u * abs(g0)) + 4.0 * u * (1.0 + gam2 * abs(g0))
+    dmin = np.minimum(np.abs(d1), np.abs(d2)) - dd
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        dvec = np.concatenate([np.repeat(d1[:, None], 5, axis=1), np.repeat(d2[:, None], 5, axis=1)], axis=1)
+        m_r = row_max(np.abs((1.0 + pts) / dvec))
+        r_r = ((r / dmin + dd * (1.0 + pmax) / (dmin * dmin) + 4.0 * u * (1.0 + pmax) / dmin + 4.0 * u * m_r)
+               * (1.0 + 1e-6) + rounding.ABS_REL * (m_r + 1.0))
+        r_r = np.where((dmin > 0) & np.isfinite(r_r), r_r, np.inf)
+        if st.prefilter is not None:
+            f_lo, _ = st.prefilter.magnitude_bounds(0.0, nodes.w1, nodes.w2)
+            f_lo = f_lo * (1.0 - rounding.magnitude_rel(st, "prefilter")) / f0_hi
+        else:
+            f_lo = np.ones(len(nodes))
+        bound = f_lo / ((m_r + r_r) * (1.0 + TEST_REL))
+    return np.where(np.isfinite(bound), bound, 0.0), r, sm, gm
+
+
+def _evaluator(st, c: float, g0: float, g0_err: float, f0: float, f0_hi: float, margin: float):
 
     def evaluate(nodes):
-        pts, r, sm, gm, pmax = node_geometry_with_max(st, nodes)
-        k1, k2 = nodes.cells[:, 0, 0], nodes.cells[:, 0, 1]
-        gam1, gam2 = 1.0 / k2, 1.0 / k1                 # cover_points: pts[:, :5] at 1/k2, pts[:, 5:] at 1/k1
-        d1, d2 = 1.0 + gam1 * g0, 1.0 + gam2 * g0
-        # |d_true - fl d| for both ends: G0's error, the rounding of gamma, the product and the sum
-        dd = gam2 * (g0_err + 4.0 * u * abs(g0)) + 4.0 * u * (1.0 + gam2 * abs(g0))
-        dmin = np.minimum(np.abs(d1), np.abs(d2)) - dd
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            dvec = np.concatenate([np.repeat(d1[:, None], 5, axis=1), np.repeat(d2[:, None], 5, axis=1)], axis=1)
-            m_r = row_max(np.abs((1.0 + pts) / dvec))
-            r_r = ((r / dmin + dd * (1.0 + pmax) / (dmin * dmin) + 4.0 * u * (1.0 + pmax) / dmin + 4.0 * u * m_r)
-                   * (1.0 + 1e-6) + rounding.ABS_REL * (m_r + 1.0))
-            r_r = np.where((dmin > 0) & np.isfinite(r_r), r_r, np.inf)
-            if st.prefilter is not None:
-                f_lo, _ = st.prefilter.magnitude_bounds(0.0, nodes.w1, nodes.w2)
-                f_lo = f_lo * (1.0 - rounding.magnitude_rel(st, "prefilter")) / f0_hi
-            else:
-                f_lo = np.ones(len(nodes))
-            cleared = f_lo >= c * (m_r + r_r) * (1.0 + TEST_REL)
+        lb, r, sm, gm = node_lower_bound(st, nodes, g0, g0_err, f0_hi)
+        cleared = lb >= c
         ub = np.where(cleared, -np.inf, -nodes.w1)
         ctr = centre_of(nodes.cells)
         wm = sm.imag
