@@ -83,6 +83,8 @@ def _widened(factor):
 BOXES = {
     "paper box": ("nam-hong-2002", [], 3.0),
     "lead rig": ("nam-hong-2002-lead", [], 3.0),
+    "on-bound calibration": ("nam-hong-2002-on-bound", [], 3.0),
+    "on-bound calibration, lead controller": ("nam-hong-2002-on-bound-lead", [], 3.0),
     # valve resonance at 25-45 Hz with zeta 0.05-0.2: the worst member (K_qi-, 25 Hz, zeta 0.2) has a
     # closed-loop pole pair at 40.8 Hz with damping 0.096; |T| stays above the level over that
     # resonance and the -3 dB point (52.85 Hz) lies on its falling flank

@@ -60,7 +60,8 @@ _METHOD = {
     "phase_margin": "value-set polygons of 1/L meeting the unit circle, branch and bound" + _FP,
     "bandwidth": ("value-set polygons of (1 + 1/L)/(1 + 1/L(0)) on parameter cells x frequency segments: "
                   "|T|/|T(0)| proved at or above the level below the lower end, branch and bound; the upper end "
-                  "is the exact metric at an evaluated point" + _FP),
+                  "is the exact metric at an evaluated member, confirmed below the level beyond rounding just "
+                  "past it" + _FP),
     "steady_state_error": "exact: T(0) is monotone in K_qi (endpoints of its range)" + _FP,
     "overshoot": ("step-response difference bound (1/pi) int |E(jw)| dw over value-set polygons of parameter "
                   "cells x frequency segments + exact centre overshoot, branch and bound; floating point with "
