@@ -276,3 +276,22 @@ def test_dls_frq_001_is_certified_and_fails_on_the_proved_side():
     assert c["lower"] <= ref <= c["upper"] + 1e-6
     # the sampled worst value agrees with the proof (check_consistent) and is the attained end's member
     assert out.worst_case.value >= c["lower"]
+
+
+@pytest.mark.check("bandwidth")
+def test_the_proved_lower_end_decides_and_a_straddle_is_refined():
+    from dlsq.verification.requirements import Criterion
+
+    rig = models.load_rig()
+    cert = certify(rig, BW, target="closed_loop")
+    ok = certify(rig, BW, target="closed_loop", criterion=Criterion(op=">=", value=cert.lower - 0.01, unit="Hz"))
+    assert ok.certified and ok.verdict == "pass"
+    bad = certify(rig, BW, target="closed_loop", criterion=Criterion(op=">=", value=cert.upper + 0.01, unit="Hz"))
+    assert bad.certified and bad.verdict == "fail" and "every value in the proved interval" in bad.reason
+    mid = 0.5 * (cert.lower + cert.upper)
+    refined = certify(rig, BW, target="closed_loop", criterion=Criterion(op=">=", value=mid, unit="Hz"))
+    assert refined.certified and refined.tolerance == pytest.approx(DEFAULT_TOLERANCE / 5)
+    assert refined.upper - refined.lower <= DEFAULT_TOLERANCE / 5 + 1e-12
+    assert refined.lower >= cert.lower - 1e-12 and refined.upper <= cert.upper + 1e-12
+    if refined.lower < mid:                              # still straddling: fails, with that reason
+        assert refined.verdict == "fail" and "straddles" in refined.reason
