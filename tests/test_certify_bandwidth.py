@@ -122,6 +122,29 @@ def test_bandwidth_certificate_brackets_the_independent_worst(box):
 
 
 @pytest.mark.check("bandwidth")
+def test_an_interior_worst_bandwidth_is_bracketed():
+    # For every w, |T|/|T(0)| is least at an end of the K_qi and of the zeta range (docs/certificates.md,
+    # "Where the worst case lies"); an interior worst needs an interior maximum of |1 + 1/L| in 1/w_n,
+    # possible only where the fixed part K has phase lead (Im K(jw) > 0: 370-1500 rad/s on the paper
+    # rig).  With the level 10 dB down the crossing lies there (~498 rad/s), and a valve of 3-50 kHz
+    # with zeta 0.05-0.1 (stable; slower valves with this damping are not) has its worst bandwidth
+    # at w_n ~ 4.1 kHz, 0.0014 Hz below the best vertex: a tolerance of 0.001 Hz resolves it.
+    rig = models.load_rig(overrides=["servo_valve.natural_frequency=[3000, 50000]",
+                                     "servo_valve.damping=[0.05, 0.1]"])
+    cert = certify(rig, BW, target="closed_loop", options={"drop_db": 10.0}, tolerance=0.001)
+    assert cert.certified, cert.reason
+    assert cert.upper - cert.lower <= 0.001 + 1e-12
+    ref = ref_worst(rig, 10.0)
+    vertex = ref_bandwidth(rig, rig.box.vertices(), 10.0).min()
+    assert ref < vertex - 1e-3                         # the reference's worst is interior
+    assert cert.lower <= ref + 1e-9 * ref and ref <= cert.upper + 1e-6 * ref
+    assert cert.upper < vertex                         # and so is the certificate's attained end
+    u = (np.asarray(cert.worst_sample) - rig.box.low_array) / (rig.box.high_array - rig.box.low_array)
+    assert 0.005 < u[1] < 0.2
+    assert ref_bandwidth(rig, cert.worst_sample, 10.0)[0] == pytest.approx(cert.upper, rel=1e-6)
+
+
+@pytest.mark.check("bandwidth")
 def test_random_sub_boxes_and_levels_are_never_wrong():
     # seeded random boxes inside the paper box widened 1.5x, random drop_db in [1, 6] dB: each
     # certificate is certified or refused with a reason; a certified one brackets the reference

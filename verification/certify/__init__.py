@@ -250,7 +250,9 @@ def _certify(rig, spec, *, target, options, criterion, tolerance, max_nodes, inc
         return _refuse("none", why, tolerance)
     try:
         st = loop_structure(rig)
-        stab = _stability(st, rig, DEFAULT_TOLERANCE if name in timedomain.METRICS else tolerance, max_nodes,
+        # the bandwidth's tolerance is in Hz and only stability itself is needed: the default line
+        stab = _stability(st, rig, DEFAULT_TOLERANCE if name in timedomain.METRICS or name == "bandwidth"
+                          else tolerance, max_nodes,
                           incumbent if name == "stability" else None)
         if name == "stability":
             verdict, why = _decide(stab.lower, stab.upper, criterion, "max")

@@ -136,6 +136,24 @@ def _rel_err(a, b) -> float:
     return float(np.max(np.abs(a - b))) / scale
 
 
+def _divide_by_valve(den: np.ndarray, zeta: float, wn: float) -> tuple[np.ndarray, float]:
+    """(D_K, relative remainder) with den(s) = D_K(s) (s^2 + 2 zeta w_n s + w_n^2) + remainder.
+
+    The division is done in the scaled variable s = w_n x, by x^2 + 2 zeta x + 1, in ASCENDING powers
+    (backward deflation): the valve's roots are then the smallest of the reversed polynomial, whose
+    division is stable.  Dividing den(s) in descending powers (forward deflation of the largest
+    roots) loses the low-order coefficients when w_n is far above the other roots (1e-6 relative at
+    w_n = 2 pi 5 kHz).  The remainder (the two highest powers) is relative to the largest scaled
+    coefficient; ``loop_structure`` then verifies the factorisation at 15 points of the box."""
+    n = den.size - 1
+    scaled = den * wn ** np.arange(n, -1, -1, dtype=float)
+    q_rev, rem = np.polydiv(scaled[::-1], np.array([1.0, 2.0 * zeta, 1.0]))
+    q = q_rev[::-1]
+    m = q.size - 1
+    d_k = q / (wn ** 2 * wn ** np.arange(m, -1, -1, dtype=float))
+    return _trim(d_k), float(np.max(np.abs(rem)) / np.max(np.abs(scaled)))
+
+
 def loop_structure(rig, *, seed: int = 0, checks: int = 6) -> LoopStructure:
     """Extract and verify L = K_qi K / D_v for ``rig``; raise :class:`NotCertifiable` if it fails."""
     box = rig.box
@@ -149,9 +167,8 @@ def loop_structure(rig, *, seed: int = 0, checks: int = 6) -> LoopStructure:
     centre = 8
     a = kq * wn**2
     n_k = _trim(loops.open_num[centre] / a[centre])
-    q, rem = np.polydiv(_trim(loops.open_den[centre]), np.array([1.0, 2 * zeta[centre] * wn[centre], wn[centre]**2]))
-    d_k = _trim(q)
-    if np.max(np.abs(rem)) > STRUCTURE_RTOL * np.max(np.abs(loops.open_den[centre])):
+    d_k, rem = _divide_by_valve(_trim(loops.open_den[centre]), zeta[centre], wn[centre])
+    if rem > STRUCTURE_RTOL:
         raise NotCertifiable("the open-loop denominator is not divisible by the valve quadratic "
                              "s^2 + 2 zeta w_n s + w_n^2: the valve does not enter as Eq. 7")
     if d_k.size + 2 < n_k.size:
