@@ -41,9 +41,12 @@ the search (the seeded sampled worst case, the box's vertices and centre: an exa
 When the search ends, every node with w1 below W_inc - tol (W_inc the best attained) is cleared,
 so for every member and every w < lower = min(W_end, min w1 over the uncleared nodes) |T| stays at
 or above the level: W* >= lower.  Since lower <= W_end no frequency above W_end is needed, and no
-tail bound.  The attained end is the exact kernel bandwidth at the best point (<= its w_m, or the
-seed's exact value): W* <= upper.  A point value below the level at w_m whose kernel bandwidth
-exceeds w_m contradicts the kernel and the certificate is refused.
+tail bound.  The attained end is the kernel bandwidth b of the best member, CONFIRMED: the member
+is below its level by more than the point value's rounding at b (1 + t) for one of ``PROBES``, and
+upper is that frequency (b (1 + 1e-10) on a transversal crossing; at most w_m): W* <= upper in exact
+arithmetic.  A kernel value not confirmed that way (|T| only touches the level to rounding) is not
+an attained end.  A point value below the level at w_m whose kernel bandwidth exceeds w_m
+contradicts the kernel and the certificate is refused.
 
 **Rounding** (``rounding``, docs/certificates.md): r carries the allowances of ``node_geometry``;
 G0 carries the certified-root eps_K of K on Re s = 0 and 4 u per factor, 1 + gamma G0 an absolute
@@ -72,7 +75,7 @@ TEST_REL = 1e-12
 @dataclass
 class BandwidthResult:
     lower: float                 # Hz, proved: no member falls below the level at w < 2 pi lower
-    upper: float                 # Hz, the exact kernel bandwidth at ``best_x``
+    upper: float                 # Hz, attained at ``best_x``: its kernel bandwidth, confirmed just past it
     nodes: int
     complete: bool
     best_x: np.ndarray | None
