@@ -242,8 +242,10 @@ def test_batch_with_padding_equals_one_at_a_time():
 def test_bad_input_is_a_clear_error():
     with pytest.raises(ValueError, match="unknown metric"):
         evaluate("nope", open_loop=([1.0], [1.0, 1.0]))
-    with pytest.raises(ValueError, match="non-finite"):
-        evaluate("stability", open_loop=([np.nan], [1.0, 1.0]))
+    with pytest.raises(ValueError, match="lower num has non-finite"):      # a bound: common to every loop
+        evaluate("tracking_envelope", open_loop=([1.0], [1.0, 1.0]), lower=([np.nan], [1.0]), upper=([1.0], [1.0]))
+    r = evaluate("stability", open_loop=([np.nan], [1.0, 1.0]))          # a loop: that loop refused
+    assert not r.valid[0] and "row 0 of open_loop num" in r.reason[0] and "nan at s^0" in r.reason[0]
     with pytest.raises(ValueError, match="unknown option"):
         evaluate("stability", open_loop=([1.0], [1.0, 1.0]), drop_db=3)
     with pytest.raises(ValueError, match="lower"):

@@ -11,6 +11,12 @@ right half-plane or a marginal pole is not stable: ``stability`` is then invalid
 loop (value max Re p, which may be -3e-16) and every other metric is invalid for both.  A static
 closed loop (no poles) is stable with ``stability`` -inf.
 
+Refused loops (``screen.refusals``).  A loop with a non-finite coefficient (in its row of L or F), a
+zero denominator, an improper L (deg num > deg den), an ill-posed feedback (deg(den + num) < deg den:
+L(inf) = -1 exactly) or an improper pre-filter is invalid for every metric, with the reason (naming
+the row for a non-finite one), and nothing of it is computed; the other rows are evaluated as if
+it were absent.
+
 A loop whose metric raises (``ValueError``, ``ArithmeticError``, ``LinAlgError``) is invalid with
 the error as its reason: its chunk is re-evaluated one row at a time, the other rows unaffected.
 """
@@ -25,6 +31,7 @@ from dlsq.verification.cache import shared
 from dlsq.verification.metrics import frequency, step_metrics
 from dlsq.verification.metrics.polynomials import as_rows, degrees
 from dlsq.verification.metrics.roots import batch_roots, pole_text, refine_clusters, rightmost, roots_rows
+from dlsq.verification.metrics.screen import refusals
 from dlsq.verification.metrics.step_response import modal_step
 from dlsq.verification.registry import Domain, Option
 
@@ -132,7 +139,10 @@ def stability_gate(poles: np.ndarray):
     return p, stable, marginal, reasons
 
 
-def _pair(x, name):
+def _pair(x, name, *, finite=False):
+    """(num, den) rows of the pair ``x``; ``finite``: non-finite coefficients or a zero den row are a
+    ``ValueError`` (the bounds T_L, T_U, a specification common to every loop) -- for the loop and
+    the pre-filter they make the loops that use them invalid instead (``screen.refusals``)."""
     if x is None:
         return None
     try:
@@ -140,12 +150,18 @@ def _pair(x, name):
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a (num, den) pair of coefficient arrays") from None
     num, den = as_rows(num), as_rows(den)
-    for label, a in (("num", num), ("den", den)):
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"{name} {label} has non-finite coefficients")
-    if np.any(degrees(den) < 0):
-        raise ValueError(f"{name} den has a zero row")
+    if finite:
+        for label, a in (("num", num), ("den", den)):
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"{name} {label} has non-finite coefficients")
+        if np.any(degrees(den) < 0):
+            raise ValueError(f"{name} den has a zero row")
     return num, den
+
+
+def _take(a, rows):
+    """The rows ``rows`` of a batch ``a`` (None, or a single row used for every loop, unchanged)."""
+    return a if a is None or a.shape[0] == 1 else a[rows]
 
 
 def _chunk(metric, lp, fd, lower, upper, opts, fn=None):
@@ -247,19 +263,42 @@ def evaluate(metric: str, *, open_loop, prefilter=None, lower=None, upper=None, 
     if metric == "tracking_envelope":
         if lower is None or upper is None:
             raise ValueError("tracking_envelope needs lower=(num, den) and upper=(num, den)")
-        lower, upper = _pair(lower, "lower"), _pair(upper, "upper")
+        lower, upper = _pair(lower, "lower", finite=True), _pair(upper, "upper", finite=True)
     n = max(num.shape[0], den.shape[0])
+    if pre is not None and max(fn.shape[0], fd.shape[0]) not in (1, n):
+        raise ValueError(f"prefilter has {max(fn.shape[0], fd.shape[0])} rows for {n} loops (one row, or one per loop)")
     num = np.broadcast_to(num, (n, num.shape[1]))
     den = np.broadcast_to(den, (n, den.shape[1]))
     for k in per_loop:
         if opts[k].shape != (n,):
             raise ValueError(f"{metric}: option {k} has {opts[k].size} values for {n} loops "
                              "(one value, or one per loop)")
+    refused = refusals(num, den, pre)                 # non-finite, improper, ill-posed: never computed
+    keep = np.array([r is None for r in refused], dtype=bool)
+    if keep.all():
+        return _evaluate_rows(metric, num, den, fn, fd, lower, upper, opts, per_loop)
+    kept = np.flatnonzero(keep)
+    got = _evaluate_rows(metric, num[kept], den[kept], _take(fn, kept), _take(fd, kept), lower, upper,
+                         _options_of(opts, per_loop, kept), per_loop)
+    # the refused rows are appended (NaN values, no evidence, as a row that raised) and put back in place
+    m = n - kept.size
+    order = np.argsort(np.concatenate([kept, np.flatnonzero(~keep)]), kind="stable")
+    reason = [*got.reason, *(r for r in refused if r is not None)]
+    extra = {k: np.concatenate([np.asarray(v), np.full(m, np.nan)])[order] for k, v in got.extra.items()}
+    return Result(metric, UNITS[metric], np.concatenate([got.value, np.full(m, np.nan)])[order],
+                  np.concatenate([got.valid, np.zeros(m, dtype=bool)])[order],
+                  np.concatenate([got.at, np.full(m, np.nan)])[order], tuple(reason[i] for i in order), extra)
+
+
+def _evaluate_rows(metric, num, den, fn, fd, lower, upper, opts, per_loop) -> Result:
+    """:func:`evaluate` of well-posed rows (n, k) in chunks of CHUNK_ROWS (a pre-filter of one row
+    per loop sliced with them)."""
+    n = num.shape[0]
     parts = []
     for a in range(0, n, CHUNK_ROWS):
         rows = slice(a, a + CHUNK_ROWS)
-        parts.extend(_guarded(metric, num[rows], den[rows], fn, fd, lower, upper, _options_of(opts, per_loop, rows),
-                              per_loop))
+        parts.extend(_guarded(metric, num[rows], den[rows], _take(fn, rows), _take(fd, rows), lower, upper,
+                              _options_of(opts, per_loop, rows), per_loop))
     value = np.concatenate([np.asarray(p[0], dtype=float) for p in parts]) if parts else np.zeros(0)
     valid = np.concatenate([np.asarray(p[1], dtype=bool) for p in parts]) if parts else np.zeros(0, dtype=bool)
     at = np.concatenate([np.asarray(p[2], dtype=float) for p in parts]) if parts else np.zeros(0)
@@ -280,8 +319,9 @@ def _extra_column(part, key):
     return np.full(len(part[0]), np.nan)            # a failed row: no evidence
 
 
-def _options_of(opts: dict, per_loop, rows: slice) -> dict:
-    """``opts`` for the loops ``rows``: the one-per-loop options (names ``per_loop``) sliced."""
+def _options_of(opts: dict, per_loop, rows) -> dict:
+    """``opts`` for the loops ``rows`` (a slice or an index array): the one-per-loop options (names
+    ``per_loop``) sliced."""
     return dict(opts, **{k: opts[k][rows] for k in per_loop})
 
 
@@ -296,8 +336,10 @@ def _guarded(metric, num, den, fn, fd, lower, upper, opts, per_loop=()):
     out = []
     for i in range(num.shape[0]):
         try:
-            out.append(_chunk(metric, feedback_loops(num[i : i + 1], den[i : i + 1], fn, fd), fd, lower, upper,
-                              _options_of(opts, per_loop, slice(i, i + 1)), fn))
+            one = slice(i, i + 1)
+            fi, fdi = _take(fn, one), _take(fd, one)
+            out.append(_chunk(metric, feedback_loops(num[one], den[one], fi, fdi), fdi, lower, upper,
+                              _options_of(opts, per_loop, one), fi))
         except _ROW_ERRORS as e:
             why = f"{metric} could not be computed for this loop: {type(e).__name__}: {e}"
             out.append((np.array([np.nan]), np.array([False]), np.array([np.nan]), [why], None))
