@@ -73,10 +73,11 @@ def notch_loops(draw):
     wn = 10 ** draw(st.floats(1.0, 3.0))
     wc = 10 ** draw(st.floats(1.0, 3.0))
     num = np.array([1.0 / (wn * wn), 0.0, 1.0])
-    if draw(st.booleans()):
+    lead = draw(st.booleans())
+    if lead:
         num = np.polymul(num, [1.0 / (wc * 0.3), 1.0])
     den = np.array([1.0, 0.0])
-    for _ in range(draw(st.integers(1, 3))):
+    for _ in range(draw(st.integers(2 if lead else 1, 3))):             # L proper (improper: refused)
         den = np.polymul(den, [1.0 / (wc * 10 ** draw(st.floats(0.3, 1.5))), 1.0])
     return wc * 10 ** draw(st.floats(-0.3, 0.0)) * num, den
 

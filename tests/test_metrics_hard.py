@@ -100,8 +100,9 @@ def test_ideal_notch_in_the_band_makes_the_envelope_unbounded():
 
 def test_notch_rounded_off_the_axis_has_its_finite_peak():
     # (s^2/wn^2 + 1)(s/a + 1) expanded in floats: the zeros sit ~1e-16 off the axis, |T_L/T| ~ 1e16
+    # (a second lag keeps L proper: an improper L is refused, issue 32)
     num = 20.0 * np.polymul([1 / 40.0 ** 2, 0.0, 1.0], [1 / 7.0, 1.0])
-    loop = (num, np.polymul([1.0, 0.0], [1 / 300.0, 1.0]))
+    loop = (num, np.polymul(np.polymul([1.0, 0.0], [1 / 300.0, 1.0]), [1 / 3000.0, 1.0]))
     want = ref.envelope_db(*loop, NO_PRE, LOWER, UPPER, 200.0)
     r = one("tracking_envelope", loop)
     assert r.valid[0] and rel_close(r.value[0], want, 1e-6)
@@ -195,12 +196,13 @@ def test_static_loop_has_no_poles_and_is_stable():
     assert r.valid[0] and np.isneginf(r.value[0]) and np.isnan(r.at[0])
 
 
-def test_no_reduction_margin_at_k_equal_1():
-    # L(inf) = -1 exactly: k = 1 is neither a gain increase nor a reduction
+def test_l_equal_minus_1_at_infinity_is_ill_posed():
+    # L(inf) = -1 exactly: 1 + L = 1.5/(s + 1) loses its leading term, (1 + L)^-1 is improper; the
+    # loop is refused for every metric (issue 32) -- formerly k = 1 at w -> inf, neither margin
     loop = ([-1.0, 0.5], [1.0, 1.0])
-    r = one("gain_margin", loop)
-    assert np.isnan(r.extra["gain_reduction_margin_db"][0])
-    assert math.isnan(ref.gain_margin(*loop)[1])
+    for metric in METRICS:
+        r = one(metric, loop)
+        assert not r.valid[0] and "ill-posed feedback" in r.reason[0], metric
 
 
 # ------------------------------------------------------------------------------------- 9. batches
@@ -442,13 +444,25 @@ def test_family_constant_gain_near_1(k_ulps, w, extra):
 
 
 def test_phase_margin_at_the_branch_cut_is_the_wrapped_minimum():
-    # L = 2e-4 (s^2 - 1) / ((s^2 + 2e-4 s + 1)(s + 1)^2): two gain crossings next to w = 1, one with
-    # L = +1 * e^(j 1.4e-49 deg): 180 + 1.4e-49 wraps to -180 + 1.4e-49, the minimum (a reference that
-    # rounds 180 + 1.4e-49 to 180 before wrapping finds -179.9885 at the other crossing)
+    # L = 2e-4 (s^2 - 1) / ((s^2 + 2e-4 s + 1)(s + 1)^2): two gain crossings next to w = 1.  In the
+    # float coefficients (exact rationals) 2 c = a2 - 2 and a1 = a3, so g(1) = 0 and L(j) = +1 exactly
+    # (checked with Fractions below): angle L = 0, 180 + 0 = 180 at that crossing.  The other, at
+    # w = 0.99999998, has L = e^(j 0.01146 deg): 180.01146 wraps to -179.98854, the minimum.  (The
+    # 60-digit reference, whose root u = 1 is off by ~1e-60, sees angle L = +-1.4e-49 deg there and
+    # may wrap it to -180: the decision at the branch cut needs the exact root.)
+    from fractions import Fraction
+
     loop = ([0.00019999999999997797, 0.0, -0.00019999999999997797], [1.0, 2.0002, 2.0004, 2.0002, 1.0])
-    assert ref.phase_margin(*loop) == -180.0
+    c, a1, a2, a3 = (Fraction(x) for x in (loop[0][0], loop[1][3], loop[1][2], loop[1][1]))
+    assert a1 == a3 and -2 * c / (2 - a2) == 1                     # L(j1) = N(j)/D(j) = +1 exactly
     r = one("phase_margin", loop)
-    assert r.valid[0] and abs(r.value[0] + 180.0) <= 1e-6 * 180.0
+    assert r.valid[0] and r.extra["gain_crossings"][0] == 2
+    w_other = min(float(w) for w in ref._positive(ref._add(ref._abs2(ref._mp(loop[0])),
+                                                           ref._scale(ref._abs2(ref._mp(loop[1])), -1))))
+    lv = ref._ev(ref._mp(loop[0]), 1j * w_other) / ref._ev(ref._mp(loop[1]), 1j * w_other)
+    want = float(ref.mp.degrees(ref.mp.arg(lv))) - 180.0          # angle L > 0 there: 180 + angle - 360
+    assert abs(w_other - 0.99999998) < 1e-12 and rel_close(r.value[0], want, 1e-12)
+    assert rel_close(r.at[0], w_other, 1e-13)
 
 
 def test_settling_of_a_pair_split_1e_8_from_critical_damping():

@@ -24,14 +24,14 @@ from __future__ import annotations
 import numpy as np
 
 from dlsq.verification.metrics.frequency_axis import (AXIS_DIGITS, _near_axis_peak,  # noqa: F401
-                                                      _exact_gain_crossings, _gain_changes_sign,
-                                                      _near_axis_phase_crossing, _touch_point)
+                                                      _near_axis_phase_crossing)
 from dlsq.verification.metrics.frequency_parts import (MODAL_OFFSETS, _at_jw, _axis_zero,  # noqa: F401
                                                        _balanced, _first_per_row, _limit_inf, _logabs,
                                                        _logderiv, _modal_points, _none, _rows_of,
                                                        _scale_of, _stationary, dc_gain)
+from dlsq.verification.metrics.frequency_gain import gain_crossings
 from dlsq.verification.metrics.polynomials import abs2_u, cross_u, polyadd_rows, polymul_rows
-from dlsq.verification.metrics.roots import Crossings, positive_crossings
+from dlsq.verification.metrics.roots import positive_crossings
 
 __all__ = ["bandwidth", "steady_state_error", "gain_margin", "phase_margin", "m_circle_peak",
            "tracking_envelope", "dc_gain", "TWO_PI"]
@@ -143,66 +143,10 @@ def _wrap_deg(a):
     return 180.0 - np.mod(180.0 - a, 360.0)
 
 
-#: |log |L(jw)|| at a stationary point of |L| within which |L| may touch 1 there (a double gain
-#: crossing without a sign change): a few ulps of the compensated evaluation of log|N| - log|D|;
-#: such a point is then decided in 40 digits (``frequency_axis._touch_point``)
-TOUCH_TOLERANCE = 1e-15
-
-
-def _with_touching(num, den, n, cr, modal):
-    """(rows, w) of the gain crossings ``cr`` and of every stationary point of |L| where |L| = 1 to
-    TOUCH_TOLERANCE (|L| touches 1 without crossing: a root of even multiplicity of |N|^2 - |D|^2
-    the sign-change scan cannot see), unless a crossing lies within 1e-6 relative of it; each such
-    point is decided in 40 digits (a true double root, a pair of crossings too close for the float
-    scan, or no crossing: |L| stays a few ulps from 1)."""
-    st = _stationary(num, den, n, modal=modal)
-    if st.rows.size == 0:
-        return cr.rows, cr.w
-    lv = _logabs(num, st.rows, st.w, True) - _logabs(den, st.rows, st.w, True)
-    touch = np.isfinite(lv) & (np.abs(lv) <= TOUCH_TOLERANCE)
-    tw = st.w.copy()
-    for k in np.flatnonzero(touch):
-        mine = cr.w[cr.rows == st.rows[k]]
-        if np.any(np.abs(mine - st.w[k]) <= 1e-6 * st.w[k]):
-            touch[k] = False
-            continue
-        got = _touch_point(num, den, int(st.rows[k]), float(st.w[k]))     # decided in 40 digits
-        touch[k] = got is not None
-        if got is not None:
-            tw[k] = got
-    return np.concatenate([cr.rows, st.rows[touch]]), np.concatenate([cr.w, tw[touch]])
-
-
-#: relative offset of the probes either side of a gain crossing; a crossing whose probes both have
-#: |log |L|| within FLAT_LOG of 0 (|L| within a few ulps of 1 over that distance) is re-decided in
-#: 40 digits (``frequency_axis._gain_changes_sign``) over the brackets x (1 -/+ d), d in FLAT_BRACKETS:
-#: where |L| is that flat, the float root itself is uncertain by ~(rounding of log|N|, log|D|)/slope,
-#: which can exceed the first probe offset
-FLAT_BRACKETS = (1e-8, 1e-6, 1e-4, 1e-2)
-FLAT_PROBE = FLAT_BRACKETS[0]
-FLAT_LOG = 64.0 * np.finfo(float).eps
-
-
-def _drop_unresolved(num, den, cr):
-    """The gain crossings ``cr`` without those that are not sign changes of |N|^2 - |D|^2 in 40
-    digits over any of the brackets FLAT_BRACKETS, tested only where |L| is flat at 1 to float
-    precision (see FLAT_PROBE)."""
-    if cr.rows.size == 0:
-        return cr
-    a, b = cr.w * (1.0 - FLAT_PROBE), cr.w * (1.0 + FLAT_PROBE)
-    la = _logabs(num, cr.rows, a, True) - _logabs(den, cr.rows, a, True)
-    lb = _logabs(num, cr.rows, b, True) - _logabs(den, cr.rows, b, True)
-    keep = np.ones(cr.rows.size, dtype=bool)
-    for k in np.flatnonzero((np.abs(la) <= FLAT_LOG) & (np.abs(lb) <= FLAT_LOG)):
-        x = float(cr.w[k])
-        keep[k] = any(_gain_changes_sign(num, den, int(cr.rows[k]), x * (1.0 - d), x * (1.0 + d))
-                      for d in FLAT_BRACKETS)
-    return Crossings(cr.rows[keep], cr.w[keep], cr.rising[keep])
-
-
 def phase_margin(lp):
     """min over all gain crossings |L(jw)| = 1 of 180 + angle L (deg, wrapped into (-180, 180]);
-    +inf if there is no gain crossing."""
+    +inf if there is no gain crossing.  The crossings: ``frequency_gain.gain_crossings`` (the float
+    scan, or exactly where floats cannot decide them: |L| flat at 1, touching 1, ...)."""
     num, den = lp.open_num, lp.open_den
     n = num.shape[0]
     w0 = _scale_of(n, num, den)
@@ -214,19 +158,7 @@ def phase_margin(lp):
     modal = _modal_points(n, num, den)
     cr = positive_crossings(poly, lambda r, w, acc=False: _logabs(num, r, w, acc) - _logabs(den, r, w, acc), scale=w0,
                             extra=modal)
-    cr = _drop_unresolved(num, den, cr)
-    rows, w = _with_touching(num, den, n, cr, modal)
-    # |N|^2 - |D|^2 cancelled to zero in floats: decided on the exact coefficients
-    zero = ~np.any(np.abs(poly) > 0, axis=1)
-    for i in np.flatnonzero(zero):
-        exact = _exact_gain_crossings(num, den, int(i))
-        if exact is None:
-            continue                                    # |L| = 1 identically
-        zero[i] = False
-        keep = rows != i
-        rows = np.concatenate([rows[keep], np.full(len(exact), i, dtype=rows.dtype)])
-        w = np.concatenate([w[keep], np.asarray(exact, dtype=float)])
-    lc = _at_jw(num, rows, w, True) / _at_jw(den, rows, w, True)
+    rows, w, lc, ident = gain_crossings(num, den, n, cr, modal, poly)
     pm = _wrap_deg(180.0 + np.degrees(np.angle(lc)))
     pick, has = _first_per_row(rows, pm, n)
     value = np.full(n, np.inf)
@@ -234,9 +166,9 @@ def phase_margin(lp):
     value[has] = pm[pick[has]]
     at[has] = w[pick[has]]
     reason = _none(n)
-    for i in np.flatnonzero(zero):
+    for i in np.flatnonzero(ident):
         reason[i] = "|L(jw)| = 1 at every frequency: phase margin undefined"
-    return value, at, ~zero, reason, {"gain_crossings": np.bincount(rows, minlength=n)}
+    return value, at, ~ident, reason, {"gain_crossings": np.bincount(rows, minlength=n)}
 
 
 def _max_abs_ratio(a, b, rows_n, upper=None, factors=None, modal=None):
