@@ -243,7 +243,13 @@ def phase_margin(num, den):
     pm = []
     for w in _positive(_add(_abs2(n), _scale(_abs2(d), -1))):
         lv = _ev(n, 1j * w) / _ev(d, 1j * w)
-        a = 180 + mp.degrees(mp.arg(lv))            # wrapped in mp: 180 + 1e-49 is -180 + 1e-49
+        arg = mp.arg(lv)
+        # an angle below the resolution of the DPS-digit root (~1e-60 off) is 0: L = +1 exactly at a
+        # rational root u (e.g. L(j) = +1 in the float coefficients), so 180 -- not +-1e-50, either side
+        # of the branch cut by the rounding of the root (the kernel decides it to 128 bits in Arb)
+        if abs(arg) <= mp.mpf(10) ** -(2 * DPS // 3):
+            arg = mp.mpf(0)
+        a = 180 + mp.degrees(arg)                    # wrapped in mp: 180 + 1e-30 is -180 + 1e-30
         pm.append(float(180 - mp.fmod(180 - a + 360, 360)) if a <= 180 else float(a - 360))
     return min(pm) if pm else math.inf
 

@@ -443,16 +443,19 @@ def test_family_constant_gain_near_1(k_ulps, w, extra):
     assert r.valid[0] and r.value[0] == math.inf
 
 
-def test_phase_margin_at_the_branch_cut_is_the_wrapped_minimum():
-    # L = 2e-4 (s^2 - 1) / ((s^2 + 2e-4 s + 1)(s + 1)^2): two gain crossings next to w = 1.  In the
-    # float coefficients (exact rationals) 2 c = a2 - 2 and a1 = a3, so g(1) = 0 and L(j) = +1 exactly
-    # (checked with Fractions below): angle L = 0, 180 + 0 = 180 at that crossing.  The other, at
-    # w = 0.99999998, has L = e^(j 0.01146 deg): 180.01146 wraps to -179.98854, the minimum.  (The
-    # 60-digit reference, whose root u = 1 is off by ~1e-60, sees angle L = +-1.4e-49 deg there and
-    # may wrap it to -180: the decision at the branch cut needs the exact root.)
+@pytest.mark.parametrize("loop", [
+    ([0.00019999999999997797, 0.0, -0.00019999999999997797], [1.0, 2.0002, 2.0004, 2.0002, 1.0]),
+    ([0.020000000000000018, 0.0, -0.020000000000000018], [1.0, 2.02, 2.04, 2.02, 1.0]),   # a Hypothesis find
+])
+def test_phase_margin_at_the_branch_cut_is_the_wrapped_minimum(loop):
+    # L = c (s^2 - 1) / ((s^2 + 2c s + 1)(s + 1)^2): two gain crossings next to w = 1.  In the float
+    # coefficients (exact rationals) 2 c = a2 - 2 and a1 = a3, so g(1) = 0 and L(j) = +1 exactly
+    # (checked with Fractions below): angle L = 0, 180 + 0 = 180 at that crossing.  The other one has
+    # L = e^(j theta), theta > 0: 180 + theta wraps to theta - 180, the minimum (-179.98854 for c = 2e-4).
+    # (The 60-digit reference root u = 1 is off by ~1e-60: the angle there, ~1e-49 deg of either sign,
+    # is below its resolution and taken as 0 by metric_reference; the kernel decides it in Arb.)
     from fractions import Fraction
 
-    loop = ([0.00019999999999997797, 0.0, -0.00019999999999997797], [1.0, 2.0002, 2.0004, 2.0002, 1.0])
     c, a1, a2, a3 = (Fraction(x) for x in (loop[0][0], loop[1][3], loop[1][2], loop[1][1]))
     assert a1 == a3 and -2 * c / (2 - a2) == 1                     # L(j1) = N(j)/D(j) = +1 exactly
     r = one("phase_margin", loop)
@@ -461,7 +464,7 @@ def test_phase_margin_at_the_branch_cut_is_the_wrapped_minimum():
                                                            ref._scale(ref._abs2(ref._mp(loop[1])), -1))))
     lv = ref._ev(ref._mp(loop[0]), 1j * w_other) / ref._ev(ref._mp(loop[1]), 1j * w_other)
     want = float(ref.mp.degrees(ref.mp.arg(lv))) - 180.0          # angle L > 0 there: 180 + angle - 360
-    assert abs(w_other - 0.99999998) < 1e-12 and rel_close(r.value[0], want, 1e-12)
+    assert w_other < 1.0 and rel_close(r.value[0], want, 1e-12) and rel_close(ref.phase_margin(*loop), want, 1e-12)
     assert rel_close(r.at[0], w_other, 1e-13)
 
 
