@@ -198,3 +198,16 @@ def test_refused_rows_are_exactly_the_ill_posed_ones_and_the_others_are_unaffect
             assert r.reason[i] is None or not any(w in r.reason[i] for w in ("improper", "ill-posed", "non-finite"))
     ok = [i for i, p in enumerate(expect) if p is None]
     assert_same_as_alone({metric: r}, num, den, ok)
+
+
+def test_a_prefilter_of_one_row_per_loop_refuses_only_its_loop():
+    num, den = np.array([[1.0], [2.0], [3.0]]), np.array([[1.0, 1.0], [1.0, 2.0], [1.0, 3.0]])
+    fn, fd = np.array([[1.0], [2.0], [1.0]]), np.array([[1.0, 3.0], [np.inf, 4.0], [1.0, 5.0]])
+    for metric in ("stability", "bandwidth", "overshoot"):
+        r = evaluate(metric, open_loop=(num, den), prefilter=(fn, fd))
+        assert not r.valid[1] and "row 1 of prefilter den has non-finite coefficients: +inf at s^1" in r.reason[1]
+        for i in (0, 2):
+            alone = evaluate(metric, open_loop=(num[i], den[i]), prefilter=(fn[i], fd[i]))
+            assert r.valid[i] == alone.valid[0] and r.value[i] == pytest.approx(alone.value[0], rel=1e-9)
+    with pytest.raises(ValueError, match="prefilter has 2 rows for 3 loops"):
+        evaluate("stability", open_loop=(num, den), prefilter=(fn[:2], fd[:2]))
