@@ -169,6 +169,9 @@ def build_parser() -> argparse.ArgumentParser:
     df.add_argument("--json", action="store_true", help="print the comparison as JSON")
     df.add_argument("--margin-tolerance", type=_nonnegative_float, default=None, metavar="X",
                     help="also a regression: a margin that shrank by more than X (criterion's unit)")
+    from dlsq.report_cli import UNVERIFIED_HELP
+
+    df.add_argument("--unverified", action="store_true", help=UNVERIFIED_HELP)
     df.set_defaults(func=_cmd_diff)
 
     from dlsq.calibrate_cli import add_parser as add_calibrate_parser
@@ -239,10 +242,10 @@ def _cmd_qualify(args, argv) -> int:
             issues += exc.issues
     baseline = None
     if args.baseline is not None:
-        from dlsq.verification.record.diff import load_results
+        from dlsq.verification.record.seal import load_record
 
-        try:
-            baseline = load_results(args.baseline)
+        try:                           # a baseline is read as diff reads it: sealed and consistent
+            baseline, _ = load_record(args.baseline)
         except InputError as exc:
             issues += [dataclasses.replace(i, field=f"--baseline: {i.field}") for i in exc.issues]
     from dlsq.report_cli import load_document_option
@@ -336,22 +339,32 @@ def _cmd_sweep(args, argv) -> int:
 
 
 def _cmd_diff(args, argv) -> int:
-    from dlsq.verification.record.diff import compare, format_text, load_results
+    from dlsq.verification.record.diff import compare, format_text
+    from dlsq.verification.record.seal import UNSEALED, UNVERIFIED_MARK, load_record
 
     issues: list[Issue] = []
-    docs = []
+    docs, unsealed = [], []
     for given in (args.old, args.new):
         try:
-            docs.append(load_results(given))
+            doc, state = load_record(given, unverified=args.unverified)
+            docs.append(doc)
+            if state == UNSEALED:
+                unsealed.append(given)
         except InputError as exc:
             issues += exc.issues
     if issues:
         raise InputError(issues)
     d = compare(docs[0], docs[1], margin_tolerance=args.margin_tolerance)
+    for given in unsealed:
+        print(f"dlsq diff: warning: {given}: no record digest; its content cannot be verified (--unverified)",
+              file=sys.stderr)
     if args.json:
-        print(json.dumps(d, indent=2, allow_nan=False))
+        print(json.dumps({**d, "unverified": unsealed} if unsealed else d, indent=2, allow_nan=False))
     else:
-        print(format_text(d, args.old, args.new))
+        text = format_text(d, args.old, args.new)
+        if unsealed:
+            text = f"{UNVERIFIED_MARK}: {', '.join(unsealed)} without a record digest\n{text}"
+        print(text)
     return d["exit_code"]
 
 

@@ -130,37 +130,60 @@ def read_back(obj):
 
 #: the stand-in for an output's SHA-256 while its content is being made (:func:`json_text_awaiting`)
 _AWAITED = "0" * 64
+#: the stand-in for the record's own digest (``record_digest``) until the output's SHA-256 is known
+_DIGEST_AWAITED = "record-digest-pending-" + "-" * 42
 
 
 def json_text_awaiting(record: dict, name: str) -> "AwaitedJson":
     """Start encoding ``record`` while this process makes the output ``name`` (the report, whose
     own SHA-256 the record then carries): a forked child encodes the record with a stand-in
-    digest; :meth:`AwaitedJson.finish` puts the digest in the stand-in's one place.  The same text
-    as ``json_text`` of the finished record; where fork is unavailable, the child fails or the
-    stand-in is not found exactly once, ``finish`` encodes the finished record itself.  ``record``
-    must not change until ``finish`` (but for the digest it sets)."""
+    digest, and its canonical text (``verification.record.seal``, of the record as read back from
+    its JSON) with the same stand-in; :meth:`AwaitedJson.finish` puts the digest in the stand-in's
+    one place in each, hashes the canonical text and puts that ``record_digest`` in its own
+    stand-in's place (right after ``configuration_id``).  The same text as ``json_text`` of the
+    finished, sealed record; where fork is unavailable, the child fails or a stand-in is not found
+    exactly once, ``finish`` encodes the finished record itself.  ``record`` must not change until
+    ``finish`` (but for the digest it sets)."""
     return AwaitedJson(record, name)
 
 
+def _texts(staged: dict) -> tuple[str, str]:
+    """(results.json's text with the digest stand-in, the canonical text the digest is taken of)."""
+    from dlsq.verification.record.seal import canonical_text, place_digest
+
+    return json_text(place_digest(staged, _DIGEST_AWAITED)), canonical_text(read_back(staged))
+
+
 class AwaitedJson:
-    """See :func:`json_text_awaiting`; :meth:`cancel` ends the child when the output is not made."""
+    """See :func:`json_text_awaiting`; :meth:`cancel` ends the child when the output is not made.
+    After :meth:`finish`, ``digest`` is the record's ``record_digest``."""
 
     def __init__(self, record: dict, name: str):
         from dlsq.forked import Forked
 
         self.record, self.name = record, name
+        self.digest: str | None = None
         staged = dict(record)
         staged["outputs"] = {**record.get("outputs", {}), name: _AWAITED}
-        self._job = Forked(lambda: json_text(staged))
+        self._job = Forked(lambda: _texts(staged))
 
     def finish(self, sha: str) -> str:
-        """``json_text`` of the record with ``record["outputs"][name] = sha`` (set on the record)."""
-        text = self._job.result()
+        """``json_text`` of the sealed record with ``record["outputs"][name] = sha`` (set on the
+        record; the digest is ``self.digest``, not set on it)."""
+        from dlsq.verification.record.seal import canonical_text, place_digest
+
+        text, canonical = self._job.result()
         self.record["outputs"] = {**self.record.get("outputs", {}), self.name: sha}
-        stand_in = _LINE.encode(_AWAITED)
-        if text.count(stand_in) != 1:
-            return json_text(self.record)
-        return text.replace(stand_in, _LINE.encode(sha))
+        stand_in, value = _LINE.encode(_AWAITED), _LINE.encode(sha)
+        if canonical.count(stand_in) == 1:
+            canonical = canonical.replace(stand_in, value)
+        else:
+            canonical = canonical_text(read_back(self.record))
+        self.digest = sha256_bytes(canonical.encode("ascii"))
+        pending = _LINE.encode(_DIGEST_AWAITED)
+        if text.count(stand_in) != 1 or text.count(pending) != 1:
+            return json_text(place_digest(self.record, self.digest))
+        return text.replace(stand_in, value).replace(pending, _LINE.encode(self.digest))
 
     def cancel(self) -> None:
         self._job.cancel()

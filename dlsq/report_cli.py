@@ -3,7 +3,10 @@
     dlsq report RESULTS [--out DIR] [--pdf]     report.html (and report.pdf) from a results.json
     dlsq export RESULTS --reqif FILE            the requirement set with verdicts and trace links as ReqIF
 
-RESULTS is a results.json or an output folder holding one.  ``dlsq qualify`` renders its report
+RESULTS is a results.json or an output folder holding one; it is read through
+:func:`verification.record.seal.load_record` (its digest must match its content and its verdicts
+must follow from its evidence, else exit 2 and nothing is written; a record without a digest needs
+``--unverified``, and what is written from it is marked UNVERIFIED RECORD).  ``dlsq qualify`` renders its report
 through :func:`render_record` too, so the report re-rendered from its results.json equals the
 run's own outside the run-information block.  Also here: ``dlsq qualify --document FILE``
 (document control, :mod:`verification.document_control`).
@@ -16,7 +19,41 @@ from pathlib import Path
 
 from dlsq.models.errors import InputError
 
-__all__ = ["add_parsers", "render_record", "load_document_option"]
+__all__ = ["add_parsers", "render_record", "load_document_option", "mark_unverified_html", "mark_unverified_reqif",
+           "UNVERIFIED_HELP"]
+
+#: ``--unverified`` of report, export and diff
+UNVERIFIED_HELP = ("accept a results.json without a record digest (written before dlsq recorded one): its "
+                   "content cannot be verified, and what is written from it is marked UNVERIFIED RECORD "
+                   "(a digest that does not match its content is refused regardless)")
+_WHY_UNVERIFIED = ("results.json has no record digest (dlsq report --unverified): nothing shows that its content "
+                   "is what dlsq qualify wrote; verdicts and values below are unverified")
+
+
+def mark_unverified_html(html: str) -> str:
+    """report.html marked UNVERIFIED RECORD: in its title and as a banner at the top of its body."""
+    from dlsq.verification.record.seal import UNVERIFIED_MARK
+
+    html = html.replace("<title>", f"<title>{UNVERIFIED_MARK}: ", 1)
+    banner = (f'<div class="unverified-record" role="alert" style="border:3px solid #b00020;color:#b00020;'
+              f'padding:0.5em 1em;margin:0 0 1em;font-weight:bold">{UNVERIFIED_MARK}: {_WHY_UNVERIFIED}</div>\n')
+    at = html.find("<body>")
+    if at < 0:                         # never an unmarked rendering
+        return banner + html
+    at += len("<body>")
+    return html[:at] + "\n" + banner + html[at:].lstrip("\n")
+
+
+def mark_unverified_reqif(text: str) -> str:
+    """The ReqIF document marked UNVERIFIED RECORD: in its header's comment and title."""
+    from dlsq.verification.record.seal import UNVERIFIED_MARK
+
+    note = f"{UNVERIFIED_MARK} (results.json without a record digest, exported with --unverified): "
+    marked = text.replace("<COMMENT>", f"<COMMENT>{note}", 1).replace("<TITLE>", f"<TITLE>{UNVERIFIED_MARK}: ", 1)
+    if marked == text:                 # never an unmarked export
+        head, sep, rest = text.partition("?>")
+        marked = f"{head}{sep}\n<!-- {note.strip()} -->{rest}" if sep else f"<!-- {note.strip()} -->\n{text}"
+    return marked
 
 
 def render_record(record: dict, *, rendered_from: str | None = None) -> str:
@@ -51,11 +88,13 @@ def add_parsers(sub) -> None:
                     help="output folder (default: the folder of RESULTS)")
     rp.add_argument("--pdf", action="store_true",
                     help="also print report.pdf with headless Chromium (when installed)")
+    rp.add_argument("--unverified", action="store_true", help=UNVERIFIED_HELP)
     rp.set_defaults(func=_cmd_report)
 
     ex = sub.add_parser("export", help="export the requirement set with verdicts and trace links (ReqIF)")
     ex.add_argument("results", metavar="RESULTS", help="results.json or the output folder holding it")
     ex.add_argument("--reqif", required=True, metavar="FILE", help="ReqIF 1.2 file to write (.reqif)")
+    ex.add_argument("--unverified", action="store_true", help=UNVERIFIED_HELP)
     ex.set_defaults(func=_cmd_export)
 
 
@@ -93,14 +132,27 @@ def _out_folder(given: str | None, default: Path) -> Path:
     return out
 
 
+def _warn_unverified(command: str, path) -> None:
+    from dlsq.verification.record.seal import UNVERIFIED_MARK
+
+    print(f"dlsq {command}: warning: {path}: no record digest; its content cannot be verified (--unverified): "
+          f"the output is marked {UNVERIFIED_MARK}", file=sys.stderr)
+
+
 def _cmd_report(args, argv) -> int:
-    from dlsq.verification.record.diff import load_results
+    from dlsq.verification.record.seal import UNSEALED, UNVERIFIED_MARK, load_record
 
     src = _results_path(args.results)
-    record = load_results(args.results)
+    record, state = load_record(args.results, unverified=args.unverified)
     out = _out_folder(args.out, src.parent)
     sha = hashlib.sha256(src.read_bytes()).hexdigest()
-    html = render_record(record, rendered_from=f"{src.name} (SHA-256 {sha})").encode("utf-8")
+    seal = (f"{UNVERIFIED_MARK}, no record digest" if state == UNSEALED
+            else f"record digest {record['record_digest']} verified")
+    html = render_record(record, rendered_from=f"{src.name} (SHA-256 {sha}; {seal})")
+    if state == UNSEALED:
+        _warn_unverified("report", src)
+        html = mark_unverified_html(html)
+    html = html.encode("utf-8")
     try:
         _write_file(out / "report.html", html)
     except OSError as exc:
@@ -124,14 +176,17 @@ def _cmd_report(args, argv) -> int:
 def _cmd_export(args, argv) -> int:
     from dlsq.reports.reqif import reqif_document
 
-    from dlsq.verification.record.diff import load_results
+    from dlsq.verification.record.seal import UNSEALED, load_record
 
-    record = load_results(args.results)
+    record, state = load_record(args.results, unverified=args.unverified)
     target = Path(args.reqif)
     if target.is_dir() or not target.parent.is_dir():
         raise InputError.single(target, None, "--reqif", "cannot write a file here", str(target),
                                 "a file path in an existing folder")
     text = reqif_document(record)
+    if state == UNSEALED:
+        _warn_unverified("export", _results_path(args.results))
+        text = mark_unverified_reqif(text)
     try:
         target.write_text(text, encoding="utf-8")
     except OSError as exc:

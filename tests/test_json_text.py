@@ -8,7 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dlsq.output import json_text, json_text_awaiting
+from dlsq.output import _DIGEST_AWAITED, json_text, json_text_awaiting
+from dlsq.verification.record.seal import record_digest, reseal
 
 _scalars = st.none() | st.booleans() | st.integers(-10**20, 10**20) | st.text(max_size=8) \
     | st.floats(allow_nan=False, allow_infinity=False)
@@ -52,22 +53,31 @@ _digest = st.text(alphabet="0123456789abcdef", min_size=64, max_size=64)
 @settings(max_examples=40, deadline=None)
 @given(_records, _digest)
 def test_text_encoded_beside_the_report_is_the_finished_records_text(record, sha):
-    """The forked encoding with the report's digest put in afterwards equals encoding the finished
-    record (the stand-in of 64 zeros may even occur elsewhere: then the record is encoded again)."""
-    expected = json_text({**record, "outputs": {"junit.xml": "ab" * 32, "report.html": sha}})
-    got = json_text_awaiting(record, "report.html").finish(sha)
-    assert got == expected
+    """The forked encoding with the report's digest put in afterwards equals encoding the finished,
+    sealed record (the stand-in of 64 zeros may even occur elsewhere: then the record is encoded
+    again), and its record_digest is the canonical digest of the text as read back."""
+    finished = {**record, "outputs": {"junit.xml": "ab" * 32, "report.html": sha}}
+    pending = json_text_awaiting(record, "report.html")
+    got = pending.finish(sha)
+    assert got == json_text(reseal(finished))
     assert record["outputs"] == {"junit.xml": "ab" * 32, "report.html": sha}
+    back = json.loads(got)
+    assert back["record_digest"] == pending.digest == record_digest(back)
+    assert pending.digest == record_digest(json.loads(json.dumps(finished)))
 
 
 def test_awaited_text_falls_back_without_fork_and_when_the_stand_in_is_not_unique(monkeypatch):
     rec = {"a": [1.5, None], "outputs": {"junit.xml": "1" * 64}, "b": "0" * 64}    # a second stand-in
-    want = json_text({**rec, "outputs": {"junit.xml": "1" * 64, "report.html": "f" * 64}})
+    want = json_text(reseal({**rec, "outputs": {"junit.xml": "1" * 64, "report.html": "f" * 64}}))
     assert json_text_awaiting(dict(rec), "report.html").finish("f" * 64) == want
+    rec = {"configuration_id": "c", "outputs": {}, "b": [_DIGEST_AWAITED]}    # the digest's stand-in twice
+    want = json_text(reseal({**rec, "outputs": {"report.html": "d" * 64}}))
+    assert json_text_awaiting(dict(rec), "report.html").finish("d" * 64) == want
+    assert list(json.loads(want))[:2] == ["configuration_id", "record_digest"]
     monkeypatch.delattr("os.fork")
     plain = {"a": [1.5], "outputs": {}}
     assert json_text_awaiting(plain, "report.html").finish("e" * 64) == json_text(
-        {"a": [1.5], "outputs": {"report.html": "e" * 64}})
+        reseal({"a": [1.5], "outputs": {"report.html": "e" * 64}}))
 
 
 def test_cancelled_awaited_text_leaves_no_child():
