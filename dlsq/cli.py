@@ -9,11 +9,15 @@
     dlsq diff    OLD NEW [--json] [--margin-tolerance X]
     dlsq calibrate [--priority P] [--seed S] [--write-rigs] | --evaluate RIG   (dlsq/calibrate_cli.py)
     dlsq report  RESULTS [--out DIR] [--pdf]     dlsq export RESULTS --reqif FILE   (dlsq/report_cli.py)
+    dlsq verify  RESULTS [--rtol R] [--jobs N]   re-derive a record (dlsq/verify_cli.py)
 
 Exit codes (a stable contract): 0 every requirement passes or is waived; 1 at least one fails
 (or its check raised); 2 bad input or usage, with a message on stderr naming file, line and field
 and no traceback.  ``dlsq diff``: 0 nothing got worse, 1 a verdict got worse or a requirement
-disappeared (or a margin shrank by more than ``--margin-tolerance``), 2 bad input.
+disappeared (or a margin shrank by more than ``--margin-tolerance``), 2 bad input.  ``dlsq verify``:
+0 the record re-derived identically, 1 something differs, 2 bad input (digest mismatch, an input
+changed).  report, export, diff and verify refuse (2) a record whose ``record_digest`` does not
+match its content; report, export and diff also one whose verdicts do not follow from its evidence.
 """
 from __future__ import annotations
 
@@ -100,7 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 "aerodynamic load simulators (Nam & Hong 2002).")
     p.add_argument("--version", action="version", version=f"dlsq {dlsq.__version__}")
     sub = p.add_subparsers(dest="command", required=True,
-                           metavar="{qualify,sweep,list,check,diff,calibrate,report,export}")
+                           metavar="{qualify,sweep,list,check,diff,calibrate,report,export,verify}")
 
     q = sub.add_parser("qualify", help="evaluate every requirement and write results.json, junit.xml, report.html")
     q.add_argument("--rig", default=DEFAULT_RIG, help=f"rig name or YAML path (default {DEFAULT_RIG})")
@@ -180,6 +184,9 @@ def build_parser() -> argparse.ArgumentParser:
     from dlsq.report_cli import add_parsers as add_report_parsers
 
     add_report_parsers(sub)
+    from dlsq.verify_cli import add_parser as add_verify_parser
+
+    add_verify_parser(sub, _positive_int)
     return p
 
 

@@ -112,12 +112,14 @@ def check_digest(doc: dict, path) -> str:
     return VERIFIED
 
 
-def load_record(path, *, unverified: bool = False, option: str = "--unverified") -> tuple[dict, str]:
+def load_record(path, *, unverified: bool = False, option: str = "--unverified",
+                cross: bool = True) -> tuple[dict, str]:
     """(the results.json document at ``path`` -- the file or the output folder holding it --,
     :data:`VERIFIED` or :data:`UNSEALED`), after the structure checks, the digest and the
     cross-check.  A record without a digest is refused unless ``unverified`` (the caller then marks
     what it writes as :data:`UNVERIFIED_MARK`); a digest that does not match, a key given twice and
-    an inconsistent record are refused always.  Raises ``InputError``."""
+    an inconsistent record are refused always (``cross=False``: not cross-checked; ``dlsq verify``
+    lists the inconsistencies and re-derives).  Raises ``InputError``."""
     from dlsq.verification.record.crosscheck import cross_check
     from dlsq.verification.record.diff import load_results
 
@@ -138,5 +140,6 @@ def load_record(path, *, unverified: bool = False, option: str = "--unverified")
             "the field was removed): its content cannot be verified", None,
             f"a record written by dlsq qualify with a record_digest, or {option} to accept it (the output is "
             f"then marked {UNVERIFIED_MARK})")
-    cross_check(doc, p)
+    if cross:
+        cross_check(doc, p)
     return doc, state
