@@ -142,3 +142,13 @@ def test_default_rig_m_circle_worst_case_is_the_fast_light_valve():
     labels = rig.box.vertex_labels()
     assert labels[int(np.argmax(peak))] == "Kq+/wn+/z-"
     assert peak.max() > 2.0           # outside the 2 dB M-circle: DLS-FRQ-005 must fail
+
+
+def test_records_pass_the_cross_check(outcome):
+    """Every genuine record's verdicts follow from its evidence (verification.record.crosscheck:
+    what dlsq report/export/diff check before they use a record), on every shipped rig."""
+    from dlsq.output import read_back
+    from dlsq.verification.record.crosscheck import inconsistencies
+
+    _, q, _ = outcome
+    assert inconsistencies(read_back(q.to_json())) == []

@@ -192,7 +192,7 @@ def _requirement(r: dict, by_id: dict) -> list[str]:
 def inconsistencies(doc: dict) -> list[tuple[str, str, str]]:
     """(field, requirement ID or '', what is inconsistent) for every rule ``doc`` breaks."""
     reqs = [r for r in doc.get("requirements") or [] if isinstance(r, dict)]
-    by_id = {r.get("id"): r for r in reqs}
+    by_id = {r["id"]: r for r in reqs if isinstance(r.get("id"), str)}
     found = []
     for i, r in enumerate(reqs):
         try:
