@@ -136,8 +136,8 @@ def load_record(path, *, unverified: bool = False, option: str = "--unverified",
     state = check_digest(doc, p)
     if state == UNSEALED and not unverified:
         raise InputError.single(
-            p, None, DIGEST_KEY, "the record has no digest (written by a dlsq before 0.2.0's record digest, or "
-            "the field was removed): its content cannot be verified", None,
+            p, None, DIGEST_KEY, "the record has no digest (written by a dlsq that did not seal its records "
+            "yet, or the field was removed): its content cannot be verified", None,
             f"a record written by dlsq qualify with a record_digest, or {option} to accept it (the output is "
             f"then marked {UNVERIFIED_MARK})")
     if cross:
