@@ -252,7 +252,7 @@ def _cmd_qualify(args, argv) -> int:
         from dlsq.verification.record.seal import load_record
 
         try:                           # a baseline is read as diff reads it: sealed and consistent
-            baseline, _ = load_record(args.baseline)
+            baseline, _ = load_record(args.baseline, option=None)
         except InputError as exc:
             issues += [dataclasses.replace(i, field=f"--baseline: {i.field}") for i in exc.issues]
     from dlsq.report_cli import load_document_option

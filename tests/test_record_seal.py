@@ -265,3 +265,20 @@ def test_measured_data_record_is_consistent_and_re_derives(tmp_path, capsys, mon
     assert any(role == "data" for role, _, _ in doc["identity"]["files"])
     assert inconsistencies(doc) == []
     assert main(["verify", str(out), "--quiet"]) == 0
+
+
+def test_forged_or_unsealed_baseline_is_refused_before_any_work(sealed, tmp_path, capsys):
+    out, reqs = sealed
+    forged = edit_record(out, tmp_path / "forged", _overall)
+
+    def drop_digest(doc):
+        del doc["record_digest"]
+
+    old = edit_record(out, tmp_path / "old", drop_digest)
+    for baseline, says in ((forged, "the record's digest does not match its content"),
+                           (old, "the record has no digest")):
+        target = tmp_path / "new"
+        assert main(["qualify", "--requirements", str(reqs), "--out", str(target), "--baseline", str(baseline),
+                     "--quiet"]) == 2
+        err = capsys.readouterr().err
+        assert f"{baseline}: --baseline: record_digest: {says}" in err and not target.exists()

@@ -112,12 +112,13 @@ def check_digest(doc: dict, path) -> str:
     return VERIFIED
 
 
-def load_record(path, *, unverified: bool = False, option: str = "--unverified",
+def load_record(path, *, unverified: bool = False, option: str | None = "--unverified",
                 cross: bool = True) -> tuple[dict, str]:
     """(the results.json document at ``path`` -- the file or the output folder holding it --,
     :data:`VERIFIED` or :data:`UNSEALED`), after the structure checks, the digest and the
     cross-check.  A record without a digest is refused unless ``unverified`` (the caller then marks
-    what it writes as :data:`UNVERIFIED_MARK`); a digest that does not match, a key given twice and
+    what it writes as :data:`UNVERIFIED_MARK`; ``option``: the flag that accepts it, named in the
+    message, or None where there is none); a digest that does not match, a key given twice and
     an inconsistent record are refused always (``cross=False``: not cross-checked; ``dlsq verify``
     lists the inconsistencies and re-derives).  Raises ``InputError``."""
     from dlsq.verification.record.crosscheck import cross_check
@@ -138,8 +139,10 @@ def load_record(path, *, unverified: bool = False, option: str = "--unverified",
         raise InputError.single(
             p, None, DIGEST_KEY, "the record has no digest (written by a dlsq that did not seal its records "
             "yet, or the field was removed): its content cannot be verified", None,
-            f"a record written by dlsq qualify with a record_digest, or {option} to accept it (the output is "
-            f"then marked {UNVERIFIED_MARK})")
+            "a record written by dlsq qualify with a record_digest, or " + (
+                f"{option} to accept it (the output is then marked {UNVERIFIED_MARK})" if option else
+                "a baseline re-created by this dlsq (dlsq diff --unverified compares an old one, marked "
+                f"{UNVERIFIED_MARK})"))
     if cross:
         cross_check(doc, p)
     return doc, state
