@@ -1,7 +1,7 @@
 """``dlsq``: the command line of the qualification suite.
 
     dlsq qualify [--rig NAME|PATH] [--requirements DIR] [--out DIR] [--samples N] [--seed S]
-                 [--set key=value ...] [--waivers FILE ...] [--baseline OLD]
+                 [--set key=value ...] [--waivers FILE ...] [--baseline OLD] [--sign KEY]
     dlsq sweep   --grid KEY=v1,v2,... [--grid ...] [--executor local|dask|dask://HOST:PORT]
                  [--workers N] [--out DIR] [qualify's --rig/--requirements/--samples/--seed/--set/--waivers]
     dlsq list    [--requirements DIR]
@@ -127,6 +127,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--document", default=None, metavar="FILE",
                    help="document control (YAML: title, document_number, revision, applicability, prepared, "
                    "reviewed, approved, distribution); without it the report is an uncontrolled copy")
+    q.add_argument("--sign", default=None, metavar="KEY",
+                   help="sign the record's digest with this Ed25519 private key (PEM; needs dlsq[sign]): "
+                   "record_signature, checked by report/export/diff/verify --public-key")
     q.add_argument("--quiet", action="store_true", help="no progress on stderr (default: live on a terminal, "
                    "a line every 5 s after the first 10 s elsewhere)")
     q.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
@@ -173,9 +176,10 @@ def build_parser() -> argparse.ArgumentParser:
     df.add_argument("--json", action="store_true", help="print the comparison as JSON")
     df.add_argument("--margin-tolerance", type=_nonnegative_float, default=None, metavar="X",
                     help="also a regression: a margin that shrank by more than X (criterion's unit)")
-    from dlsq.report_cli import UNVERIFIED_HELP
+    from dlsq.report_cli import PUBLIC_KEY_HELP, UNVERIFIED_HELP
 
     df.add_argument("--unverified", action="store_true", help=UNVERIFIED_HELP)
+    df.add_argument("--public-key", default=None, metavar="PUB", help=PUBLIC_KEY_HELP)
     df.set_defaults(func=_cmd_diff)
 
     from dlsq.calibrate_cli import add_parser as add_calibrate_parser
@@ -258,6 +262,14 @@ def _cmd_qualify(args, argv) -> int:
     from dlsq.report_cli import load_document_option
 
     document, document_input = load_document_option(args.document, issues, warnings)
+    signing_key = None
+    if args.sign is not None:          # before any computation: a bad key must not cost a run
+        from dlsq.signing import load_private_key
+
+        try:
+            signing_key = load_private_key(args.sign)
+        except InputError as exc:
+            issues += exc.issues
     if issues:
         raise InputError(issues)
     print_warnings("qualify", warnings)
@@ -294,6 +306,10 @@ def _cmd_qualify(args, argv) -> int:
         raise
     outputs["report.html"] = sha256_bytes(files["report.html"])
     results = pending.finish(outputs["report.html"]) + "\n"
+    if signing_key is not None:
+        from dlsq.signing import insert_signature, signature_block
+
+        results = insert_signature(results, pending.digest, signature_block(signing_key, pending.digest))
     files["results.json"] = results.encode("utf-8")
 
     for w in q.configuration.get("warnings", ()):
@@ -354,6 +370,10 @@ def _cmd_diff(args, argv) -> int:
     for given in (args.old, args.new):
         try:
             doc, state = load_record(given, unverified=args.unverified)
+            if args.public_key is not None:
+                from dlsq.signing import check_signature
+
+                check_signature(doc, given, args.public_key)
             docs.append(doc)
             if state == UNSEALED:
                 unsealed.append(given)

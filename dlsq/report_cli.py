@@ -20,12 +20,15 @@ from pathlib import Path
 from dlsq.models.errors import InputError
 
 __all__ = ["add_parsers", "render_record", "load_document_option", "mark_unverified_html", "mark_unverified_reqif",
-           "UNVERIFIED_HELP"]
+           "UNVERIFIED_HELP", "PUBLIC_KEY_HELP", "load_checked"]
 
 #: ``--unverified`` of report, export and diff
 UNVERIFIED_HELP = ("accept a results.json without a record digest (written before dlsq recorded one): its "
                    "content cannot be verified, and what is written from it is marked UNVERIFIED RECORD "
                    "(a digest that does not match its content is refused regardless)")
+#: ``--public-key`` of report, export, diff and verify
+PUBLIC_KEY_HELP = ("also require the record's Ed25519 signature (dlsq qualify --sign) to verify with this "
+                   "public key (PEM; needs dlsq[sign]); refused otherwise")
 _WHY_UNVERIFIED = ("results.json has no record digest (dlsq report --unverified): nothing shows that its content "
                    "is what dlsq qualify wrote; verdicts and values below are unverified")
 
@@ -89,12 +92,14 @@ def add_parsers(sub) -> None:
     rp.add_argument("--pdf", action="store_true",
                     help="also print report.pdf with headless Chromium (when installed)")
     rp.add_argument("--unverified", action="store_true", help=UNVERIFIED_HELP)
+    rp.add_argument("--public-key", default=None, metavar="PUB", help=PUBLIC_KEY_HELP)
     rp.set_defaults(func=_cmd_report)
 
     ex = sub.add_parser("export", help="export the requirement set with verdicts and trace links (ReqIF)")
     ex.add_argument("results", metavar="RESULTS", help="results.json or the output folder holding it")
     ex.add_argument("--reqif", required=True, metavar="FILE", help="ReqIF 1.2 file to write (.reqif)")
     ex.add_argument("--unverified", action="store_true", help=UNVERIFIED_HELP)
+    ex.add_argument("--public-key", default=None, metavar="PUB", help=PUBLIC_KEY_HELP)
     ex.set_defaults(func=_cmd_export)
 
 
@@ -132,6 +137,18 @@ def _out_folder(given: str | None, default: Path) -> Path:
     return out
 
 
+def load_checked(args, **kw) -> tuple[dict, str]:
+    """``seal.load_record`` of ``args.results`` and, with ``args.public_key``, its signature."""
+    from dlsq.verification.record.seal import load_record
+
+    record, state = load_record(args.results, unverified=args.unverified, **kw)
+    if getattr(args, "public_key", None) is not None:
+        from dlsq.signing import check_signature
+
+        check_signature(record, _results_path(args.results), args.public_key)
+    return record, state
+
+
 def _warn_unverified(command: str, path) -> None:
     from dlsq.verification.record.seal import UNVERIFIED_MARK
 
@@ -140,10 +157,10 @@ def _warn_unverified(command: str, path) -> None:
 
 
 def _cmd_report(args, argv) -> int:
-    from dlsq.verification.record.seal import UNSEALED, UNVERIFIED_MARK, load_record
+    from dlsq.verification.record.seal import UNSEALED, UNVERIFIED_MARK
 
     src = _results_path(args.results)
-    record, state = load_record(args.results, unverified=args.unverified)
+    record, state = load_checked(args)
     out = _out_folder(args.out, src.parent)
     sha = hashlib.sha256(src.read_bytes()).hexdigest()
     seal = (f"{UNVERIFIED_MARK}, no record digest" if state == UNSEALED
@@ -176,9 +193,9 @@ def _cmd_report(args, argv) -> int:
 def _cmd_export(args, argv) -> int:
     from dlsq.reports.reqif import reqif_document
 
-    from dlsq.verification.record.seal import UNSEALED, load_record
+    from dlsq.verification.record.seal import UNSEALED
 
-    record, state = load_record(args.results, unverified=args.unverified)
+    record, state = load_checked(args)
     target = Path(args.reqif)
     if target.is_dir() or not target.parent.is_dir():
         raise InputError.single(target, None, "--reqif", "cannot write a file here", str(target),

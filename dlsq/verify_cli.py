@@ -1,6 +1,6 @@
 """``dlsq verify RESULTS``: the auditor's re-derivation of a qualification record.
 
-    dlsq verify RESULTS [--rtol R] [--jobs N] [--quiet] [--unverified]
+    dlsq verify RESULTS [--rtol R] [--jobs N] [--quiet] [--unverified] [--public-key PUB]
 
 1. reads the record as ``dlsq report`` does (structure, no key twice, ``record_digest`` matches
    its content; a record without a digest only with ``--unverified``) -- but an inconsistent
@@ -43,6 +43,7 @@ COMPARED = ("schema_version", "overall", "exit_code", "counts", "requirements", 
 NOT_COMPARED = {
     "configuration_id": "said separately: it includes the software versions",
     "record_digest": "checked before the re-run",
+    "record_signature": "checked before the re-run with --public-key",
     "identity": "the configuration ID's data (inputs and overrides are compared; software is said separately)",
     "software": "said separately when it differs",
     "configuration": "the run's own time, command line and git state",
@@ -74,6 +75,9 @@ def add_parser(sub, positive_int) -> None:
 
     vp.add_argument("--unverified", action="store_true", help=UNVERIFIED_HELP.replace(
         "what is written from it is marked UNVERIFIED RECORD", "the verdict of verify says so"))
+    from dlsq.report_cli import PUBLIC_KEY_HELP
+
+    vp.add_argument("--public-key", default=None, metavar="PUB", help=PUBLIC_KEY_HELP)
     vp.set_defaults(func=cmd_verify)
 
 
@@ -341,11 +345,12 @@ def _print_differences(diffs: list) -> None:
 
 def cmd_verify(args, argv) -> int:
     from dlsq.verification.record.crosscheck import inconsistencies
-    from dlsq.verification.record.seal import UNSEALED, UNVERIFIED_MARK, load_record
+    from dlsq.report_cli import load_checked
+    from dlsq.verification.record.seal import UNSEALED, UNVERIFIED_MARK
 
     src = Path(args.results)
     src = src / "results.json" if src.is_dir() else src
-    doc, state = load_record(args.results, unverified=args.unverified, cross=False)
+    doc, state = load_checked(args, cross=False)
     _say(args, f"{src}: " + ("no record digest (--unverified): the record's integrity is not checked" if
                              state == UNSEALED else f"record digest {doc['record_digest']} matches its content"))
     issues = _check_inputs(doc, src)

@@ -2,9 +2,10 @@
 renders, exports or compares a results.json.
 
 **Canonical form** (the contract; README.md, "Record digest").  The digest is the SHA-256 (hex,
-lower case) of the record's canonical JSON text, without the ``record_digest`` key itself::
+lower case) of the record's canonical JSON text, without the ``record_digest`` key itself (and
+``record_signature``, the optional signature of the digest: ``dlsq.signing``)::
 
-    body = {k: v for k, v in record.items() if k != "record_digest"}
+    body = {k: v for k, v in record.items() if k not in ("record_digest", "record_signature")}
     text = json.dumps(body, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
     record_digest = hashlib.sha256(text.encode("ascii")).hexdigest()
 
@@ -31,11 +32,15 @@ from pathlib import Path
 
 from dlsq.models.errors import InputError
 
-__all__ = ["DIGEST_KEY", "canonical_text", "record_digest", "place_digest", "reseal", "check_digest",
-           "load_record", "VERIFIED", "UNSEALED", "UNVERIFIED_MARK"]
+__all__ = ["DIGEST_KEY", "SIGNATURE_KEY", "SEAL_KEYS", "canonical_text", "record_digest", "place_digest", "reseal",
+           "check_digest", "load_record", "VERIFIED", "UNSEALED", "UNVERIFIED_MARK"]
 
 #: The record's own digest (a top-level key of results.json, right after ``configuration_id``).
 DIGEST_KEY = "record_digest"
+#: The signature of the digest (``dlsq qualify --sign``, ``dlsq.signing``), right after it.
+SIGNATURE_KEY = "record_signature"
+#: The keys that are not part of the canonical text: the seal itself.
+SEAL_KEYS = frozenset({DIGEST_KEY, SIGNATURE_KEY})
 #: :func:`check_digest`'s results.
 VERIFIED, UNSEALED = "verified", "unsealed"
 #: How a rendering of a record without a digest (``--unverified``) is marked.
@@ -45,8 +50,9 @@ _HEX64 = re.compile(r"[0-9a-f]{64}")
 
 
 def canonical_text(record: dict) -> str:
-    """The canonical JSON text of ``record`` without its ``record_digest`` (module docstring)."""
-    body = {k: v for k, v in record.items() if k != DIGEST_KEY} if DIGEST_KEY in record else record
+    """The canonical JSON text of ``record`` without its ``record_digest`` and ``record_signature``
+    (module docstring)."""
+    body = {k: v for k, v in record.items() if k not in SEAL_KEYS} if SEAL_KEYS & record.keys() else record
     return json.dumps(body, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
 
 
@@ -62,6 +68,8 @@ def place_digest(record: dict, digest: str) -> dict:
     if "configuration_id" in record:
         out["configuration_id"] = record["configuration_id"]
     out[DIGEST_KEY] = digest
+    if SIGNATURE_KEY in record:
+        out[SIGNATURE_KEY] = record[SIGNATURE_KEY]
     for k, v in record.items():
         if k not in out:
             out[k] = v
