@@ -182,8 +182,11 @@ def test_waivers_and_decompositions():
         _entry(verdict="waived", waiver={"status": "applied"})))
     parent = {"id": "P", "verdict": "waived", "check": "decomposition", "scope": {"children": ["R-1"]},
               "waiver": None}
-    assert any("worst verdict of its children" in w or "waived without" in w
-               for w in _found(parent, _entry()))
+    assert _found(parent, waived) == []                     # a waived child makes a waived parent
+    assert "verdict waived, but the worst verdict of its children (R-1) is pass" in _found(parent, _entry())
+    parent_waived = {**parent, "waiver": {"status": "applied"}}
+    assert _found(parent_waived, waived) == []             # waived itself
+    assert any("only a fail is waived" in w for w in _found(parent_waived, _entry()))
     parent.update(verdict="fail")
     assert _found(parent, _entry(verdict="fail", worst_case={"value": 4.5, "margin": -0.5}, samples_failed=1,
                                  certified=False)) == []

@@ -282,3 +282,22 @@ def test_forged_or_unsealed_baseline_is_refused_before_any_work(sealed, tmp_path
                      "--quiet"]) == 2
         err = capsys.readouterr().err
         assert f"{baseline}: --baseline: record_digest: {says}" in err and not target.exists()
+
+
+def test_parent_waived_through_its_child_is_consistent(tmp_path, capsys):
+    """A decomposition whose only failing child is waived reads "waived" without a waiver of its own."""
+    reqs = tmp_path / "reqs"
+    reqs.mkdir()
+    shutil.copy(ROOT / "requirements" / "DLS-SYS-001.yaml", reqs)
+    text = (ROOT / "requirements" / "DLS-FRQ-005.yaml").read_text(encoding="utf-8")
+    (reqs / "DLS-FRQ-005.yaml").write_text(                # linked to the parent only
+        text.replace("derived_from: [DLS-SYS-001, DLS-FRQ-003, DLS-FRQ-004]", "derived_from: [DLS-SYS-001]"),
+        encoding="utf-8")
+    out = tmp_path / "out"
+    assert main(["qualify", "--requirements", str(reqs), "--waivers", str(WAIVER), "--samples", "4",
+                 "--out", str(out), "--quiet"]) == 0
+    doc = read_record(out)
+    assert {r["id"]: (r["verdict"], bool(r["waiver"])) for r in doc["requirements"]} == {
+        "DLS-SYS-001": ("waived", False), "DLS-FRQ-005": ("waived", True)}
+    assert inconsistencies(doc) == []
+    assert main(["report", str(out), "--out", str(tmp_path / "r")]) == 0

@@ -8,8 +8,9 @@ It re-applies the engine's rules (``verification.engine``) to the recorded evide
 - the top level: ``overall``, ``exit_code`` and ``counts`` follow from the verdicts;
 - ``error``: the record says what went wrong (``error``);
 - a decomposition: its verdict is the worst of its children's (error > fail > waived > pass; no
-  children: error), each child a requirement of the record -- unless waived itself, which needs
-  its children's worst to be fail or waived;
+  children: error; a waived child makes a waived parent), each child a requirement of the record
+  -- unless waived itself (its own applied waiver), which needs its children's worst to be fail or
+  waived;
 - ``waived``: a waiver with status ``applied`` and, for a checked requirement, evidence of a
   failure (a waiver turns only a fail into waived);
 - a checked requirement (pass, fail, waived) has a worst case; where the worst sample was valid
@@ -78,7 +79,7 @@ def _requirement(r: dict, by_id: dict) -> list[str]:
     check = r.get("check")
     waiver = r.get("waiver")
     applied = isinstance(waiver, dict) and waiver.get("status") == "applied"
-    if verdict == "waived" and not applied:
+    if verdict == "waived" and not applied and check != "decomposition":   # a parent's may be its children's
         out.append("verdict waived without an applied waiver")
     if verdict != "waived" and applied:
         out.append(f"an applied waiver but verdict {verdict}")
@@ -93,7 +94,7 @@ def _requirement(r: dict, by_id: dict) -> list[str]:
         if missing:
             return out + [f"children {', '.join(map(str, missing))} are not in the record"]
         worst = max((by_id[k].get("verdict") for k in kids), key=_RANK.__getitem__) if kids else "error"
-        if verdict == "waived":
+        if applied:                    # waived itself: its own verdict was a fail
             if worst not in ("fail", "waived"):
                 out.append(f"waived, but the worst verdict of its children is {worst} (only a fail is waived)")
         elif verdict != worst:
