@@ -16,8 +16,11 @@
    its ``duration_s`` (verdict, worst case, margins, counts, certificate, statistics, per-sample
    evidence, message, waiver, ...), the overall verdict, counts, rig, vertices, evidence,
    consistency findings, traceability and requirement set.  Comparison is exact (a run is
-   deterministic and bit-identical for any ``--jobs``); ``--rtol R`` accepts a float within R
-   relative (another machine's floating point), never another verdict, count or text.
+   deterministic); ``--rtol R`` accepts a float within R relative (another machine's floating
+   point), never another verdict, count or text.  The re-run uses the recorded ``--jobs`` (else
+   the default, as ``qualify``): the nonlinear simulation's values differ between one process and
+   several (each run in a fresh process; ~1e-9 relative in the SIM worst values, up to ~1e-7 in
+   their statistics and time histories), so one or several matters.
 
 Exit 0: everything re-derived identically; 1: something differs (each difference on stdout:
 requirement ID, field, recorded, re-derived); 2: bad input (unreadable record, digest mismatch,
@@ -69,7 +72,8 @@ def add_parser(sub, positive_int) -> None:
                     help="accept a float within R relative of the recorded one (default 0: exact; verdicts, "
                     "counts and texts are always compared exactly)")
     vp.add_argument("--jobs", type=positive_int, default=None, metavar="N",
-                    help="worker processes of the re-run (default: the cores available; the record is the same)")
+                    help="worker processes of the re-run (default: the recorded run's --jobs, else the cores "
+                    "available, as qualify)")
     vp.add_argument("--quiet", action="store_true", help="no progress on stderr")
     from dlsq.report_cli import UNVERIFIED_HELP
 
@@ -242,10 +246,20 @@ def _rederive(doc: dict, src: Path, args):
                     progress=progress.requirement if progress else None,
                     chunk_progress=progress.chunk if progress else None,
                     command_line=doc["configuration"]["command_line"], extra_inputs=extra, input_warnings=warnings,
-                    jobs=args.jobs if args.jobs is not None else available_jobs(), certify=certify)
+                    jobs=_jobs(args, run, available_jobs), certify=certify)
     except WorkerLost as exc:
         raise _Lost(str(exc)) from None
     return q.configuration_id, read_back(q.to_json())
+
+
+def _jobs(args, run, available_jobs) -> int:
+    """The re-run's worker count: ``--jobs``, else the recorded run's ``--jobs``, else the default.
+    One process or several matters: the simulation checks' values differ between a ``--jobs 1``
+    run and a parallel one, each in a fresh process (README, "Record digest, cross-check and
+    dlsq verify")."""
+    if args.jobs is not None:
+        return args.jobs
+    return run.jobs if getattr(run, "jobs", None) is not None else available_jobs()
 
 
 class _Lost(Exception):

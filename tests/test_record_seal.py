@@ -301,3 +301,25 @@ def test_parent_waived_through_its_child_is_consistent(tmp_path, capsys):
         "DLS-SYS-001": ("waived", False), "DLS-FRQ-005": ("waived", True)}
     assert inconsistencies(doc) == []
     assert main(["report", str(out), "--out", str(tmp_path / "r")]) == 0
+
+
+def test_verify_re_runs_with_the_recorded_jobs(tmp_path, capsys):
+    """A --jobs 1 record is re-derived in one process (the nonlinear simulation's evidence differs
+    in its last digits between one process and several, each fresh: README, "dlsq verify")."""
+    import types
+
+    from dlsq.verify_cli import _jobs
+
+    reqs = tmp_path / "reqs"
+    reqs.mkdir()
+    text = (ROOT / "requirements" / "DLS-FRQ-003.yaml").read_text(encoding="utf-8")
+    (reqs / "DLS-FRQ-003.yaml").write_text(text.replace("derived_from: [DLS-SYS-001]\n", ""), encoding="utf-8")
+    out = tmp_path / "out"
+    assert main(["qualify", "--requirements", str(reqs), "--samples", "4", "--out", str(out), "--quiet",
+                 "--jobs", "1"]) == 0
+    assert main(["verify", str(out), "--quiet"]) == 0
+    assert "RE-DERIVED" in capsys.readouterr().out
+    run = types.SimpleNamespace(jobs=1)
+    assert _jobs(types.SimpleNamespace(jobs=None), run, lambda: 8) == 1
+    assert _jobs(types.SimpleNamespace(jobs=3), run, lambda: 8) == 3
+    assert _jobs(types.SimpleNamespace(jobs=None), types.SimpleNamespace(jobs=None), lambda: 8) == 8
