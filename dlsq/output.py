@@ -136,14 +136,16 @@ _DIGEST_AWAITED = "record-digest-pending-" + "-" * 42
 
 def json_text_awaiting(record: dict, name: str) -> "AwaitedJson":
     """Start encoding ``record`` while this process makes the output ``name`` (the report, whose
-    own SHA-256 the record then carries): a forked child encodes the record with a stand-in
-    digest, and its canonical text (``verification.record.seal``, of the record as read back from
-    its JSON) with the same stand-in; :meth:`AwaitedJson.finish` puts the digest in the stand-in's
-    one place in each, hashes the canonical text and puts that ``record_digest`` in its own
-    stand-in's place (right after ``configuration_id``).  The same text as ``json_text`` of the
-    finished, sealed record; where fork is unavailable, the child fails or a stand-in is not found
-    exactly once, ``finish`` encodes the finished record itself.  ``record`` must not change until
-    ``finish`` (but for the digest it sets)."""
+    own SHA-256 the record then carries): a forked child encodes the record with a stand-in for
+    that SHA-256 and for the record's own digest, and its canonical text (``verification.record.
+    seal``, of the record as read back from its JSON) with the same stand-in; then it waits.
+    :meth:`AwaitedJson.finish` sends it the SHA-256 (through a pipe), the child puts it in the
+    stand-in's one place in each text, hashes the canonical text and puts that ``record_digest``
+    in its own stand-in's place (right after ``configuration_id``), and sends back the finished
+    text: the serial part is a few milliseconds and the canonical text never crosses the pipe.
+    The same text as ``json_text`` of the finished, sealed record; where fork is unavailable, the
+    child fails or a stand-in is not found exactly once, ``finish`` encodes the finished record
+    itself.  ``record`` must not change until ``finish`` (but for the digest it sets)."""
     return AwaitedJson(record, name)
 
 
@@ -152,6 +154,59 @@ def _texts(staged: dict) -> tuple[str, str]:
     from dlsq.verification.record.seal import canonical_text, place_digest
 
     return json_text(place_digest(staged, _DIGEST_AWAITED)), canonical_text(read_back(staged))
+
+
+def _prepared(staged: dict):
+    """What :func:`_sealed` needs once the output's SHA-256 is known, computed before it is: the
+    text cut at its two stand-ins, and the SHA-256 of the canonical text up to its stand-in (with
+    the rest), so that only the rest is hashed then.  None where a stand-in is not found exactly
+    once (then the caller encodes the record itself)."""
+    text, canonical = _texts(staged)
+    data = canonical.encode("ascii")
+    stand_in = _LINE.encode(_AWAITED).encode("ascii")
+    at = data.find(stand_in)
+    if at < 0 or data.find(stand_in, at + 1) >= 0:
+        return None
+    head = hashlib.sha256(memoryview(data)[:at])
+    tail = memoryview(data)[at + len(stand_in):]
+    marks = {_LINE.encode(_AWAITED): "sha", _LINE.encode(_DIGEST_AWAITED): "digest"}
+    if any(text.count(m) != 1 for m in marks):
+        return head, tail, None
+    cuts = sorted((text.index(m), m) for m in marks)
+    pieces, pos = [], 0
+    for i, m in cuts:
+        pieces += [text[pos:i], marks[m]]
+        pos = i + len(m)
+    pieces.append(text[pos:])
+    return head, tail, pieces
+
+
+def _sealed(prepared, sha: str) -> tuple[str | None, str | None]:
+    """(the finished text or None, the record's digest or None) from :func:`_prepared`."""
+    if prepared is None:
+        return None, None
+    head, tail, pieces = prepared
+    value = _LINE.encode(sha)
+    h = head.copy()
+    h.update(value.encode("ascii"))
+    h.update(tail)
+    digest = h.hexdigest()
+    if pieces is None:
+        return None, digest
+    fill = {"sha": value, "digest": _LINE.encode(digest)}
+    return "".join(fill.get(p, p) if i % 2 else p for i, p in enumerate(pieces)), digest
+
+
+def _receive(read_end: int, write_end: int) -> str:
+    """In the child: the line the parent sends (its SHA-256); EOFError when it sends none."""
+    os.close(write_end)                               # EOF once the parent closes its end
+    data = b""
+    while not data.endswith(b"\n"):
+        chunk = os.read(read_end, 256)
+        if not chunk:
+            raise EOFError("the output's SHA-256 was not sent")
+        data += chunk
+    return data[:-1].decode("ascii")
 
 
 class AwaitedJson:
@@ -163,30 +218,47 @@ class AwaitedJson:
 
         self.record, self.name = record, name
         self.digest: str | None = None
+        self._sha: str | None = None
         staged = dict(record)
         staged["outputs"] = {**record.get("outputs", {}), name: _AWAITED}
-        self._job = Forked(lambda: _texts(staged))
+        parent = os.getpid()
+        self._pipe = os.pipe()
+        r, w = self._pipe
+
+        def job():
+            if os.getpid() == parent:                 # computed here (no fork, a failed child)
+                return _sealed(_prepared(staged), self._sha)
+            prepared = _prepared(staged)              # in the child, while the parent renders
+            return _sealed(prepared, _receive(r, w))  # then the report's SHA-256 is awaited
+
+        self._job = Forked(job)
 
     def finish(self, sha: str) -> str:
         """``json_text`` of the sealed record with ``record["outputs"][name] = sha`` (set on the
         record; the digest is ``self.digest``, not set on it)."""
         from dlsq.verification.record.seal import canonical_text, place_digest
 
-        text, canonical = self._job.result()
+        self._sha = sha
+        r, w = self._pipe
+        try:
+            os.write(w, sha.encode("ascii") + b"\n")  # a few bytes: never blocks, even if the child died
+        finally:
+            os.close(w)
+        try:
+            text, digest = self._job.result()
+        finally:
+            os.close(r)
         self.record["outputs"] = {**self.record.get("outputs", {}), self.name: sha}
-        stand_in, value = _LINE.encode(_AWAITED), _LINE.encode(sha)
-        if canonical.count(stand_in) == 1:
-            canonical = canonical.replace(stand_in, value)
-        else:
-            canonical = canonical_text(read_back(self.record))
-        self.digest = sha256_bytes(canonical.encode("ascii"))
-        pending = _LINE.encode(_DIGEST_AWAITED)
-        if text.count(stand_in) != 1 or text.count(pending) != 1:
-            return json_text(place_digest(self.record, self.digest))
-        return text.replace(stand_in, value).replace(pending, _LINE.encode(self.digest))
+        if digest is None:
+            digest = sha256_bytes(canonical_text(read_back(self.record)).encode("ascii"))
+        self.digest = digest
+        return text if text is not None else json_text(place_digest(self.record, digest))
 
     def cancel(self) -> None:
+        r, w = self._pipe
+        os.close(w)                                   # the waiting child reads EOF and leaves
         self._job.cancel()
+        os.close(r)
 
 
 def _as_bytes(content) -> bytes:
