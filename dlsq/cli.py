@@ -15,9 +15,7 @@ Exit codes (a stable contract): 0 every requirement passes or is waived; 1 at le
 (or its check raised); 2 bad input or usage, with a message on stderr naming file, line and field
 and no traceback.  ``dlsq diff``: 0 nothing got worse, 1 a verdict got worse or a requirement
 disappeared (or a margin shrank by more than ``--margin-tolerance``), 2 bad input.  ``dlsq verify``:
-0 the record re-derived identically, 1 something differs, 2 bad input (digest mismatch, an input
-changed).  report, export, diff and verify refuse (2) a record whose ``record_digest`` does not
-match its content; report, export and diff also one whose verdicts do not follow from its evidence.
+0 re-derived identically, 1 something differs, 2 bad input (a record edited since, an input changed).
 """
 from __future__ import annotations
 
@@ -176,10 +174,9 @@ def build_parser() -> argparse.ArgumentParser:
     df.add_argument("--json", action="store_true", help="print the comparison as JSON")
     df.add_argument("--margin-tolerance", type=_nonnegative_float, default=None, metavar="X",
                     help="also a regression: a margin that shrank by more than X (criterion's unit)")
-    from dlsq.report_cli import PUBLIC_KEY_HELP, UNVERIFIED_HELP
+    from dlsq.report_cli import add_record_options
 
-    df.add_argument("--unverified", action="store_true", help=UNVERIFIED_HELP)
-    df.add_argument("--public-key", default=None, metavar="PUB", help=PUBLIC_KEY_HELP)
+    add_record_options(df)
     df.set_defaults(func=_cmd_diff)
 
     from dlsq.calibrate_cli import add_parser as add_calibrate_parser
@@ -262,14 +259,9 @@ def _cmd_qualify(args, argv) -> int:
     from dlsq.report_cli import load_document_option
 
     document, document_input = load_document_option(args.document, issues, warnings)
-    signing_key = None
-    if args.sign is not None:          # before any computation: a bad key must not cost a run
-        from dlsq.signing import load_private_key
+    from dlsq.signing import sign_option, sign_text
 
-        try:
-            signing_key = load_private_key(args.sign)
-        except InputError as exc:
-            issues += exc.issues
+    signing_key = sign_option(args.sign, issues)     # before any computation, as every input
     if issues:
         raise InputError(issues)
     print_warnings("qualify", warnings)
@@ -306,10 +298,7 @@ def _cmd_qualify(args, argv) -> int:
         raise
     outputs["report.html"] = sha256_bytes(files["report.html"])
     results = pending.finish(outputs["report.html"]) + "\n"
-    if signing_key is not None:
-        from dlsq.signing import insert_signature, signature_block
-
-        results = insert_signature(results, pending.digest, signature_block(signing_key, pending.digest))
+    results = sign_text(results, pending.digest, signing_key)       # --sign: record_signature
     files["results.json"] = results.encode("utf-8")
 
     for w in q.configuration.get("warnings", ()):
@@ -362,36 +351,15 @@ def _cmd_sweep(args, argv) -> int:
 
 
 def _cmd_diff(args, argv) -> int:
+    from dlsq.report_cli import load_records, unverified_note
     from dlsq.verification.record.diff import compare, format_text
-    from dlsq.verification.record.seal import UNSEALED, UNVERIFIED_MARK, load_record
 
-    issues: list[Issue] = []
-    docs, unsealed = [], []
-    for given in (args.old, args.new):
-        try:
-            doc, state = load_record(given, unverified=args.unverified)
-            if args.public_key is not None:
-                from dlsq.signing import check_signature
-
-                check_signature(doc, given, args.public_key)
-            docs.append(doc)
-            if state == UNSEALED:
-                unsealed.append(given)
-        except InputError as exc:
-            issues += exc.issues
-    if issues:
-        raise InputError(issues)
+    docs, unsealed = load_records((args.old, args.new), args, "diff")     # sealed and consistent
     d = compare(docs[0], docs[1], margin_tolerance=args.margin_tolerance)
-    for given in unsealed:
-        print(f"dlsq diff: warning: {given}: no record digest; its content cannot be verified (--unverified)",
-              file=sys.stderr)
     if args.json:
         print(json.dumps({**d, "unverified": unsealed} if unsealed else d, indent=2, allow_nan=False))
     else:
-        text = format_text(d, args.old, args.new)
-        if unsealed:
-            text = f"{UNVERIFIED_MARK}: {', '.join(unsealed)} without a record digest\n{text}"
-        print(text)
+        print(unverified_note(unsealed) + format_text(d, args.old, args.new))
     return d["exit_code"]
 
 

@@ -20,7 +20,8 @@ from pathlib import Path
 from dlsq.models.errors import InputError
 
 __all__ = ["add_parsers", "render_record", "load_document_option", "mark_unverified_html", "mark_unverified_reqif",
-           "UNVERIFIED_HELP", "PUBLIC_KEY_HELP", "load_checked"]
+           "UNVERIFIED_HELP", "PUBLIC_KEY_HELP", "load_checked", "load_records", "add_record_options",
+           "unverified_note"]
 
 #: ``--unverified`` of report, export and diff
 UNVERIFIED_HELP = ("accept a results.json without a record digest (written before dlsq recorded one): its "
@@ -91,15 +92,13 @@ def add_parsers(sub) -> None:
                     help="output folder (default: the folder of RESULTS)")
     rp.add_argument("--pdf", action="store_true",
                     help="also print report.pdf with headless Chromium (when installed)")
-    rp.add_argument("--unverified", action="store_true", help=UNVERIFIED_HELP)
-    rp.add_argument("--public-key", default=None, metavar="PUB", help=PUBLIC_KEY_HELP)
+    add_record_options(rp)
     rp.set_defaults(func=_cmd_report)
 
     ex = sub.add_parser("export", help="export the requirement set with verdicts and trace links (ReqIF)")
     ex.add_argument("results", metavar="RESULTS", help="results.json or the output folder holding it")
     ex.add_argument("--reqif", required=True, metavar="FILE", help="ReqIF 1.2 file to write (.reqif)")
-    ex.add_argument("--unverified", action="store_true", help=UNVERIFIED_HELP)
-    ex.add_argument("--public-key", default=None, metavar="PUB", help=PUBLIC_KEY_HELP)
+    add_record_options(ex)
     ex.set_defaults(func=_cmd_export)
 
 
@@ -137,15 +136,51 @@ def _out_folder(given: str | None, default: Path) -> Path:
     return out
 
 
-def load_checked(args, **kw) -> tuple[dict, str]:
-    """``seal.load_record`` of ``args.results`` and, with ``args.public_key``, its signature."""
+def add_record_options(parser) -> None:
+    """``--unverified`` and ``--public-key`` of the commands that read a record."""
+    parser.add_argument("--unverified", action="store_true", help=UNVERIFIED_HELP)
+    parser.add_argument("--public-key", default=None, metavar="PUB", help=PUBLIC_KEY_HELP)
+
+
+def load_records(paths, args, command: str) -> tuple[list, list]:
+    """(the records at ``paths``, read as :func:`load_checked` reads one, every problem of every
+    path in one ``InputError``; the paths of those without a digest, warned about on stderr)."""
+    from dlsq.verification.record.seal import UNSEALED
+
+    issues, docs, unsealed = [], [], []
+    for given in paths:
+        try:
+            doc, state = load_checked(args, results=given)
+            docs.append(doc)
+            if state == UNSEALED:
+                unsealed.append(given)
+        except InputError as exc:
+            issues += exc.issues
+    if issues:
+        raise InputError(issues)
+    for given in unsealed:
+        _warn_unverified(command, given)
+    return docs, unsealed
+
+
+def unverified_note(unsealed: list) -> str:
+    """The first line of a text output from records without a digest ('' when there are none)."""
+    from dlsq.verification.record.seal import UNVERIFIED_MARK
+
+    return f"{UNVERIFIED_MARK}: {', '.join(map(str, unsealed))} without a record digest\n" if unsealed else ""
+
+
+def load_checked(args, *, results=None, **kw) -> tuple[dict, str]:
+    """``seal.load_record`` of ``results`` (default ``args.results``) and, with
+    ``args.public_key``, its signature."""
     from dlsq.verification.record.seal import load_record
 
-    record, state = load_record(args.results, unverified=args.unverified, **kw)
+    results = args.results if results is None else results
+    record, state = load_record(results, unverified=args.unverified, **kw)
     if getattr(args, "public_key", None) is not None:
         from dlsq.signing import check_signature
 
-        check_signature(record, _results_path(args.results), args.public_key)
+        check_signature(record, _results_path(results), args.public_key)
     return record, state
 
 

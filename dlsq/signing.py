@@ -24,8 +24,8 @@ from pathlib import Path
 from dlsq.models.errors import InputError
 from dlsq.verification.record.seal import SIGNATURE_KEY   # results.json's key, right after record_digest
 
-__all__ = ["SIGNATURE_KEY", "load_private_key", "load_public_key", "signature_block", "insert_signature",
-           "check_signature"]
+__all__ = ["SIGNATURE_KEY", "sign_option", "sign_text", "load_private_key", "load_public_key", "signature_block",
+           "insert_signature", "check_signature"]
 
 _INSTALL = 'the cryptography package: pip install "dlsq[sign]"'
 
@@ -50,6 +50,23 @@ def _pem(option: str, path) -> bytes:
         raise InputError.single(path, None, option, "too large for a key file", f"{len(data)} bytes",
                                 "a PEM key file of a few hundred bytes")
     return data
+
+
+def sign_option(path, issues: list):
+    """``dlsq qualify --sign KEY``: the private key, or None without the option; a problem is
+    added to ``issues`` (reported with the other input problems, before any computation)."""
+    if path is None:
+        return None
+    try:
+        return load_private_key(path)
+    except InputError as exc:
+        issues += exc.issues
+        return None
+
+
+def sign_text(text: str, digest: str, key) -> str:
+    """results.json's ``text`` signed with ``key`` (unchanged when ``key`` is None)."""
+    return text if key is None else insert_signature(text, digest, signature_block(key, digest))
 
 
 def load_private_key(path, option: str = "--sign"):

@@ -31,35 +31,13 @@ from __future__ import annotations
 
 import datetime as _dt
 import hashlib
-import math
 import sys
 from pathlib import Path
 
 from dlsq.models.errors import InputError, Issue
 
-__all__ = ["add_parser", "cmd_verify", "differences", "COMPARED", "NOT_COMPARED"]
+__all__ = ["add_parser", "cmd_verify"]
 
-#: top-level keys of results.json compared with the re-derived record
-COMPARED = ("schema_version", "overall", "exit_code", "counts", "requirements", "rig", "vertices", "consistency",
-            "traceability", "evidence", "requirement_set", "inputs")
-#: top-level keys not compared, and why (README, "dlsq verify")
-NOT_COMPARED = {
-    "configuration_id": "said separately: it includes the software versions",
-    "record_digest": "checked before the re-run",
-    "record_signature": "checked before the re-run with --public-key",
-    "identity": "the configuration ID's data (inputs and overrides are compared; software is said separately)",
-    "software": "said separately when it differs",
-    "configuration": "the run's own time, command line and git state",
-    "input_versions": "the inputs' git state then, not their content (their SHA-256 is checked)",
-    "input_paths": "where the inputs lay in their repository then",
-    "dirty": "the inputs' git state then",
-    "document": "document control, decides no verdict (its file's SHA-256 is checked)",
-    "outputs": "SHA-256 of the files written beside results.json; verify writes none",
-    "baseline": "the comparison with another record (dlsq diff re-derives it)",
-    "rig.file": "where the rig file lay (its content is compared: rig.sha256, inputs)",
-}
-#: per-requirement fields not compared: the evaluation's wall-clock time
-_VOLATILE = frozenset({"duration_s"})
 #: at most this many differences listed per requirement or top-level key (the rest are counted)
 _SHOWN = 12
 
@@ -75,13 +53,9 @@ def add_parser(sub, positive_int) -> None:
                     help="worker processes of the re-run (default: the recorded run's --jobs, else the cores "
                     "available, as qualify)")
     vp.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    from dlsq.report_cli import UNVERIFIED_HELP
+    from dlsq.report_cli import add_record_options
 
-    vp.add_argument("--unverified", action="store_true", help=UNVERIFIED_HELP.replace(
-        "what is written from it is marked UNVERIFIED RECORD", "the verdict of verify says so"))
-    from dlsq.report_cli import PUBLIC_KEY_HELP
-
-    vp.add_argument("--public-key", default=None, metavar="PUB", help=PUBLIC_KEY_HELP)
+    add_record_options(vp)
     vp.set_defaults(func=cmd_verify)
 
 
@@ -266,100 +240,24 @@ class _Lost(Exception):
     """A worker of the re-run died: nothing re-derived."""
 
 
-# ---------------------------------------------------------------------------------------------
-# comparison
-
-
-def _same(a, b, rtol: float) -> bool:
-    if type(a) is float and type(b) is float and rtol > 0:
-        return a == b or (math.isfinite(a) and math.isfinite(b) and abs(a - b) <= rtol * max(abs(a), abs(b)))
-    return type(a) is type(b) and a == b if isinstance(a, (int, float)) and isinstance(b, (int, float)) else a == b
-
-
-def _short(x) -> str:
-    text = repr(x)
-    return text if len(text) <= 100 else text[:97] + "..."
-
-
-def _walk(a, b, path: str, rtol: float, out: list) -> None:
-    """(field, recorded, re-derived) for every leaf where ``a`` and ``b`` differ."""
-    if isinstance(a, dict) and isinstance(b, dict):
-        for k in list(a) + [k for k in b if k not in a]:
-            sub = f"{path}.{k}" if path else str(k)
-            if k not in b:
-                out.append((sub, a[k], "(absent)"))
-            elif k not in a:
-                out.append((sub, "(absent)", b[k]))
-            else:
-                _walk(a[k], b[k], sub, rtol, out)
-        return
-    if isinstance(a, list) and isinstance(b, list):
-        if len(a) != len(b):
-            out.append((f"{path} (length)", len(a), len(b)))
-            return
-        flat = not any(isinstance(v, (dict, list)) for v in a + b)
-        if flat:
-            bad = [i for i, (x, y) in enumerate(zip(a, b)) if not _same(x, y, rtol)]
-            if bad:
-                i = bad[0]
-                where = f"{path}[{i}]" + (f" (and {len(bad) - 1} more of {len(a)} elements)" if len(bad) > 1 else "")
-                out.append((where, a[i], b[i]))
-            return
-        for i, (x, y) in enumerate(zip(a, b)):
-            _walk(x, y, f"{path}[{i}]", rtol, out)
-        return
-    if not _same(a, b, rtol):
-        out.append((path, a, b))
-
-
-def differences(recorded: dict, derived: dict, *, rtol: float = 0.0) -> list[tuple[str, str, object, object]]:
-    """(requirement ID or '', field, recorded, re-derived) for every compared field that differs."""
-    out: list = []
-    ra = {r.get("id"): r for r in recorded.get("requirements") or [] if isinstance(r, dict)}
-    rb = {r.get("id"): r for r in derived.get("requirements") or [] if isinstance(r, dict)}
-    for rid in list(ra) + [i for i in rb if i not in ra]:
-        a, b = ra.get(rid), rb.get(rid)
-        if a is None or b is None:
-            out.append((str(rid), "(requirement)", "(absent)" if a is None else a.get("verdict"),
-                        "(absent)" if b is None else b.get("verdict")))
-            continue
-        found: list = []
-        keys = [k for k in a if k not in _VOLATILE] + [k for k in b if k not in a and k not in _VOLATILE]
-        # the verdict and the worst case first: what an auditor looks for
-        keys.sort(key=lambda k: (k != "verdict", k != "worst_case", k != "samples_failed"))
-        _walk({k: a.get(k, "(absent)") for k in keys}, {k: b.get(k, "(absent)") for k in keys}, "", rtol, found)
-        out += [(str(rid), f, x, y) for f, x, y in found]
-    if [r.get("id") for r in recorded.get("requirements") or []] != [r.get("id") for r in derived.get("requirements")
-                                                                     or []] and set(ra) == set(rb):
-        out.append(("", "requirements (order)", list(ra), list(rb)))
-    for key in COMPARED:
-        if key == "requirements":
-            continue
-        found = []
-        a, b = recorded.get(key, "(absent)"), derived.get(key, "(absent)")
-        if key == "rig" and isinstance(a, dict) and isinstance(b, dict):
-            # where the rig file lay (its content: rig.sha256 and inputs); a name is resolved to a path
-            a, b = ({k: v for k, v in x.items() if k != "file"} for x in (a, b))
-        _walk(a, b, key, rtol, found)
-        out += [("", f, x, y) for f, x, y in found]
-    return out
-
-
 def _print_differences(diffs: list) -> None:
+    from dlsq.verification.record.rederive import short
+
     shown: dict = {}
     for rid, field, a, b in diffs:
         group = rid or field.split(".")[0].split("[")[0]
         shown[group] = shown.get(group, 0) + 1
         if shown[group] <= _SHOWN:
-            print(f"  {rid or '(record)':<14} {field}: recorded {_short(a)}, re-derived {_short(b)}")
+            print(f"  {rid or '(record)':<14} {field}: recorded {short(a)}, re-derived {short(b)}")
         elif shown[group] == _SHOWN + 1:
             more = sum(1 for r, f, _, _ in diffs if (r or f.split(".")[0].split("[")[0]) == group) - _SHOWN
             print(f"  {rid or '(record)':<14} ... and {more} more difference(s)")
 
 
 def cmd_verify(args, argv) -> int:
-    from dlsq.verification.record.crosscheck import inconsistencies
     from dlsq.report_cli import load_checked
+    from dlsq.verification.record.crosscheck import inconsistencies
+    from dlsq.verification.record.rederive import COMPARED, differences
     from dlsq.verification.record.seal import UNSEALED, UNVERIFIED_MARK
 
     src = Path(args.results)
