@@ -98,9 +98,9 @@ def _recorded_args(doc: dict, src: Path):
         with contextlib.redirect_stderr(err):
             args = build_parser().parse_args(line[1:])
     except SystemExit:
-        raise InputError.single(src, None, "configuration.command_line", "the recorded command line does not "
-                                f"parse ({err.getvalue().strip().splitlines()[-1:] or ''})", " ".join(line),
-                                "a dlsq qualify command line") from None
+        why = (err.getvalue().strip().splitlines() or ["argparse refused it"])[-1]
+        raise InputError.single(src, None, "configuration.command_line", f"the recorded command line does not "
+                                f"parse ({why})", " ".join(line), "a dlsq qualify command line") from None
     conf = doc.get("configuration") or {}
     for key in ("samples", "seed"):
         if key in conf and conf[key] != getattr(args, key):

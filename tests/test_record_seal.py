@@ -256,6 +256,15 @@ def test_verify_refuses_a_record_it_cannot_re_derive(sealed, tmp_path, capsys):
     assert main(["verify", str(rec), "--quiet"]) == 2
     assert "configuration.command_line: not a dlsq qualify command line" in capsys.readouterr().err
 
+    def unknown_option(doc):
+        doc["configuration"]["command_line"] = ["dlsq", "qualify", "--frobnicate"]
+
+    rec = edit_record(out, tmp_path / "newer", unknown_option, reseal_it=True)
+    assert main(["verify", str(rec), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "the recorded command line does not parse (dlsq: error: unrecognized arguments: --frobnicate)" in err
+    assert "Traceback" not in err
+
 
 def test_measured_data_record_is_consistent_and_re_derives(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(ROOT)            # the record's paths are relative to the folder it ran in
