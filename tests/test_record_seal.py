@@ -146,6 +146,12 @@ def test_key_given_twice_is_refused(sealed, tmp_path, capsys):
     (tmp_path / "results.json").write_text(twice, encoding="utf-8")     # json.loads keeps the last one
     assert main(["report", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
     assert "overall: a key given twice in one object" in capsys.readouterr().err and not (tmp_path / "o").exists()
+    nan = text.replace('"samples_failed": 0,', '"samples_failed": NaN,', 1)
+    assert nan != text
+    (tmp_path / "results.json").write_text(nan, encoding="utf-8")
+    assert main(["diff", str(tmp_path), str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "<json>: a non-finite number (not JSON, never written by dlsq) (got 'NaN')" in err and "Traceback" not in err
 
 
 def _forged_pass(doc):

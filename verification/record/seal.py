@@ -82,8 +82,8 @@ def reseal(record: dict) -> dict:
     return place_digest(record, record_digest(record))
 
 
-def _duplicate_keys(text: str) -> list[str]:
-    """Keys given twice in one object of the JSON ``text`` (each once)."""
+def _duplicate_keys(text: str) -> tuple[list[str], object]:
+    """(keys given twice in one object of the JSON ``text``, each once; the parsed document)."""
     seen: list[str] = []
 
     def hook(pairs):
@@ -96,8 +96,15 @@ def _duplicate_keys(text: str) -> list[str]:
                 found.add(k)
         return dict(pairs)
 
-    json.loads(text, object_pairs_hook=hook)
-    return seen
+    def constant(name):
+        raise _NonFinite(name)
+
+    doc = json.loads(text, object_pairs_hook=hook, parse_constant=constant)
+    return seen, doc
+
+
+class _NonFinite(ValueError):
+    """NaN or Infinity in a record (never written by dlsq: JSON has neither)."""
 
 
 def check_digest(doc: dict, path) -> str:
@@ -136,9 +143,15 @@ def load_record(path, *, unverified: bool = False, option: str | None = "--unver
     p = Path(path)
     p = p / "results.json" if p.is_dir() else p
     try:
-        twice = _duplicate_keys(p.read_text(encoding="utf-8"))
+        twice, again = _duplicate_keys(p.read_text(encoding="utf-8"))
+    except _NonFinite as exc:
+        raise InputError.single(p, None, "<json>", "a non-finite number (not JSON, never written by dlsq)", str(exc),
+                                "finite numbers only (null where a value is undefined)") from None
     except (OSError, UnicodeDecodeError, ValueError) as exc:   # read a moment ago: changed under us
         raise InputError.single(p, None, "<file>", f"cannot be read: {exc}", None, "a readable UTF-8 file") from None
+    if again != doc:                   # the digest is checked on what the structure checks saw
+        raise InputError.single(p, None, "<file>", "changed while it was being read", None,
+                                "a record no other process is writing")
     if twice:
         raise InputError.single(p, None, twice[0], "a key given twice in one object (readers disagree on "
                                 "which one counts)", ", ".join(twice[:5]), "each key once, as dlsq qualify writes it")
