@@ -1,7 +1,7 @@
 """``dlsq``: the command line of the qualification suite.
 
     dlsq qualify [--rig NAME|PATH] [--requirements DIR] [--out DIR] [--samples N] [--seed S]
-                 [--set key=value ...] [--waivers FILE ...] [--baseline OLD]
+                 [--set key=value ...] [--waivers FILE ...] [--baseline OLD] [--sign KEY]
     dlsq sweep   --grid KEY=v1,v2,... [--grid ...] [--executor local|dask|dask://HOST:PORT]
                  [--workers N] [--out DIR] [qualify's --rig/--requirements/--samples/--seed/--set/--waivers]
     dlsq list    [--requirements DIR]
@@ -9,11 +9,13 @@
     dlsq diff    OLD NEW [--json] [--margin-tolerance X]
     dlsq calibrate [--priority P] [--seed S] [--write-rigs] | --evaluate RIG   (dlsq/calibrate_cli.py)
     dlsq report  RESULTS [--out DIR] [--pdf]     dlsq export RESULTS --reqif FILE   (dlsq/report_cli.py)
+    dlsq verify  RESULTS [--rtol R] [--jobs N]   re-derive a record (dlsq/verify_cli.py)
 
 Exit codes (a stable contract): 0 every requirement passes or is waived; 1 at least one fails
 (or its check raised); 2 bad input or usage, with a message on stderr naming file, line and field
 and no traceback.  ``dlsq diff``: 0 nothing got worse, 1 a verdict got worse or a requirement
-disappeared (or a margin shrank by more than ``--margin-tolerance``), 2 bad input.
+disappeared (or a margin shrank by more than ``--margin-tolerance``), 2 bad input.  ``dlsq verify``:
+0 re-derived identically, 1 something differs, 2 bad input (a record edited since, an input changed).
 """
 from __future__ import annotations
 
@@ -100,7 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 "aerodynamic load simulators (Nam & Hong 2002).")
     p.add_argument("--version", action="version", version=f"dlsq {dlsq.__version__}")
     sub = p.add_subparsers(dest="command", required=True,
-                           metavar="{qualify,sweep,list,check,diff,calibrate,report,export}")
+                           metavar="{qualify,sweep,list,check,diff,calibrate,report,export,verify}")
 
     q = sub.add_parser("qualify", help="evaluate every requirement and write results.json, junit.xml, report.html")
     q.add_argument("--rig", default=DEFAULT_RIG, help=f"rig name or YAML path (default {DEFAULT_RIG})")
@@ -123,6 +125,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--document", default=None, metavar="FILE",
                    help="document control (YAML: title, document_number, revision, applicability, prepared, "
                    "reviewed, approved, distribution); without it the report is an uncontrolled copy")
+    q.add_argument("--sign", default=None, metavar="KEY",
+                   help="sign the record's digest with this Ed25519 private key (PEM; needs dlsq[sign]): "
+                   "record_signature, checked by report/export/diff/verify --public-key")
     q.add_argument("--quiet", action="store_true", help="no progress on stderr (default: live on a terminal, "
                    "a line every 5 s after the first 10 s elsewhere)")
     q.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
@@ -172,6 +177,9 @@ def build_parser() -> argparse.ArgumentParser:
     df.add_argument("--json", action="store_true", help="print the comparison as JSON")
     df.add_argument("--margin-tolerance", type=_nonnegative_float, default=None, metavar="X",
                     help="also a regression: a margin that shrank by more than X (criterion's unit)")
+    from dlsq.report_cli import add_record_options
+
+    add_record_options(df)
     df.set_defaults(func=_cmd_diff)
 
     from dlsq.calibrate_cli import add_parser as add_calibrate_parser
@@ -180,6 +188,9 @@ def build_parser() -> argparse.ArgumentParser:
     from dlsq.report_cli import add_parsers as add_report_parsers
 
     add_report_parsers(sub)
+    from dlsq.verify_cli import add_parser as add_verify_parser
+
+    add_verify_parser(sub, _positive_int)
     return p
 
 
@@ -242,15 +253,18 @@ def _cmd_qualify(args, argv) -> int:
             issues += exc.issues
     baseline = None
     if args.baseline is not None:
-        from dlsq.verification.record.diff import load_results
+        from dlsq.verification.record.seal import load_record
 
-        try:
-            baseline = load_results(args.baseline)
+        try:                           # a baseline is read as diff reads it: sealed and consistent
+            baseline, _ = load_record(args.baseline, option=None)
         except InputError as exc:
             issues += [dataclasses.replace(i, field=f"--baseline: {i.field}") for i in exc.issues]
     from dlsq.report_cli import load_document_option
 
     document, document_input = load_document_option(args.document, issues, warnings)
+    from dlsq.signing import sign_option, sign_text
+
+    signing_key = sign_option(args.sign, issues)     # before any computation, as every input
     if issues:
         raise InputError(issues)
     print_warnings("qualify", warnings)
@@ -287,6 +301,7 @@ def _cmd_qualify(args, argv) -> int:
         raise
     outputs["report.html"] = sha256_bytes(files["report.html"])
     results = pending.finish(outputs["report.html"]) + "\n"
+    results = sign_text(results, pending.digest, signing_key)       # --sign: record_signature
     files["results.json"] = results.encode("utf-8")
 
     for w in q.configuration.get("warnings", ()):
@@ -341,22 +356,15 @@ def _cmd_sweep(args, argv) -> int:
 
 
 def _cmd_diff(args, argv) -> int:
-    from dlsq.verification.record.diff import compare, format_text, load_results
+    from dlsq.report_cli import load_records, unverified_note
+    from dlsq.verification.record.diff import compare, format_text
 
-    issues: list[Issue] = []
-    docs = []
-    for given in (args.old, args.new):
-        try:
-            docs.append(load_results(given))
-        except InputError as exc:
-            issues += exc.issues
-    if issues:
-        raise InputError(issues)
+    docs, unsealed = load_records((args.old, args.new), args, "diff")     # sealed and consistent
     d = compare(docs[0], docs[1], margin_tolerance=args.margin_tolerance)
     if args.json:
-        print(json.dumps(d, indent=2, allow_nan=False))
+        print(json.dumps({**d, "unverified": unsealed} if unsealed else d, indent=2, allow_nan=False))
     else:
-        print(format_text(d, args.old, args.new))
+        print(unverified_note(unsealed) + format_text(d, args.old, args.new))
     return d["exit_code"]
 
 
