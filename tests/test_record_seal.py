@@ -338,3 +338,24 @@ def test_verify_re_runs_with_the_recorded_jobs(tmp_path, capsys):
     assert _jobs(types.SimpleNamespace(jobs=None), run, lambda: 8) == 1
     assert _jobs(types.SimpleNamespace(jobs=3), run, lambda: 8) == 3
     assert _jobs(types.SimpleNamespace(jobs=None), types.SimpleNamespace(jobs=None), lambda: 8) == 8
+
+
+def _forged_words(doc):
+    """Only what the views show: the requirement's word, its traceability row's word and the tally
+    text say PASS; the verdict and the evidence still say fail."""
+    r = requirement(doc, "DLS-FRQ-006")
+    r["word"] = "PASS"
+    for row in doc["traceability"]["rows"]:
+        if row.get("id") == "DLS-FRQ-006":
+            row["verdict_word"] = "PASS"
+    doc["tally"]["text"] = "15 PASS; decompositions: 1 PASS"
+
+
+def test_a_resealed_record_whose_shown_words_lie_is_refused(sealed, tmp_path, capsys):
+    out, _ = sealed
+    forged = edit_record(out, tmp_path / "forged", _forged_words, reseal_it=True)
+    capsys.readouterr()
+    assert _three(forged, tmp_path) == {"report": 2, "export": 2, "diff": 2, "wrote": []}
+    err = capsys.readouterr().err
+    assert "DLS-FRQ-006: inconsistent record: word 'PASS', but verdict 'fail' is shown as 'FAIL'" in err
+    assert "verdict_word 'PASS'" in err and "tally '15 PASS; decompositions: 1 PASS'" in err

@@ -5,7 +5,9 @@ A record whose digest matches can still have been forged by someone who recomput
 this check catches the forger who edits a verdict (or a worst value) without re-deriving the rest.
 It re-applies the engine's rules (``verification.engine``) to the recorded evidence:
 
-- the top level: ``overall``, ``exit_code`` and ``counts`` follow from the verdicts;
+- the top level: ``overall``, ``exit_code``, ``counts`` and the ``tally`` follow from the verdicts,
+  and so do the words the views show (each requirement's ``word``, the traceability rows'
+  ``verdict_word``);
 - ``error``: the record says what went wrong (``error``);
 - a decomposition: its verdict is the worst of its children's (error > fail > waived > pass; no
   children: error; a waived child makes a waived parent), each child a requirement of the record
@@ -214,6 +216,51 @@ def inconsistencies(doc: dict) -> list[tuple[str, str, str]]:
         actual = {v: verdicts.count(v) for v in _RANK}
         if {k: counts.get(k) for k in actual} != actual:
             found.append(("counts", "", f"counts {counts!r}, but the verdicts count {actual!r}"))
+    try:
+        found += _word_issues(doc, reqs)
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:   # a field of an unexpected shape
+        found.append(("tally", "", f"words or tally of unexpected shape ({type(exc).__name__}: {exc})"))
+    return found
+
+
+def _word_issues(doc: dict, reqs: list) -> list[tuple[str, str, str]]:
+    """The words the views show (each requirement's ``word``/``word_key``, the traceability rows'
+    ``verdict_word``, the ``tally``) must be the ones its verdicts give (``summary.word_key``,
+    ``summary.tally_counts``): a forger who edits only a shown word is caught too."""
+    from types import SimpleNamespace
+
+    from dlsq.verification.record.summary import tally_counts, word, word_key
+
+    found = []
+    outcomes = []
+    for i, r in enumerate(reqs):
+        if r.get("verdict") not in _RANK:
+            continue
+        o = SimpleNamespace(verdict=r["verdict"], check=r.get("check"), criterion=r.get("criterion"))
+        outcomes.append(o)
+        key = word_key(o)
+        if "word_key" in r and r["word_key"] != key:
+            found.append((f"requirements.{i}.word_key", str(r.get("id")),
+                          f"word_key {r['word_key']!r}, but verdict {r['verdict']!r} makes it {key!r}"))
+        if "word" in r and r["word"] != word(key):
+            found.append((f"requirements.{i}.word", str(r.get("id")),
+                          f"word {r['word']!r}, but verdict {r['verdict']!r} is shown as {word(key)!r}"))
+    shown = {r["id"]: word(word_key(SimpleNamespace(verdict=r["verdict"], check=r.get("check"),
+                                                    criterion=r.get("criterion"))))
+             for r in reqs if r.get("verdict") in _RANK and isinstance(r.get("id"), str)}
+    rows = (doc.get("traceability") or {}).get("rows") if isinstance(doc.get("traceability"), dict) else None
+    for i, row in enumerate(rows or ()):
+        if isinstance(row, dict) and "verdict_word" in row and isinstance(row.get("id"), str) \
+                and row["id"] in shown \
+                and row["verdict_word"] != shown[row["id"]]:
+            found.append((f"traceability.rows.{i}.verdict_word", str(row.get("id")),
+                          f"verdict_word {row['verdict_word']!r}, but the requirement's verdict is shown as "
+                          f"{shown[row['id']]!r}"))
+    tally = doc.get("tally")
+    if isinstance(tally, dict) and len(outcomes) == len(reqs):
+        actual = tally_counts(outcomes)
+        if tally != actual:
+            found.append(("tally", "", f"tally {tally.get('text')!r}, but the verdicts tally {actual['text']!r}"))
     return found
 
 
