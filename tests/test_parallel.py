@@ -203,3 +203,29 @@ def test_workers_inherit_frozen_objects_and_the_callers_gc_state_is_restored():
         assert gc.get_freeze_count() > 0            # not unfrozen by the run
     finally:
         gc.unfreeze()
+
+
+@pytest.mark.slow
+def test_fresh_processes_give_the_same_record_for_one_and_two_jobs(tmp_path):
+    """Each run in its own interpreter, as a user runs them: the calling process's BLAS (and scipy's
+    own OpenBLAS, loaded on first use) must compute with one thread as the workers do -- with its
+    default threads the simulation's worst values differed by ~1e-9 (qualify's _one_blas_thread)."""
+    import json
+    import shutil
+    import subprocess
+    import sys
+
+    reqs = tmp_path / "reqs"
+    reqs.mkdir()
+    for rid in ("DLS-SYS-001", "DLS-SIM-002", "DLS-SIM-004", "DLS-FRQ-003"):
+        shutil.copy(SHIPPED_REQUIREMENTS_DIR / f"{rid}.yaml", reqs / f"{rid}.yaml")
+    records = []
+    for jobs in ("1", "2"):
+        out = tmp_path / f"out-{jobs}"
+        r = subprocess.run([sys.executable, "-m", "dlsq", "qualify", "--requirements", str(reqs), "--samples", "20",
+                            "--jobs", jobs, "--out", str(out), "--quiet"], capture_output=True, text=True, timeout=600,
+                           env={k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")})
+        assert r.returncode in (0, 1), r.stderr
+        records.append(_stable(json.loads((out / "results.json").read_text())))
+    assert records[0]["requirements"] == records[1]["requirements"]
+    assert records[0]["evidence"] == records[1]["evidence"]

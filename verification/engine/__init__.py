@@ -193,6 +193,40 @@ def _summary_of(o: Outcome) -> Outcome:
     return dataclasses.replace(o, message=_summary.message(o))
 
 
+def _one_blas_thread(fn):
+    """Run ``fn`` with one BLAS thread, as every ``--jobs`` worker runs (``parallel._init_worker``):
+    a BLAS's threads split its sums differently, so a part computed in this process with the
+    library's default threads and the same part computed by a worker differed by ~1e-9 (the
+    nonlinear simulation's worst values, measured in fresh processes).  The record must be the same
+    for any ``jobs`` (``dlsq verify`` compares it exactly).  ``threadpoolctl`` limits the libraries
+    already loaded; the environment variables, set for the call and restored after it, limit those
+    loaded during it (scipy's own OpenBLAS is loaded by the first scipy import; it keeps the one
+    thread it started with)."""
+    import functools
+    import os
+
+    names = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        from threadpoolctl import threadpool_limits
+
+        before = {k: os.environ.get(k) for k in names}
+        os.environ.update({k: "1" for k in names})
+        try:
+            with threadpool_limits(limits=1):
+                return fn(*args, **kwargs)
+        finally:
+            for k, v in before.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+
+    return wrapper
+
+
+@_one_blas_thread
 def qualify(rig, requirements, *, samples: int | None = None, seed: int | None = None, waivers=(),
             today=None, progress: Callable[[int, int, str], None] | None = None,
             command_line: Iterable[str] | None = None, extra_inputs: dict | None = None,
