@@ -106,9 +106,9 @@ def method_text(entry: dict | None, method: str) -> str:
         return "decomposition"
     if entry is None:
         return f"{method} (not evaluated)"
-    if entry.get("certified"):
-        return f"{method}, certified"
     cert = entry.get("certificate") or {}
+    if entry.get("certified"):
+        return f"{method}, decided exactly" if cert.get("kind") == "exact" else f"{method}, certified"
     if method == "analysis" and cert.get("nodes"):
         return f"{method}, sampled (certificate not proved)"
     return f"{method}, sampled"
@@ -148,7 +148,7 @@ def _certificate_view(entry: dict, unit: str) -> dict | None:
     interval = f"[{num(lo, 6)}, {num(hi, 6)}] {unit}".strip() if lo is not None and hi is not None else "—"
     return {"certified": bool(entry.get("certified")), "interval": interval, "method": c.get("method", ""),
             "cells": c.get("cells", 0), "nodes": c.get("nodes", 0), "tolerance": num(c.get("tolerance")),
-            "reason": c.get("reason", "")}
+            "reason": c.get("reason", ""), "kind": c.get("kind", "box")}
 
 
 def _waiver_view(w, paths: dict | None = None) -> dict | None:

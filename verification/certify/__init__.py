@@ -14,6 +14,8 @@ an interval straddling the limit fails, with the reason).
     bandwidth            value sets of R = (1 + 1/L)/(1 + 1/L(0)) (|T|/|T(0)| = |F|/|F(0)|/|R|) on the same
                          nodes: every member stays at or above the level below the proved end (``bandwidth``)
     steady_state_error   exact: T(0) depends on K_qi only, monotonically
+    qft_nominal_design   parameter-free (one nominal loop, no box to cover): decided exactly, the value
+                         re-evaluated in arb ball arithmetic (``exact``); ``kind`` "exact"
     overshoot            \\ step-response difference |y_p - k y_c| <= (1/pi) int |E(jw)| dw over
     settling_time        / each cell, from the same value sets; exact centre values (``timedomain``)
 
@@ -32,11 +34,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dlsq.verification.catalog import all_checks
-from dlsq.verification.certify import bandwidth, bnb, frequency, rounding, stability, timedomain
+from dlsq.verification.certify import bandwidth, bnb, exact, frequency, rounding, stability, timedomain
 from dlsq.verification.certify.structure import NotCertifiable, loop_structure, tail_bound
 
 __all__ = ["Certificate", "certify", "check_consistent", "inconsistent", "INCONSISTENT", "CERTIFIABLE",
-           "DEFAULT_TOLERANCE", "MAX_NODES", "NotCertifiable"]
+           "DEFAULT_TOLERANCE", "MAX_NODES", "NotCertifiable", "EXACT", "KINDS"]
 
 #: Default width of a certified interval, in the metric's unit.
 DEFAULT_TOLERANCE = 0.05
@@ -46,6 +48,11 @@ DEFAULT_TOLERANCE = 0.05
 MAX_NODES = 2_000_000
 #: Checks that can be certified: those whose declaration names a certifier (``register(certifier=)``).
 CERTIFIABLE = tuple(name for name, spec in all_checks().items() if spec.certifier)
+#: Parameter-free checks decided exactly (``exact``): one value of the rig, no box to cover.
+EXACT = exact.PROCEDURES
+#: A certificate's ``kind``: "box" (the worst value over the continuous box is proved to lie in
+#: [lower, upper]) or "exact" (a parameter-free value decided beyond rounding at its one point).
+KINDS = ("box", "exact")
 
 #: how floating point is covered: the error analysis of ``rounding`` (frequency domain) and of
 #: ``step_bounds``/``timedomain`` (time domain), both with arb-certified roots (docs/certificates.md)
@@ -87,6 +94,7 @@ class Certificate:
     reason: str = ""
     worst_sample: tuple | None = None  # internal units, where the attained end was found
     partition: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 2)), repr=False, compare=False)
+    kind: str = "box"                 # one of KINDS
 
     def to_json(self) -> dict:
         """The ``certificate`` entry of results.json (without the partition itself)."""
@@ -94,7 +102,8 @@ class Certificate:
                 "tolerance": self.tolerance, "cells": self.cells, "nodes": self.nodes,
                 "band_rad_s": list(self.band_rad_s) if self.band_rad_s else None,
                 "verdict": self.verdict, "reason": self.reason,
-                "worst_sample": list(self.worst_sample) if self.worst_sample is not None else None}
+                "worst_sample": list(self.worst_sample) if self.worst_sample is not None else None,
+                "kind": self.kind}
 
 
 def _refuse(method: str, reason: str, tol: float) -> Certificate:
@@ -210,7 +219,7 @@ def _steady_state(st, rig, tol):
 
 def certify(rig, spec, *, target: str, options: dict | None = None, criterion=None,
             tolerance: float | None = None, max_nodes: int | None = None, incumbent=None,
-            refine: int = 1) -> Certificate:
+            refine: int = 1, points: int | None = None) -> Certificate:
     """Certificate of the check ``spec`` (a registry CheckSpec) on ``rig``; never raises.
 
     ``tolerance`` None: DEFAULT_TOLERANCE (0.1 percentage point for the overshoot, SETTLING_RTOL x
@@ -220,7 +229,13 @@ def certify(rig, spec, *, target: str, options: dict | None = None, criterion=No
     ``incumbent`` = (value, sample (3,), frequency or None): an attained worst value known
     beforehand (the engine's sampled/searched worst case), used as the starting best value.
     An interval that straddles the limit is refined ``refine`` times with a 5x smaller tolerance;
-    if it still straddles, the certificate's verdict is "fail" with that reason."""
+    if it still straddles, the certificate's verdict is "fail" with that reason.
+
+    ``points``: how many points of the box the requirement's scope evaluates; a parameter-free check
+    (:data:`EXACT`) is decided exactly only on one point (``incumbent``'s sample, else the rig's
+    nominal), and refused otherwise (its requirement's value is then a worst case over samples)."""
+    if spec.name in EXACT:
+        return _exact(rig, spec, options, criterion, incumbent, points)
     timed = spec.name in timedomain.METRICS
     if tolerance is None and not timed:
         tolerance = DEFAULT_TOLERANCE
@@ -278,6 +293,30 @@ def _certify(rig, spec, *, target, options, criterion, tolerance, max_nodes, inc
     except Exception as exc:  # a proof that crashes proves nothing: say so, keep the qualification going
         return _refuse(method, f"certificate not computed: {type(exc).__name__}: {exc}",
                        _tol_shown(name, tolerance))
+
+
+def _exact(rig, spec, options, criterion, incumbent, points) -> Certificate:
+    """The exact certificate of a parameter-free check at its one point (``exact``); never raises."""
+    method = exact.METHOD[spec.name]
+    if points is not None and points != 1:
+        return _refuse(method, f"the scope evaluates {points} points: the check is parameter-free, decided "
+                               "exactly only on its one (nominal) point", exact.TOLERANCE)
+    x = np.asarray(incumbent[1] if incumbent is not None else rig.nominal(), float).reshape(-1)
+    try:
+        lower, upper, _, note = exact.certify_exact(rig, spec, options, x)
+    except NotCertifiable as exc:
+        return _refuse(method, str(exc), exact.TOLERANCE)
+    except Exception as exc:  # a proof that crashes proves nothing
+        return _refuse(method, f"certificate not computed: {type(exc).__name__}: {exc}", exact.TOLERANCE)
+    if not upper - lower <= exact.TOLERANCE:
+        return Certificate(False, method, lower, upper, exact.TOLERANCE, 0, 0, None, None,
+                           f"the exact interval [{lower:.12g}, {upper:.12g}] is wider than {exact.TOLERANCE:g}",
+                           tuple(float(v) for v in x), kind="exact")
+    sense = criterion.sense if criterion is not None else "min"
+    verdict, why = _decide(lower, upper, criterion, sense)
+    return Certificate(True, method, lower, upper, exact.TOLERANCE, 0, 0, None, verdict, why + note,
+                       tuple(float(v) for v in x),
+                       box_cells(rig.box)[:0], kind="exact")
 
 
 def _tol_shown(name, tolerance):

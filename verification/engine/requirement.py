@@ -103,11 +103,12 @@ def _criterion_dict(req, unit: str | None) -> dict:
     return {"op": c.op, "value": float(c.value), "unit": c.unit}
 
 
-def _certify(spec, rig, v, crit, value, ok, sample, at):
-    """The requirement's certificate (``verification.certify``), seeded with the sampled worst case."""
+def _certify(spec, rig, v, crit, value, ok, sample, at, points=None):
+    """The requirement's certificate (``verification.certify``), seeded with the sampled worst case;
+    ``points``: how many points the scope evaluated (a parameter-free check is exact on one)."""
     incumbent = (value, sample, at) if ok and value is not None else None
     return certification.certify(rig, spec, target=v.of, options=dict(v.options), criterion=crit,
-                                 incumbent=incumbent)
+                                 incumbent=incumbent, points=points)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -145,17 +146,18 @@ def _search_step(search, spec, rig, v, sense, x, values) -> tuple[_Point, int]:
     return _evaluate_at(spec, rig, v, sx, "search", "worst-case search"), n_search
 
 
-def _certificate_step(spec, rig, v, crit, sense, worst: _Point, sampled) -> tuple:
+def _certificate_step(spec, rig, v, crit, sense, worst: _Point, sampled, points=None) -> tuple:
     """(certificate, the check at its attained end or None).
 
     The certificate is seeded with the sampled worst case and must agree with every valid sampled
     value and with the check's value at its own attained end; otherwise it is refused
-    (``certify.check_consistent``)."""
-    cert = _certify(spec, rig, v, crit, _finite(worst.value), worst.ok, worst.x, _finite(worst.at))
+    (``certify.check_consistent``).  An exact certificate (a parameter-free check) is at the one
+    point already evaluated: nothing more to evaluate."""
+    cert = _certify(spec, rig, v, crit, _finite(worst.value), worst.ok, worst.x, _finite(worst.at), points)
     if not cert.certified:
         return cert, None
     cert = certification.check_consistent(cert, sampled, sense)
-    if not cert.certified or cert.worst_sample is None:
+    if not cert.certified or cert.worst_sample is None or cert.kind == "exact":
         return cert, None
     found = _evaluate_at(spec, rig, v, cert.worst_sample, "certificate", "certificate's worst point")
     if found.ok:
@@ -308,7 +310,7 @@ def evaluate_requirement(rig, req, *, samples: int | None = None, seed: int | No
         n_eval, n_fail = len(x), int(np.count_nonzero(~ok))
         cert = None
         if certify:
-            cert, found = _certificate_step(spec, rig, v, crit, sense, worst, values[valid])
+            cert, found = _certificate_step(spec, rig, v, crit, sense, worst, values[valid], len(x))
             if found is not None and found.ok:
                 n_eval += 1
                 n_fail += int(not _meets(crit, found))

@@ -196,6 +196,10 @@ def certificate_note(o) -> str:
     unit = (o.criterion or {}).get("unit") or ""
     if c.get("lower") is None:
         return f"; not certified: {c.get('reason', '')}"
+    if c.get("kind") == "exact":
+        text = (f"; {'decided exactly' if o.certified else 'NOT decided exactly'} (parameter-free): value in "
+                f"[{c['lower']:.9g}, {c['upper']:.9g}] {unit}").rstrip()
+        return text + (f": {c.get('reason', '')}" if o.certified and c.get("verdict") == "fail" else "")
     text = (f"; {'certified' if o.certified else 'NOT certified'} worst in [{c['lower']:.6g}, {c['upper']:.6g}] "
             f"{unit} ({c.get('cells', 0)} cells)")
     if o.certified and c.get("verdict") == "fail":
