@@ -300,6 +300,8 @@ def _cmd_qualify(args, argv) -> int:
     _print_unapplied_waivers(q)
     for o in q.outcomes:               # the verdicts first: a failed write must not lose them
         print(summary_line(o))
+    coverage = record["proof_summary"]   # the record's, so the console says what results.json says
+    print(coverage["text"])
     state = "dirty: an input is not tracked-clean" if q.dirty else "all inputs tracked-clean"
     print(f"Configuration ID: {q.configuration_id} ({state})")
     if q.baseline is not None:
@@ -310,12 +312,13 @@ def _cmd_qualify(args, argv) -> int:
         out = write_output(args.out, files)
     except (OSError, InputError) as exc:
         why = exc.issues[0].message if isinstance(exc, InputError) else (exc.strerror or str(exc))
-        print(f"{overall_line(q.overall, tally(q.outcomes), 2, q.requirement_set)}; NOT SAVED", flush=True)
+        print(f"{overall_line(q.overall, tally(q.outcomes), 2, q.requirement_set, coverage)}; NOT SAVED", flush=True)
         print(f"dlsq qualify: --out {args.out}: could not write the output ({why}); the verdicts above are "
               "not saved; exit 2", file=sys.stderr)
         return 2
     written = ", ".join(sorted(files))
-    print(f"{overall_line(q.overall, tally(q.outcomes), q.exit_code, q.requirement_set)}; wrote {written} to {out}")
+    overall = overall_line(q.overall, tally(q.outcomes), q.exit_code, q.requirement_set, coverage)
+    print(f"{overall}; wrote {written} to {out}")
     return q.exit_code
 
 

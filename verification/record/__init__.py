@@ -4,7 +4,9 @@
 ``rig``, ``inputs`` (path -> SHA-256), ``software`` (package versions), ``requirements`` (a list of
 ``{id, title, verdict, check, criterion {op, value, unit}, worst_case {value, margin, sample},
 samples_evaluated}``), ``vertices`` (the 8 extreme cases with L and T coefficients), plus
-``configuration_id`` (first key), ``input_versions``, ``dirty``, ``identity``, ``traceability``,
+``configuration_id`` (first key), ``proof_coverage`` (requirement ID -> ``{kind, reason,
+decomposition}``: proved / exact / simulation / sampled) and its counts ``proof_summary``,
+``input_versions``, ``dirty``, ``identity``, ``traceability``,
 ``evidence``, ``consistency``, ``configuration``, ``input_paths`` (each input relative to its
 repository), ``document`` (document control, or null) and, under ``--baseline``, ``baseline``.
 ``dlsq report`` renders report.html from this document alone.
@@ -75,6 +77,17 @@ def input_paths(input_versions: dict) -> dict:
 VERDICTS = ("pass", "fail", "waived", "error")
 #: The provenance of a parameter set on the command line.
 OVERRIDE_SOURCE = "command line `--set`"
+
+
+def _check_kind(req) -> str:
+    """The kind of a requirement's check (``verification.catalog``), "" if none or unknown."""
+    check = getattr(req.verification, "check", None)
+    if not check:
+        return ""
+    from dlsq.verification.catalog import all_checks
+
+    spec = all_checks().get(check)
+    return getattr(spec, "kind", "") if spec is not None else ""
 
 
 def _parameter_path(override_path: str) -> str:
@@ -235,6 +248,18 @@ class Qualification:
         counted apart, by their words, and the text."""
         return _summary.tally_counts(self.outcomes)
 
+    def proof_coverage(self) -> dict:
+        """The record's ``proof_coverage`` (``summary.proof_coverage``): requirement ID ->
+        ``{kind, reason, decomposition}``, kind one of ``summary.PROOF_KINDS``.  A requirement is
+        *simulation* when its method is ``simulation`` or its check's kind is; a decomposition's
+        children are the requirements derived from it (as the engine resolves its verdict)."""
+        reqs = tuple(self.requirements)
+        children = {r.id: [c.id for c in reqs if r.id in tuple(getattr(c, "derived_from", ()) or ())]
+                    for r in reqs if r.verification.method == "decomposition"}
+        simulation = {r.id for r in reqs if r.verification.method == "simulation" or _check_kind(r) == "simulation"}
+        return _summary.proof_coverage(self.outcomes, children, simulation,
+                                       bool(self.configuration.get("certificates", True)))
+
     def provenance(self) -> list:
         """The rig's parameters with their provenance, one dict each: ``name, unit, given, source,
         value, low, high, internal_unit, overridden`` (``given`` in ``unit``, as the file gives it;
@@ -288,6 +313,7 @@ class Qualification:
         ``outputs``: name -> SHA-256 of the files written beside results.json (e.g. report.html).
         """
         reqs = {r.id: r for r in self.requirements}
+        coverage = self.proof_coverage()
         entries = []
         for o in self.outcomes:
             entry = o.to_json(per_sample=per_sample)
@@ -301,6 +327,8 @@ class Qualification:
             "exit_code": self.exit_code,
             "counts": self.counts(),
             "tally": self.tally(),
+            "proof_coverage": coverage,
+            "proof_summary": _summary.proof_summary(coverage),
             "rig": self._rig_json(),
             "inputs": dict(self.inputs),
             "input_versions": dict(self.input_versions),

@@ -17,7 +17,8 @@ import math
 
 __all__ = ["certificate_note", "VERDICT_WORDS", "VERDICT_MEANINGS", "word", "detail", "message", "summary_line",
            "decomposition_message", "error_message", "overall_line", "outcome_word", "is_informative",
-           "INFORMATIVE_WORD", "TALLY_KEYS", "word_key", "tally_counts", "tally_text", "tally"]
+           "INFORMATIVE_WORD", "TALLY_KEYS", "word_key", "tally_counts", "tally_text", "tally",
+           "PROOF_KINDS", "PROOF_MEANINGS", "proof_kind", "proof_coverage", "proof_summary"]
 
 #: The word shown for each verdict ("unverified": a requirement without an outcome in the record;
 #: "informative": a passing *informative* requirement, a check with no limit, measured and shown and
@@ -175,17 +176,123 @@ def error_message(requirement_id: str, check: str, error: str) -> str:
     return f"{requirement_id} {word('error')}: check {check!r} raised {error}"
 
 
-def overall_line(overall: str, counts, exit_code: int, requirement_set: dict | None = None) -> str:
-    """``Overall: VERDICT (qualifiers) (tally); exit N; requirement set NAME (n, fingerprint)``: the
-    qualifiers say *partial* / *synthetic* (``verification.requirement_set.qualifiers``); ``counts``:
-    the tally's text (:func:`tally`) or its counts (:func:`tally_counts`)."""
+def overall_line(overall: str, counts, exit_code: int, requirement_set: dict | None = None,
+                 proof: dict | None = None) -> str:
+    """``Overall: VERDICT (qualifiers) (tally); P of M requirements proved or decided exactly; exit N;
+    requirement set NAME (n, fingerprint)``: the qualifiers say *partial* / *synthetic*
+    (``verification.requirement_set.qualifiers``); ``counts``: the tally's text (:func:`tally`) or its
+    counts (:func:`tally_counts`); ``proof``: the record's ``proof_summary`` (:func:`proof_summary`),
+    whose count of proved and exact requirements (``proved_text``) the line states."""
     from dlsq.verification.requirements.requirement_set import qualifiers, set_text
 
     tally = tally_text(counts) if isinstance(counts, dict) else str(counts)
     words = qualifiers(requirement_set)
     said = f" ({'; '.join(words)})" if words else ""
     where = f"; {set_text(requirement_set)}" if requirement_set else ""
-    return f"Overall: {overall.upper()}{said} ({tally}); exit {exit_code}{where}"
+    proved = f"; {proof['proved_text']}" if proof and proof.get("proved_text") else ""
+    return f"Overall: {overall.upper()}{said} ({tally}){proved}; exit {exit_code}{where}"
+
+
+#: How a requirement's verdict is established (the record's ``proof_coverage``), strongest first.
+PROOF_KINDS = ("proved", "exact", "simulation", "sampled")
+PROOF_MEANINGS = {
+    "proved": "certified over the continuous uncertainty box: the worst value is proved to lie in an interval "
+              "and the interval decides the verdict",
+    "exact": "parameter-free (one value of the rig, no box to cover): decided exactly, the value proved to lie "
+             "in an interval beyond floating-point rounding",
+    "simulation": "simulation evidence: the nonlinear simulation at the scope's samples, no proof over the box",
+    "sampled": "sampled (and searched) only: no certificate, for the reason given",
+}
+
+
+def _interval(c: dict, unit: str) -> str:
+    return f"[{c['lower']:.6g}, {c['upper']:.6g}] {unit}".rstrip()
+
+
+def proof_kind(o, simulation: bool = False, certificates: bool = True) -> tuple:
+    """(kind, reason) of a requirement outcome with a check of its own: ``exact`` / ``proved`` when
+    its certificate is proved (kind "exact" / over the box), else ``simulation`` for a simulation
+    requirement (``simulation``: its method or its check's kind), else ``sampled`` with why not
+    certified (the certificate's refusal reason; ``certificates`` False: the run skipped them)."""
+    c = o.certificate or {}
+    unit = (o.criterion or {}).get("unit") or ""
+    if o.certified and c.get("lower") is not None:
+        if c.get("kind") == "exact":
+            return "exact", f"parameter-free: decided exactly, value in {_interval(c, unit)}"
+        return "proved", f"certified over the box: worst value in {_interval(c, unit)}"
+    if simulation:
+        return "simulation", (f"simulation evidence only: {o.samples_evaluated} run(s) of the simulation; "
+                              "no transfer-function structure to bound")
+    if o.verdict == "error" and not c:
+        return "sampled", f"the check could not be evaluated: {o.error}"
+    if not c:
+        return "sampled", ("certificates not computed in this run (--no-certify)" if not certificates
+                           else "no certificate attempted")
+    return "sampled", c.get("reason") or "the certificate was not proved"
+
+
+def proof_coverage(outcomes, children: dict, simulation=(), certificates: bool = True) -> dict:
+    """The record's ``proof_coverage``: requirement ID -> ``{kind, reason, decomposition}``, in the
+    outcomes' order.  ``children``: decomposition ID -> its children's IDs; ``simulation``: the IDs
+    of simulation requirements.  A decomposition has the kind of its weakest child (order
+    sampled < simulation < proved/exact; "exact" only if every child is exact), the reason naming
+    the children of that kind; one without children is sampled."""
+    sim = set(simulation)
+    out: dict = {}
+    own = [o for o in outcomes if o.check != "decomposition"]
+    for o in own:
+        kind, reason = proof_kind(o, o.requirement_id in sim, certificates)
+        out[o.requirement_id] = {"kind": kind, "reason": reason, "decomposition": False}
+    rank = {"sampled": 0, "simulation": 1, "exact": 2, "proved": 2}
+
+    def resolve(rid, seen=()):
+        if rid in out:
+            return out[rid]
+        kids = [k for k in children.get(rid, ()) if k not in seen]
+        got = [(k, resolve(k, seen + (rid,))) for k in kids]
+        got = [(k, e) for k, e in got if e is not None]
+        if not got:
+            entry = {"kind": "sampled", "reason": "decomposition without evaluated children", "decomposition": True}
+        else:
+            low = min(rank[e["kind"]] for _, e in got)
+            weakest = [(k, e) for k, e in got if rank[e["kind"]] == low]
+            if low == 2:
+                kind = "exact" if all(e["kind"] == "exact" for _, e in got) else "proved"
+            else:
+                kind = weakest[0][1]["kind"]
+            ids = ", ".join(k for k, _ in weakest)
+            entry = {"kind": kind, "reason": f"weakest of {len(got)} children: {kind} ({ids})"
+                     if low < 2 else f"every one of {len(got)} children proved or decided exactly",
+                     "decomposition": True}
+        out[rid] = entry
+        return entry
+
+    for o in outcomes:
+        if o.check == "decomposition":
+            resolve(o.requirement_id)
+    return {o.requirement_id: out[o.requirement_id] for o in outcomes if o.requirement_id in out}
+
+
+def proof_summary(coverage: dict) -> dict:
+    """The record's ``proof_summary`` of a ``proof_coverage``: ``{"requirements": {kind: n},
+    "decompositions": {kind: n}, "total": n, "text", "proved_text"}`` (requirements with a check of
+    their own counted apart from the decompositions, as in the tally).  ``text``: the console's line
+    and the report's caption, ``Proof coverage: 9 proved, 1 exact, 5 simulation, 0 sampled (of 15
+    requirements with a check; decompositions: 1 simulation)``; ``proved_text``: the overall line's
+    ``10 of 15 requirements proved or decided exactly``."""
+    entries = list((coverage or {}).values())
+    own = [e for e in entries if not e.get("decomposition")]
+    dec = [e for e in entries if e.get("decomposition")]
+    out = {"requirements": {k: sum(e.get("kind") == k for e in own) for k in PROOF_KINDS},
+           "decompositions": {k: sum(e.get("kind") == k for e in dec) for k in PROOF_KINDS},
+           "total": len(own)}
+    text = ", ".join(f"{out['requirements'][k]} {k}" for k in PROOF_KINDS)
+    more = ", ".join(f"{v} {k}" for k, v in out["decompositions"].items() if v)
+    more = f"; decompositions: {more}" if more else ""
+    out["text"] = f"Proof coverage: {text} (of {out['total']} requirements with a check{more})"
+    proved = out["requirements"]["proved"] + out["requirements"]["exact"]
+    out["proved_text"] = f"{proved} of {out['total']} requirements proved or decided exactly"
+    return out
 
 
 def certificate_note(o) -> str:
