@@ -39,6 +39,7 @@ from .record_view import (
     rig_view,
     summary_view,
     tally_view,
+    proof_view,
 )
 
 __all__ = ["render_html", "prepare", "as_record", "figure_keys_for", "pytest_node_id", "FIGURES", "figure_texts",
@@ -297,6 +298,7 @@ def _context(rec: dict, rendered_from: str | None) -> dict:
     return {
         "overall": overall, "overall_class": overall.replace(" ", "-"),
         "rig": rig_view(rec), "tally": tally_view(rec), "config_id": rec.get("configuration_id") or "—",
+        "proof": proof_view(rec),
         "dirty": bool(rec.get("dirty", True)), "baseline": baseline_view(rec.get("baseline")),
         "run_info": (RUN_INFO_START, RUN_INFO_END), "rendered_from": rendered_from,
         "requirements": views, "figures": [(k, number[k], texts[k][0], texts[k][1], figs[k], used_by[k])

@@ -13,7 +13,7 @@ from pathlib import Path
 
 __all__ = ["num", "anchor", "plain_text", "pytest_node_id", "figure_keys_for", "requirement_views", "tally_view",
            "configuration_view", "rig_view", "inputs_view", "method_text", "summary_view", "document_view",
-           "VERDICT_ORDER"]
+           "VERDICT_ORDER", "proof_view", "PROOF_LEGEND"]
 
 _TWO_PI = 2.0 * math.pi
 #: verdict order of the counts of a record written before its ``tally``
@@ -267,6 +267,25 @@ def tally_view(rec: dict) -> dict:
     keys = list(VERDICT_ORDER) + [k for k in c if k not in VERDICT_ORDER]
     return {"requirements": [(k, w.get(k, str(k).upper()), c.get(k, 0)) for k in keys], "decompositions": [],
             "text": ""}
+
+
+#: the meaning of each proof kind (the record's ``proof_coverage``), for the table's legend
+PROOF_LEGEND = (("proved", "certified over the continuous uncertainty box"),
+                ("exact", "parameter-free (one value of the rig): decided exactly, beyond rounding"),
+                ("simulation", "simulation evidence at the scope's samples, no proof"),
+                ("sampled", "sampled (and searched) only, for the reason given"))
+
+
+def proof_view(rec: dict) -> dict:
+    """The record's ``proof_coverage`` and ``proof_summary`` as ``{"rows": [(id, kind, reason,
+    decomposition)], "text", "proved_text", "legend"}``, in the record's order; a record written
+    before them has no rows and no text."""
+    cov = rec.get("proof_coverage") or {}
+    summ = rec.get("proof_summary") or {}
+    rows = [(str(rid), str(e.get("kind") or ""), str(e.get("reason") or ""), bool(e.get("decomposition")))
+            for rid, e in cov.items() if isinstance(e, dict)]
+    return {"rows": rows, "text": str(summ.get("text") or ""), "proved_text": str(summ.get("proved_text") or ""),
+            "legend": PROOF_LEGEND}
 
 
 _RUN_KEYS = ("started_at", "finished_at", "today", "command_line")
