@@ -226,8 +226,8 @@ def proof_kind(o, simulation: bool = False, certificates: bool = True) -> tuple:
     if o.verdict == "error" and not c:
         return "sampled", f"the check could not be evaluated: {o.error}"
     if not c:
-        return "sampled", ("certificates not computed in this run (--no-certify)" if not certificates
-                           else "no certificate attempted")
+        return "sampled", ("certificates not computed in this run (configuration.certificates is false)"
+                           if not certificates else "no certificate attempted")
     return "sampled", c.get("reason") or "the certificate was not proved"
 
 
