@@ -73,7 +73,9 @@ def _console(text: str) -> tuple[dict, str]:
         if m and m.group(1) in WORDS:
             words[m.group(2)] = m.group(1)
     overall = next(line for line in text.splitlines() if line.startswith("Overall: "))
-    return words, re.search(r"\) \(([^()]*)\); exit \d", overall).group(1)
+    # the tally, then (since the proof coverage) how many requirements are proved or decided exactly
+    return words, re.search(r"\) \(([^()]*)\); \d+ of \d+ requirements proved or decided exactly; exit \d",
+                            overall).group(1)
 
 
 def _report(html: str) -> tuple[dict, str, str]:
@@ -91,7 +93,8 @@ def _report(html: str) -> tuple[dict, str, str]:
 
     rebuilt = badges(own) + (f"; decompositions: {badges(dec)}" if dec else "")
     overall = re.search(r'<p class="overall[^>]*>(.*?)</p>', html).group(1)
-    assert overall.endswith(f"({text})")                     # the overall line gives the tally too
+    # the overall line gives the tally too, then how many requirements are proved or decided exactly
+    assert re.search(re.escape(f"({text})") + r"; \d+ of \d+ requirements proved or decided exactly$", overall)
     return words, text, rebuilt
 
 
@@ -295,7 +298,8 @@ def test_an_unstable_force_loop_fails_the_simulation_requirements_with_the_reaso
         line = next(x for x in proc.stdout.splitlines() if f" {e['id']} " in x)
         assert f"worst undefined ({wc['note']})" in line and not re.search(r"worst -?\d", line)
         assert junit[e["id"]].find("properties/property[@name='value']").get("value") == ""
-        row = re.search(rf'<a href="#req-{e["id"]}">{e["id"]}</a>.*?</tr>', html).group(0)
+        table = html[html.index('id="requirements"'):]           # the requirement table's row
+        row = re.search(rf'<a href="#req-{e["id"]}">{e["id"]}</a>.*?</tr>', table).group(0)
         assert '<td class="num">—</td>' in row and "v-fail" in row
     assert rec["overall"] == "not qualified"
     # the same for every check: an invalid worst sample has no value and no frequency, only its reason
