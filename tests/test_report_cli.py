@@ -189,7 +189,8 @@ def test_summary_names_the_requirement_set_and_the_method_column(runs):
     table = html[html.index('id="requirements"'):html.index('id="figures"')]
     assert "<th>Method</th>" in table
     for r in res["requirements"]:
-        word = "certified" if r["certified"] else "sampled"
+        exact = (r["certificate"] or {}).get("kind") == "exact"
+        word = ("decided exactly" if exact else "certified") if r["certified"] else "sampled"
         assert re.search(rf'#req-{r["id"]}">.*?<td class="method">{r["method"]}, {word}</td>', table), r["id"]
     # a record naming its requirement set (issue 19's field): name, count, fingerprint, partial,
     # the rig's declared set, synthetic evidence
@@ -202,7 +203,8 @@ def test_summary_names_the_requirement_set_and_the_method_column(runs):
     summary = page[page.index('id="summary"'):page.index('id="requirements"')]
     assert "Nam &amp; Hong 2002" in summary and "ab" * 32 in summary and "PARTIAL" in summary
     assert "shipped set: 16 requirements, fingerprint " + "cd" * 32 in summary and "3 of them" in summary
-    assert f"</strong> (partial: 3 of 16; synthetic evidence) ({res['tally']['text']})</p>" in summary
+    assert (f"</strong> (partial: 3 of 16; synthetic evidence) ({res['tally']['text']}); "
+            f"{res['proof_summary']['proved_text']}</p>") in summary
     assert "changed from it</strong>: DLS-FRQ-001" in summary and "DLS-MEA-001</strong> rest on" in summary
     complete = render_html(dict(res, requirement_set=dict(named["requirement_set"], partial=False)))
     assert "<strong>complete</strong>" in complete[complete.index('id="summary"'):complete.index('id="requirements"')]
