@@ -48,8 +48,9 @@ DEFAULT_TOLERANCE = 0.05
 MAX_NODES = 2_000_000
 #: Checks that can be certified: those whose declaration names a certifier (``register(certifier=)``).
 CERTIFIABLE = tuple(name for name, spec in all_checks().items() if spec.certifier)
-#: Parameter-free checks decided exactly (``exact``): one value of the rig, no box to cover.
-EXACT = exact.PROCEDURES
+#: Parameter-free checks decided exactly (``exact``): one value of the rig, no box to cover; their
+#: declaration names an exact procedure (``exact.METHOD``) as certifier.
+EXACT = tuple(name for name, spec in all_checks().items() if spec.certifier in exact.METHOD)
 #: A certificate's ``kind``: "box" (the worst value over the continuous box is proved to lie in
 #: [lower, upper]) or "exact" (a parameter-free value decided beyond rounding at its one point).
 KINDS = ("box", "exact")
@@ -77,6 +78,7 @@ _METHOD = {
                       "parameter cells x frequency segments + exact centre settling time in the shrunk band, "
                       "branch and bound; floating point with the rounding allowance of docs/certificates.md "
                       "(arb-certified roots, tested error analysis)"),
+    **exact.METHOD,
 }
 
 
@@ -106,8 +108,8 @@ class Certificate:
                 "kind": self.kind}
 
 
-def _refuse(method: str, reason: str, tol: float) -> Certificate:
-    return Certificate(False, method, tolerance=tol, reason=reason)
+def _refuse(method: str, reason: str, tol: float, kind: str = "box") -> Certificate:
+    return Certificate(False, method, tolerance=tol, reason=reason, kind=kind)
 
 
 #: Start of the reason of a certificate refused because something evaluated contradicts it.
@@ -300,14 +302,14 @@ def _exact(rig, spec, options, criterion, incumbent, points) -> Certificate:
     method = exact.METHOD[spec.name]
     if points is not None and points != 1:
         return _refuse(method, f"the scope evaluates {points} points: the check is parameter-free, decided "
-                               "exactly only on its one (nominal) point", exact.TOLERANCE)
+                               "exactly only on its one (nominal) point", exact.TOLERANCE, "exact")
     x = np.asarray(incumbent[1] if incumbent is not None else rig.nominal(), float).reshape(-1)
     try:
         lower, upper, _, note = exact.certify_exact(rig, spec, options, x)
     except NotCertifiable as exc:
-        return _refuse(method, str(exc), exact.TOLERANCE)
+        return _refuse(method, str(exc), exact.TOLERANCE, "exact")
     except Exception as exc:  # a proof that crashes proves nothing
-        return _refuse(method, f"certificate not computed: {type(exc).__name__}: {exc}", exact.TOLERANCE)
+        return _refuse(method, f"certificate not computed: {type(exc).__name__}: {exc}", exact.TOLERANCE, "exact")
     if not upper - lower <= exact.TOLERANCE:
         return Certificate(False, method, lower, upper, exact.TOLERANCE, 0, 0, None, None,
                            f"the exact interval [{lower:.12g}, {upper:.12g}] is wider than {exact.TOLERANCE:g}",

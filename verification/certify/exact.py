@@ -59,7 +59,8 @@ METHOD = {
         "tracking bisection are the check's definition, taken as computed (docs/certificates.md, "
         "\"Exact certificates\")"),
 }
-#: checks with an exact (parameter-free) certificate procedure
+#: the exact (parameter-free) certificate procedures, by certifier name (a check declares one with
+#: ``register(certifier=)``; ``certify.EXACT`` lists the checks that do)
 PROCEDURES = tuple(METHOD)
 
 
@@ -176,7 +177,7 @@ def certify_exact(rig, spec, options: dict, sample) -> tuple:
     ``NotCertifiable`` when the value is not decided."""
     opts = {k: o.default for k, o in spec.options.items()}
     opts.update(options or {})
-    if spec.name != "qft_nominal_design":
+    if spec.certifier != "qft_nominal_design":
         raise NotCertifiable(f"no exact procedure for the check {spec.name!r}")
     m = spec(rig, np.asarray(sample, float)[None, :], target="nominal_loop", options=opts)
     if not bool(m.valid[0]):

@@ -31,7 +31,8 @@ def _key(kind: str, w: float) -> str:
     return f"{kind}_margin_db_at_{w:g}_rad_s"
 
 
-@register("qft_nominal_design", unit="dB", targets=("nominal_loop",), kind="design", figures=("qft",), options={
+@register("qft_nominal_design", unit="dB", targets=("nominal_loop",), kind="design", figures=("qft",),
+          certifier="qft_nominal_design", options={
     "m_db": Option(float, qft.M_CIRCLE_DB, "M-circle level of the stability bounds, dB", domain=Domain(gt=0)),
     "tol_db": Option(float, 0.01, "template boundary convergence tolerance, dB", domain=Domain(gt=0)),
     "tol_deg": Option(float, 0.05, "template boundary convergence tolerance, deg", domain=Domain(gt=0)),
