@@ -51,8 +51,7 @@ CERTIFIABLE = tuple(name for name, spec in all_checks().items() if spec.certifie
 #: Parameter-free checks decided exactly (``exact``): one value of the rig, no box to cover; their
 #: declaration names an exact procedure (``exact.METHOD``) as certifier.
 EXACT = tuple(name for name, spec in all_checks().items() if spec.certifier in exact.METHOD)
-#: A certificate's ``kind``: "box" (the worst value over the continuous box is proved to lie in
-#: [lower, upper]) or "exact" (a parameter-free value decided beyond rounding at its one point).
+#: A certificate's ``kind``: "box" (the worst over the continuous box) or "exact" (parameter-free)
 KINDS = ("box", "exact")
 
 #: how floating point is covered: the error analysis of ``rounding`` (frequency domain) and of
@@ -233,11 +232,10 @@ def certify(rig, spec, *, target: str, options: dict | None = None, criterion=No
     An interval that straddles the limit is refined ``refine`` times with a 5x smaller tolerance;
     if it still straddles, the certificate's verdict is "fail" with that reason.
 
-    ``points``: how many points of the box the requirement's scope evaluates; a parameter-free check
-    (:data:`EXACT`) is decided exactly only on one point (``incumbent``'s sample, else the rig's
-    nominal), and refused otherwise (its requirement's value is then a worst case over samples)."""
+    ``points``: the scope's point count; a check of :data:`EXACT` is decided exactly on one point
+    only (``incumbent``'s sample, else the nominal; ``exact.certificate``), else refused."""
     if spec.name in EXACT:
-        return _exact(rig, spec, options, criterion, incumbent, points)
+        return exact.certificate(rig, spec, options, criterion, incumbent, points)
     timed = spec.name in timedomain.METRICS
     if tolerance is None and not timed:
         tolerance = DEFAULT_TOLERANCE
@@ -295,30 +293,6 @@ def _certify(rig, spec, *, target, options, criterion, tolerance, max_nodes, inc
     except Exception as exc:  # a proof that crashes proves nothing: say so, keep the qualification going
         return _refuse(method, f"certificate not computed: {type(exc).__name__}: {exc}",
                        _tol_shown(name, tolerance))
-
-
-def _exact(rig, spec, options, criterion, incumbent, points) -> Certificate:
-    """The exact certificate of a parameter-free check at its one point (``exact``); never raises."""
-    method = exact.METHOD[spec.name]
-    if points is not None and points != 1:
-        return _refuse(method, f"the scope evaluates {points} points: the check is parameter-free, decided "
-                               "exactly only on its one (nominal) point", exact.TOLERANCE, "exact")
-    x = np.asarray(incumbent[1] if incumbent is not None else rig.nominal(), float).reshape(-1)
-    try:
-        lower, upper, _, note = exact.certify_exact(rig, spec, options, x)
-    except NotCertifiable as exc:
-        return _refuse(method, str(exc), exact.TOLERANCE, "exact")
-    except Exception as exc:  # a proof that crashes proves nothing
-        return _refuse(method, f"certificate not computed: {type(exc).__name__}: {exc}", exact.TOLERANCE, "exact")
-    if not upper - lower <= exact.TOLERANCE:
-        return Certificate(False, method, lower, upper, exact.TOLERANCE, 0, 0, None, None,
-                           f"the exact interval [{lower:.12g}, {upper:.12g}] is wider than {exact.TOLERANCE:g}",
-                           tuple(float(v) for v in x), kind="exact")
-    sense = criterion.sense if criterion is not None else "min"
-    verdict, why = _decide(lower, upper, criterion, sense)
-    return Certificate(True, method, lower, upper, exact.TOLERANCE, 0, 0, None, verdict, why + note,
-                       tuple(float(v) for v in x),
-                       box_cells(rig.box)[:0], kind="exact")
 
 
 def _tol_shown(name, tolerance):

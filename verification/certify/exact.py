@@ -43,7 +43,7 @@ import numpy as np
 
 from dlsq.verification.certify.structure import NotCertifiable
 
-__all__ = ["PROCEDURES", "METHOD", "PREC", "TOLERANCE", "certify_exact", "qft_margin_ball"]
+__all__ = ["PROCEDURES", "METHOD", "PREC", "TOLERANCE", "certificate", "certify_exact", "qft_margin_ball"]
 
 #: arb working precision (bits): ~60 significant digits
 PREC = 200
@@ -191,3 +191,30 @@ def certify_exact(rig, spec, options: dict, sample) -> tuple:
     lower, upper = min(lo, v), max(hi, v)
     note = f"; {PREC}-bit arb ball [{lo:.12g}, {hi:.12g}] dB ({kind} bound at {at:g} rad/s)"
     return lower, upper, v, note
+
+
+def certificate(rig, spec, options, criterion, incumbent, points):
+    """The ``certify.Certificate`` (kind "exact") of a parameter-free check at its one point, or its
+    refusal: ``certify.certify`` for the checks of ``certify.EXACT``; never raises."""
+    from dlsq.verification.certify import Certificate, _decide, _refuse   # (the package imports this module)
+
+    method = METHOD[spec.certifier]
+    if points is not None and points != 1:
+        return _refuse(method, f"the scope evaluates {points} points: the check is parameter-free, decided "
+                               "exactly only on its one (nominal) point", TOLERANCE, "exact")
+    x = np.asarray(incumbent[1] if incumbent is not None else rig.nominal(), float).reshape(-1)
+    try:
+        lower, upper, _, note = certify_exact(rig, spec, options, x)
+    except NotCertifiable as exc:
+        return _refuse(method, str(exc), TOLERANCE, "exact")
+    except Exception as exc:  # a proof that crashes proves nothing
+        return _refuse(method, f"certificate not computed: {type(exc).__name__}: {exc}", TOLERANCE, "exact")
+    if not upper - lower <= TOLERANCE:
+        return Certificate(False, method, lower, upper, TOLERANCE, 0, 0, None, None,
+                           f"the exact interval [{lower:.12g}, {upper:.12g}] is wider than {TOLERANCE:g}",
+                           tuple(float(v) for v in x), kind="exact")
+    sense = criterion.sense if criterion is not None else "min"
+    verdict, why = _decide(lower, upper, criterion, sense)
+    return Certificate(True, method, lower, upper, TOLERANCE, 0, 0, None, verdict, why + note,
+                       tuple(float(v) for v in x),
+                       np.zeros((0, 3, 2)), kind="exact")
