@@ -92,6 +92,13 @@ def test_the_console_line_the_overall_line_and_the_report_agree_with_the_record(
     table = table[:table.index("</table>")]
     rows = re.findall(r'<tr class="proof-(\w+)"><td><a href="#[^"]+">([^<]+)</a>', table)
     assert rows == [(e["kind"], rid) for rid, e in cov.items()]
+    # the exact requirement reads "decided exactly", never "worst value over the continuous box"
+    reqs = html[html.index('id="requirements"'):html.index('id="figures"')]
+    assert re.search(r'#req-DLS-QFT-001">.*?<td class="method">analysis, decided exactly</td>', reqs)
+    detail = html[html.index('id="req-DLS-QFT-001"'):]
+    row = detail[detail.index("<th>Certificate</th>"):]
+    row = row[:row.index("</tr>")]
+    assert "<strong>decided exactly</strong>: a parameter-free value" in row and "continuous box in" not in row
 
 
 # --------------------------------------------------------------------------- the exact certificate

@@ -128,7 +128,9 @@ def qft_margin_ball(rig, options: dict, sample) -> tuple:
             g_lo, g_hi = _ball_bounds(g)
             margins = []                                          # (lower, upper) per bound at w
             if any(np.isclose(w, wb) for wb in BOUND_FREQUENCIES_RAD_S):
-                b = float(tracking_bound(rig, w, [ph_f], template=tpl)[0])
+                # the check's own bound at its phase (``nichols_margins``), else the same call
+                b = fl.tracking_bound_db.get(tpl.omega_rad_s)
+                b = float(tracking_bound(rig, w, [ph_f], template=tpl)[0] if b is None else b)
                 margins.append((g_lo - arb(b), g_hi - arb(b)))
             nph, nmg = float(tpl.nominal[0]), float(tpl.nominal[1])
             band_lo = band_hi = None                              # ball ends of min lo_i, max hi_i
