@@ -134,9 +134,10 @@ class Outcome:
     duration_s: float = 0.0
     fingerprint: str = ""           # SHA-256 of the requirement's normalised content (verification.identity)
     # verification.certify: {method, lower, upper, tolerance, cells, nodes, band_rad_s, verdict,
-    #  reason, worst_sample} or None (not attempted); certified: the interval is proved and within
-    #  its tolerance.  The partition (cells as (K_qi lo, hi, w_n lo, hi, zeta lo, hi), internal
-    #  units) is written to results.json as ``certificate_partition`` (the report draws it).
+    #  reason, worst_sample, kind ("box" | "exact")} or None (not attempted); certified: the
+    #  interval is proved and within its tolerance.  The partition (cells as (K_qi lo, hi, w_n lo,
+    #  hi, zeta lo, hi), internal units) is written to results.json as ``certificate_partition``
+    #  (the report draws it).
     certificate: dict | None = None
     certified: bool = False
     certificate_partition: tuple = field(default=(), repr=False, compare=False)
