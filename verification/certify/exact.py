@@ -80,10 +80,11 @@ def _ball_bounds(x) -> tuple:
 
 def _down(x) -> float:
     """A float <= the exact arb point x."""
-    return float(np.nextafter(float(x), -np.inf))      # float() rounds to nearest: one step down is below
+    return float(np.nextafter(float(x), -np.inf))      # float() is within one ulp: one step down is below
 
 
 def _up(x) -> float:
+    """A float >= the exact arb point x."""
     return float(np.nextafter(float(x), np.inf))
 
 
