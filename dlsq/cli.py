@@ -29,7 +29,8 @@ from pathlib import Path
 import dlsq
 from dlsq.models.errors import InputError, Issue
 
-from dlsq.verification.requirements.model import MAX_RANDOM_SAMPLES
+from dlsq.arg_types import MAX_SAMPLES, nonnegative_float as _nonnegative_float, nonnegative_int as _nonnegative_int
+from dlsq.arg_types import positive_int as _positive_int, sample_count as _sample_count
 from dlsq.verification.record.summary import overall_line, summary_line, tally
 
 from dlsq.check_cli import cmd_check, cmd_list, print_warnings, requirements_dir
@@ -39,48 +40,6 @@ __all__ = ["main", "build_parser", "DEFAULT_OUT", "DEFAULT_RIG", "MAX_SAMPLES"]
 DEFAULT_RIG = "nam-hong-2002"
 DEFAULT_OUT = "build/qualification"
 DEFAULT_SWEEP_OUT = "build/sweep"
-#: Upper limit of ``--samples`` (the requirement schema's limit on ``scope.random`` too): the
-#: evaluation is chunked (bounded memory), so the limit bounds the run time (about 4 minutes per
-#: analysis requirement at 10^6 samples on one core).
-MAX_SAMPLES = MAX_RANDOM_SAMPLES
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if v <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return v
-
-
-def _sample_count(text: str) -> int:
-    v = _positive_int(text)
-    if v > MAX_SAMPLES:
-        raise argparse.ArgumentTypeError(f"at most {MAX_SAMPLES} samples per requirement, got {text!r} "
-                                         "(the evaluation time grows linearly with the count)")
-    return v
-
-
-def _nonnegative_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return v
-
-
-def _nonnegative_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
-    if not v >= 0 or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
-    return v
 
 
 def _rig_source(args) -> str:

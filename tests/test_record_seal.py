@@ -359,3 +359,17 @@ def test_a_resealed_record_whose_shown_words_lie_is_refused(sealed, tmp_path, ca
     err = capsys.readouterr().err
     assert "DLS-FRQ-006: inconsistent record: word 'PASS', but verdict 'fail' is shown as 'FAIL'" in err
     assert "verdict_word 'PASS'" in err and "tally '15 PASS; decompositions: 1 PASS'" in err
+
+
+def _forged_proof(doc):
+    """The proof coverage says a simulation requirement is proved over the box."""
+    doc["proof_coverage"]["DLS-SIM-002"].update(kind="proved", reason="certified over the box")
+
+
+def test_a_resealed_record_that_claims_a_proof_it_lacks_is_refused(sealed, tmp_path, capsys):
+    out, _ = sealed
+    forged = edit_record(out, tmp_path / "forged", _forged_proof, reseal_it=True)
+    capsys.readouterr()
+    assert _three(forged, tmp_path) == {"report": 2, "export": 2, "diff": 2, "wrote": []}
+    err = capsys.readouterr().err
+    assert "DLS-SIM-002: inconsistent record: proof coverage 'proved', but" in err and "'simulation'" in err

@@ -7,7 +7,8 @@ It re-applies the engine's rules (``verification.engine``) to the recorded evide
 
 - the top level: ``overall``, ``exit_code``, ``counts`` and the ``tally`` follow from the verdicts,
   and so do the words the views show (each requirement's ``word``, the traceability rows'
-  ``verdict_word``);
+  ``verdict_word``) and the ``proof_coverage`` / ``proof_summary`` (proved or exact only where a
+  certificate of that kind is certified);
 - ``error``: the record says what went wrong (``error``);
 - a decomposition: its verdict is the worst of its children's (error > fail > waived > pass; no
   children: error; a waived child makes a waived parent), each child a requirement of the record
@@ -220,6 +221,49 @@ def inconsistencies(doc: dict) -> list[tuple[str, str, str]]:
         found += _word_issues(doc, reqs)
     except (KeyError, TypeError, ValueError, AttributeError) as exc:   # a field of an unexpected shape
         found.append(("tally", "", f"words or tally of unexpected shape ({type(exc).__name__}: {exc})"))
+    try:
+        found += _proof_issues(doc, reqs)
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        found.append(("proof_coverage", "", f"proof coverage of unexpected shape ({type(exc).__name__}: {exc})"))
+    return found
+
+
+def _proof_issues(doc: dict, reqs: list) -> list[tuple[str, str, str]]:
+    """``proof_coverage`` and ``proof_summary`` re-derived from the requirements' own entries
+    (``summary.proof_coverage``, ``summary.proof_summary``): *proved* or *exact* only where the
+    certificate is certified (of that kind), a decomposition's kind from its children's.  A
+    requirement is taken as a simulation requirement when its method is ``simulation`` or the record
+    says so of an uncertified one (both are unproved)."""
+    from types import SimpleNamespace
+
+    from dlsq.verification.record.summary import proof_coverage, proof_summary
+
+    coverage = doc.get("proof_coverage")
+    if coverage is None:
+        return []
+    entries = [r for r in reqs if isinstance(r.get("id"), str) and r.get("verdict") in _RANK]
+    outcomes = [SimpleNamespace(requirement_id=r["id"], check=r.get("check"), verdict=r["verdict"],
+                                certified=bool(r.get("certified")), certificate=r.get("certificate"),
+                                criterion=r.get("criterion"), error=r.get("error"),
+                                samples_evaluated=r.get("samples_evaluated")) for r in entries]
+    children = {r["id"]: [c["id"] for c in entries if r["id"] in (c.get("derived_from") or ())]
+                for r in entries if r.get("check") == "decomposition"}
+    simulation = {r["id"] for r in entries if r.get("method") == "simulation"
+                  or (not r.get("certified") and (coverage.get(r["id"]) or {}).get("kind") == "simulation")}
+    certificates = bool((doc.get("configuration") or {}).get("certificates", True))
+    actual = proof_coverage(outcomes, children, simulation, certificates)
+    found = []
+    for rid, entry in actual.items():
+        got = coverage.get(rid)
+        if got != entry:
+            shown = got.get("kind") if isinstance(got, dict) else got
+            found.append((f"proof_coverage.{rid}", rid, f"proof coverage {shown!r}, but the requirement's "
+                          f"certificate and children make it {entry['kind']!r}"))
+    for rid in set(coverage) - set(actual):
+        found.append((f"proof_coverage.{rid}", str(rid), "proof coverage of a requirement the record does not hold"))
+    if "proof_summary" in doc and doc["proof_summary"] != proof_summary(actual):
+        found.append(("proof_summary", "", f"proof summary {(doc['proof_summary'] or {}).get('text')!r}, but the "
+                      f"coverage counts {proof_summary(actual)['text']!r}"))
     return found
 
 
