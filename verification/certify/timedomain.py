@@ -71,8 +71,9 @@ __all__ = ["METRICS", "StepResult", "certify_step", "tail_integral", "cell_error
 METRICS = {"overshoot": "reference", "settling_time": "band_percent"}
 #: default width of the overshoot certificate (percentage points)
 DEFAULT_TOLERANCE = 0.1
-#: settling time: the certificate's width goal relative to the attained worst value
-SETTLING_RTOL = 0.5
+#: settling time: the certificate's width goal relative to the attained worst value (upper <= 1.1 x
+#: an attained value, hence <= 1.1 x the true worst)
+SETTLING_RTOL = 0.1
 #: node budget (cells x frequency segments) of one time-domain certificate: a cap on the cost, not
 #: part of the proof (the lead-compensated rig with the paper box widened 1.5x needs ~20.1 million
 #: nodes, ~18 s, for its overshoot: tests/test_certify_interior.py)
@@ -95,14 +96,12 @@ class StepResult:
     note: str = ""
 
 
-def _band_levels(b: float) -> np.ndarray:
-    """Shrunk settling bands the kernel is asked for (a band is rounded DOWN to one of them)."""
-    lv = np.concatenate([b * np.arange(1, 64) / 64.0, b * (1.0 - 2.0 ** -np.arange(7, 31))])
-    return np.unique(lv)
-
-
-#: where the shifted line lies between the proved abscissa and 0: settling time, overshoot curve bound
-SETTLING_FRACTIONS = (0.5, 0.4, 0.6, 0.3, 0.7, 0.2)
+#: where the shifted line lies between the proved abscissa and 0: settling time, overshoot curve bound.
+#: The settling bound uses exp(sigma t*) E_sigma at t* ~ the worst settling time: a line nearer the
+#: abscissa decays faster and its E_sigma grows (the cover comes closer to -1); 0.8 is the cheapest of
+#: 0.4-0.95 on the default box at the 10 % goal (3,632 cells against 9,132 at 0.5).  Any fraction in
+#: (0, 1) is sound: it only chooses which proved bound is computed.
+SETTLING_FRACTIONS = (0.8, 0.7, 0.85, 0.6, 0.9, 0.5, 0.4, 0.3, 0.2)
 CURVE_FRACTIONS = (0.85, 0.8, 0.9, 0.75, 0.7, 0.6)
 #: the whole-curve overshoot bound is used only while the best attained overshoot is at most this many
 #: tolerances: above, the plain bound needs E_cell/|T(0)| <= (best + tol)/100 only, which it reaches
@@ -165,7 +164,8 @@ def certify_step(rig, st, spec, name: str, options: dict, *, tol: float | None, 
     best, best_x = -np.inf, None
     if incumbent is not None and incumbent[0] is not None and np.isfinite(incumbent[0]):
         best, best_x = float(incumbent[0]), np.asarray(incumbent[1], float)
-    levels = _band_levels(bfrac) if name == "settling_time" else None
+    if name == "settling_time":
+        best, best_x = _vertex_seed(rig, spec, opts, box, best, best_x)
     bound_done = -np.inf
     leaves, total, complete = [], 0, True
     tol_used = tol_os if name == "overshoot" else np.nan
@@ -178,8 +178,10 @@ def certify_step(rig, st, spec, name: str, options: dict, *, tol: float | None, 
         if name == "settling_time":
             def goal(v, best=best):
                 b = max(best, float(np.max(v)))
-                return b * (1.0 + SETTLING_RTOL) if tol is None else b + float(tol)
-        val, ub = _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, levels, sigma, goal)
+                # the same expression as the finality test below (best + tol_used), so a cell whose
+                # bound is the goal is final at the same floating-point value
+                return b + SETTLING_RTOL * b if tol is None else b + float(tol)
+        val, ub = _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, sigma, goal)
         best_now = max(best, float(np.max(val)))
         if curve and sig_os < 0 and best_now <= CURVE_BELOW * tol_used:
             # cells the plain bound leaves open and whose centre does not overshoot (by more than
@@ -218,6 +220,21 @@ def certify_step(rig, st, spec, name: str, options: dict, *, tol: float | None, 
     return StepResult(best, bound_done, complete, len(part), total, best_x, part, (0.0, np.inf), tol_used, note)
 
 
+def _vertex_seed(rig, spec, opts, box, best, best_x):
+    """The best of (best, the settling time at the box's 8 vertices): attained values, so a valid lower
+    end.  The worst settling time of a box is often at a vertex (the default box: Kq-/wn+/zeta-, where
+    the response grazes the band); the cell centres reach a vertex only in the limit, and with the 10 %
+    goal a lower end short of the true worst by more than 10 % keeps cells open that could close."""
+    lo, hi = box.low_array, box.high_array
+    v = np.array([[(lo, hi)[(i >> k) & 1][k] for k in range(3)] for i in range(8)], float)
+    m = spec(rig, v, target="closed_loop", options=opts)
+    vals = np.where(m.valid, np.asarray(m.values, float), -np.inf)
+    k = int(np.argmax(vals))
+    if np.isfinite(vals[k]) and vals[k] > best:
+        return float(vals[k]), v[k]
+    return best, best_x
+
+
 def _line(st, rig, g0, kmax_box, sigma, tail_allow):
     """(segment constants, tail integral) of the frequency cover on the line Re s = sigma."""
     box = rig.box
@@ -234,16 +251,20 @@ def _line(st, rig, g0, kmax_box, sigma, tail_allow):
     return _segment_constants(st, w1, w2, g0, sigma, allowances(st, rig, sigma)), tail
 
 
-def _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, levels, sigma=0.0, goal=None):
+def _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, sigma=0.0, goal=None):
     """(attained value at each centre, upper bound over each cell).
 
     Settling time: |e(t)| <= exp(sigma t) E_cell (E_cell on the line Re s = sigma), decreasing in t.
-    With t0 = t_s,c(b) and t1 = t_s,c(b - exp(sigma t0) E_cell / min |T_p(0)|) >= t0: for t > t1,
-    |y_c - T_c(0)| <= (b - delta(t0)) |T_c(0)| and |e(t)| <= delta(t1) |T_p(0)| <= delta(t0) |T_p(0)|,
-    so |y_p - T_p(0)| <= b |T_p(0)|: t_s,p <= t1 (the band is rounded down to a kernel level,
-    which only makes t1 later).  The same argument with any t* instead of t0: if
-    t_s,c(b - exp(sigma t*) E_cell / min |T_p(0)|) <= t*, then t_s,p <= t*; it is tried with t* = the
-    round's goal (the width the certificate aims at) for the cells whose t1 exceeds it."""
+    For any t* >= 0 let delta = exp(sigma t*) E_cell / min |T_p(0)| and tau = t_s,c(b - delta), the
+    centre's settling time in the shrunk band.  For t > max(t*, tau): |y_c - T_c(0)| <= (b - delta)
+    |T_c(0)| and |e(t)| <= exp(sigma t*) E_cell <= delta |T_p(0)|, so with y_p = k y_c + e and
+    T_p(0) = k T_c(0) (k > 0): |y_p - T_p(0)| <= (b - delta) |T_p(0)| + delta |T_p(0)| = b |T_p(0)|.
+    Hence t_s,p <= max(t*, tau) for EVERY t*: one kernel call per cell, with t* = the round's goal
+    (the width the certificate aims at: 1.1 x the best attained value), gives the cell's bound; where
+    tau > t* the bound is tau, at most t_s,c(b - exp(sigma t_s,c(b)) E_cell/min|T_p(0)|) (the bound
+    with t* = t_s,c(b), a narrower band).  The kernel is asked for the shrunk band lowered by a
+    relative 1e-12, far above the rounding of the few operations behind it (a narrower band only makes
+    tau later)."""
     m = spec(rig, c, target="closed_loop", options=opts)
     if not np.all(m.valid):
         i = int(np.flatnonzero(~m.valid)[0])
@@ -262,30 +283,30 @@ def _centre_bounds(rig, spec, name, opts, c, e_cell, t0min, kmin, kmax, levels, 
         ub = ub + KERNEL_SLACK_PP
         return val, np.where(np.isfinite(ub), ub, np.inf)
     b = float(opts["band_percent"]) / 100.0
-    # t0 from the kernel, lowered by its rounding (a later t0 would claim more decay than proved)
-    ub = _shrunk_settling(rig, spec, opts, c, b, rel, sigma, np.maximum(val * (1.0 - 1e-9) - 1e-12, 0.0), levels)
-    if goal is not None:
-        g = goal(val)
-        try_g = ~(ub <= g)
-        if try_g.any():
-            idx = np.flatnonzero(try_g)
-            t_g = _shrunk_settling(rig, spec, opts, c[idx], b, rel[idx], sigma, np.full(idx.size, g), levels)
-            ub[idx] = np.where(t_g <= g, g, ub[idx])
-    return val, ub
+    # t* = the goal; without one, the centre's own settling time lowered by its rounding (a later t*
+    # would claim more decay than proved: t* enters only through exp(sigma t*), and max(t*, tau) is
+    # rounded up below)
+    t_star = np.full(len(c), float(goal(val))) if goal is not None else np.maximum(val * (1.0 - 1e-9) - 1e-12, 0.0)
+    tau = _shrunk_settling(rig, spec, opts, c, b, rel, sigma, t_star)
+    return val, np.maximum(tau, t_star)
 
 
-def _shrunk_settling(rig, spec, opts, c, b, rel, sigma, t_from, levels):
-    """t_s,c(b - exp(sigma t_from) E/min|T_p(0)|) per cell (band rounded down to a level; inf where
-    the shrunk band vanishes), widened for the kernel's rounding."""
+def _shrunk_settling(rig, spec, opts, c, b, rel, sigma, t_from):
+    """t_s,c(b - exp(sigma t_from) E/min|T_p(0)|) per cell (inf where the shrunk band vanishes),
+    widened for the kernel's rounding.
+
+    The band is used as computed, lowered by a relative 1e-12: b - x and the products around it are
+    a few correctly rounded operations (relative error ~1e-16 of b each), and the exponential is
+    within a few ulps, inside the 1e-12 of ``_up`` on x.  (It was rounded down to one of ~90 fixed
+    levels before, which lost up to half of the margin E/|T(0)| the cell is allowed near the band.)"""
     with np.errstate(over="ignore", invalid="ignore"):
         shrunk = b - _up(rel * np.exp(sigma * t_from))
     ub = np.full(len(c), np.inf)
-    idx = np.searchsorted(levels, shrunk, side="right") - 1      # largest level <= shrunk band
-    sel = np.flatnonzero(np.isfinite(shrunk) & (shrunk > 0) & (idx >= 0))
+    sel = np.flatnonzero(np.isfinite(shrunk) & (shrunk > 0))
     if sel.size:
-        # one call, one band per cell (never above its level; the band is a per-loop option, each
-        # value checked against its domain)
-        o = dict(opts, band_percent=100.0 * levels[idx[sel]] * (1.0 - 1e-12))
+        # one call, one band per cell (never above the shrunk band; the band is a per-loop option,
+        # each value checked against its domain)
+        o = dict(opts, band_percent=100.0 * shrunk[sel] * (1.0 - 1e-12))
         mm = spec(rig, c[sel], target="closed_loop", options=o)
         v = np.where(mm.valid, np.asarray(mm.values, float), np.inf)
         ub[sel] = v * (1.0 + 1e-9) + 1e-12
