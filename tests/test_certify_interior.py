@@ -16,7 +16,7 @@ Boxes (all proved stable; see the ids):
 * the paper box widened 1.5x and 2x about its centre in every valve parameter;
 * the lead-compensated rig, same 1.5x box.
 Asserted: certified: true, lower <= reference <= upper, width <= 0.1 pp; settling time: the certified
-upper bound >= the reference worst settling time and <= 1.5x it.
+upper bound >= the reference worst settling time and <= 1.10x it (``timedomain.SETTLING_RTOL``).
 Refusals on widened boxes (a spent budget, a box not proved stable) are recorded as refusals by the
 engine: certified false, no certificate verdict, never a certified pass.
 """
@@ -171,7 +171,7 @@ def test_settling_time_certificate_bounds_the_independent_worst(case):
     ref, _ = worst(rig, settling_ref)
     cert = certify(rig, get_check("settling_time"), target="closed_loop", options=SETTLING)
     assert cert.certified, cert.reason
-    assert ref <= cert.upper <= 1.5 * ref, (ref, cert.lower, cert.upper)
+    assert ref <= cert.upper <= 1.10 * ref, (ref, cert.lower, cert.upper)
     assert cert.lower <= ref * (1 + 1e-6)
 
 

@@ -7,7 +7,7 @@
 * The certificates: the worst overshoot / settling time of a dense grid over the box (the
   registered check, i.e. the exact kernel, at every grid point) polished by scipy's bounded
   Nelder-Mead from the grid's best points must lie in [lower, upper]; width <= 0.1 pp (overshoot),
-  upper <= 1.5 x the reference (settling time).
+  upper <= 1.10 x the reference (settling time).
 * Refusals: a box not proved stable, a spent budget, a sampled value above the proved upper end.
 """
 from __future__ import annotations
@@ -183,14 +183,14 @@ def test_overshoot_certificate_brackets_dense_grid_plus_polish(box):
     assert "step-response difference" in cert.method and "rounding allowance" in cert.method
 
 
-def test_settling_time_certificate_bounds_the_worst_within_1_5x(box):
+def test_settling_time_certificate_bounds_the_worst_within_10_percent(box):
     # on the lead rig with omega_n 20-75 Hz the worst settling time lies inside the K_qi range
     rig = box
     cert = certify(rig, get_check("settling_time"), target="closed_loop", options=SETTLING)
     assert cert.certified, cert.reason
     ref = _reference(rig, "settling_time", SETTLING)
     assert ref <= cert.upper
-    assert cert.upper <= 1.5 * ref
+    assert cert.upper <= 1.10 * ref
     assert cert.lower <= ref + 1e-9
 
 
