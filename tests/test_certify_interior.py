@@ -171,7 +171,9 @@ def test_settling_time_certificate_bounds_the_independent_worst(case):
     ref, _ = worst(rig, settling_ref)
     cert = certify(rig, get_check("settling_time"), target="closed_loop", options=SETTLING)
     assert cert.certified, cert.reason
-    assert ref <= cert.upper <= 1.10 * ref, (ref, cert.lower, cert.upper)
+    # 1e-9 s: the kernel's and the reference's root finders agree to ~1e-16 s; the upper end is the
+    # goal 1.1 x an attained value, so it may sit that close to 1.1 x the reference
+    assert ref <= cert.upper <= 1.10 * ref + 1e-9, (ref, cert.lower, cert.upper)
     assert cert.lower <= ref * (1 + 1e-6)
 
 

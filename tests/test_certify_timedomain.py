@@ -190,7 +190,7 @@ def test_settling_time_certificate_bounds_the_worst_within_10_percent(box):
     assert cert.certified, cert.reason
     ref = _reference(rig, "settling_time", SETTLING)
     assert ref <= cert.upper
-    assert cert.upper <= 1.10 * ref
+    assert cert.upper <= 1.10 * ref + 1e-9          # the root finders agree to ~1e-16 s
     assert cert.lower <= ref + 1e-9
 
 

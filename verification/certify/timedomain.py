@@ -36,7 +36,10 @@ Consequences (s = sign T(0), constant over the box):
   100 max(0, sup_t [k s (y_c(t) - T_c(0)) + min(E_0, exp(sigma t) E_sigma)]) / min |T_p(0)|
   (:func:`curve_overshoot_bound`), which tends to 0 with the cell where the plain one cannot;
 * settling time: |y_p - T_p(0)| > b |T_p(0)| implies |y_c - T_c(0)| > (b - E_cell/|T_p(0)|) |T_c(0)|,
-  hence t_s,p <= t_s,c(b - E_cell / min_cell |T_p(0)|), the centre's settling time in a SHRUNK band.
+  hence t_s,p <= t_s,c(b - E_cell / min_cell |T_p(0)|), the centre's settling time in a SHRUNK band;
+  on a line Re s = sigma < 0, |e(t)| <= exp(sigma t) E_cell and t_s,p <= max(t*, t_s,c(b - exp(sigma t*)
+  E_cell / min |T_p(0)|)) for every t* >= 0 (``_centre_bounds``; t* = the goal, 1.1 x the best
+  attained value).
 
 The centre values come from the registered check itself (the exact kernel ``verification.metrics``),
 so the certificate and the requirement share one definition.  Branch and bound on the cells (all
@@ -99,8 +102,8 @@ class StepResult:
 #: where the shifted line lies between the proved abscissa and 0: settling time, overshoot curve bound.
 #: The settling bound uses exp(sigma t*) E_sigma at t* ~ the worst settling time: a line nearer the
 #: abscissa decays faster and its E_sigma grows (the cover comes closer to -1); 0.8 is the cheapest of
-#: 0.4-0.95 on the default box at the 10 % goal (3,632 cells against 9,132 at 0.5).  Any fraction in
-#: (0, 1) is sound: it only chooses which proved bound is computed.
+#: 0.5-0.95 on the default box at the 10 % goal (3,315 cells; 8,192 at 0.5, 10,122 at 0.95).  Any
+#: fraction in (0, 1) is sound: it only chooses which proved bound is computed.
 SETTLING_FRACTIONS = (0.8, 0.7, 0.85, 0.6, 0.9, 0.5, 0.4, 0.3, 0.2)
 CURVE_FRACTIONS = (0.85, 0.8, 0.9, 0.75, 0.7, 0.6)
 #: the whole-curve overshoot bound is used only while the best attained overshoot is at most this many
