@@ -11,19 +11,31 @@ paper box, where the response only grazes the band (the sag peaks 3.4e-6 |T(0)| 
 t = 0.0315 s: the settling time there is 0.0317 s, at a neighbouring point 0.018 s); the quarter of the
 paper box that holds that vertex and the opposite quarter.
 
+The cell bound itself (``timedomain._centre_bounds``: t_s,p <= max(t*, t_s,c(b - exp(sigma t*)
+E_cell/min|T_p(0)|)) for every t*): on cells at the grazing vertex (2 %, 5 % and 10 % of each valve
+range) and a random cell, for t* below, at and above the worst settling time, the reference settling
+time of the cell's 8 corners and 4 random members never exceeds the cell's bound.
+
 Asserted (stated tolerances): certified; lower = the reference at the worst sample to 1e-9 s;
 lower <= W <= upper <= 1.10 W, W = max(the grid-and-polish worst, the reference at the worst
 sample) (1e-9 s of slack on each side for the two root finders).
 """
 from __future__ import annotations
 
+import itertools
+
+import numpy as np
 import pytest
 
 from dlsq import models
 from dlsq.verification.catalog import get_check
 from dlsq.verification.certify import certify, timedomain
 
+from dlsq.verification.certify.stability import spectral_abscissa
+from dlsq.verification.certify.structure import loop_structure
+
 from test_certify_interior import _modal, settling_ref, worst
+from test_certify_timedomain import _setup
 
 SETTLING = {"band_percent": 2.0}
 
@@ -62,3 +74,39 @@ def test_settling_certificate_within_ten_percent_of_the_independent_worst(rig):
     assert cert.lower <= w + 1e-9
     assert w <= cert.upper + 1e-9
     assert cert.upper <= 1.10 * w + 1e-9
+
+
+def test_cell_bound_dominates_the_reference_at_every_member_for_any_t_star():
+    rig = models.load_rig()
+    spec = get_check("settling_time")
+    st = loop_structure(rig)
+    sigma = timedomain.settling_line(st, spectral_abscissa(st, rig, tol=0.05, max_nodes=300_000).upper)
+    assert sigma < 0
+    _, g0, tail, segs, _ = _setup(rig, sigma)
+    _, f0 = timedomain._fixed(st)
+    rng = np.random.default_rng(33)
+    cells = []
+    for w in (0.02, 0.05, 0.1):                       # at the vertex Kq-/wn+/zeta- (unit cube (0, 1, 0))
+        cells.append((np.array([0.0, 1.0 - w, 0.0]), np.array([w, 1.0, w])))
+    u = rng.uniform(0.0, 0.9, 3)
+    cells.append((u, u + 0.1))
+    tight = False
+    for ulo, uhi in cells:
+        lo, hi = rig.box.from_unit_cube(ulo[None])[0], rig.box.from_unit_cube(uhi[None])[0]
+        cell = np.stack([lo, hi], axis=1)[None]
+        e_cell, _, (_, _, _, kmin, kmax, c) = timedomain.cell_error_bounds(st, cell, segs, g0, tail)
+        t0min = np.minimum(np.abs(timedomain._t0(cell[:, 0, 0], g0, f0)),
+                           np.abs(timedomain._t0(cell[:, 0, 1], g0, f0))) * (1.0 - timedomain.CELL_SLACK)
+        members = [np.array(p) for p in itertools.product(*cell[0])] + \
+            [lo + rng.random(3) * (hi - lo) for _ in range(4)]
+        ts = [settling_ref(_modal(rig, p)) for p in members]
+        for t_star in (0.0, 0.02, 0.0349, 0.05):
+            _, ub = timedomain._centre_bounds(rig, spec, "settling_time", SETTLING, c, e_cell, t0min, kmin, kmax,
+                                              sigma, goal=lambda v, t=t_star: t)
+            assert ub[0] >= t_star
+            assert max(ts) <= ub[0], (ulo, t_star, max(ts), ub[0])
+            if ulo[1] == 0.98 and t_star == 0.0349:
+                # the smallest vertex cell closes at the 10 % goal and holds the grazing vertex
+                assert ub[0] == t_star and max(ts) >= 0.0316
+                tight = True
+    assert tight
