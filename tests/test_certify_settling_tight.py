@@ -16,6 +16,12 @@ E_cell/min|T_p(0)|)) for every t*): on cells at the grazing vertex (2 %, 5 % and
 range) and a random cell, for t* below, at and above the worst settling time, the reference settling
 time of the cell's 8 corners and 4 random members never exceeds the cell's bound.
 
+The error bound on the settling line (0.8 of the proved abscissa, nearer the poles than the
+-40 rad/s line of tests/test_certify_timedomain.py): sup_t |y_p(t) - k y_c(t)| exp(-sigma t) from
+the closed-form modal sums (each term c exp((p - sigma) t), so nothing is amplified) at the 8 corners
+and 3 random members of cells at the grazing vertex and a random cell is at most E_cell, and E_cell
+is within 10x of it (not vacuous).
+
 Asserted (stated tolerances): certified; lower = the reference at the worst sample to 1e-9 s;
 lower <= W <= upper <= 1.10 W, W = max(the grid-and-polish worst, the reference at the worst
 sample) (1e-9 s of slack on each side for the two root finders).
@@ -110,3 +116,38 @@ def test_cell_bound_dominates_the_reference_at_every_member_for_any_t_star():
                 assert ub[0] == t_star and max(ts) >= 0.0316
                 tight = True
     assert tight
+
+
+def _scaled_difference(mp, mc, k, sigma, t):
+    """sup over the grid t of |y_p - k y_c| exp(-sigma t), term by term (T_p(0) = k T_c(0) cancels)."""
+    p = np.concatenate([mp.p, mc.p])
+    c = np.concatenate([mp.c, -k * mc.c])
+    return float(np.max(np.abs((np.exp(np.outer(t, p - sigma)) @ c).real)))
+
+
+def test_error_bound_on_the_settling_line_dominates_the_true_difference():
+    rig = models.load_rig()
+    st = loop_structure(rig)
+    sigma = timedomain.settling_line(st, spectral_abscissa(st, rig, tol=0.05, max_nodes=300_000).upper)
+    assert sigma < -60.0                                   # 0.8 x ~-83 rad/s
+    _, g0, tail, segs, _ = _setup(rig, sigma)
+    rng = np.random.default_rng(7)
+    t = np.linspace(0.0, 0.3, 30001)
+    u = rng.uniform(0.0, 0.95, 3)
+    for ulo, uhi in ((np.array([0.0, 0.9, 0.0]), np.array([0.1, 1.0, 0.1])),
+                     (np.array([0.0, 0.98, 0.0]), np.array([0.02, 1.0, 0.02])), (u, u + 0.05)):
+        lo, hi = rig.box.from_unit_cube(ulo[None])[0], rig.box.from_unit_cube(uhi[None])[0]
+        cell = np.stack([lo, hi], axis=1)[None]
+        e_cell, _, (_, _, _, kmin, kmax, c) = timedomain.cell_error_bounds(st, cell, segs, g0, tail)
+        assert np.isfinite(e_cell[0])
+        mc = _modal(rig, c[0])
+        members = [np.array(p) for p in itertools.product(*cell[0])] + \
+            [lo + rng.random(3) * (hi - lo) for _ in range(3)]
+        worst_diff = 0.0
+        for p in members:
+            mp = _modal(rig, p)
+            k = mp.t0 / mc.t0
+            assert kmin[0] - 1e-12 <= k <= kmax[0] + 1e-12
+            worst_diff = max(worst_diff, _scaled_difference(mp, mc, k, sigma, t))
+        assert worst_diff <= e_cell[0], (ulo, worst_diff, e_cell[0])
+        assert e_cell[0] <= 10.0 * worst_diff, (ulo, worst_diff, e_cell[0])
