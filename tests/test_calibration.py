@@ -109,6 +109,7 @@ def test_lead_meets_the_specs_on_its_mid_plant():
     assert abs(1 - control.dcgain(T)) < 0.01
 
 
+@pytest.mark.slow
 def test_lead_spreads_far_more_than_qft_over_the_8_cases():
     t = np.linspace(0, 0.4, 40001)
     out = {}
@@ -128,6 +129,7 @@ def test_steady_state_error_below_1_pct_on_every_vertex(rig):
 
 
 # ------------------------------------------------------------------ the tool
+@pytest.mark.slow
 def test_calibrate_smoke_run_is_deterministic_and_records_its_settings(tmp_path):
     outs = []
     for k in range(2):
@@ -142,6 +144,7 @@ def test_calibrate_smoke_run_is_deterministic_and_records_its_settings(tmp_path)
         assert cf.FREE[name].low <= e["value"] <= cf.FREE[name].high
 
 
+@pytest.mark.slow
 def test_calibrate_reports_progress_per_generation(capsys):
     import io
 

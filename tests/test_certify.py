@@ -53,6 +53,7 @@ def rig(request):
     return models.load_rig(WIDE_RIG, overrides=WIDE)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name,target,sense", CERTIFIED)
 def test_certificate_brackets_dense_grid_plus_polish(rig, name, target, sense):
     cert = certify(rig, get_check(name), target=target)

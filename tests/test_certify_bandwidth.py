@@ -103,6 +103,7 @@ def _rig(name, overrides):
     return models.load_rig(name, overrides=overrides) if overrides else models.load_rig(name)
 
 
+@pytest.mark.slow
 @pytest.mark.check("bandwidth")
 @pytest.mark.parametrize("box", list(BOXES))
 def test_bandwidth_certificate_brackets_the_independent_worst(box):
@@ -144,6 +145,7 @@ def test_an_interior_worst_bandwidth_is_bracketed():
     assert ref_bandwidth(rig, cert.worst_sample, 10.0)[0] == pytest.approx(cert.upper, rel=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.check("bandwidth")
 def test_random_sub_boxes_and_levels_are_never_wrong():
     # seeded random boxes inside the paper box widened 1.5x, random drop_db in [1, 6] dB: each

@@ -151,6 +151,7 @@ def test_closed_form_matches_scipy_step():
     assert np.max(np.abs(m(t) - y)) <= 1e-6 * abs(m.t0)
 
 
+@pytest.mark.slow
 def test_overshoot_certificate_brackets_the_independent_worst(case):
     label, rig = case
     ref, x_ref = worst(rig, overshoot_ref)
@@ -166,6 +167,7 @@ def test_overshoot_certificate_brackets_the_independent_worst(case):
     assert cert.lower - 1e-4 <= ref <= cert.upper, (cert.lower, ref, cert.upper)
 
 
+@pytest.mark.slow
 def test_settling_time_certificate_bounds_the_independent_worst(case):
     _, rig = case
     ref, _ = worst(rig, settling_ref)
@@ -221,6 +223,7 @@ def _m_peak_ref(rig, x):
     return 20.0 * np.log10(max(m[k], -r.fun))
 
 
+@pytest.mark.slow
 def test_frequency_certificates_complete_on_the_widened_lead_box():
     # the paper box x1.5 on the lead rig: the loop passes close to -1 (M-circle peak ~15 dB); these
     # certificates needed ~490,000 and ~560,000 nodes (the budget was 300,000: refused before)

@@ -70,6 +70,7 @@ def _grid(rig, n=4):
     return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
 
 
+@pytest.mark.slow
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.floats(3500, 3900), st.floats(0.02, 0.06), st.floats(0.9, 1.1), st.floats(2.21, 2.2376))
 def test_near_tangential_crossings_are_bracketed_or_refused(wn_res, zeta_res, gain_scale, k_hi):
@@ -120,6 +121,7 @@ def test_an_incumbent_above_the_proved_bound_is_not_absorbed():
     assert res.lower == 3.0 and res.upper == 0.5               # lower > upper: the caller refuses
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("limit", [60, 30])       # samples fail (60 deg) or all pass (30 deg)
 def test_engine_refuses_a_certificate_its_samples_contradict(monkeypatch, tmp_path, capsys, limit):
     # A (deliberately wrong) certificate claiming the worst phase margin lies in [100, 100.05] deg:
@@ -153,6 +155,7 @@ def test_engine_refuses_a_certificate_its_samples_contradict(monkeypatch, tmp_pa
 
 @pytest.mark.parametrize("scope", ["{nominal: true, vertices: false, random: 50, seed: 1, worst_case_search: false}",
                                    "{nominal: true, vertices: false, random: 0, worst_case_search: false}"])
+@pytest.mark.slow
 def test_reproducer_is_never_qualified_whatever_the_scope(tmp_path, capsys, scope):
     from dlsq import cli
     req = tmp_path / "reqs"

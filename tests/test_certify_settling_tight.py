@@ -70,6 +70,7 @@ def test_settling_goal_is_ten_percent():
     assert timedomain.SETTLING_RTOL == 0.1
 
 
+@pytest.mark.slow
 def test_settling_certificate_within_ten_percent_of_the_independent_worst(rig):
     cert = certify(rig, get_check("settling_time"), target="closed_loop", options=SETTLING)
     assert cert.certified, cert.reason

@@ -81,6 +81,7 @@ def _setup(rig, sigma=0.0):
     return st, g0, tail, timedomain._segment_constants(st, w1, w2, g0, sigma, allow), w
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sigma", [0.0, -40.0])
 @pytest.mark.parametrize("width", [0.3, 0.05, 0.01])
 def test_error_bound_dominates_the_true_step_difference(sigma, width):
@@ -129,6 +130,7 @@ def test_tail_bound_exceeds_quadrature():
         assert worst <= tail
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("which", ["no overshoot", "paper box"])
 def test_curve_bound_dominates_the_true_overshoot_of_every_member(which):
     # the whole-curve bound vs scipy step responses of members (corners and random points): on a
@@ -170,6 +172,7 @@ def box(request):
     return models.load_rig(name, overrides=ov)
 
 
+@pytest.mark.slow
 def test_overshoot_certificate_brackets_dense_grid_plus_polish(box):
     cert = certify(box, get_check("overshoot"), target="closed_loop", options=OVERSHOOT)
     assert cert.certified, cert.reason
@@ -183,6 +186,7 @@ def test_overshoot_certificate_brackets_dense_grid_plus_polish(box):
     assert "step-response difference" in cert.method and "rounding allowance" in cert.method
 
 
+@pytest.mark.slow
 def test_settling_time_certificate_bounds_the_worst_within_10_percent(box):
     # on the lead rig with omega_n 20-75 Hz the worst settling time lies inside the K_qi range
     rig = box
@@ -194,6 +198,7 @@ def test_settling_time_certificate_bounds_the_worst_within_10_percent(box):
     assert cert.lower <= ref + 1e-9
 
 
+@pytest.mark.slow
 def test_overshoot_verdict_is_fail_on_the_proved_side():
     rig = models.load_rig()
     crit = Criterion(op="<", value=1.5, unit="%")

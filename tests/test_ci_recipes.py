@@ -108,6 +108,7 @@ def _regress(repo: Path) -> None:
     _git(repo, "commit", "-q", "-am", "tighter limit")
 
 
+@pytest.mark.slow
 def test_github_recipe(repo):
     qualify, gate = _github_steps()
     r = _run(repo, qualify)
@@ -125,6 +126,7 @@ def test_github_recipe(repo):
     assert "DLS-TST-002" in r.stdout                                 # the readable diff is in the log
 
 
+@pytest.mark.slow
 def test_gitlab_recipe(repo):
     script = _gitlab_script()
     r = _run(repo, script)

@@ -138,6 +138,7 @@ def test_list_prints_ids_titles_sources_links(tmp_path, capsys, fake_checks):
     assert "source:       test" in out and "t_metric of closed_loop >= 20 Hz" in out
 
 
+@pytest.mark.slow
 def test_qualify_writes_outputs_and_exit_code_follows_verdicts(tmp_path, capsys, fake_checks, stub_slow):
     folder = tmp_path / "reqs"
     write_req(folder, "DLS-SYS-001.yaml", SYS)
@@ -163,6 +164,7 @@ def test_qualify_writes_outputs_and_exit_code_follows_verdicts(tmp_path, capsys,
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out.")]   # no temp folders left
 
 
+@pytest.mark.slow
 def test_failed_run_leaves_previous_output_intact(tmp_path, capsys, fake_checks, stub_slow, monkeypatch):
     folder = tmp_path / "reqs"
     write_req(folder, "DLS-TST-001.yaml", good_doc(op="<", value=25))
@@ -248,6 +250,7 @@ def test_console_script_installed():
     assert r.returncode == 0 and r.stdout.startswith("ok:"), r.stderr
 
 
+@pytest.mark.slow
 def test_waivers_option_applies_and_records_the_file(tmp_path, capsys, fake_checks, stub_slow):
     folder = tmp_path / "reqs"
     write_req(folder, "DLS-TST-001.yaml", good_doc(op=">=", value=20))

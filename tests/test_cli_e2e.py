@@ -39,6 +39,7 @@ def run(tmp_path_factory):
     return proc, out, json.loads((out / "results.json").read_text())
 
 
+@pytest.mark.slow
 def test_exit_code_follows_verdicts(run):
     proc, out, res = run
     verdicts = [r["verdict"] for r in res["requirements"]]

@@ -48,6 +48,7 @@ def test_bad_out_exit_2_before_computing(tmp_path, capsys, monkeypatch, fake_che
     assert afile.read_text() == "x"
 
 
+@pytest.mark.slow
 def test_write_failure_at_the_end_keeps_the_verdicts(tmp_path, capsys, monkeypatch, fake_checks, stub_slow):
     def fail(out, files):
         raise OSError(28, "No space left on device")
@@ -119,6 +120,7 @@ def test_seed_and_samples_touch_only_analysis_requirements():
             assert eff == v.scope, rid                              # simulation, inspection: as written
 
 
+@pytest.mark.slow
 def test_input_warnings_printed_and_recorded(tmp_path, capsys, fake_checks, stub_slow):
     folder = tmp_path / "reqs"
     path = write_req(folder, "DLS-TST-001.yaml", good_doc(op="<", value=25))     # it has no rationale
@@ -161,6 +163,7 @@ def test_no_output_folder_created_for_bad_input(tmp_path, capsys, fake_checks):
     assert not (tmp_path / "new").exists() and not os.path.exists(out)
 
 
+@pytest.mark.slow
 def test_quiet_qualify_prints_no_progress(tmp_path, capsys, monkeypatch):
     # a terminal would get live progress; --quiet prints none (the verdict lines still go to stdout)
     from dlsq.cli import main

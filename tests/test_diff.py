@@ -41,6 +41,7 @@ def gain_margin_runs(tmp_path, stub_slow, capsys):
     return tmp_path / "base", tmp_path / "same", tmp_path / "new"
 
 
+@pytest.mark.slow
 def test_raised_limit_and_reworded_text_is_a_regression(gain_margin_runs, capsys):
     base, _, new = gain_margin_runs
     assert main(["diff", str(base), str(new / "results.json")]) == 1
@@ -53,6 +54,7 @@ def test_raised_limit_and_reworded_text_is_a_regression(gain_margin_runs, capsys
     assert "WORSE" in out and "DLS-FRQ-003: verdict pass -> fail" in out
 
 
+@pytest.mark.slow
 def test_identical_runs_diff_clean(gain_margin_runs, capsys):
     base, same, _ = gain_margin_runs
     a = json.loads((base / "results.json").read_text())
@@ -63,6 +65,7 @@ def test_identical_runs_diff_clean(gain_margin_runs, capsys):
     assert "0 changed of 1" in out and "nothing got worse" in out and "(unchanged)" in out
 
 
+@pytest.mark.slow
 def test_json_output(gain_margin_runs, capsys):
     base, _, new = gain_margin_runs
     assert main(["diff", "--json", str(base), str(new)]) == 1
@@ -74,6 +77,7 @@ def test_json_output(gain_margin_runs, capsys):
     assert d["configuration_id_changed"] and d["exit_code"] == 1
 
 
+@pytest.mark.slow
 def test_qualify_baseline_records_and_reports_the_change(gain_margin_runs, tmp_path, capsys):
     base, _, new = gain_margin_runs
     folder = tmp_path / "reqs"

@@ -107,6 +107,7 @@ def outcome(request):
     return request.param, q, {o.requirement_id: o for o in q.outcomes}
 
 
+@pytest.mark.slow
 def test_every_requirement_has_a_pinned_verdict(outcome):
     name, _, by_id = outcome
     assert set(by_id) == set(EXPECTED[name])

@@ -144,6 +144,7 @@ def test_symlink_loop_and_dangling_link_are_named(tmp_path, command):
     assert dt < 30
 
 
+@pytest.mark.slow
 def test_unreachable_dask_scheduler_is_exit_2_in_seconds(tmp_path):
     pytest.importorskip("dask.distributed")
     r, dt = _dlsq("sweep", "--grid", "load_actuator.rod_stiffness=50000,100000", "--executor", "dask://127.0.0.1:1",

@@ -100,6 +100,7 @@ def test_a_measured_data_file_beside_its_requirement_is_not_called_ignored(tmp_p
 
 # -- the rig's declared requirement set is the default ----------------------------------------------
 
+@pytest.mark.slow
 def test_the_declared_set_is_the_default_for_qualify_list_and_check(tmp_path, capsys):
     _standalone(tmp_path / "reqs")
     rig = _user_rig(tmp_path)

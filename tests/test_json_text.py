@@ -50,6 +50,7 @@ _records = st.dictionaries(st.text(max_size=6).filter(lambda k: k != "outputs"),
 _digest = st.text(alphabet="0123456789abcdef", min_size=64, max_size=64)
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
 @given(_records, _digest)
 def test_text_encoded_beside_the_report_is_the_finished_records_text(record, sha):

@@ -228,6 +228,7 @@ def reference_crossings(num, den):
     return ws
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None, suppress_health_check=list(HealthCheck), database=None)
 @given(flat_loops())
 def test_flat_gain_crossings_against_the_reference(loop):

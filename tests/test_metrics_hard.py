@@ -59,6 +59,7 @@ def test_tracking_envelope_refined_up_to_the_band_edge():
 
 
 # ---------------------------------------------------------- 2. real roots that come back complex
+@pytest.mark.slow
 @pytest.mark.parametrize("gain", [2.0, 30.0])
 def test_three_resonance_pairs_between_25_and_35_rad_s(gain):
     # an order-15 loop with three lightly damped anti-resonance / resonance pairs in 25-35 rad/s: the
@@ -173,6 +174,7 @@ def test_two_slow_modes_too_long_to_grid_are_invalid_with_a_reason(metric):
     assert not r.valid[0] and "grid points" in r.reason[0] and np.isnan(r.value[0])
 
 
+@pytest.mark.slow
 def test_degree_16_loop_with_coefficients_down_to_1e_70():
     poles = 10 ** np.linspace(4.2, 5.2, 15)
     den = np.array([1.0, 0.0])
@@ -214,6 +216,7 @@ def _stack(loops):
     return num, den
 
 
+@pytest.mark.slow
 def test_one_awkward_row_never_breaks_the_batch():
     loops = [C1, ZETA_1E6, (np.array([4.0]), np.array([0.1, 1.0, 0.0])), ([0.5], [1.0]),
              ([1.0], [1.0, 4.0, 6.0, 4.0, 0.0]), TWO_SLOW]
@@ -265,6 +268,7 @@ def family(n):
     return settings(max_examples=n, deadline=None, suppress_health_check=list(HealthCheck), database=None)
 
 
+@pytest.mark.slow
 @family(10)
 @given(H.resonant_loops())
 def test_family_resonance_and_anti_resonance_pairs(loop):
@@ -272,6 +276,7 @@ def test_family_resonance_and_anti_resonance_pairs(loop):
         assert H.check_frequency(*loop) == []
 
 
+@pytest.mark.slow
 @family(15)
 @given(H.notch_loops())
 def test_family_ideal_notches(loop):
@@ -279,6 +284,7 @@ def test_family_ideal_notches(loop):
         assert H.check_frequency(*loop) == []
 
 
+@pytest.mark.slow
 @family(4)
 @given(H.high_order_loops(), st.integers(0, 4))
 def test_family_high_order_and_tiny_coefficients(loop, k):
@@ -288,6 +294,7 @@ def test_family_high_order_and_tiny_coefficients(loop, k):
         assert H.check_frequency(*loop) == []
 
 
+@pytest.mark.slow
 @family(6)
 @given(H.repeated_pole_closed_loops())
 def test_family_repeated_poles(case):
@@ -299,6 +306,7 @@ def test_family_repeated_poles(case):
     assert r.valid[0] and H.close(r.value[0], ref.stability(*loop), 1e-6, 1e-12)
 
 
+@pytest.mark.slow
 @family(10)
 @given(H.negative_dc_cases())
 def test_family_negative_dc_gain(case):
@@ -309,6 +317,7 @@ def test_family_negative_dc_gain(case):
     assert bad == [] and refused == []
 
 
+@pytest.mark.slow
 @family(10)
 @given(H.wide_time_scale_closed_loops())
 def test_family_very_wide_time_scales(case):
@@ -348,6 +357,7 @@ def test_reference_poles_of_a_cancelled_cluster_hold_at_150_digits():
     assert abs(ref.stability(*C_CANCEL) + 0.99999666) < 1e-7       # not -1: rounding splits the cluster
 
 
+@pytest.mark.slow
 def test_stability_of_a_fourfold_cluster_left_by_an_exact_cancellation():
     # the companion eigenvalues of the cluster are spread 0.6 % although the cluster is 7e-6 wide
     r = one("stability", C_CANCEL)
@@ -364,6 +374,7 @@ def test_a_slow_pole_far_below_the_fastest_is_not_at_the_origin():
     assert r.value[0] > 0 and "unstable" in evaluate("phase_margin", open_loop=(num, den)).reason[0]
 
 
+@pytest.mark.slow
 def test_gain_touching_1_within_the_float_evaluation_error_is_no_crossing():
     # max |L| = 1 - 4.5e-15 near 1 rad/s: float samples change sign spuriously, the accurate ones not
     assert ref.phase_margin(*C_TANGENT) == math.inf
@@ -371,6 +382,7 @@ def test_gain_touching_1_within_the_float_evaluation_error_is_no_crossing():
     assert H.check_frequency(*C_TANGENT) == []
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck), database=None)
 @given(H.cancelled_cluster_loops())
 def test_family_cancelled_repeated_poles(loop):
@@ -489,6 +501,7 @@ def test_command_overshoot_peak_before_the_first_grid_point():
     assert H.check_step(None, None, pre=(loop, pre)) == ([], [])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("a,c", [(2, 6), (3, 5), (1, 7), (5, 11)])
 @pytest.mark.parametrize("k,w0", [(0.375, 1.0), (0.375, 8.0), (0.25, 0.25), (0.25, 64.0)])
 def test_phase_with_a_triple_root_at_minus_180(a, c, k, w0):
@@ -509,6 +522,7 @@ def test_phase_with_a_triple_root_at_minus_180(a, c, k, w0):
     assert H.check_frequency(num, den) == []
 
 
+@pytest.mark.slow
 @family(10)
 @given(H.resonant_loops(), H.prefilters())
 def test_family_prefiltered_bandwidth_and_tracking(loop, pre):

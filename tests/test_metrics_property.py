@@ -12,6 +12,7 @@ import math
 
 import metric_reference as ref
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -49,6 +50,7 @@ def _close(a, b, rel, abs_):
     return abs(a - b) <= max(rel * abs(b), abs_)
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(loops())
 def test_frequency_metrics_match_mpmath(loop):
@@ -72,6 +74,7 @@ def test_frequency_metrics_match_mpmath(loop):
     assert _close(bw.value[0], ref.bandwidth_hz(num, den), 1e-6, 0.0), (bw.value[0], ref.bandwidth_hz(num, den))
 
 
+@pytest.mark.slow
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(loops(max_order=7, spread=3.0))
 def test_step_metrics_match_mpmath(loop):

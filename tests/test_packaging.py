@@ -29,6 +29,7 @@ def _python_sources():
             yield from sorted((ROOT / d).rglob("*.py"))
 
 
+@pytest.mark.slow
 def test_no_bare_project_imports():
     """Everything imports ``dlsq.models`` etc., never a top-level ``models`` that could be another project's.
     (One test over every source file; importlib and the other static-import rules are ruff's TID251.)"""
@@ -43,6 +44,7 @@ def test_no_bare_project_imports():
     assert not bad, f"bare project imports: {bad}"
 
 
+@pytest.mark.slow
 def test_package_code_has_no_dynamic_import_or_lazy_attributes():
     """No ``__import__`` (ruff's banned-api cannot see the builtin) and no module-level ``__getattr__``
     (a lazy attribute hides an import circle); importlib is banned by ruff (pyproject.toml)."""
@@ -88,6 +90,7 @@ def test_version_in_one_place_and_cli():
     assert 'license = {text = "MIT"}' in toml
 
 
+@pytest.mark.slow
 def test_wheel_holds_exactly_one_top_level_package(tmp_path):
     """A non-editable build ships ``dlsq`` (and its data: rigs, templates, requirements, schema) only."""
     # build from a copy: setuptools writes build/ and *.egg-info next to the sources it builds

@@ -68,6 +68,7 @@ def _stable(record: dict):
     return record
 
 
+@pytest.mark.slow
 @needs_fork
 def test_qualify_record_is_the_same_for_one_and_two_jobs():
     """Every verdict, worst value, certificate, evidence and consistency finding: same JSON."""

@@ -46,6 +46,7 @@ def req_folder(pytester):
     return folder
 
 
+@pytest.mark.slow
 def test_qualify_collects_one_item_per_requirement(pytester, req_folder, fake_checks, stub_slow):
     res = pytester.runpytest("--qualify", f"--qualify-requirements={req_folder}", "--qualify-samples=3",
                              "--junitxml=junit.xml", "-p", "no:cacheprovider")
@@ -68,6 +69,7 @@ def test_plain_pytest_does_not_collect_requirements(pytester, req_folder, fake_c
     assert res.ret == pytest.ExitCode.NO_TESTS_COLLECTED
 
 
+@pytest.mark.slow
 def test_explicit_requirements_path_collects(pytester, req_folder, fake_checks, stub_slow, monkeypatch):
     import dlsq.verification.engine as engine
 
@@ -94,6 +96,7 @@ def test_bad_requirement_is_a_collection_error_with_file_line(pytester, req_fold
     assert f"{p}:10: verification.criterion.op" in text and "Traceback" not in text
 
 
+@pytest.mark.slow
 def test_each_requirement_evaluated_once_per_session(pytester, req_folder, fake_checks, stub_slow, monkeypatch):
     import dlsq.verification.engine as engine
 
@@ -105,6 +108,7 @@ def test_each_requirement_evaluated_once_per_session(pytester, req_folder, fake_
     assert sorted(calls) == ["DLS-TST-001", "DLS-TST-002"]
 
 
+@pytest.mark.slow
 def test_one_broken_file_fails_alone(pytester, req_folder, fake_checks, stub_slow):
     """A broken document is its own collection error; its siblings are still collected and run."""
     p = write_req(req_folder, "DLS-TST-003.yaml", good_doc("DLS-TST-003", derived="[DLS-SYS-001]", op="=>"))
@@ -116,6 +120,7 @@ def test_one_broken_file_fails_alone(pytester, req_folder, fake_checks, stub_slo
     assert f"{p}:10: verification.criterion.op" in text
 
 
+@pytest.mark.slow
 def test_junit_properties_and_real_times(pytester, req_folder, fake_checks, stub_slow, monkeypatch):
     import time as _time
 
@@ -141,6 +146,7 @@ def test_junit_properties_and_real_times(pytester, req_folder, fake_checks, stub
     assert float(props["margin"]) == pytest.approx(18.308 - 20)
 
 
+@pytest.mark.slow
 def test_a_given_folder_is_what_is_collected_and_qualified(pytester, req_folder, fake_checks, stub_slow):
     """Issue 19, item 4: a folder of any name holding requirement documents (also in a subfolder) is
     collected and qualified; with --qualify it is that folder, not ./requirements."""

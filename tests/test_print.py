@@ -112,6 +112,7 @@ DRAWN = {"bandwidth": "bode", "tracking_envelope": "bode", "gain_margin": "nicho
          "nz_command_settling": "integrated", "hinge_moment_peak_error": "integrated"}
 
 
+@pytest.mark.slow
 def test_every_limit_of_the_default_set_is_drawn_in_its_figure(default_report, default_record):
     seen = 0
     for r in default_record["requirements"]:

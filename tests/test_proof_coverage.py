@@ -47,6 +47,7 @@ def run(request, tmp_path_factory):
     return stdout.getvalue(), record, (out / "report.html").read_text()
 
 
+@pytest.mark.slow
 def test_every_shipped_requirement_has_one_of_the_four_kinds(run):
     _, record, _ = run
     cov = record["proof_coverage"]
@@ -159,6 +160,7 @@ def mp_qft_value(rig, sample, options=None):
         return best
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rigname", RIGS)
 def test_qft_exact_bracket_contains_an_independent_50_digit_recomputation(rigname):
     rig = models.load_rig(rigname)

@@ -58,6 +58,7 @@ def _changed(v):
     return v + "x"
 
 
+@pytest.mark.slow
 @given(_records, st.randoms(use_true_random=False))
 def test_key_order_and_layout_do_not_change_the_digest(record, rng):
     d = record_digest(record)
@@ -70,6 +71,7 @@ def test_key_order_and_layout_do_not_change_the_digest(record, rng):
     assert hashlib.sha256(text.encode("ascii")).hexdigest() == d and canonical_text(record) == text
 
 
+@pytest.mark.slow
 @settings(max_examples=100)
 @given(_records, st.data())
 def test_any_single_value_change_changes_the_digest(record, data):
@@ -85,6 +87,7 @@ def test_any_single_value_change_changes_the_digest(record, data):
     assert record_digest(edited) != record_digest(record)
 
 
+@pytest.mark.slow
 @given(_records, st.text(max_size=8))
 def test_a_key_added_or_removed_changes_the_digest(record, key):
     if key in record or key == DIGEST_KEY:

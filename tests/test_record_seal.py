@@ -48,6 +48,7 @@ def _three(record: Path, tmp_path: Path, *extra) -> dict:
     return codes
 
 
+@pytest.mark.slow
 def test_qualify_seals_the_record_with_the_documented_canonical_digest(sealed):
     out, _ = sealed
     doc = json.loads((out / "results.json").read_text(encoding="utf-8"))
@@ -63,6 +64,7 @@ def test_qualify_seals_the_record_with_the_documented_canonical_digest(sealed):
     assert inconsistencies(doc) == []
 
 
+@pytest.mark.slow
 def test_genuine_record_passes_report_export_diff(sealed, tmp_path, capsys):
     out, _ = sealed
     codes = _three(out / "results.json", tmp_path)
@@ -74,6 +76,7 @@ def test_genuine_record_passes_report_export_diff(sealed, tmp_path, capsys):
     assert "nothing got worse" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_genuine_record_re_derives(sealed, capsys):
     out, _ = sealed
     assert main(["verify", str(out), "--quiet"]) == 0
@@ -124,6 +127,7 @@ def _overall(doc):
 
 @pytest.mark.parametrize("edit", [_verdict, _worst_value, _certificate, _rig_title, _evidence_float, _overall],
                          ids=lambda f: f.__name__.strip("_"))
+@pytest.mark.slow
 def test_any_edit_after_writing_is_refused(sealed, tmp_path, capsys, edit):
     out, _ = sealed
     forged = edit_record(out, tmp_path / "forged", edit)
@@ -176,6 +180,7 @@ def _thorough_forgery(doc):
     (_forged_pass, "verdict pass, but"),
     (_thorough_forgery, "its certificate proves the worst side 0.594338 violates <= 0 dB"),
 ], ids=["verdict", "thorough"])
+@pytest.mark.slow
 def test_resealed_forgery_is_refused_and_verify_names_what_differs(sealed, tmp_path, capsys, forge, says):
     out, _ = sealed
     forged = edit_record(out, tmp_path / "forged", forge, reseal_it=True)
@@ -195,6 +200,7 @@ def test_resealed_forgery_is_refused_and_verify_names_what_differs(sealed, tmp_p
         assert value[2:4] == ["recorded", "-0.25,"] and float(value[5]) == pytest.approx(0.5443, abs=1e-4)
 
 
+@pytest.mark.slow
 def test_record_without_digest_needs_unverified_and_is_marked(sealed, tmp_path, capsys):
     out, _ = sealed
 
@@ -252,6 +258,7 @@ def test_verify_bad_input(tmp_path, capsys):
     assert "verify" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_verify_refuses_a_record_it_cannot_re_derive(sealed, tmp_path, capsys):
     out, _ = sealed
 
@@ -272,6 +279,7 @@ def test_verify_refuses_a_record_it_cannot_re_derive(sealed, tmp_path, capsys):
     assert "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_measured_data_record_is_consistent_and_re_derives(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(ROOT)            # the record's paths are relative to the folder it ran in
     out = tmp_path / "measured"
@@ -299,6 +307,7 @@ def test_forged_or_unsealed_baseline_is_refused_before_any_work(sealed, tmp_path
         assert f"{baseline}: --baseline: record_digest: {says}" in err and not target.exists()
 
 
+@pytest.mark.slow
 def test_parent_waived_through_its_child_is_consistent(tmp_path, capsys):
     """A decomposition whose only failing child is waived reads "waived" without a waiver of its own."""
     reqs = tmp_path / "reqs"
@@ -318,6 +327,7 @@ def test_parent_waived_through_its_child_is_consistent(tmp_path, capsys):
     assert main(["report", str(out), "--out", str(tmp_path / "r")]) == 0
 
 
+@pytest.mark.slow
 def test_verify_re_runs_with_the_recorded_jobs(tmp_path, capsys):
     """A --jobs 1 record is re-derived in one process (the nonlinear simulation's evidence differs
     in its last digits between one process and several, each fresh: README, "dlsq verify")."""
@@ -351,6 +361,7 @@ def _forged_words(doc):
     doc["tally"]["text"] = "15 PASS; decompositions: 1 PASS"
 
 
+@pytest.mark.slow
 def test_a_resealed_record_whose_shown_words_lie_is_refused(sealed, tmp_path, capsys):
     out, _ = sealed
     forged = edit_record(out, tmp_path / "forged", _forged_words, reseal_it=True)
@@ -366,6 +377,7 @@ def _forged_proof(doc):
     doc["proof_coverage"]["DLS-SIM-002"].update(kind="proved", reason="certified over the box")
 
 
+@pytest.mark.slow
 def test_a_resealed_record_that_claims_a_proof_it_lacks_is_refused(sealed, tmp_path, capsys):
     out, _ = sealed
     forged = edit_record(out, tmp_path / "forged", _forged_proof, reseal_it=True)

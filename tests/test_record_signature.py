@@ -48,6 +48,7 @@ def signed(tmp_path_factory):
     return out, private, public, other
 
 
+@pytest.mark.slow
 def test_signed_record_layout_and_signature(signed):
     out, _, public, _ = signed
     text = (out / "results.json").read_text(encoding="utf-8")
@@ -62,6 +63,7 @@ def test_signed_record_layout_and_signature(signed):
     assert sig["public_key"] == key.public_bytes(serialization.Encoding.Raw, serialization.PublicFormat.Raw).hex()
 
 
+@pytest.mark.slow
 def test_signed_record_verifies_with_the_writers_key(signed, tmp_path, capsys):
     out, _, public, _ = signed
     assert main(["report", str(out), "--out", str(tmp_path / "r"), "--public-key", str(public)]) == 0

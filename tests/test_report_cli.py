@@ -61,6 +61,7 @@ def runs(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_report_rerendered_from_results_json_equals_the_runs_own(runs, tmp_path, capsys):
     for name in ("plain", "controlled"):
         folder, res, html = runs[name]

@@ -88,6 +88,7 @@ def _qualify(tmp_path, *args, cwd=ROOT):
     return r, out
 
 
+@pytest.mark.slow
 def test_measured_example_says_partial_and_synthetic(tmp_path):
     r, out = _qualify(tmp_path, "--requirements", str(MEASURED))
     assert r.returncode == 0, r.stderr
@@ -149,6 +150,7 @@ def test_option_errors_name_the_option_once(tmp_path):
     assert r.returncode == 2 and "--rig: unknown rig" in r.stderr and "--rig: --rig:" not in r.stderr
 
 
+@pytest.mark.slow
 def test_informative_and_unapplied_waiver_on_the_command_line(tmp_path):
     folder = tmp_path / "r"
     folder.mkdir()

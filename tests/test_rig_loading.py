@@ -173,6 +173,7 @@ def misspelling(draw):
     return sec, key, idx, old, bad
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(misspelling())
 def test_misspelled_keys_are_always_rejected_naming_the_key(m):

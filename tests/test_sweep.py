@@ -64,6 +64,7 @@ def dask_sweep(tmp_path_factory, subset):
     return code, out, json.loads((out / "sweep.json").read_text())
 
 
+@pytest.mark.slow
 def test_dask_sweep_gives_the_verdicts_of_qualify_set(dask_sweep, subset, tmp_path, no_evidence):
     code, out, doc = dask_sweep
     assert sorted(p.name for p in out.iterdir()) == ["sweep.csv", "sweep.html", "sweep.json"]
@@ -105,6 +106,7 @@ def test_sweep_csv_and_html_follow_the_json(dask_sweep):
         assert rid in page
 
 
+@pytest.mark.slow
 def test_local_executor_records_a_failing_variant_and_goes_on(subset, tmp_path):
     good = build_variants(parse_grid(["load_actuator.rod_stiffness=50000"]), rig=str(rig_path("nam-hong-2002")),
                           requirements=str(subset), samples=4, seed=1)[0]

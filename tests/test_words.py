@@ -119,6 +119,7 @@ def _reqif(root) -> tuple[dict, str]:
     return words, comment.split("; tally: ", 1)[1]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(CONFIGS))
 def test_console_report_junit_and_reqif_say_the_same_words(runs, name):
     r = runs[name]
@@ -169,6 +170,7 @@ def test_figures_follow_the_requirement_set(runs):
         assert f'id="fig-{key}"' in default, key
 
 
+@pytest.mark.slow
 def test_a_set_without_qft_or_simulation_requirements_draws_neither(tmp_path):
     folder = tmp_path / "reqs"
     folder.mkdir()
@@ -204,6 +206,7 @@ def _user_rig(tmp_path: Path) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_a_users_rig_gets_no_paper_figure_or_equation_numbers(tmp_path):
     rig = _user_rig(tmp_path)
     _qualify(["--rig", str(rig), "--requirements", str(tmp_path / "reqs")], tmp_path / "out")
@@ -275,11 +278,13 @@ def _quiet_run(tmp_path: Path, name: str, *args: str):
     ("soft-rod", ("--set", "load_actuator.rod_stiffness=1000")),
     ("lead-unstable", ("--rig", "nam-hong-2002-lead", "--set", "controller.gain=100")),   # diverging steps
 ])
+@pytest.mark.slow
 def test_quiet_qualify_writes_no_warning(tmp_path, name, args):
     proc, _ = _quiet_run(tmp_path, name, *args, "--samples", "50")
     assert "Warning" not in proc.stderr and "warning" not in proc.stderr.lower(), proc.stderr
 
 
+@pytest.mark.slow
 def test_an_unstable_force_loop_fails_the_simulation_requirements_with_the_reason_and_no_number(tmp_path):
     # the QFT controller's gain x 100: the force loop itself is unstable at every valve sample
     proc, out = _quiet_run(tmp_path, "unstable", "--set", "controller.gain=0.1795", "--samples", "50")

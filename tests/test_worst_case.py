@@ -30,6 +30,7 @@ PAPER_BOX_CHECKS = [("stability", "closed_loop", max), ("gain_margin", "open_loo
                     ("steady_state_error", "closed_loop", max)]
 
 
+@pytest.mark.slow
 @pytest.mark.check("stability")
 @pytest.mark.check("gain_margin")
 @pytest.mark.check("phase_margin")
@@ -69,6 +70,7 @@ def wide_rig():
                            overrides=[f"servo_valve.natural_frequency=[{WIDE_WN_HZ[0]:g}, {WIDE_WN_HZ[1]:g}]"])
 
 
+@pytest.mark.slow
 @pytest.mark.check("tracking_envelope")
 def test_search_finds_the_interior_worst_case_that_the_vertices_miss(wide_rig):
     rig, check = wide_rig, get_check("tracking_envelope")
