@@ -206,12 +206,17 @@ def simulate_force_source(rig, samples, lag_s: float, *, duration_s: float = DEF
 def _propagate(model, steps: int, dt_s: float, command_g: float) -> np.ndarray:
     """Exact ZOH propagation of x' = A x + b n_cmd from x(0) = 0: states (n, steps, N)."""
     import scipy.linalg        # here, not at import: only the simulations need it (CLI start-up time)
+    from threadpoolctl import threadpool_limits
 
     n, N = model.a.shape[0], model.n_states
     aug = np.zeros((n, N + 1, N + 1))
     aug[:, :N, :N] = model.a * dt_s
     aug[:, :N, N] = model.b_cmd * dt_s
-    e = scipy.linalg.expm(aug)
+    # one BLAS thread, whatever the caller's: the exponential's products are split differently by
+    # a BLAS's threads (~1e-8 of a hinge moment), and a result cached under one setting (inside
+    # qualify, which computes with one thread as its workers do) must equal a fresh one under another
+    with threadpool_limits(limits=1):
+        e = scipy.linalg.expm(aug)
     phi, gam = e[:, :N, :N], e[:, :N, N] * command_g
     out = np.zeros((n, steps, N))
     xk = np.zeros((n, N))
