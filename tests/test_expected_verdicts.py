@@ -20,6 +20,9 @@ from dlsq.verification.requirements import load_requirements
 
 from fakes import PINNED_REQUIREMENTS
 
+# each of its qualifications is a whole run over a shipped rig: slow (pytest -m 'not slow' skips them)
+pytestmark = pytest.mark.slow
+
 #: The tests' own copy of the shipped set (tests/data/pinned-requirements), not requirements/:
 #: adding a requirement there must not break these pins (README, "Pinned expected verdicts").
 REQ_DIR = PINNED_REQUIREMENTS

@@ -126,6 +126,7 @@ def test_every_limit_of_the_default_set_is_drawn_in_its_figure(default_report, d
     assert seen >= 8
 
 
+@pytest.mark.slow
 def test_first_printed_page_states_what_was_qualified(browser, default_report, tmp_path):
     if shutil.which("pdftotext") is None:
         pytest.skip("pdftotext (poppler-utils) is not installed")
@@ -136,6 +137,7 @@ def test_first_printed_page_states_what_was_qualified(browser, default_report, t
         assert text in first, text
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", [None, "A4"])         # None: Chromium's default paper, US letter
 def test_default_report_prints_to_at_most_20_pages(browser, default_report, tmp_path, size):
     pdf = _print(browser, default_report, tmp_path, "report", size)
@@ -143,6 +145,7 @@ def test_default_report_prints_to_at_most_20_pages(browser, default_report, tmp_
     assert 5 <= n <= MAX_PAGES, n
 
 
+@pytest.mark.slow
 def test_no_table_of_the_printed_report_is_wider_than_the_page(browser, default_report, tmp_path):
     found = _overflow(browser, default_report, tmp_path, "report", PRINTABLE_PX["report"])
     assert abs(found["width"] - PRINTABLE_PX["report"]) <= 20, found["width"]      # the window really was that wide
@@ -172,6 +175,7 @@ def _sweep_page(n_requirements: int) -> str:
     return render_sweep_html(doc)
 
 
+@pytest.mark.slow
 def test_sweep_page_prints_every_column(browser, tmp_path):
     page = _sweep_page(16)                    # 1 grid column + overall + 16 requirements + configuration
     assert page.count("<th>") >= 19
@@ -181,6 +185,7 @@ def test_sweep_page_prints_every_column(browser, tmp_path):
     assert found["bad"] == []
 
 
+@pytest.mark.slow
 def test_the_overflow_probe_sees_a_clipped_table(browser, tmp_path):
     # the check above can fail: a table of unbreakable cells wider than the page is reported
     wide = "<tr>" + "".join(f"<td style='white-space: nowrap'>{'W' * 30}{k}</td>" for k in range(12)) + "</tr>"

@@ -28,6 +28,9 @@ from dlsq.verification.record import Outcome, summary
 from dlsq.verification.requirements import load_requirements
 from dlsq.verification.requirements.loader import default_requirements_dir
 
+# each of its qualifications is a whole run over a shipped rig: slow (pytest -m 'not slow' skips them)
+pytestmark = pytest.mark.slow
+
 RIGS = ("nam-hong-2002", "nam-hong-2002-lead")
 
 

@@ -246,6 +246,7 @@ def test_pdf_without_a_browser_says_so(runs, tmp_path, monkeypatch, capsys):
     assert "no headless Chromium found" in err and (tmp_path / "o" / "report.html").is_file()
 
 
+@pytest.mark.slow
 @pytest.mark.browser
 def test_pdf_with_chromium(runs, tmp_path):
     if shutil.which("chromium") is None:

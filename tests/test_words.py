@@ -140,6 +140,7 @@ def test_console_report_junit_and_reqif_say_the_same_words(runs, name):
         assert (e["word"] == "INFO") == (e["verdict"] == "pass" and e["informative"])
 
 
+@pytest.mark.slow
 def test_the_informative_requirement_and_the_decomposition_are_counted_apart(runs):
     rec = runs["default"]["record"]
     t = rec["tally"]
@@ -151,6 +152,7 @@ def test_the_informative_requirement_and_the_decomposition_are_counted_apart(run
     assert waived["requirements"]["waived"] == 1 and "1 WAIVED" in waived["text"]
 
 
+@pytest.mark.slow
 def test_the_shipped_rig_keeps_the_papers_references(runs):
     rec, html = runs["default"]["record"], runs["default"]["html"]
     assert rec["rig"]["references"]["source"] == "Nam & Hong 2002"
@@ -161,6 +163,7 @@ def test_the_shipped_rig_keeps_the_papers_references(runs):
         assert text in figures, text
 
 
+@pytest.mark.slow
 def test_figures_follow_the_requirement_set(runs):
     html = runs["measured"]["html"]            # one measured-data requirement: no shared figure uses it
     for key in ("qft", "integrated_simulation", "bode", "nichols", "step"):
@@ -221,6 +224,7 @@ def test_a_users_rig_gets_no_paper_figure_or_equation_numbers(tmp_path):
     assert "vertices of the uncertainty box" in figures
 
 
+@pytest.mark.slow
 def test_the_measured_data_caption_cites_the_paper_only_for_its_rig(runs):
     from dlsq.reports import render_html
 
@@ -244,6 +248,7 @@ def test_figure_texts_cite_only_what_the_rig_declares():
     assert set(load_rig().references.to_json()["equations"]) == set(EQUATION_KEYS)
 
 
+@pytest.mark.slow
 def test_a_record_from_before_the_references_renders_as_it_did(runs):
     rec = runs["default"]["record"]
     assert rec["rig"]["references"] == LEGACY_REFERENCES           # the shipped rigs' declaration
