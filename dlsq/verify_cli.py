@@ -23,8 +23,10 @@
    their statistics and time histories), so one or several matters.
 
 Exit 0: everything re-derived identically; 1: something differs (each difference on stdout:
-requirement ID, field, recorded, re-derived); 2: bad input (unreadable record, digest mismatch,
-an input missing or changed, a record that holds no ``dlsq qualify`` command line).  Nothing is
+requirement ID, field, recorded, re-derived) or the record's digest does not match its content
+(edited after writing: said first, then re-derived to show what was changed); 2: bad input
+(unreadable record, an input missing or changed, a record that holds no ``dlsq qualify`` command
+line).  Nothing is
 written: the run stays in memory.  Progress on stderr as ``dlsq qualify``'s (``--quiet``: none).
 """
 from __future__ import annotations
@@ -258,13 +260,17 @@ def cmd_verify(args, argv) -> int:
     from dlsq.report_cli import load_checked
     from dlsq.verification.record.crosscheck import inconsistencies
     from dlsq.verification.record.rederive import COMPARED, differences
-    from dlsq.verification.record.seal import UNSEALED, UNVERIFIED_MARK
+    from dlsq.verification.record.seal import TAMPERED, UNSEALED, UNVERIFIED_MARK
 
     src = Path(args.results)
     src = src / "results.json" if src.is_dir() else src
-    doc, state = load_checked(args, cross=False)
+    doc, state = load_checked(args, cross=False, tampered=True)
+    if state == TAMPERED:              # the auditor's case: say so first, then show what was changed
+        print(f"dlsq verify: {src}: TAMPERED: the record's digest does not match its content (the file was edited "
+              "after dlsq qualify wrote it); re-deriving shows what differs", file=sys.stderr)
     _say(args, f"{src}: " + ("no record digest (--unverified): the record's integrity is not checked" if
-                             state == UNSEALED else f"record digest {doc['record_digest']} matches its content"))
+                             state == UNSEALED else "record digest does not match its content" if state == TAMPERED
+                             else f"record digest {doc['record_digest']} matches its content"))
     issues = _check_inputs(doc, src)
     if issues:
         raise InputError(issues)
@@ -291,9 +297,10 @@ def cmd_verify(args, argv) -> int:
                    if soft.get(k) != soft_now.get(k)]
         print(f"dlsq verify: {src}: configuration ID differs (recorded {doc.get('configuration_id')}, re-derived "
               f"{cid}): other software ({', '.join(changed) or 'see the record'})")
-    mark = f" [{UNVERIFIED_MARK}: no record digest]" if state == UNSEALED else ""
+    mark = f" [{UNVERIFIED_MARK}: no record digest]" if state == UNSEALED else \
+        " [TAMPERED: the record's digest does not match its content]" if state == TAMPERED else ""
     n = len(doc.get("requirements") or [])
-    if diffs or found:
+    if diffs or found or state == TAMPERED:
         many = f", {len(found)} inconsistenc{'y' if len(found) == 1 else 'ies'}" if found else ""
         print(f"dlsq verify: {src}: DIFFERS: {len(diffs)} difference(s) in re-deriving {n} requirement(s) "
               f"({how}){many}{mark}:")

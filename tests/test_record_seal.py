@@ -138,8 +138,24 @@ def test_any_edit_after_writing_is_refused(sealed, tmp_path, capsys, edit):
     err = capsys.readouterr().err
     assert err.count("the record's digest does not match its content") == 4   # diff names both sides
     assert f"{forged}: record_digest:" in err and "Traceback" not in err
-    assert main(["verify", str(forged), "--quiet"]) == 2
-    assert "the record's digest does not match its content" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_verify_catches_an_edited_record_and_shows_what_was_changed(sealed, tmp_path, capsys):
+    """The auditor's case: the record was edited after writing (no re-sealing).  verify says so
+    first, re-derives, and lists what differs: exit 1, never a pass."""
+    out, _ = sealed
+    forged = edit_record(out, tmp_path / "forged", _thorough_forgery)
+    capsys.readouterr()
+    assert main(["verify", str(forged), "--quiet"]) == 1
+    cap = capsys.readouterr()
+    assert "TAMPERED: the record's digest does not match its content" in cap.err
+    lines = [ln.split() for ln in cap.out.splitlines()]
+    assert ["DLS-FRQ-006", "verdict:", "recorded", "'pass',", "re-derived", "'fail'"] in lines
+    assert "[TAMPERED: the record's digest does not match its content]:" in cap.out
+    harmless = edit_record(out, tmp_path / "harmless", _rig_title)     # a change no re-run can show
+    assert main(["verify", str(harmless), "--quiet"]) == 1
+    assert "TAMPERED" in capsys.readouterr().out
 
 
 def test_key_given_twice_is_refused(sealed, tmp_path, capsys):

@@ -33,7 +33,7 @@ from pathlib import Path
 from dlsq.models.errors import InputError
 
 __all__ = ["DIGEST_KEY", "SIGNATURE_KEY", "SEAL_KEYS", "canonical_text", "record_digest", "place_digest", "reseal",
-           "check_digest", "load_record", "VERIFIED", "UNSEALED", "UNVERIFIED_MARK"]
+           "check_digest", "load_record", "VERIFIED", "UNSEALED", "TAMPERED", "UNVERIFIED_MARK"]
 
 #: The record's own digest (a top-level key of results.json, right after ``configuration_id``).
 DIGEST_KEY = "record_digest"
@@ -43,6 +43,9 @@ SIGNATURE_KEY = "record_signature"
 SEAL_KEYS = frozenset({DIGEST_KEY, SIGNATURE_KEY})
 #: :func:`check_digest`'s results.
 VERIFIED, UNSEALED = "verified", "unsealed"
+#: :func:`load_record`'s state of a record whose digest does not match (only with ``tampered=True``:
+#: ``dlsq verify`` re-derives such a record to show what was changed).
+TAMPERED = "tampered"
 #: How a rendering of a record without a digest (``--unverified``) is marked.
 UNVERIFIED_MARK = "UNVERIFIED RECORD"
 
@@ -128,14 +131,15 @@ def check_digest(doc: dict, path) -> str:
 
 
 def load_record(path, *, unverified: bool = False, option: str | None = "--unverified",
-                cross: bool = True) -> tuple[dict, str]:
+                cross: bool = True, tampered: bool = False) -> tuple[dict, str]:
     """(the results.json document at ``path`` -- the file or the output folder holding it --,
     :data:`VERIFIED` or :data:`UNSEALED`), after the structure checks, the digest and the
     cross-check.  A record without a digest is refused unless ``unverified`` (the caller then marks
     what it writes as :data:`UNVERIFIED_MARK`; ``option``: the flag that accepts it, named in the
     message, or None where there is none); a digest that does not match, a key given twice and
     an inconsistent record are refused always (``cross=False``: not cross-checked; ``dlsq verify``
-    lists the inconsistencies and re-derives).  Raises ``InputError``."""
+    lists the inconsistencies and re-derives; ``tampered=True``: a digest that does not match gives
+    the state :data:`TAMPERED` instead, for ``dlsq verify`` to re-derive).  Raises ``InputError``."""
     from dlsq.verification.record.crosscheck import cross_check
     from dlsq.verification.record.diff import load_results
 
@@ -155,7 +159,12 @@ def load_record(path, *, unverified: bool = False, option: str | None = "--unver
     if twice:
         raise InputError.single(p, None, twice[0], "a key given twice in one object (readers disagree on "
                                 "which one counts)", ", ".join(twice[:5]), "each key once, as dlsq qualify writes it")
-    state = check_digest(doc, p)
+    try:
+        state = check_digest(doc, p)
+    except InputError as exc:
+        if not (tampered and exc.issues[0].message.startswith("the record's digest does not match")):
+            raise
+        state = TAMPERED
     if state == UNSEALED and not unverified:
         raise InputError.single(
             p, None, DIGEST_KEY, "the record has no digest (written by a dlsq that did not seal its records "
