@@ -66,12 +66,16 @@ def bode_figure(ev: dict, limits: dict | None = None, refs: dict | None = None) 
     lo, up = _f(cl["lower_bound_db"]), _f(cl["upper_bound_db"])
     ax.plot(hz, lo, color="#000000", lw=2.0, dash="--", label="T_L" + _cited(refs, "tracking_bounds"))
     ax.plot(hz, up, color="#000000", lw=2.0, dash="-", label="T_U" + _cited(refs, "tracking_bounds"))
-    bw = _first(limits, "bandwidth")
-    if bw is not None and bw.get("value") is not None:
+    levels: set = set()
+    for bw in (limits or {}).get("bandwidth") or []:   # every bandwidth requirement's limit (a set may hold several)
+        if bw.get("value") is None:
+            continue
         drop = float((bw.get("options") or {}).get("drop_db", 3.0))
         f_lim = float(bw["value"]) / (2 * math.pi) if bw.get("unit") == "rad/s" else float(bw["value"])
         ax.axvline(f_lim, color="#b71c1c", lw=1.4, dash="-.", label=_limit_label(bw, "bandwidth"))
-        ax.axhline(-drop, color="#b71c1c", lw=0.9, dash=":", label=f"-{drop:g} dB (bandwidth level)")
+        if drop not in levels:
+            levels.add(drop)
+            ax.axhline(-drop, color="#b71c1c", lw=0.9, dash=":", label=f"-{drop:g} dB (bandwidth level)")
         w = (bw.get("worst") or {}).get("value")
         if w is not None:
             ax.plot([float(w)], [-drop], marker="*", ms=10, color="#d62728", mec="#000000", line=False,

@@ -24,7 +24,7 @@ import metric_reference as ref
 import mpmath as mp
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import example, HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from dlsq.verification.metrics import evaluate
@@ -225,12 +225,21 @@ def reference_crossings(num, den):
     ws = ref._positive(ref._add(ref._abs2(n), ref._scale(ref._abs2(d), -1)))
     if g_exact(num, den)[0] == 0:
         ws = [w for w in ws if w > mp.mpf(10) ** -20]
-    return ws
+    # a root of even multiplicity (|L| touching 1) comes back once per multiplicity; it is one gain
+    # crossing (docs/metrics.md): one w within 1e-20 relative of another is the same point (the
+    # 60-digit roots of a double root agree to ~1e-30; distinct crossings that close are beyond floats)
+    out: list = []
+    for w in sorted(ws):
+        if not out or abs(w - out[-1]) > mp.mpf(10) ** -20 * abs(w):
+            out.append(w)
+    return out
 
 
 @pytest.mark.slow
 @settings(max_examples=60, deadline=None, suppress_health_check=list(HealthCheck), database=None)
 @given(flat_loops())
+@example(loop=(np.array([0.66666742, 1.0, 0.66666742]), np.array([0.66666667, 1.0, 0.66666667])))
+@example(loop=(np.array([2.0 / 3.0 + 7.5e-7, 1.0, 2.0 / 3.0 + 7.5e-7]), np.array([2.0 / 3.0, 1.0, 2.0 / 3.0])))
 def test_flat_gain_crossings_against_the_reference(loop):
     num, den = loop
     if not H.reference_stable(num, den):

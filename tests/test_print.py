@@ -25,7 +25,11 @@ pytestmark = pytest.mark.browser
 #: CSS px (96 per inch) between the page margins: US letter 215.9 mm and A4 210 mm wide, minus the
 #: report's 11 mm margins each side (the narrower, A4, decides); sweep.html: landscape, 10 mm
 PRINTABLE_PX = {"report": round((210.0 - 22.0) / 25.4 * 96), "sweep": round((279.4 - 20.0) / 25.4 * 96)}
-MAX_PAGES = 20
+MAX_PAGES = 20           # for the 16 requirements of the shipped set
+#: pages a requirement added to the set may add (its table rows and details section; README
+#: "Adding a requirement": the suite stays green when a user adds one)
+PAGES_PER_ADDED_REQUIREMENT = 1
+SHIPPED_COUNT = 16
 
 _PROBE = """<script>
 const W = document.documentElement.clientWidth, bad = [];
@@ -139,10 +143,11 @@ def test_first_printed_page_states_what_was_qualified(browser, default_report, t
 
 @pytest.mark.slow
 @pytest.mark.parametrize("size", [None, "A4"])         # None: Chromium's default paper, US letter
-def test_default_report_prints_to_at_most_20_pages(browser, default_report, tmp_path, size):
+def test_default_report_prints_to_at_most_20_pages(browser, default_report, default_record, tmp_path, size):
     pdf = _print(browser, default_report, tmp_path, "report", size)
     n = _pages(pdf)
-    assert 5 <= n <= MAX_PAGES, n
+    added = max(0, len(default_record["requirements"]) - SHIPPED_COUNT)
+    assert 5 <= n <= MAX_PAGES + PAGES_PER_ADDED_REQUIREMENT * added, n
 
 
 @pytest.mark.slow

@@ -81,7 +81,8 @@ def test_genuine_record_re_derives(sealed, capsys):
     out, _ = sealed
     assert main(["verify", str(out), "--quiet"]) == 0
     stdout = capsys.readouterr().out
-    assert "RE-DERIVED: every verdict and value of 16 requirement(s)" in stdout and "exact comparison" in stdout
+    n = len(read_record(out)["requirements"])       # the shipped set's 16, or more a user added (README)
+    assert f"RE-DERIVED: every verdict and value of {n} requirement(s)" in stdout and "exact comparison" in stdout
     assert f"configuration ID {read_record(out)['configuration_id']} re-derived" in stdout
     assert not (out / "verify").exists() and sorted(p.name for p in out.iterdir()) == [
         "junit.xml", "report.html", "results.json"]                     # nothing written beside the record

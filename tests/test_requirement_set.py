@@ -60,8 +60,9 @@ def test_a_changed_limit_is_partial_too(tmp_path):
     folder = _copy_shipped(tmp_path / "r")
     f = folder / "DLS-FRQ-001.yaml"
     f.write_text(f.read_text().replace("value: 35", "value: 3"))
-    block = describe(load_rig(), load_requirements(folder))
-    assert block["partial"] and block["of_declared"] == 15 and block["changed"] == ["DLS-FRQ-001"]
+    reqs = load_requirements(folder)
+    block = describe(load_rig(), reqs)
+    assert block["partial"] and block["of_declared"] == len(reqs) - 1 and block["changed"] == ["DLS-FRQ-001"]
 
 
 def test_rig_without_declaration_says_so(tmp_path):
