@@ -14,7 +14,7 @@
    ``configuration.command_line`` gives them -- and checks it read exactly the recorded inputs;
 4. compares the re-derived record with the recorded one: every requirement's every field but
    its ``duration_s`` (verdict, worst case, margins, counts, certificate, statistics, per-sample
-   evidence, message, waiver, ...), the overall verdict, counts, rig, vertices, evidence,
+   evidence, message, waiver, ...), the overall verdict, counts, tally, proof coverage, rig, vertices, evidence,
    consistency findings, traceability and requirement set.  Comparison is exact (a run is
    deterministic); ``--rtol R`` accepts a float within R relative (another machine's floating
    point), never another verdict, count or text.  The re-run uses the recorded ``--jobs`` (else

@@ -402,3 +402,14 @@ def test_a_resealed_record_that_claims_a_proof_it_lacks_is_refused(sealed, tmp_p
     assert _three(forged, tmp_path) == {"report": 2, "export": 2, "diff": 2, "wrote": []}
     err = capsys.readouterr().err
     assert "DLS-SIM-002: inconsistent record: proof coverage 'proved', but" in err and "'simulation'" in err
+
+
+def test_every_top_level_key_of_a_record_is_re_derived_or_says_why_not(sealed):
+    """A field added to results.json is either compared by dlsq verify or declared not compared
+    with its reason: nothing the record claims escapes the re-derivation unnoticed."""
+    from dlsq.verification.record.rederive import COMPARED, NOT_COMPARED
+
+    out, _ = sealed
+    keys = set(read_record(out))
+    assert not keys - set(COMPARED) - set(NOT_COMPARED), sorted(keys - set(COMPARED) - set(NOT_COMPARED))
+    assert {"tally", "proof_coverage", "proof_summary"} <= set(COMPARED)

@@ -14,8 +14,8 @@ import math
 __all__ = ["differences", "COMPARED", "NOT_COMPARED", "VOLATILE", "short"]
 
 #: top-level keys of results.json compared with the re-derived record
-COMPARED = ("schema_version", "overall", "exit_code", "counts", "requirements", "rig", "vertices", "consistency",
-            "traceability", "evidence", "requirement_set", "inputs")
+COMPARED = ("schema_version", "overall", "exit_code", "counts", "tally", "proof_coverage", "proof_summary",
+            "requirements", "rig", "vertices", "consistency", "traceability", "evidence", "requirement_set", "inputs")
 #: top-level keys not compared, and why (README, "dlsq verify")
 NOT_COMPARED = {
     "configuration_id": "said separately: it includes the software versions",
