@@ -14,7 +14,7 @@ from pathlib import Path
 from dlsq.models.errors import InputError, Issue
 from dlsq.verification.requirements import default_requirements_dir
 
-__all__ = ["cmd_check", "cmd_list", "print_warnings", "requirements_dir", "rig_or_none"]
+__all__ = ["cmd_check", "cmd_list", "print_warnings", "requirements_dir", "rig_or_none", "load_run_inputs"]
 
 
 def requirements_dir(args, rig=None) -> Path:
@@ -36,6 +36,36 @@ def requirements_dir(args, rig=None) -> Path:
     print(f"dlsq: requirements from {why} ({folder})", file=sys.stderr)
     return folder
 
+
+
+def load_run_inputs(rig_file, overrides, requirements_of, waiver_files, today, issues: list, warnings: list):
+    """(rig, requirement set, waivers) of a run -- ``dlsq qualify``'s and ``dlsq verify``'s re-run
+    alike -- every problem added to ``issues`` (the caller raises them together, before any
+    computation) and every warning to ``warnings``.  ``requirements_of(rig)``: the requirement
+    folder (it may depend on the rig's declared set; ``rig`` is None when the rig did not load);
+    ``today``: the date the waivers' expiry is judged on."""
+    from dlsq.models import load_rig
+    from dlsq.verification.requirements import load_requirements
+
+    rig = reqs = None
+    try:
+        rig = load_rig(rig_file, overrides=tuple(overrides), warnings=warnings)
+    except InputError as exc:
+        issues += exc.issues
+    try:
+        reqs = load_requirements(requirements_of(rig), warnings=warnings)
+    except InputError as exc:
+        issues += exc.issues
+    waivers: tuple = ()
+    if waiver_files:
+        from dlsq.verification.requirements.waivers import load_waivers
+
+        try:
+            waivers = load_waivers(waiver_files, requirement_ids=reqs.ids if reqs is not None else None,
+                                   warnings=warnings, today=today)
+        except InputError as exc:
+            issues += exc.issues
+    return rig, reqs, waivers
 
 
 def rig_or_none(rig_file):

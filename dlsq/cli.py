@@ -175,14 +175,12 @@ def _render_html(record: dict) -> str:
 
 
 def _cmd_qualify(args, argv) -> int:
-    from dlsq.models import load_rig
 
     from dlsq.verification.engine import qualify
     from dlsq.verification.engine.parallel import WorkerLost, available_jobs
     from dlsq.verification.record.junit import junit_xml
     from dlsq.output import check_output_dir, json_text_awaiting, sha256_bytes, write_output
     from dlsq.progress import Progress
-    from dlsq.verification.requirements import load_requirements
 
     issues: list[Issue] = []
     warnings: list[Issue] = []
@@ -190,26 +188,12 @@ def _cmd_qualify(args, argv) -> int:
         check_output_dir(args.out)
     except InputError as exc:
         issues += exc.issues
-    rig = reqs = None
-    try:
-        rig = load_rig(_rig_source(args), overrides=tuple(args.set), warnings=warnings)
-    except InputError as exc:
-        issues += exc.issues
-    try:
-        reqs = load_requirements(requirements_dir(args, rig), warnings=warnings)
-    except InputError as exc:
-        issues += exc.issues
-    waivers: tuple = ()
-    if args.waivers:
-        import datetime as _dt
+    import datetime as _dt
 
-        from dlsq.verification.requirements.waivers import load_waivers
+    from dlsq.check_cli import load_run_inputs
 
-        try:
-            waivers = load_waivers(args.waivers, requirement_ids=reqs.ids if reqs is not None else None,
-                                   warnings=warnings, today=_dt.datetime.now(_dt.timezone.utc).date())
-        except InputError as exc:
-            issues += exc.issues
+    rig, reqs, waivers = load_run_inputs(_rig_source(args), args.set, lambda r: requirements_dir(args, r),
+                                         args.waivers, _dt.datetime.now(_dt.timezone.utc).date(), issues, warnings)
     baseline = None
     if args.baseline is not None:
         from dlsq.verification.record.seal import load_record

@@ -180,36 +180,19 @@ def _run_date(doc: dict, src: Path) -> _dt.date:
 
 def _rederive(doc: dict, src: Path, args):
     """The re-derived record (plain JSON data, as read back from a results.json)."""
-    from dlsq.models import load_rig
+    from dlsq.check_cli import load_run_inputs
     from dlsq.output import read_back
     from dlsq.progress import Progress
     from dlsq.report_cli import load_document_option
     from dlsq.verification.engine import qualify
     from dlsq.verification.engine.parallel import WorkerLost, available_jobs
-    from dlsq.verification.requirements import load_requirements
 
     run = _recorded_args(doc, src)
     today = _run_date(doc, src)
     issues: list[Issue] = []
     warnings: list = []
-    rig = reqs = None
-    try:
-        rig = load_rig(_rig_path(doc, run), overrides=tuple(run.set), warnings=warnings)
-    except InputError as exc:
-        issues += exc.issues
-    try:
-        reqs = load_requirements(_requirements_dir(doc, run), warnings=warnings)
-    except InputError as exc:
-        issues += exc.issues
-    waivers: tuple = ()
-    if run.waivers:
-        from dlsq.verification.requirements.waivers import load_waivers
-
-        try:
-            waivers = load_waivers(run.waivers, requirement_ids=reqs.ids if reqs is not None else None,
-                                   warnings=warnings, today=today)
-        except InputError as exc:
-            issues += exc.issues
+    rig, reqs, waivers = load_run_inputs(_rig_path(doc, run), run.set, lambda _rig: _requirements_dir(doc, run),
+                                         run.waivers, today, issues, warnings)
     _, document_input = load_document_option(run.document, issues, warnings)
     if issues:
         raise InputError(issues)
